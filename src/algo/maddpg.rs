@@ -1,0 +1,267 @@
+//! MADDPG and DDPG, exactly as openai/maddpg trains them (`mpe-spec.md` §7), as burn steps.
+//!
+//! Per agent i: an actor μ_i(o_i) → logits, a critic Q_i, their target copies (initialised
+//! independently, pulled in only by polyak averaging), and two Adam optimisers with per-tensor
+//! gradient clipping. One update of agent i on a minibatch (o, a, r_i, o', d_i):
+//!
+//! 1. target:  a'_j = softmax(μ'_j(o'_j) + g_j) for every agent j,
+//!             y = r_i + γ·(1 − d_i)·Q'_i(o', a')
+//! 2. critic:  L_Q = mean (Q_i(o, a) − y)²                       → Adam step on Q_i
+//! 3. actor:   â_i = softmax(μ_i(o_i) + g),
+//!             L_π = −mean Q_i(o, a_0..â_i..a_{N−1}) + p_reg·mean(μ_i(o_i)²) → Adam step on μ_i
+//! 4. targets: μ'_i ← (1−τ)μ'_i + τμ_i, then Q'_i likewise.
+//!
+//! DDPG is the same with a local critic Q_i(o_i, a_i). The update only sees a [`Minibatch`]:
+//! whoever gathers it (plain sampling, the shuffle trick, PER) does not change the math.
+
+use std::path::Path;
+
+use burn::grad_clipping::GradientClippingConfig;
+use burn::module::Module;
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::tensor::{Device, Tensor};
+
+use crate::buffer::{Layout, Minibatch};
+use crate::config::{AlgoConfig, AlgoKind};
+use crate::nets::{Mlp, gumbel_noise, gumbel_softmax, upload};
+use crate::rng::Pcg64;
+
+/// One agent's networks and optimisers.
+pub struct AgentNets {
+    /// Online actor, on the autodiff device.
+    pub actor: Mlp,
+    /// Online critic, on the autodiff device.
+    pub critic: Mlp,
+    /// Target actor, on the plain device.
+    pub target_actor: Mlp,
+    /// Target critic, on the plain device.
+    pub target_critic: Mlp,
+    /// A plain-device copy of the actor for acting, refreshed after each actor step.
+    pub acting: Mlp,
+    pub actor_optim: ModuleOptimizer,
+    pub critic_optim: ModuleOptimizer,
+}
+
+/// Losses of one update.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct UpdateStats {
+    pub critic_loss: f32,
+    pub actor_loss: f32,
+}
+
+/// All agents' learners.
+pub struct Maddpg {
+    pub cfg: AlgoConfig,
+    pub layout: Layout,
+    /// Plain device (targets, acting).
+    pub device: Device,
+    /// Autodiff device (online networks).
+    pub train_device: Device,
+    pub agents: Vec<AgentNets>,
+    /// Scratch for Gumbel noise.
+    noise: Vec<f32>,
+}
+
+fn adam(cfg: &AlgoConfig) -> ModuleOptimizer {
+    AdamConfig::new()
+        .with_epsilon(cfg.adam_eps as f32)
+        .with_grad_clipping(Some(GradientClippingConfig::Norm(cfg.grad_clip as f32)))
+        .init()
+}
+
+impl Maddpg {
+    /// Fresh networks for every agent, drawn from `rng` in agent order
+    /// (actor, critic, target actor, target critic).
+    pub fn new(cfg: &AlgoConfig, layout: Layout, device: &Device, rng: &mut Pcg64) -> Self {
+        let device = device.clone().inner();
+        let train_device = device.clone().autodiff();
+        let h = cfg.hidden;
+        let agents = (0..layout.n_agents())
+            .map(|i| {
+                let (od, ad) = (layout.obs_dims[i], layout.act_dims[i]);
+                let cin = match cfg.kind {
+                    AlgoKind::Maddpg => layout.critic_width(),
+                    AlgoKind::Ddpg => od + ad,
+                };
+                let actor = Mlp::new(&[od, h, h, ad], rng, &train_device);
+                let critic = Mlp::new(&[cin, h, h, 1], rng, &train_device);
+                let target_actor = Mlp::new(&[od, h, h, ad], rng, &device);
+                let target_critic = Mlp::new(&[cin, h, h, 1], rng, &device);
+                AgentNets {
+                    acting: actor.valid(),
+                    actor,
+                    critic,
+                    target_actor,
+                    target_critic,
+                    actor_optim: adam(cfg),
+                    critic_optim: adam(cfg),
+                }
+            })
+            .collect();
+        Self {
+            cfg: cfg.clone(),
+            layout,
+            device,
+            train_device,
+            agents,
+            noise: Vec::new(),
+        }
+    }
+
+    /// Soft actions for every agent from the flat observation `obs`: a fresh Gumbel-softmax
+    /// sample (as the reference acts), or the softmax mode when `greedy`. Writes the flat
+    /// action vector into `out`.
+    pub fn act(&mut self, obs: &[f64], greedy: bool, rng: &mut Pcg64, out: &mut [f32]) {
+        let l = &self.layout;
+        let mut parts = Vec::with_capacity(l.n_agents());
+        for (i, agent) in self.agents.iter().enumerate() {
+            let (oo, od, ad) = (l.obs_offsets[i], l.obs_dims[i], l.act_dims[i]);
+            let o: Vec<f32> = obs[oo..oo + od].iter().map(|&x| x as f32).collect();
+            let logits = agent.acting.forward(upload(o, 1, od, &self.device));
+            self.noise.resize(ad, 0.0);
+            if greedy {
+                self.noise.iter_mut().for_each(|g| *g = 0.0);
+            } else {
+                gumbel_noise(rng, &mut self.noise);
+            }
+            let g = upload(self.noise.clone(), 1, ad, &self.device);
+            parts.push(gumbel_softmax(logits, g, self.cfg.temperature));
+        }
+        let all = Tensor::cat(parts, 1).into_data();
+        out.copy_from_slice(all.as_slice::<f32>().expect("f32 actions"));
+    }
+
+    /// One full update of agent `i` on `mb` (critic step, actor step, soft target updates).
+    /// Gumbel noise is drawn from `rng`: first the targets' (all agents), then the actor's.
+    pub fn update(&mut self, i: usize, mb: &Minibatch, rng: &mut Pcg64) -> UpdateStats {
+        let l = &self.layout;
+        let cfg = &self.cfg;
+        let b = mb.batch;
+        let (n, to, ta) = (l.n_agents(), l.total_obs, l.total_act);
+        let (oo, od) = (l.obs_offsets[i], l.obs_dims[i]);
+        let (ao, ad) = (to + l.act_offsets[i], l.act_dims[i]);
+        let width = l.critic_width();
+
+        // --- 1. target y = r + γ(1 − d)·Q'_i(o', a'), all on the plain device
+        let next = upload(mb.next_obs.clone(), b, to, &self.device);
+        self.noise.resize(b * ta, 0.0);
+        gumbel_noise(rng, &mut self.noise);
+        let noise = upload(self.noise.clone(), b, ta, &self.device);
+        let target_act = |j: usize| {
+            let (o, d) = (l.obs_offsets[j], l.obs_dims[j]);
+            let (a, k) = (l.act_offsets[j], l.act_dims[j]);
+            let logits = self.agents[j].target_actor.forward(next.clone().slice([0..b, o..o + d]));
+            gumbel_softmax(logits, noise.clone().slice([0..b, a..a + k]), cfg.temperature)
+        };
+        let q_next_in = match cfg.kind {
+            AlgoKind::Maddpg => {
+                let mut parts = vec![next.clone()];
+                parts.extend((0..n).map(target_act));
+                Tensor::cat(parts, 1)
+            }
+            AlgoKind::Ddpg => {
+                Tensor::cat(vec![next.clone().slice([0..b, oo..oo + od]), target_act(i)], 1)
+            }
+        };
+        let q_next = self.agents[i].target_critic.forward(q_next_in);
+        let rew = upload(mb.rew.clone(), b, 1, &self.device);
+        let not_done = upload(mb.done.iter().map(|d| 1.0 - d).collect(), b, 1, &self.device);
+        let y = rew.add(not_done.mul(q_next).mul_scalar(cfg.gamma));
+
+        // --- 2. critic step: L_Q = mean (Q_i(o, a) − y)²
+        let x = upload(mb.critic_in.clone(), b, width, &self.train_device);
+        let critic_x = match cfg.kind {
+            AlgoKind::Maddpg => x.clone(),
+            AlgoKind::Ddpg => Tensor::cat(
+                vec![x.clone().slice([0..b, oo..oo + od]), x.clone().slice([0..b, ao..ao + ad])],
+                1,
+            ),
+        };
+        let agent = &mut self.agents[i];
+        let q = agent.critic.forward(critic_x);
+        let critic_loss = q.sub(Tensor::from_inner(y)).square().mean();
+        let critic_loss_value = critic_loss.clone().into_scalar::<f32>();
+        let grads = GradientsParams::from_grads(critic_loss.backward(), &agent.critic);
+        agent.critic = agent.critic_optim.step(cfg.lr, agent.critic.clone(), grads);
+
+        // --- 3. actor step through the updated critic (its parameters take no gradient)
+        let logits = agent.actor.forward(x.clone().slice([0..b, oo..oo + od]));
+        self.noise.resize(b * ad, 0.0);
+        gumbel_noise(rng, &mut self.noise);
+        let g = upload(self.noise.clone(), b, ad, &self.train_device);
+        let a_hat = gumbel_softmax(logits.clone(), g, cfg.temperature);
+        let q_in = match cfg.kind {
+            AlgoKind::Maddpg => {
+                let mut parts = vec![x.clone().slice([0..b, 0..ao]), a_hat];
+                if ao + ad < width {
+                    parts.push(x.slice([0..b, ao + ad..width]));
+                }
+                Tensor::cat(parts, 1)
+            }
+            AlgoKind::Ddpg => Tensor::cat(vec![x.slice([0..b, oo..oo + od]), a_hat], 1),
+        };
+        let frozen_critic = agent.critic.clone().no_grad();
+        let q = frozen_critic.forward(q_in);
+        let p_reg = logits.square().mean().mul_scalar(cfg.p_reg);
+        let actor_loss = q.mean().neg().add(p_reg);
+        let actor_loss_value = actor_loss.clone().into_scalar::<f32>();
+        let grads = GradientsParams::from_grads(actor_loss.backward(), &agent.actor);
+        agent.actor = agent.actor_optim.step(cfg.lr, agent.actor.clone(), grads);
+        agent.acting = agent.actor.valid();
+
+        // --- 4. soft target updates: actor first, then critic
+        let ta_old = std::mem::replace(&mut agent.target_actor, agent.acting.clone());
+        agent.target_actor = ta_old.polyak_from(&agent.actor, cfg.tau);
+        let tc_old = std::mem::replace(&mut agent.target_critic, agent.acting.clone());
+        agent.target_critic = tc_old.polyak_from(&agent.critic, cfg.tau);
+
+        UpdateStats {
+            critic_loss: critic_loss_value,
+            actor_loss: actor_loss_value,
+        }
+    }
+
+    /// Write every network and optimiser of every agent as burnpack files into `dir`.
+    pub fn save(&self, dir: &Path) -> Result<(), burn::store::RecordError> {
+        for (i, a) in self.agents.iter().enumerate() {
+            a.actor.clone().save_file(dir.join(format!("agent{i}_actor.bpk")))?;
+            a.critic.clone().save_file(dir.join(format!("agent{i}_critic.bpk")))?;
+            a.target_actor.clone().save_file(dir.join(format!("agent{i}_target_actor.bpk")))?;
+            a.target_critic.clone().save_file(dir.join(format!("agent{i}_target_critic.bpk")))?;
+            a.actor_optim.save(dir.join(format!("agent{i}_actor_optim.bpk")))?;
+            a.critic_optim.save(dir.join(format!("agent{i}_critic_optim.bpk")))?;
+        }
+        Ok(())
+    }
+
+    /// Load what [`Maddpg::save`] wrote, into networks of the same shapes.
+    pub fn load(&mut self, dir: &Path) -> Result<(), (String, burn::store::RecordError)> {
+        let named = |name: String| {
+            let p = dir.join(&name);
+            move |e| (p.display().to_string(), e)
+        };
+        for (i, a) in self.agents.iter_mut().enumerate() {
+            let f = |s: &str| format!("agent{i}_{s}.bpk");
+            a.actor = a.actor.clone().try_load_file(dir.join(f("actor"))).map_err(named(f("actor")))?;
+            a.critic = a.critic.clone().try_load_file(dir.join(f("critic"))).map_err(named(f("critic")))?;
+            a.target_actor = a
+                .target_actor
+                .clone()
+                .try_load_file(dir.join(f("target_actor")))
+                .map_err(named(f("target_actor")))?;
+            a.target_critic = a
+                .target_critic
+                .clone()
+                .try_load_file(dir.join(f("target_critic")))
+                .map_err(named(f("target_critic")))?;
+            a.actor_optim = adam(&self.cfg)
+                .load(dir.join(f("actor_optim")))
+                .map_err(named(f("actor_optim")))?;
+            a.critic_optim = adam(&self.cfg)
+                .load(dir.join(f("critic_optim")))
+                .map_err(named(f("critic_optim")))?;
+            a.acting = a.actor.valid();
+        }
+        Ok(())
+    }
+}

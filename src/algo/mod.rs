@@ -1,0 +1,2 @@
+//! Learning algorithms.
+pub mod maddpg;

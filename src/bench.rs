@@ -1,0 +1,181 @@
+//! `eamarl bench`: throughput of the simulator, acting, the update and whole training, measured
+//! in one process as medians over repeats.
+
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::RunConfig;
+use crate::rng::Pcg64;
+use crate::train::Trainer;
+
+/// Medians (and all samples) of each measurement.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BenchReport {
+    pub config: String,
+    pub device: String,
+    pub repeats: usize,
+    pub env_steps_per_s: Stat,
+    pub acting_steps_per_s: Stat,
+    pub update_round_ms: Stat,
+    pub s_per_1000_episodes: Stat,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Stat {
+    pub median: f64,
+    pub samples: Vec<f64>,
+}
+
+impl Stat {
+    fn of(mut samples: Vec<f64>) -> Self {
+        let mut s = samples.clone();
+        s.sort_by(f64::total_cmp);
+        let median = if s.is_empty() {
+            f64::NAN
+        } else if s.len() % 2 == 1 {
+            s[s.len() / 2]
+        } else {
+            0.5 * (s[s.len() / 2 - 1] + s[s.len() / 2])
+        };
+        samples.shrink_to_fit();
+        Self { median, samples }
+    }
+}
+
+impl BenchReport {
+    pub fn table(&self) -> String {
+        format!(
+            "bench {} on {} (median of {})\n\
+             env joint steps/s (random actions)  {:>14.0}\n\
+             acting steps/s (actors + env)       {:>14.0}\n\
+             ms per update round (all agents)    {:>14.2}\n\
+             s per 1000 training episodes        {:>14.2}\n",
+            self.config,
+            self.device,
+            self.repeats,
+            self.env_steps_per_s.median,
+            self.acting_steps_per_s.median,
+            self.update_round_ms.median,
+            self.s_per_1000_episodes.median,
+        )
+    }
+}
+
+/// Sizes of the measurements.
+#[derive(Clone, Debug)]
+pub struct BenchSizes {
+    pub repeats: usize,
+    pub env_steps: usize,
+    pub acting_steps: usize,
+    pub update_rounds: usize,
+    pub train_episodes: usize,
+}
+
+impl Default for BenchSizes {
+    fn default() -> Self {
+        Self {
+            repeats: 5,
+            env_steps: 1_000_000,
+            acting_steps: 5_000,
+            update_rounds: 10,
+            train_episodes: 200,
+        }
+    }
+}
+
+/// Soft random actions: a fresh probability vector per agent block.
+fn random_actions(rng: &mut Pcg64, dims: &[usize], out: &mut [f32]) {
+    let mut o = 0;
+    for &d in dims {
+        let block = &mut out[o..o + d];
+        let mut sum = 0.0;
+        for x in block.iter_mut() {
+            *x = rng.next_f32() + 1e-6;
+            sum += *x;
+        }
+        block.iter_mut().for_each(|x| *x /= sum);
+        o += d;
+    }
+}
+
+/// Run every measurement for `cfg`.
+pub fn bench(cfg: &RunConfig, label: &str, sizes: &BenchSizes) -> BenchReport {
+    let mut rng = Pcg64::from_seed_u64(cfg.seed);
+    let mut env = cfg.env.make(cfg.seed);
+    let dims = env.spec().act_dims.clone();
+    // a pool of actions, so the measurement is the simulator, not the RNG
+    let pool_len = 4096;
+    let width: usize = dims.iter().sum();
+    let mut pool = vec![0.0f32; pool_len * width];
+    for k in 0..pool_len {
+        random_actions(&mut rng, &dims, &mut pool[k * width..(k + 1) * width]);
+    }
+    let mut env_rates = Vec::new();
+    for _ in 0..sizes.repeats {
+        let t = Instant::now();
+        let mut sink = 0.0;
+        for k in 0..sizes.env_steps {
+            let a = &pool[(k % pool_len) * width..(k % pool_len + 1) * width];
+            let out = env.step(a);
+            sink += out.rewards[0];
+            if out.truncated {
+                env.reset(None);
+            }
+        }
+        std::hint::black_box(sink);
+        env_rates.push(sizes.env_steps as f64 / t.elapsed().as_secs_f64());
+    }
+
+    let mut tr = Trainer::new(cfg);
+    // acting: actors + env, no learning
+    let mut act_rates = Vec::new();
+    let mut actions = vec![0.0f32; width];
+    let mut obs = tr.env.observations().to_vec();
+    for _ in 0..sizes.repeats {
+        let t = Instant::now();
+        for _ in 0..sizes.acting_steps {
+            tr.algo.act(&obs, false, &mut tr.act_rng, &mut actions);
+            let out = tr.env.step(&actions);
+            let truncated = out.truncated;
+            obs.copy_from_slice(out.observations);
+            if truncated {
+                obs.copy_from_slice(tr.env.reset(None));
+            }
+        }
+        act_rates.push(sizes.acting_steps as f64 / t.elapsed().as_secs_f64());
+    }
+
+    // warm the buffer the way training does, then time update rounds
+    while !tr.warm() {
+        tr.run_episode();
+    }
+    tr.update_round(); // first round allocates optimiser state
+    let mut round_ms = Vec::new();
+    for _ in 0..sizes.repeats {
+        let t = Instant::now();
+        for _ in 0..sizes.update_rounds {
+            tr.update_round();
+        }
+        round_ms.push(1000.0 * t.elapsed().as_secs_f64() / sizes.update_rounds as f64);
+    }
+
+    // whole training episodes after warm-up
+    let mut per_1000 = Vec::new();
+    for _ in 0..sizes.repeats {
+        let t = Instant::now();
+        for _ in 0..sizes.train_episodes {
+            tr.run_episode();
+        }
+        per_1000.push(1000.0 * t.elapsed().as_secs_f64() / sizes.train_episodes as f64);
+    }
+    BenchReport {
+        config: label.to_string(),
+        device: format!("{:?}", cfg.device).to_lowercase(),
+        repeats: sizes.repeats,
+        env_steps_per_s: Stat::of(env_rates),
+        acting_steps_per_s: Stat::of(act_rates),
+        update_round_ms: Stat::of(round_ms),
+        s_per_1000_episodes: Stat::of(per_1000),
+    }
+}

@@ -1,0 +1,90 @@
+//! Command line (clap derive).
+
+use std::path::PathBuf;
+
+use clap::{Parser, Subcommand};
+
+use crate::config::DeviceKind;
+
+#[derive(Parser, Debug)]
+#[command(name = "eamarl", version, about = "Experience Augmentation for multi-agent RL on an MPE-exact particle world")]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Train from a config; writes runs/<name>/{config.toml, metrics.csv, checkpoints/, summary.json}.
+    Train {
+        /// Experiment config (TOML). Not needed with --resume.
+        #[arg(long, required_unless_present = "resume")]
+        config: Option<PathBuf>,
+        /// Override the config's seed.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Override the number of training episodes.
+        #[arg(long)]
+        episodes: Option<usize>,
+        /// Override the device.
+        #[arg(long, value_enum)]
+        device: Option<DeviceKind>,
+        /// Override the run name.
+        #[arg(long)]
+        name: Option<String>,
+        /// Folder that holds the runs.
+        #[arg(long, default_value = "runs")]
+        runs: PathBuf,
+        /// Continue runs/<name> from its latest checkpoint (its config.toml is used).
+        #[arg(long, conflicts_with_all = ["config", "name"])]
+        resume: Option<PathBuf>,
+        /// Replace an existing run of the same name.
+        #[arg(long)]
+        force: bool,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Evaluate a run's checkpoint without training and print its metrics.
+    Eval {
+        /// The run folder (runs/<name>).
+        #[arg(long)]
+        run: PathBuf,
+        /// `latest` or an episode number.
+        #[arg(long, default_value = "latest")]
+        checkpoint: String,
+        /// Evaluation episodes.
+        #[arg(long, default_value_t = 100)]
+        episodes: usize,
+        /// Seed of the evaluation episodes and action noise.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Act with the softmax mode instead of Gumbel-softmax samples.
+        #[arg(long)]
+        greedy: bool,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Replay golden MPE traces and compare every number.
+    Conformance {
+        /// Trace files (JSON, schema 1).
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+    },
+    /// Measure simulator, acting, update and training speed.
+    Bench {
+        /// Config to measure.
+        #[arg(long, default_value = "configs/spread/maddpg.toml")]
+        config: PathBuf,
+        /// Override the device.
+        #[arg(long, value_enum)]
+        device: Option<DeviceKind>,
+        /// Repeats per measurement (the median is reported).
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+}

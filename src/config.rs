@@ -1,0 +1,479 @@
+//! Experiment configuration: TOML files → a validated [`RunConfig`].
+//!
+//! Precedence: CLI flags > file > defaults. Unknown keys, wrong types and impossible values
+//! are errors that name the file and the key.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::env::scenarios::simple_spread::{BenchmarkCount, SimpleSpread, SpreadReward};
+use crate::env::scenarios::simple_world_comm::{FoodSign, SimpleWorldComm};
+use crate::env::world::{ActionSign, Integrator};
+use crate::env::{Env, scenario::Scenario};
+
+/// A configuration problem: which file, which key, what is wrong.
+#[derive(Debug, thiserror::Error)]
+#[error("{file}: {key}: {message}")]
+pub struct ConfigError {
+    pub file: String,
+    pub key: String,
+    pub message: String,
+}
+
+/// The compute device for networks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum DeviceKind {
+    /// burn's ndarray CPU backend (default).
+    Ndarray,
+    /// burn's flex CPU backend.
+    Flex,
+}
+
+impl DeviceKind {
+    #[allow(deprecated)] // ndarray is deprecated upstream but is the product's default device
+    pub fn device(self) -> burn::tensor::Device {
+        match self {
+            DeviceKind::Ndarray => burn::tensor::Device::ndarray(),
+            DeviceKind::Flex => burn::tensor::Device::flex(),
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ScenarioKind {
+    SimpleSpread,
+    SimpleWorldComm,
+}
+
+/// Critic input of each agent.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AlgoKind {
+    /// Centralised critic Q_i(o_0..o_{N−1}, a_0..a_{N−1}).
+    Maddpg,
+    /// Local critic Q_i(o_i, a_i).
+    Ddpg,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SpreadConfig {
+    /// Agents (and landmarks).
+    pub n_agents: usize,
+    /// `original`, `mpe2` or `paper`.
+    pub reward: SpreadReward,
+    /// Weight of the local term in the `mpe2` reward.
+    pub local_ratio: f64,
+    /// Benchmark collision count includes the self pair (MPE); false = mpe2 1.1.
+    pub benchmark_self: bool,
+}
+
+impl Default for SpreadConfig {
+    fn default() -> Self {
+        Self {
+            n_agents: 3,
+            reward: SpreadReward::Paper,
+            local_ratio: 0.5,
+            benchmark_self: true,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WorldCommConfig {
+    pub num_good: usize,
+    pub num_adversaries: usize,
+    pub num_obstacles: usize,
+    pub num_food: usize,
+    pub num_forests: usize,
+    /// Team reward per caught prey (MPE: 5, paper: 10).
+    pub catch_reward: f64,
+    /// Reward per food item touched.
+    pub food_reward: f64,
+    /// Use the original MPE's `+0.05·distance` food term (a sign bug) instead of `−`.
+    pub original_food_sign: bool,
+}
+
+impl Default for WorldCommConfig {
+    fn default() -> Self {
+        Self {
+            num_good: 2,
+            num_adversaries: 4,
+            num_obstacles: 1,
+            num_food: 2,
+            num_forests: 2,
+            catch_reward: 5.0,
+            food_reward: 2.0,
+            original_food_sign: false,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnvConfig {
+    /// `simple_spread` or `simple_world_comm`.
+    pub scenario: ScenarioKind,
+    /// `original` (paper) or `mpe2`.
+    #[serde(default = "default_integrator")]
+    pub integrator: Integrator,
+    /// `original` (paper) or `mpe2`.
+    #[serde(default = "default_sign")]
+    pub action_sign: ActionSign,
+    /// Steps per episode.
+    #[serde(default = "default_max_steps")]
+    pub max_steps: usize,
+    #[serde(default)]
+    pub simple_spread: SpreadConfig,
+    #[serde(default)]
+    pub simple_world_comm: WorldCommConfig,
+}
+
+fn default_integrator() -> Integrator {
+    Integrator::Original
+}
+fn default_sign() -> ActionSign {
+    ActionSign::Original
+}
+fn default_max_steps() -> usize {
+    25
+}
+
+impl EnvConfig {
+    pub fn scenario(&self) -> Box<dyn Scenario> {
+        match self.scenario {
+            ScenarioKind::SimpleSpread => {
+                let c = &self.simple_spread;
+                Box::new(SimpleSpread {
+                    n_agents: c.n_agents,
+                    reward: c.reward,
+                    local_ratio: c.local_ratio,
+                    benchmark_count: if c.benchmark_self {
+                        BenchmarkCount::WithSelf
+                    } else {
+                        BenchmarkCount::WithoutSelf
+                    },
+                    integrator: self.integrator,
+                    action_sign: self.action_sign,
+                })
+            }
+            ScenarioKind::SimpleWorldComm => {
+                let c = &self.simple_world_comm;
+                Box::new(SimpleWorldComm {
+                    num_good: c.num_good,
+                    num_adversaries: c.num_adversaries,
+                    num_obstacles: c.num_obstacles,
+                    num_food: c.num_food,
+                    num_forests: c.num_forests,
+                    catch_reward: c.catch_reward,
+                    food_reward: c.food_reward,
+                    food_sign: if c.original_food_sign {
+                        FoodSign::Original
+                    } else {
+                        FoodSign::Fixed
+                    },
+                    integrator: self.integrator,
+                    action_sign: self.action_sign,
+                })
+            }
+        }
+    }
+
+    /// A fresh environment seeded with `seed`.
+    pub fn make(&self, seed: u64) -> Env {
+        Env::new(self.scenario(), self.max_steps, seed)
+    }
+}
+
+/// The learner: MADDPG / DDPG hyper-parameters (`mpe-spec.md` §7, `paper-spec.md` §2).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AlgoConfig {
+    /// `maddpg` (centralised critic) or `ddpg` (local critic).
+    pub kind: AlgoKind,
+    /// Width of both hidden layers of every actor and critic.
+    pub hidden: usize,
+    /// Adam learning rate (actor and critic).
+    pub lr: f64,
+    /// Discount γ.
+    pub gamma: f64,
+    /// Transitions per minibatch.
+    pub batch_size: usize,
+    /// Polyak factor: `target ← (1 − tau)·target + tau·online`.
+    pub tau: f64,
+    /// Per-tensor gradient-norm clip.
+    pub grad_clip: f64,
+    /// Coefficient of the mean squared actor logits.
+    pub p_reg: f64,
+    /// Gumbel-softmax temperature.
+    pub temperature: f64,
+    /// Adam epsilon (TensorFlow's 1e-8).
+    pub adam_eps: f64,
+    /// Replay capacity (joint transitions).
+    pub buffer_capacity: usize,
+    /// Transitions in the buffer before the first update (MADDPG: batch_size · 25).
+    pub warmup: usize,
+    /// Environment steps between update rounds.
+    pub train_every: usize,
+}
+
+impl Default for AlgoConfig {
+    fn default() -> Self {
+        Self {
+            kind: AlgoKind::Maddpg,
+            hidden: 128,
+            lr: 1e-3,
+            gamma: 0.95,
+            batch_size: 1024,
+            tau: 0.01,
+            grad_clip: 0.5,
+            p_reg: 1e-3,
+            temperature: 1.0,
+            adam_eps: 1e-8,
+            buffer_capacity: 1_000_000,
+            warmup: 25_600,
+            train_every: 100,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    /// Training episodes.
+    pub episodes: usize,
+    /// Episodes per metrics.csv row.
+    pub log_every: usize,
+    /// Episodes between checkpoints (one more is written at the end).
+    pub save_every: usize,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            episodes: 20_000,
+            log_every: 1000,
+            save_every: 5000,
+        }
+    }
+}
+
+/// Everything a run needs.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// Run name: outputs go to `runs/<name>/`.
+    pub name: String,
+    /// Master seed: environment resets, network init, noise and sampling derive from it.
+    #[serde(default)]
+    pub seed: u64,
+    /// `ndarray` or `flex`.
+    #[serde(default = "default_device")]
+    pub device: DeviceKind,
+    pub env: EnvConfig,
+    #[serde(default)]
+    pub algo: AlgoConfig,
+    #[serde(default)]
+    pub train: TrainConfig,
+}
+
+fn default_device() -> DeviceKind {
+    DeviceKind::Ndarray
+}
+
+/// Line (1-based) of a byte offset.
+fn line_of(text: &str, offset: usize) -> usize {
+    text[..offset.min(text.len())].matches('\n').count() + 1
+}
+
+/// The dotted key a TOML parse error points at, reconstructed from the source text.
+fn key_at(text: &str, offset: usize) -> String {
+    let mut table = String::new();
+    let upto = &text[..offset.min(text.len())];
+    for line in upto.lines() {
+        let l = line.trim();
+        if l.starts_with('[') && l.ends_with(']') {
+            table = l.trim_matches(|c| c == '[' || c == ']').trim().to_string();
+        }
+    }
+    let line_start = upto.rfind('\n').map_or(0, |i| i + 1);
+    let line = text[line_start..].lines().next().unwrap_or("");
+    let key = line.split('=').next().unwrap_or("").trim();
+    let key = if key.starts_with('[') || line.find('=').is_none() { "" } else { key };
+    match (table.is_empty(), key.is_empty()) {
+        (true, true) => "(top level)".to_string(),
+        (true, false) => key.to_string(),
+        (false, true) => table,
+        (false, false) => format!("{table}.{key}"),
+    }
+}
+
+impl RunConfig {
+    /// Parse TOML text; `file` names the source in errors.
+    pub fn from_toml(text: &str, file: &str) -> Result<Self, ConfigError> {
+        let cfg: RunConfig = toml::from_str(text).map_err(|e| {
+            let (key, line) = match e.span() {
+                Some(span) => (key_at(text, span.start), line_of(text, span.start)),
+                None => ("(top level)".to_string(), 0),
+            };
+            let msg = e.message().replace('\n', " ");
+            ConfigError {
+                file: file.to_string(),
+                key,
+                message: if line > 0 { format!("line {line}: {msg}") } else { msg },
+            }
+        })?;
+        cfg.validate(file)?;
+        Ok(cfg)
+    }
+
+    /// Read and validate a config file.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
+            file: path.display().to_string(),
+            key: "(file)".into(),
+            message: format!("cannot read: {e}"),
+        })?;
+        Self::from_toml(&text, &path.display().to_string())
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("a RunConfig always serialises")
+    }
+
+    /// Check every value that could make the run impossible or meaningless.
+    pub fn validate(&self, file: &str) -> Result<(), ConfigError> {
+        let err = |key: &str, message: String| {
+            Err(ConfigError {
+                file: file.to_string(),
+                key: key.to_string(),
+                message,
+            })
+        };
+        let a = &self.algo;
+        let t = &self.train;
+        let e = &self.env;
+        if self.name.trim().is_empty() || self.name.contains(['/', '\\']) || self.name == ".." {
+            return err("name", format!("{:?} is not a valid run name", self.name));
+        }
+        if e.max_steps == 0 {
+            return err("env.max_steps", "must be at least 1".into());
+        }
+        match e.scenario {
+            ScenarioKind::SimpleSpread => {
+                let s = &e.simple_spread;
+                if s.n_agents < 1 || s.n_agents > 16 {
+                    return err("env.simple_spread.n_agents", format!("{} is outside 1..=16", s.n_agents));
+                }
+                if !(0.0..=1.0).contains(&s.local_ratio) {
+                    return err("env.simple_spread.local_ratio", format!("{} is outside [0, 1]", s.local_ratio));
+                }
+            }
+            ScenarioKind::SimpleWorldComm => {
+                let w = &e.simple_world_comm;
+                if w.num_adversaries < 1 {
+                    return err("env.simple_world_comm.num_adversaries", "needs at least the leader (1)".into());
+                }
+                if w.num_good < 1 {
+                    return err("env.simple_world_comm.num_good", "must be at least 1".into());
+                }
+                if w.num_food < 1 {
+                    return err("env.simple_world_comm.num_food", "must be at least 1".into());
+                }
+                if w.num_forests > 16 {
+                    return err("env.simple_world_comm.num_forests", "at most 16".into());
+                }
+            }
+        }
+        if a.hidden == 0 {
+            return err("algo.hidden", "must be at least 1".into());
+        }
+        if !(a.lr > 0.0 && a.lr.is_finite()) {
+            return err("algo.lr", format!("{} must be a positive number", a.lr));
+        }
+        if !(a.gamma > 0.0 && a.gamma <= 1.0) {
+            return err("algo.gamma", format!("{} is outside (0, 1]", a.gamma));
+        }
+        if a.batch_size == 0 {
+            return err("algo.batch_size", "must be at least 1".into());
+        }
+        if !(a.tau > 0.0 && a.tau <= 1.0) {
+            return err("algo.tau", format!("{} is outside (0, 1]", a.tau));
+        }
+        if !(a.grad_clip > 0.0 && a.grad_clip.is_finite()) {
+            return err("algo.grad_clip", format!("{} must be a positive number", a.grad_clip));
+        }
+        if !(a.p_reg >= 0.0 && a.p_reg.is_finite()) {
+            return err("algo.p_reg", format!("{} must be a non-negative number", a.p_reg));
+        }
+        if !(a.temperature > 0.0 && a.temperature.is_finite()) {
+            return err("algo.temperature", format!("{} must be a positive number", a.temperature));
+        }
+        if !(a.adam_eps > 0.0 && a.adam_eps.is_finite()) {
+            return err("algo.adam_eps", format!("{} must be a positive number", a.adam_eps));
+        }
+        if a.buffer_capacity < a.batch_size {
+            return err(
+                "algo.buffer_capacity",
+                format!("{} is smaller than algo.batch_size ({})", a.buffer_capacity, a.batch_size),
+            );
+        }
+        if a.warmup > a.buffer_capacity {
+            return err(
+                "algo.warmup",
+                format!("{} exceeds algo.buffer_capacity ({}): training would never start", a.warmup, a.buffer_capacity),
+            );
+        }
+        if a.train_every == 0 {
+            return err("algo.train_every", "must be at least 1".into());
+        }
+        if t.episodes == 0 {
+            return err("train.episodes", "must be at least 1".into());
+        }
+        if t.log_every == 0 {
+            return err("train.log_every", "must be at least 1".into());
+        }
+        if t.save_every == 0 {
+            return err("train.save_every", "must be at least 1".into());
+        }
+        Ok(())
+    }
+}
+
+/// Where a run's outputs live.
+pub fn run_dir(runs_root: &Path, name: &str) -> PathBuf {
+    runs_root.join(name)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MIN: &str = "name = \"t\"\n[env]\nscenario = \"simple_spread\"\n";
+
+    #[test]
+    fn defaults_fill_a_minimal_file() {
+        let c = RunConfig::from_toml(MIN, "x.toml").unwrap();
+        assert_eq!(c.algo.batch_size, 1024);
+        assert_eq!(c.env.simple_spread.n_agents, 3);
+    }
+
+    #[test]
+    fn wrong_type_names_the_key() {
+        let text = format!("{MIN}[algo]\nlr = \"fast\"\n");
+        let e = RunConfig::from_toml(&text, "x.toml").unwrap_err();
+        assert_eq!(e.key, "algo.lr", "{e}");
+        assert!(e.to_string().starts_with("x.toml: algo.lr: line 5"), "{e}");
+    }
+
+    #[test]
+    fn resolved_config_round_trips() {
+        let c = RunConfig::from_toml(MIN, "x.toml").unwrap();
+        let back = RunConfig::from_toml(&c.to_toml(), "y.toml").unwrap();
+        assert_eq!(c, back);
+    }
+}

@@ -1,0 +1,313 @@
+//! Replays golden MPE traces (`../shared/golden/README.md`, schema 1) on our world and reports
+//! the largest deviation of every quantity.
+
+use std::path::Path;
+
+use serde_json::Value;
+
+use crate::env::Env;
+use crate::env::scenario::Scenario;
+use crate::env::scenarios::simple_spread::{BenchmarkCount, SimpleSpread, SpreadReward};
+use crate::env::scenarios::simple_world_comm::{FoodSign, SimpleWorldComm};
+use crate::env::world::{ActionSign, Integrator};
+
+/// Absolute tolerance on forces, states, observations and benchmark values.
+pub const ABS_TOL: f64 = 1e-12;
+/// Relative tolerance on rewards (numpy's vectorised `exp` may differ by 1 ulp).
+pub const REL_TOL: f64 = 1e-12;
+
+/// A trace that cannot be replayed: which file, which field, what is wrong.
+#[derive(Debug, thiserror::Error)]
+#[error("{file}: {field}: {message}")]
+pub struct TraceError {
+    pub file: String,
+    pub field: String,
+    pub message: String,
+}
+
+/// Quantities compared at every step.
+pub const QUANTITIES: [&str; 8] = [
+    "applied_u", "applied_c", "pos", "vel", "c", "obs_f64", "obs_f32", "benchmark",
+];
+
+/// Outcome of replaying one trace.
+#[derive(Clone, Debug)]
+pub struct Report {
+    pub file: String,
+    pub scenario: String,
+    pub steps: usize,
+    /// Largest absolute deviation per entry of [`QUANTITIES`].
+    pub max_abs: [f64; 8],
+    /// Largest relative deviation of the rewards.
+    pub reward_rel: f64,
+    /// Truncation flags agreed at every step.
+    pub flags_ok: bool,
+}
+
+impl Report {
+    pub fn passed(&self) -> bool {
+        self.flags_ok && self.max_abs.iter().all(|&d| d <= ABS_TOL) && self.reward_rel <= REL_TOL
+    }
+
+    /// One line: verdict, scenario, steps, then each quantity's largest deviation.
+    pub fn line(&self) -> String {
+        let mut s = format!(
+            "{} {} ({}, {} steps):",
+            if self.passed() { "PASS" } else { "FAIL" },
+            self.file,
+            self.scenario,
+            self.steps
+        );
+        for (q, d) in QUANTITIES.iter().zip(&self.max_abs) {
+            s += &format!(" {q}={d:.1e}");
+        }
+        s += &format!(" reward_rel={:.1e}", self.reward_rel);
+        if !self.flags_ok {
+            s += " truncation flags differ";
+        }
+        s
+    }
+}
+
+struct Trace<'a> {
+    file: &'a str,
+}
+
+impl Trace<'_> {
+    fn err(&self, field: &str, message: impl Into<String>) -> TraceError {
+        TraceError {
+            file: self.file.to_string(),
+            field: field.to_string(),
+            message: message.into(),
+        }
+    }
+    fn get<'v>(&self, v: &'v Value, path: &str) -> Result<&'v Value, TraceError> {
+        path.split('.').try_fold(v, |v, k| match k.parse::<usize>() {
+            Ok(i) => v.get(i),
+            Err(_) => v.get(k),
+        }
+        .ok_or_else(|| self.err(path, "missing")))
+    }
+    fn f64(&self, v: &Value, path: &str) -> Result<f64, TraceError> {
+        self.get(v, path)?.as_f64().ok_or_else(|| self.err(path, "not a number"))
+    }
+    fn vec(&self, v: &Value, path: &str) -> Result<Vec<f64>, TraceError> {
+        let a = self.get(v, path)?;
+        let arr = match a {
+            Value::Array(a) => a.clone(),
+            Value::Number(_) => vec![a.clone()],
+            _ => return Err(self.err(path, "not a number array")),
+        };
+        arr.iter()
+            .map(|x| x.as_f64().ok_or_else(|| self.err(path, "not a number array")))
+            .collect()
+    }
+    fn usize(&self, v: &Value, path: &str) -> Result<usize, TraceError> {
+        self.get(v, path)?
+            .as_u64()
+            .map(|x| x as usize)
+            .ok_or_else(|| self.err(path, "not a non-negative integer"))
+    }
+}
+
+/// Build the scenario a trace was recorded with.
+fn scenario_of(t: &Trace, d: &Value) -> Result<(Box<dyn Scenario>, usize, bool), TraceError> {
+    let module = t.get(d, "env.module")?.as_str().ok_or_else(|| t.err("env.module", "not a string"))?;
+    let kw = t.get(d, "env.kwargs")?;
+    let original = t.get(d, "package.name")?.as_str() == Some("multiagent-particle-envs");
+    let (integrator, action_sign) = if original {
+        (Integrator::Original, ActionSign::Original)
+    } else {
+        (Integrator::Mpe2, ActionSign::Mpe2)
+    };
+    let max_steps = if original {
+        t.usize(kw, "max_episode_len")?
+    } else {
+        t.usize(kw, "max_cycles")?
+    };
+    let opt = |key: &str, default: usize| -> Result<usize, TraceError> {
+        match kw.get(key) {
+            None => Ok(default),
+            Some(_) => t.usize(kw, key),
+        }
+    };
+    let name = module.rsplit('.').next().unwrap_or(module);
+    let scenario: Box<dyn Scenario> = match name.trim_end_matches("_v3") {
+        "simple_spread" => Box::new(SimpleSpread {
+            n_agents: opt("N", 3)?,
+            reward: if original { SpreadReward::Original } else { SpreadReward::Mpe2 },
+            local_ratio: if original { 0.0 } else { t.f64(kw, "local_ratio")? },
+            benchmark_count: if original {
+                BenchmarkCount::WithSelf
+            } else {
+                BenchmarkCount::WithoutSelf
+            },
+            integrator,
+            action_sign,
+        }),
+        "simple_world_comm" => Box::new(SimpleWorldComm {
+            num_good: opt("num_good", 2)?,
+            num_adversaries: opt("num_adversaries", 4)?,
+            num_obstacles: opt("num_obstacles", 1)?,
+            num_food: opt("num_food", 2)?,
+            num_forests: opt("num_forests", 2)?,
+            catch_reward: 5.0,
+            food_reward: 2.0,
+            food_sign: if original { FoodSign::Original } else { FoodSign::Fixed },
+            integrator,
+            action_sign,
+        }),
+        _ => {
+            return Err(t.err(
+                "env.module",
+                format!("scenario {module:?} is not supported (supported: simple_spread, simple_world_comm)"),
+            ));
+        }
+    };
+    Ok((scenario, max_steps, original))
+}
+
+fn dev(max: &mut f64, got: &[f64], want: &[f64]) {
+    if got.len() != want.len() {
+        *max = f64::INFINITY;
+        return;
+    }
+    for (g, w) in got.iter().zip(want) {
+        let d = (g - w).abs();
+        if d > *max || d.is_nan() {
+            *max = if d.is_nan() { f64::INFINITY } else { d };
+        }
+    }
+}
+
+/// Replay one golden trace file.
+pub fn check_file(path: &Path) -> Result<Report, TraceError> {
+    let file = path.display().to_string();
+    let t = Trace { file: &file };
+    let text = std::fs::read_to_string(path).map_err(|e| t.err("(file)", format!("cannot read: {e}")))?;
+    let d: Value = serde_json::from_str(&text).map_err(|e| t.err("(file)", format!("not valid JSON: {e}")))?;
+    match t.get(&d, "schema_version")?.as_u64() {
+        Some(1) => {}
+        _ => return Err(t.err("schema_version", "only schema_version 1 is understood")),
+    }
+    let (scenario, max_steps, original) = scenario_of(&t, &d)?;
+    let scenario_name = scenario.name().to_string();
+    let mut env = Env::new(scenario, max_steps, 0);
+    let spec = env.spec().clone();
+    let names: Vec<String> = t
+        .get(&d, "agent_order")?
+        .as_array()
+        .ok_or_else(|| t.err("agent_order", "not an array"))?
+        .iter()
+        .map(|v| v.as_str().unwrap_or("").to_string())
+        .collect();
+    if names.len() != spec.n_agents() {
+        return Err(t.err("agent_order", format!("{} agents, the scenario has {}", names.len(), spec.n_agents())));
+    }
+    // static properties must match the world we built
+    for (i, name) in names.iter().enumerate() {
+        let p = format!("static.agents.{i}");
+        let a = t.get(&d, &p)?;
+        let e = &env.world.entities[i];
+        let opt = |k: &str| a.get(k).and_then(Value::as_f64);
+        if t.f64(a, "size")? != e.size || opt("accel") != e.accel || opt("max_speed") != e.max_speed {
+            return Err(t.err(&p, format!("agent {name:?} differs from this simulator's scenario")));
+        }
+        for (k, dims) in [("obs_dims", &spec.obs_dims), ("action_dims", &spec.act_dims)] {
+            let key = format!("{k}.{name}");
+            let v = t.usize(t.get(&d, k)?, name).map_err(|_| t.err(&key, "missing"))?;
+            if v != dims[i] {
+                return Err(t.err(&key, format!("{v}, the scenario has {}", dims[i])));
+            }
+        }
+    }
+    let n_lm = env.world.landmarks().len();
+    let lms = t.get(&d, "static.landmarks")?.as_array().map_or(0, Vec::len);
+    if lms != n_lm {
+        return Err(t.err("static.landmarks", format!("{lms} landmarks, the scenario has {n_lm}")));
+    }
+    let load_state = |env: &mut Env, st: &Value, at: &str| -> Result<(), TraceError> {
+        let n = env.world.n_agents();
+        for i in 0..n {
+            let p = format!("{at}.agents.{i}");
+            let pos = t.vec(st, &format!("agents.{i}.p_pos")).map_err(|_| t.err(&p, "bad p_pos"))?;
+            let vel = t.vec(st, &format!("agents.{i}.p_vel")).map_err(|_| t.err(&p, "bad p_vel"))?;
+            let c = t.vec(st, &format!("agents.{i}.c")).map_err(|_| t.err(&p, "bad c"))?;
+            env.world.entities[i].pos = [pos[0], pos[1]];
+            env.world.entities[i].vel = [vel[0], vel[1]];
+            if c.len() != env.world.dim_c {
+                return Err(t.err(&p, "comm state has the wrong length"));
+            }
+            env.world.agents[i].c = c;
+        }
+        for l in 0..n_lm {
+            let pos = t.vec(st, &format!("landmarks.{l}.p_pos"))?;
+            env.world.entities[n + l].pos = [pos[0], pos[1]];
+        }
+        Ok(())
+    };
+    let mut max_abs = [0.0f64; 8];
+    let mut reward_rel = 0.0f64;
+    let mut flags_ok = true;
+    let initial = t.get(&d, "initial.state")?;
+    load_state(&mut env, initial, "initial.state")?;
+    env.observe();
+    for (i, name) in names.iter().enumerate() {
+        dev(&mut max_abs[5], env.obs(i), &t.vec(&d, &format!("initial.obs_f64.{name}"))?);
+    }
+    let steps = t.get(&d, "steps")?.as_array().ok_or_else(|| t.err("steps", "not an array"))?;
+    for k in 0..steps.len() {
+        let sp = |q: &str, name: &str| format!("steps.{k}.{q}.{name}");
+        let mut actions = Vec::with_capacity(spec.total_act());
+        for (i, name) in names.iter().enumerate() {
+            let a = t.vec(&d, &sp("actions", name))?;
+            if a.len() != spec.act_dims[i] {
+                return Err(t.err(&sp("actions", name), format!("length {}, expected {}", a.len(), spec.act_dims[i])));
+            }
+            actions.extend(a);
+        }
+        let truncated = env.step(&actions).truncated;
+        let want_trunc = t
+            .get(&d, &format!("steps.{k}.truncations"))?
+            .as_object()
+            .is_some_and(|m| !m.is_empty() && m.values().all(|v| v.as_bool() == Some(true)));
+        if truncated != want_trunc {
+            flags_ok = false;
+        }
+        for (i, name) in names.iter().enumerate() {
+            let w = &env.world;
+            dev(&mut max_abs[0], &w.agents[i].u, &t.vec(&d, &sp("applied_u", name))?);
+            let want_c = t.vec(&d, &sp("applied_c", name))?;
+            let got_c = if w.agents[i].silent { vec![0.0; want_c.len()] } else { w.agents[i].ac.clone() };
+            dev(&mut max_abs[1], &got_c, &want_c);
+            let sa = format!("steps.{k}.state.agents.{i}");
+            dev(&mut max_abs[2], &w.entities[i].pos, &t.vec(&d, &format!("{sa}.p_pos"))?);
+            dev(&mut max_abs[3], &w.entities[i].vel, &t.vec(&d, &format!("{sa}.p_vel"))?);
+            dev(&mut max_abs[4], &w.agents[i].c, &t.vec(&d, &format!("{sa}.c"))?);
+            let o = env.obs(i);
+            dev(&mut max_abs[5], o, &t.vec(&d, &sp("obs_f64", name))?);
+            // MPE2 hands out float32 observations; the original MPE float64 ones.
+            let o32: Vec<f64> = if original {
+                o.to_vec()
+            } else {
+                o.iter().map(|&x| x as f32 as f64).collect()
+            };
+            let want_obs = t.vec(&d, &sp("obs", name))?;
+            dev(&mut max_abs[6], &o32, &want_obs);
+            dev(&mut max_abs[7], &env.benchmark(i), &t.vec(&d, &sp("benchmark_data", name))?);
+            let want_r = t.f64(&d, &sp("rewards", name))?;
+            let got_r = env.rewards()[i];
+            let rel = (got_r - want_r).abs() / want_r.abs().max(1e-300);
+            let rel = if got_r == want_r { 0.0 } else if rel.is_nan() { f64::INFINITY } else { rel };
+            reward_rel = reward_rel.max(rel);
+        }
+    }
+    Ok(Report {
+        file,
+        scenario: scenario_name,
+        steps: steps.len(),
+        max_abs,
+        reward_rel,
+        flags_ok,
+    })
+}

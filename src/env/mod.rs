@@ -1,0 +1,236 @@
+//! Multi-agent environments on the particle world, with a PettingZoo-parallel-like API.
+//!
+//! Observations, rewards and actions are flat per-agent blocks in a fixed agent order; the
+//! [`EnvSpec`] gives each agent's offsets. Episodes are truncated (never terminated) after
+//! `max_steps` world steps, as MPE does.
+
+pub mod scenario;
+pub mod scenarios;
+pub mod world;
+
+use crate::rng::Pcg64;
+use scenario::{Agg, Scenario};
+use world::{ActionScalar, World};
+
+/// Static description of an environment.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EnvSpec {
+    pub scenario: String,
+    pub agent_names: Vec<String>,
+    pub obs_dims: Vec<usize>,
+    pub act_dims: Vec<usize>,
+    /// Start of each agent's block in a flat observation vector.
+    pub obs_offsets: Vec<usize>,
+    /// Start of each agent's block in a flat action vector.
+    pub act_offsets: Vec<usize>,
+    /// Homogeneous groups of agent indices.
+    pub groups: Vec<Vec<usize>>,
+    /// Per-episode metric names with their folding.
+    pub metrics: Vec<(&'static str, Agg)>,
+    pub max_steps: usize,
+}
+
+impl EnvSpec {
+    pub fn n_agents(&self) -> usize {
+        self.agent_names.len()
+    }
+    pub fn total_obs(&self) -> usize {
+        self.obs_dims.iter().sum()
+    }
+    pub fn total_act(&self) -> usize {
+        self.act_dims.iter().sum()
+    }
+}
+
+fn offsets(dims: &[usize]) -> Vec<usize> {
+    dims.iter()
+        .scan(0, |acc, d| {
+            let o = *acc;
+            *acc += d;
+            Some(o)
+        })
+        .collect()
+}
+
+/// Result of one [`Env::step`], borrowing the env's buffers.
+#[derive(Debug)]
+pub struct StepOutput<'a> {
+    /// Flat f64 observations of all agents ([`EnvSpec::obs_offsets`]).
+    pub observations: &'a [f64],
+    pub rewards: &'a [f64],
+    /// MPE never terminates; kept for the buffer's `done` flag.
+    pub terminated: bool,
+    /// The episode reached `max_steps`.
+    pub truncated: bool,
+}
+
+/// An environment: one scenario on one world, with its own seeded reset RNG.
+pub struct Env {
+    scenario: Box<dyn Scenario>,
+    pub world: World,
+    spec: EnvSpec,
+    rng: Pcg64,
+    obs: Vec<f64>,
+    rewards: Vec<f64>,
+    metric_step: Vec<f64>,
+    t: usize,
+}
+
+impl Env {
+    pub fn new(scenario: Box<dyn Scenario>, max_steps: usize, seed: u64) -> Self {
+        let world = scenario.make_world();
+        let n = world.n_agents();
+        let obs_dims: Vec<usize> = (0..n).map(|i| scenario.obs_dim(&world, i)).collect();
+        let act_dims: Vec<usize> = (0..n).map(|i| world.action_dim(i)).collect();
+        let spec = EnvSpec {
+            scenario: scenario.name().to_string(),
+            agent_names: scenario.agent_names(),
+            obs_offsets: offsets(&obs_dims),
+            act_offsets: offsets(&act_dims),
+            obs_dims,
+            act_dims,
+            groups: scenario.groups(),
+            metrics: scenario.metric_defs().to_vec(),
+            max_steps,
+        };
+        let mut env = Self {
+            obs: vec![0.0; spec.total_obs()],
+            rewards: vec![0.0; n],
+            metric_step: vec![0.0; spec.metrics.len()],
+            scenario,
+            world,
+            spec,
+            rng: Pcg64::from_seed_u64(seed),
+            t: 0,
+        };
+        env.reset(Some(seed));
+        env
+    }
+
+    pub fn spec(&self) -> &EnvSpec {
+        &self.spec
+    }
+
+    pub fn scenario(&self) -> &dyn Scenario {
+        self.scenario.as_ref()
+    }
+
+    /// The reset RNG (saved in checkpoints).
+    pub fn rng(&self) -> &Pcg64 {
+        &self.rng
+    }
+
+    pub fn set_rng(&mut self, rng: Pcg64) {
+        self.rng = rng;
+    }
+
+    /// Steps taken in the current episode.
+    pub fn t(&self) -> usize {
+        self.t
+    }
+
+    /// Start a new episode. `Some(seed)` re-seeds the reset RNG (as MPE2's `reset(seed)`),
+    /// `None` continues its stream. Returns the flat observations.
+    pub fn reset(&mut self, seed: Option<u64>) -> &[f64] {
+        if let Some(s) = seed {
+            self.rng = Pcg64::from_seed_u64(s);
+        }
+        self.scenario.reset(&mut self.world, &mut self.rng);
+        self.t = 0;
+        self.observe();
+        &self.obs
+    }
+
+    /// Recompute the observations from the current world state.
+    pub fn observe(&mut self) {
+        for i in 0..self.spec.n_agents() {
+            let o = self.spec.obs_offsets[i];
+            let out = &mut self.obs[o..o + self.spec.obs_dims[i]];
+            self.scenario.observation(&self.world, i, out);
+        }
+    }
+
+    /// Apply every agent's action (flat, [`EnvSpec::act_offsets`]) and advance one step.
+    pub fn step<S: ActionScalar>(&mut self, actions: &[S]) -> StepOutput<'_> {
+        for i in 0..self.spec.n_agents() {
+            let o = self.spec.act_offsets[i];
+            self.world.set_action(i, &actions[o..o + self.spec.act_dims[i]]);
+        }
+        self.world.step();
+        self.t += 1;
+        self.scenario.rewards(&self.world, &mut self.rewards);
+        self.observe();
+        StepOutput {
+            observations: &self.obs,
+            rewards: &self.rewards,
+            terminated: false,
+            truncated: self.t >= self.spec.max_steps,
+        }
+    }
+
+    pub fn observations(&self) -> &[f64] {
+        &self.obs
+    }
+
+    pub fn obs(&self, agent: usize) -> &[f64] {
+        let o = self.spec.obs_offsets[agent];
+        &self.obs[o..o + self.spec.obs_dims[agent]]
+    }
+
+    pub fn rewards(&self) -> &[f64] {
+        &self.rewards
+    }
+
+    pub fn benchmark(&self, agent: usize) -> Vec<f64> {
+        self.scenario.benchmark(&self.world, agent)
+    }
+
+    /// Per-step metric values for the last step ([`EnvSpec::metrics`]).
+    pub fn step_metrics(&mut self) -> &[f64] {
+        self.scenario
+            .step_metrics(&self.world, &self.rewards, &mut self.metric_step);
+        &self.metric_step
+    }
+}
+
+/// Folds per-step metric values into per-episode values.
+#[derive(Clone, Debug)]
+pub struct EpisodeMetrics {
+    aggs: Vec<Agg>,
+    acc: Vec<f64>,
+    steps: usize,
+}
+
+impl EpisodeMetrics {
+    pub fn new(spec: &EnvSpec) -> Self {
+        Self {
+            aggs: spec.metrics.iter().map(|m| m.1).collect(),
+            acc: vec![0.0; spec.metrics.len()],
+            steps: 0,
+        }
+    }
+
+    pub fn add_step(&mut self, values: &[f64]) {
+        for (a, v) in self.acc.iter_mut().zip(values) {
+            *a += v;
+        }
+        self.steps += 1;
+    }
+
+    /// The episode's values; resets the accumulator.
+    pub fn finish(&mut self) -> Vec<f64> {
+        let steps = self.steps.max(1) as f64;
+        let out = self
+            .acc
+            .iter()
+            .zip(&self.aggs)
+            .map(|(v, agg)| match agg {
+                Agg::Mean => v / steps,
+                Agg::Sum => *v,
+            })
+            .collect();
+        self.acc.iter_mut().for_each(|a| *a = 0.0);
+        self.steps = 0;
+        out
+    }
+}

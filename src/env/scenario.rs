@@ -1,0 +1,85 @@
+//! The scenario interface and the geometry helpers every scenario shares.
+
+use super::world::World;
+use crate::rng::Pcg64;
+
+/// How a per-step metric is folded into an episode value.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Agg {
+    /// Mean over the episode's steps.
+    Mean,
+    /// Sum over the episode's steps.
+    Sum,
+}
+
+/// One scenario of the particle world: make_world, reset, observation, reward, metrics.
+pub trait Scenario: Send + Sync {
+    /// Scenario name, as in configs and golden traces (`simple_spread`, ...).
+    fn name(&self) -> &'static str;
+    /// A fresh world with every entity in place (positions are set by [`Scenario::reset`]).
+    fn make_world(&self) -> World;
+    /// Agent names in world order.
+    fn agent_names(&self) -> Vec<String>;
+    /// Partition of the agents into homogeneous groups (`paper-spec.md` §1.1).
+    fn groups(&self) -> Vec<Vec<usize>>;
+    /// Draw a new initial state from `rng`.
+    fn reset(&self, world: &mut World, rng: &mut Pcg64);
+    /// Observation length of `agent`.
+    fn obs_dim(&self, world: &World, agent: usize) -> usize;
+    /// Write the f64 observation of `agent` into `out` (length [`Scenario::obs_dim`]).
+    fn observation(&self, world: &World, agent: usize, out: &mut [f64]);
+    /// Every agent's reward for the current (post-step) state.
+    fn rewards(&self, world: &World, out: &mut [f64]);
+    /// The scenario's benchmark data of `agent` (MPE's `benchmark_data`).
+    fn benchmark(&self, world: &World, agent: usize) -> Vec<f64>;
+    /// Names and folding of the per-step metrics ([`Scenario::step_metrics`]).
+    fn metric_defs(&self) -> &'static [(&'static str, Agg)];
+    /// Per-step metric values for the current state and the rewards just computed.
+    fn step_metrics(&self, world: &World, rewards: &[f64], out: &mut [f64]);
+}
+
+/// Write `pos_b − pos_a` (two values) at `out[..2]`, returning the rest of `out`.
+#[inline]
+pub fn put_rel<'a>(out: &'a mut [f64], from: [f64; 2], to: [f64; 2]) -> &'a mut [f64] {
+    out[0] = to[0] - from[0];
+    out[1] = to[1] - from[1];
+    &mut out[2..]
+}
+
+/// Write two values at `out[..2]`, returning the rest of `out`.
+#[inline]
+pub fn put2(out: &mut [f64], v: [f64; 2]) -> &mut [f64] {
+    out[0] = v[0];
+    out[1] = v[1];
+    &mut out[2..]
+}
+
+/// Draw `U(lo, hi)²` (x then y) for each entity index in `ids`, with zero velocity.
+pub fn place_uniform(world: &mut World, ids: impl IntoIterator<Item = usize>, lo: f64, hi: f64, rng: &mut Pcg64) {
+    for i in ids {
+        let e = &mut world.entities[i];
+        e.pos = [rng.uniform(lo, hi), rng.uniform(lo, hi)];
+        e.vel = [0.0; 2];
+    }
+}
+
+/// Distance from entity `target` to the nearest entity among `among`.
+#[inline]
+pub fn min_dist(world: &World, target: usize, among: impl IntoIterator<Item = usize>) -> f64 {
+    among
+        .into_iter()
+        .map(|a| world.dist(a, target))
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// MPE's boundary penalty for one coordinate's magnitude.
+#[inline]
+pub fn bound(x: f64) -> f64 {
+    if x < 0.9 {
+        0.0
+    } else if x < 1.0 {
+        (x - 0.9) * 10.0
+    } else {
+        (2.0 * x - 2.0).exp().min(10.0)
+    }
+}

@@ -1,0 +1,3 @@
+//! One file per scenario.
+pub mod simple_spread;
+pub mod simple_world_comm;

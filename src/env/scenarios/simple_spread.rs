@@ -1,0 +1,190 @@
+//! Cooperative navigation (`simple_spread`, `mpe-spec.md` §3.2, `paper-spec.md` §3.1).
+//!
+//! N agents (size 0.15, colliding, silent) and N landmarks (size 0.05, not colliding). Each
+//! agent sees its velocity, position, every landmark and every other agent relative to itself,
+//! and the other agents' (always zero) comm states.
+
+use serde::{Deserialize, Serialize};
+
+use crate::env::scenario::{Agg, Scenario, min_dist, place_uniform, put_rel, put2};
+use crate::env::world::{ActionSign, Entity, Integrator, World};
+use crate::rng::Pcg64;
+
+/// Agent radius.
+const AGENT_SIZE: f64 = 0.15;
+/// Landmark radius.
+const LANDMARK_SIZE: f64 = 0.05;
+/// A landmark is occupied when its nearest agent is closer than this.
+const OCCUPIED_DIST: f64 = 0.1;
+/// Communication channels of the world (agents are silent).
+const DIM_C: usize = 2;
+/// The paper's collision weight R2.
+const PAPER_R2: f64 = -2.0;
+
+/// Which reward the agents receive.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SpreadReward {
+    /// openai MPE: every agent gets `Σ_i (−D − C_i)`, self-collision counted.
+    Original,
+    /// MPE2: `−D·(1 − local_ratio) − (collisions without self)·local_ratio`.
+    Mpe2,
+    /// The paper: `r_i = −D + R2·C_i`, R2 = −2, self counted, not summed.
+    Paper,
+}
+
+/// Which benchmark collision count the scenario reports.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BenchmarkCount {
+    /// openai MPE / PettingZoo: the self pair is counted.
+    WithSelf,
+    /// mpe2 1.1.x: self excluded.
+    WithoutSelf,
+}
+
+#[derive(Clone, Debug)]
+pub struct SimpleSpread {
+    pub n_agents: usize,
+    pub reward: SpreadReward,
+    pub local_ratio: f64,
+    pub benchmark_count: BenchmarkCount,
+    pub integrator: Integrator,
+    pub action_sign: ActionSign,
+}
+
+impl SimpleSpread {
+    /// `C_i`: agents colliding with `i`, self included when `with_self`.
+    fn collisions(&self, world: &World, i: usize, with_self: bool) -> usize {
+        (0..self.n_agents)
+            .filter(|&a| (with_self || a != i) && world.is_collision(a, i))
+            .count()
+    }
+
+    /// `(−D, per-landmark min distances summed, occupied landmarks)`, accumulated as the
+    /// reference does (`0 − m_0 − m_1 − …`).
+    fn landmark_terms(&self, world: &World) -> (f64, f64, usize) {
+        let n = self.n_agents;
+        let (mut neg, mut sum, mut occ) = (0.0, 0.0, 0);
+        for l in n..2 * n {
+            let m = min_dist(world, l, 0..n);
+            neg -= m;
+            sum += m;
+            occ += usize::from(m < OCCUPIED_DIST);
+        }
+        (neg, sum, occ)
+    }
+}
+
+impl Scenario for SimpleSpread {
+    fn name(&self) -> &'static str {
+        "simple_spread"
+    }
+
+    fn make_world(&self) -> World {
+        let agents = (0..self.n_agents)
+            .map(|i| (Entity::agent(format!("agent_{i}"), AGENT_SIZE), true))
+            .collect();
+        let landmarks = (0..self.n_agents)
+            .map(|i| Entity::landmark(format!("landmark {i}"), LANDMARK_SIZE, false))
+            .collect();
+        World::new(agents, landmarks, DIM_C, self.integrator, self.action_sign)
+    }
+
+    fn agent_names(&self) -> Vec<String> {
+        (0..self.n_agents).map(|i| format!("agent_{i}")).collect()
+    }
+
+    fn groups(&self) -> Vec<Vec<usize>> {
+        vec![(0..self.n_agents).collect()]
+    }
+
+    fn reset(&self, world: &mut World, rng: &mut Pcg64) {
+        let n = self.n_agents;
+        place_uniform(world, 0..n, -1.0, 1.0, rng);
+        place_uniform(world, n..2 * n, -1.0, 1.0, rng);
+        world.zero_motion();
+    }
+
+    fn obs_dim(&self, _world: &World, _agent: usize) -> usize {
+        6 * self.n_agents
+    }
+
+    fn observation(&self, world: &World, agent: usize, out: &mut [f64]) {
+        let me = &world.entities[agent];
+        let mut rest = put2(out, me.vel);
+        rest = put2(rest, me.pos);
+        for l in world.landmarks() {
+            rest = put_rel(rest, me.pos, l.pos);
+        }
+        for (o, other) in world.agent_bodies().iter().enumerate() {
+            if o != agent {
+                rest = put_rel(rest, me.pos, other.pos);
+            }
+        }
+        for (o, comm) in world.agents.iter().enumerate() {
+            if o != agent {
+                rest[..DIM_C].copy_from_slice(&comm.c);
+                rest = &mut rest[DIM_C..];
+            }
+        }
+    }
+
+    fn rewards(&self, world: &World, out: &mut [f64]) {
+        let (global, _, _) = self.landmark_terms(world);
+        match self.reward {
+            SpreadReward::Original => {
+                let mut total = 0.0;
+                for i in 0..self.n_agents {
+                    let mut r = global;
+                    for _ in 0..self.collisions(world, i, true) {
+                        r -= 1.0;
+                    }
+                    total += r;
+                }
+                out.iter_mut().for_each(|r| *r = total);
+            }
+            SpreadReward::Mpe2 => {
+                for (i, r) in out.iter_mut().enumerate() {
+                    let mut local = 0.0;
+                    for a in 0..self.n_agents {
+                        local -= if a != i && world.is_collision(a, i) { 1.0 } else { 0.0 };
+                    }
+                    *r = global * (1.0 - self.local_ratio) + local * self.local_ratio;
+                }
+            }
+            SpreadReward::Paper => {
+                for (i, r) in out.iter_mut().enumerate() {
+                    *r = global + PAPER_R2 * self.collisions(world, i, true) as f64;
+                }
+            }
+        }
+    }
+
+    fn benchmark(&self, world: &World, agent: usize) -> Vec<f64> {
+        let (neg, sum, occ) = self.landmark_terms(world);
+        let with_self = self.benchmark_count == BenchmarkCount::WithSelf;
+        let col = self.collisions(world, agent, with_self);
+        let mut rew = neg;
+        for _ in 0..col {
+            rew -= 1.0;
+        }
+        vec![rew, col as f64, sum, occ as f64]
+    }
+
+    fn metric_defs(&self) -> &'static [(&'static str, Agg)] {
+        &[
+            ("distance", Agg::Mean),
+            ("collision", Agg::Sum),
+            ("reward", Agg::Mean),
+        ]
+    }
+
+    fn step_metrics(&self, world: &World, rewards: &[f64], out: &mut [f64]) {
+        let (_, sum, _) = self.landmark_terms(world);
+        out[0] = sum / self.n_agents as f64;
+        out[1] = (0..self.n_agents)
+            .map(|i| self.collisions(world, i, true))
+            .sum::<usize>() as f64;
+        out[2] = rewards.iter().sum::<f64>() / rewards.len() as f64;
+    }
+}

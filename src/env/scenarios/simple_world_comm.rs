@@ -1,0 +1,253 @@
+//! Predator–prey with a communicating leader and forests (`simple_world_comm`,
+//! `mpe-spec.md` §3.4).
+//!
+//! Agents: the leader (index 0, the only communicator), the other adversaries, then the good
+//! agents. Landmarks: obstacles (colliding), food, forests (not colliding).
+
+use crate::env::scenario::{Agg, Scenario, bound, min_dist, place_uniform, put_rel, put2};
+use crate::env::world::{ActionSign, Entity, Integrator, World};
+use crate::rng::Pcg64;
+
+const ADVERSARY_SIZE: f64 = 0.075;
+const GOOD_SIZE: f64 = 0.045;
+const ADVERSARY_ACCEL: f64 = 3.0;
+const GOOD_ACCEL: f64 = 4.0;
+const ADVERSARY_MAX_SPEED: f64 = 1.0;
+const GOOD_MAX_SPEED: f64 = 1.3;
+const OBSTACLE_SIZE: f64 = 0.2;
+const FOOD_SIZE: f64 = 0.03;
+const FOREST_SIZE: f64 = 0.3;
+const DIM_C: usize = 4;
+/// Landmarks are placed in `U(−LANDMARK_RANGE, LANDMARK_RANGE)²`.
+const LANDMARK_RANGE: f64 = 0.9;
+
+/// Sign of the food-distance term in the good agents' reward.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FoodSign {
+    /// openai MPE: `+0.05·m` (the sign bug).
+    Original,
+    /// PettingZoo / MPE2: `−0.05·m`.
+    Fixed,
+}
+
+#[derive(Clone, Debug)]
+pub struct SimpleWorldComm {
+    pub num_good: usize,
+    pub num_adversaries: usize,
+    pub num_obstacles: usize,
+    pub num_food: usize,
+    pub num_forests: usize,
+    /// Team reward per colliding (adversary, good) pair; a good agent loses it per adversary.
+    pub catch_reward: f64,
+    /// Reward for touching a food item.
+    pub food_reward: f64,
+    pub food_sign: FoodSign,
+    pub integrator: Integrator,
+    pub action_sign: ActionSign,
+}
+
+impl SimpleWorldComm {
+    fn n_agents(&self) -> usize {
+        self.num_good + self.num_adversaries
+    }
+    fn is_adversary(&self, i: usize) -> bool {
+        i < self.num_adversaries
+    }
+    fn adversaries(&self) -> std::ops::Range<usize> {
+        0..self.num_adversaries
+    }
+    fn goods(&self) -> std::ops::Range<usize> {
+        self.num_adversaries..self.n_agents()
+    }
+    fn food(&self) -> std::ops::Range<usize> {
+        let s = self.n_agents() + self.num_obstacles;
+        s..s + self.num_food
+    }
+    fn forests(&self) -> std::ops::Range<usize> {
+        let s = self.food().end;
+        s..s + self.num_forests
+    }
+    /// Bit mask of the forests entity `e` is inside.
+    fn forest_mask(&self, world: &World, e: usize) -> u64 {
+        self.forests()
+            .enumerate()
+            .filter(|&(_, f)| world.is_collision(e, f))
+            .fold(0, |m, (k, _)| m | (1 << k))
+    }
+    /// Colliding (adversary, good) pairs in the world.
+    fn caught(&self, world: &World) -> usize {
+        self.goods()
+            .map(|g| self.adversaries().filter(|&a| world.is_collision(g, a)).count())
+            .sum()
+    }
+}
+
+impl Scenario for SimpleWorldComm {
+    fn name(&self) -> &'static str {
+        "simple_world_comm"
+    }
+
+    fn make_world(&self) -> World {
+        let agents = (0..self.n_agents())
+            .map(|i| {
+                let adv = self.is_adversary(i);
+                let mut e = Entity::agent(
+                    &self.agent_names()[i],
+                    if adv { ADVERSARY_SIZE } else { GOOD_SIZE },
+                );
+                e.accel = Some(if adv { ADVERSARY_ACCEL } else { GOOD_ACCEL });
+                e.max_speed = Some(if adv { ADVERSARY_MAX_SPEED } else { GOOD_MAX_SPEED });
+                (e, i > 0)
+            })
+            .collect();
+        let mut landmarks = Vec::new();
+        for i in 0..self.num_obstacles {
+            landmarks.push(Entity::landmark(format!("landmark {i}"), OBSTACLE_SIZE, true));
+        }
+        for i in 0..self.num_food {
+            landmarks.push(Entity::landmark(format!("food {i}"), FOOD_SIZE, false));
+        }
+        for i in 0..self.num_forests {
+            landmarks.push(Entity::landmark(format!("forest {i}"), FOREST_SIZE, false));
+        }
+        World::new(agents, landmarks, DIM_C, self.integrator, self.action_sign)
+    }
+
+    fn agent_names(&self) -> Vec<String> {
+        (0..self.n_agents())
+            .map(|i| match i {
+                0 => "leadadversary_0".to_string(),
+                i if self.is_adversary(i) => format!("adversary_{}", i - 1),
+                i => format!("agent_{}", i - self.num_adversaries),
+            })
+            .collect()
+    }
+
+    fn groups(&self) -> Vec<Vec<usize>> {
+        vec![vec![0], (1..self.num_adversaries).collect(), self.goods().collect()]
+    }
+
+    fn reset(&self, world: &mut World, rng: &mut Pcg64) {
+        let n = self.n_agents();
+        place_uniform(world, 0..n, -1.0, 1.0, rng);
+        let (r, all) = (LANDMARK_RANGE, n..world.entities.len());
+        place_uniform(world, all, -r, r, rng);
+        place_uniform(world, self.food(), -r, r, rng);
+        place_uniform(world, self.forests(), -r, r, rng);
+        world.zero_motion();
+    }
+
+    fn obs_dim(&self, world: &World, agent: usize) -> usize {
+        let n_lm = world.landmarks().len();
+        let base = 4 + 2 * n_lm + 2 * (self.n_agents() - 1) + self.num_forests;
+        if self.is_adversary(agent) {
+            base + 2 * self.num_good + DIM_C
+        } else {
+            base + 2 * (self.num_good - 1)
+        }
+    }
+
+    fn observation(&self, world: &World, agent: usize, out: &mut [f64]) {
+        let me = &world.entities[agent];
+        let mine = self.forest_mask(world, agent);
+        let mut rest = put2(out, me.vel);
+        rest = put2(rest, me.pos);
+        for l in world.landmarks() {
+            rest = put_rel(rest, me.pos, l.pos);
+        }
+        let visible = |o: usize| {
+            let theirs = self.forest_mask(world, o);
+            mine & theirs != 0 || (mine == 0 && theirs == 0) || agent == 0
+        };
+        for o in (0..self.n_agents()).filter(|&o| o != agent) {
+            let rel = if visible(o) {
+                [world.entities[o].pos[0] - me.pos[0], world.entities[o].pos[1] - me.pos[1]]
+            } else {
+                [0.0; 2]
+            };
+            rest = put2(rest, rel);
+        }
+        let good_vels = |rest: &'_ mut [f64]| -> usize {
+            let mut k = 0;
+            for o in self.goods().filter(|&o| o != agent) {
+                let v = if visible(o) { world.entities[o].vel } else { [0.0; 2] };
+                rest[k] = v[0];
+                rest[k + 1] = v[1];
+                k += 2;
+            }
+            k
+        };
+        let put_flags = |rest: &'_ mut [f64]| {
+            for k in 0..self.num_forests {
+                rest[k] = if mine & (1 << k) != 0 { 1.0 } else { -1.0 };
+            }
+            self.num_forests
+        };
+        if self.is_adversary(agent) {
+            let k = good_vels(rest);
+            rest = &mut rest[k..];
+            let k = put_flags(rest);
+            rest[k..k + DIM_C].copy_from_slice(&world.agents[0].c);
+        } else {
+            let k = put_flags(rest);
+            good_vels(&mut rest[k..]);
+        }
+    }
+
+    fn rewards(&self, world: &World, out: &mut [f64]) {
+        let caught = self.caught(world);
+        for (i, r) in out.iter_mut().enumerate() {
+            *r = if self.is_adversary(i) {
+                let mut r = 0.0 - 0.1 * min_dist(world, i, self.goods());
+                for _ in 0..caught {
+                    r += self.catch_reward;
+                }
+                r
+            } else {
+                let mut r = 0.0;
+                for a in self.adversaries() {
+                    if world.is_collision(a, i) {
+                        r -= self.catch_reward;
+                    }
+                }
+                for p in 0..2 {
+                    r -= 2.0 * bound(world.entities[i].pos[p].abs());
+                }
+                for f in self.food() {
+                    if world.is_collision(i, f) {
+                        r += self.food_reward;
+                    }
+                }
+                let m = min_dist(world, i, self.food());
+                match self.food_sign {
+                    FoodSign::Original => r + 0.05 * m,
+                    FoodSign::Fixed => r - 0.05 * m,
+                }
+            };
+        }
+    }
+
+    fn benchmark(&self, world: &World, agent: usize) -> Vec<f64> {
+        let hits = if self.is_adversary(agent) {
+            self.goods().filter(|&g| world.is_collision(g, agent)).count()
+        } else {
+            0
+        };
+        vec![hits as f64]
+    }
+
+    fn metric_defs(&self) -> &'static [(&'static str, Agg)] {
+        &[
+            ("caught", Agg::Sum),
+            ("agent_reward", Agg::Mean),
+            ("adversary_reward", Agg::Mean),
+        ]
+    }
+
+    fn step_metrics(&self, world: &World, rewards: &[f64], out: &mut [f64]) {
+        out[0] = self.caught(world) as f64;
+        let na = self.num_adversaries;
+        out[1] = rewards[na..].iter().sum::<f64>() / self.num_good as f64;
+        out[2] = rewards[..na].iter().sum::<f64>() / na as f64;
+    }
+}

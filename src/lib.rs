@@ -1,0 +1,46 @@
+//! eamarl: Experience Augmentation for off-policy multi-agent RL, on an MPE-exact particle
+//! world, with MADDPG/DDPG learners built on burn.
+
+pub mod algo;
+pub mod bench;
+pub mod buffer;
+pub mod checkpoint;
+pub mod cli;
+pub mod config;
+pub mod conformance;
+pub mod env;
+pub mod eval;
+pub mod nets;
+pub mod rng;
+pub mod train;
+
+/// Every error the library reports: each names the file or run it concerns.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    #[error(transparent)]
+    Config(#[from] config::ConfigError),
+    #[error(transparent)]
+    Checkpoint(#[from] checkpoint::CheckpointError),
+    #[error(transparent)]
+    Trace(#[from] conformance::TraceError),
+    #[error("{path}: {message}")]
+    Io { path: String, message: String },
+    #[error("{0}")]
+    Usage(String),
+}
+
+impl Error {
+    /// Process exit code: 2 for bad input (config, checkpoint, trace, usage), 1 for I/O.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            Error::Io { .. } => 1,
+            _ => 2,
+        }
+    }
+}
+
+/// Run `f` on a worker of rayon's pool: burn's ndarray backend hands every op to that pool,
+/// and an op issued from a worker runs there directly instead of waiting for a hand-off.
+pub fn on_worker<R: Send>(f: impl FnOnce() -> R + Send) -> R {
+    rayon::scope(|_| f())
+}

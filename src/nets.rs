@@ -1,0 +1,113 @@
+//! Actor and critic networks, Gumbel-softmax, and the polyak (soft target) update.
+
+use burn::module::{Module, Param};
+use burn::nn::Linear;
+use burn::tensor::activation::{relu, softmax};
+use burn::tensor::{Device, Tensor, TensorData};
+
+use crate::rng::Pcg64;
+
+/// A ReLU multi-layer perceptron `input → hidden → … → output (linear)`.
+///
+/// Weights are Glorot-uniform and biases zero, as `tf.contrib.layers.fully_connected`
+/// initialises them (`mpe-spec.md` §7.2); every draw comes from the given RNG, so the same
+/// seed gives the same network on every device.
+#[derive(Module, Debug)]
+pub struct Mlp {
+    pub layers: Vec<Linear>,
+}
+
+/// One `y = x·W + b` layer with `W ~ U(±sqrt(6/(fan_in + fan_out)))` and `b = 0`.
+fn glorot_linear(fan_in: usize, fan_out: usize, rng: &mut Pcg64, device: &Device) -> Linear {
+    let limit = (6.0 / (fan_in + fan_out) as f64).sqrt();
+    let w: Vec<f32> = (0..fan_in * fan_out)
+        .map(|_| rng.uniform(-limit, limit) as f32)
+        .collect();
+    Linear {
+        weight: Param::from_tensor(Tensor::from_data(TensorData::new(w, [fan_in, fan_out]), device)),
+        bias: Some(Param::from_tensor(Tensor::zeros([fan_out], device))),
+    }
+}
+
+impl Mlp {
+    /// `sizes = [input, hidden…, output]`.
+    pub fn new(sizes: &[usize], rng: &mut Pcg64, device: &Device) -> Self {
+        let layers = sizes
+            .windows(2)
+            .map(|w| glorot_linear(w[0], w[1], rng, device))
+            .collect();
+        Self { layers }
+    }
+
+    /// # Shapes
+    /// `x: [batch, input]` → `[batch, output]`.
+    pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
+        let last = self.layers.len() - 1;
+        self.layers.iter().enumerate().fold(x, |x, (k, layer)| {
+            let y = layer.forward(x);
+            if k < last { relu(y) } else { y }
+        })
+    }
+
+    /// Soft update towards `online` (which may live on the autodiff device):
+    /// `θ' ← (1 − tau)·θ' + tau·θ`. Parameter ids are kept.
+    pub fn polyak_from(self, online: &Mlp, tau: f64) -> Mlp {
+        let mix = |t: Tensor<2>, o: Tensor<2>| t.mul_scalar(1.0 - tau).add(o.mul_scalar(tau));
+        let layers = self
+            .layers
+            .into_iter()
+            .zip(&online.layers)
+            .map(|(t, o)| {
+                let ow = o.weight.val().inner();
+                let weight = t.weight.map(|w| mix(w, ow));
+                let bias = match (t.bias, &o.bias) {
+                    (Some(tb), Some(ob)) => {
+                        let obv = ob.val().inner();
+                        Some(tb.map(|b| {
+                            mix(b.unsqueeze_dim(0), obv.unsqueeze_dim(0)).squeeze_dim(0)
+                        }))
+                    }
+                    (tb, _) => tb,
+                };
+                Linear { weight, bias }
+            })
+            .collect();
+        Mlp { layers }
+    }
+
+    /// Every parameter value flattened in layer order (weights then bias), for comparisons.
+    pub fn flat_params(&self) -> Vec<f32> {
+        let mut out = Vec::new();
+        for l in &self.layers {
+            out.extend(l.weight.val().into_data().try_to_vec::<f32>().expect("f32 weights"));
+            if let Some(b) = &l.bias {
+                out.extend(b.val().into_data().try_to_vec::<f32>().expect("f32 bias"));
+            }
+        }
+        out
+    }
+}
+
+/// Fill `out` with standard Gumbel noise `g = −ln(−ln u)`, `u ~ U(0, 1)` (float32, as TF's
+/// `random_uniform`; the open interval keeps every value finite).
+pub fn gumbel_noise(rng: &mut Pcg64, out: &mut [f32]) {
+    for g in out {
+        let u = ((rng.next_u64_pub() >> 40) as f32 + 0.5) * (1.0 / 16_777_216.0);
+        *g = -(-u.ln()).ln();
+    }
+}
+
+/// Gumbel-softmax sample `softmax((logits + g) / temperature)` over the last dimension.
+///
+/// # Shapes
+/// `logits, noise: [batch, actions]` → `[batch, actions]`.
+pub fn gumbel_softmax(logits: Tensor<2>, noise: Tensor<2>, temperature: f64) -> Tensor<2> {
+    let z = logits.add(noise);
+    let z = if temperature == 1.0 { z } else { z.div_scalar(temperature) };
+    softmax(z, 1)
+}
+
+/// Upload a host buffer as a `[rows, cols]` tensor.
+pub fn upload(values: Vec<f32>, rows: usize, cols: usize, device: &Device) -> Tensor<2> {
+    Tensor::from_data(TensorData::new(values, [rows, cols]), device)
+}
