@@ -5,6 +5,8 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
+use crate::algo::per::{PerConfig, Prioritized};
+use crate::buffer::{Layout, Minibatch, ReplayBuffer};
 use crate::config::RunConfig;
 use crate::rng::Pcg64;
 use crate::train::Trainer;
@@ -19,6 +21,11 @@ pub struct BenchReport {
     pub acting_steps_per_s: Stat,
     pub update_round_ms: Stat,
     pub s_per_1000_episodes: Stat,
+    /// The same config with EA-times E = 3 (`algo.ea.times = 3`).
+    pub ea3_s_per_1000_episodes: Stat,
+    /// Microseconds to sample and gather one minibatch from a full 10^6-slot buffer.
+    pub sample_uniform_us: Stat,
+    pub sample_per_us: Stat,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -50,7 +57,10 @@ impl BenchReport {
              env joint steps/s (random actions)  {:>14.0}\n\
              acting steps/s (actors + env)       {:>14.0}\n\
              ms per update round (all agents)    {:>14.2}\n\
-             s per 1000 training episodes        {:>14.2}\n",
+             s per 1000 training episodes        {:>14.2}\n\
+             s per 1000 episodes, EA(E=3)        {:>14.2}  ({:.2}x)\n\
+             us per minibatch, uniform (10^6)    {:>14.1}\n\
+             us per minibatch, PER (10^6)        {:>14.1}  ({:.2}x)\n",
             self.config,
             self.device,
             self.repeats,
@@ -58,6 +68,11 @@ impl BenchReport {
             self.acting_steps_per_s.median,
             self.update_round_ms.median,
             self.s_per_1000_episodes.median,
+            self.ea3_s_per_1000_episodes.median,
+            self.ea3_s_per_1000_episodes.median / self.s_per_1000_episodes.median,
+            self.sample_uniform_us.median,
+            self.sample_per_us.median,
+            self.sample_per_us.median / self.sample_uniform_us.median,
         )
     }
 }
@@ -70,6 +85,8 @@ pub struct BenchSizes {
     pub acting_steps: usize,
     pub update_rounds: usize,
     pub train_episodes: usize,
+    pub sample_slots: usize,
+    pub sample_draws: usize,
 }
 
 impl Default for BenchSizes {
@@ -80,6 +97,8 @@ impl Default for BenchSizes {
             acting_steps: 5_000,
             update_rounds: 10,
             train_episodes: 200,
+            sample_slots: 1_000_000,
+            sample_draws: 200,
         }
     }
 }
@@ -159,8 +178,34 @@ pub fn bench(cfg: &RunConfig, label: &str, sizes: &BenchSizes) -> BenchReport {
         }
         round_ms.push(1000.0 * t.elapsed().as_secs_f64() / sizes.update_rounds as f64);
     }
+    let per_1000 = training_speed(&mut tr, sizes);
+    drop(tr);
+    let mut ea_cfg = cfg.clone();
+    ea_cfg.algo.ea.times = 3;
+    let mut ea = Trainer::new(&ea_cfg);
+    while !ea.warm() {
+        ea.run_episode();
+    }
+    let ea_per_1000 = training_speed(&mut ea, sizes);
+    drop(ea);
+    let (uniform_us, per_us) = sampling_speed(cfg, sizes);
+    BenchReport {
+        config: label.to_string(),
+        device: format!("{:?}", cfg.device).to_lowercase(),
+        repeats: sizes.repeats,
+        env_steps_per_s: Stat::of(env_rates),
+        acting_steps_per_s: Stat::of(act_rates),
+        update_round_ms: Stat::of(round_ms),
+        s_per_1000_episodes: per_1000,
+        ea3_s_per_1000_episodes: ea_per_1000,
+        sample_uniform_us: uniform_us,
+        sample_per_us: per_us,
+    }
+}
 
-    // whole training episodes after warm-up
+/// Wall seconds per 1000 training episodes of a warm trainer.
+fn training_speed(tr: &mut Trainer, sizes: &BenchSizes) -> Stat {
+    tr.run_episode(); // the first update allocates optimiser state
     let mut per_1000 = Vec::new();
     for _ in 0..sizes.repeats {
         let t = Instant::now();
@@ -169,13 +214,44 @@ pub fn bench(cfg: &RunConfig, label: &str, sizes: &BenchSizes) -> BenchReport {
         }
         per_1000.push(1000.0 * t.elapsed().as_secs_f64() / sizes.train_episodes as f64);
     }
-    BenchReport {
-        config: label.to_string(),
-        device: format!("{:?}", cfg.device).to_lowercase(),
-        repeats: sizes.repeats,
-        env_steps_per_s: Stat::of(env_rates),
-        acting_steps_per_s: Stat::of(act_rates),
-        update_round_ms: Stat::of(round_ms),
-        s_per_1000_episodes: Stat::of(per_1000),
+    Stat::of(per_1000)
+}
+
+/// Microseconds per minibatch (indices + gather) from a full buffer: uniform vs. PER.
+fn sampling_speed(cfg: &RunConfig, sizes: &BenchSizes) -> (Stat, Stat) {
+    let env = cfg.env.make(cfg.seed);
+    let layout = Layout::new(env.spec());
+    let n = layout.n_agents();
+    let mut buf = ReplayBuffer::new(layout.clone(), sizes.sample_slots);
+    let mut per = Prioritized::new(PerConfig { enabled: true, ..Default::default() }, n, sizes.sample_slots);
+    let mut rng = Pcg64::from_seed_u64(cfg.seed);
+    let obs: Vec<f64> = (0..layout.total_obs).map(|_| rng.next_double()).collect();
+    let act: Vec<f32> = (0..layout.total_act).map(|_| rng.next_f32()).collect();
+    let rew = vec![0.0; n];
+    for _ in 0..sizes.sample_slots {
+        let k = buf.push(&obs, &act, &rew, &obs, false);
+        per.on_push(k);
     }
+    let all: Vec<usize> = (0..sizes.sample_slots).collect();
+    let td: Vec<f32> = (0..sizes.sample_slots).map(|_| rng.next_f32()).collect();
+    per.update(0, &all, &td);
+    let batch = cfg.algo.batch_size;
+    let (mut idx, mut w, mut mb) = (Vec::new(), Vec::new(), Minibatch::default());
+    let mut uniform = Vec::new();
+    let mut prioritized = Vec::new();
+    for _ in 0..sizes.repeats {
+        let t = Instant::now();
+        for _ in 0..sizes.sample_draws {
+            buf.sample_indices(batch, &mut rng, &mut idx);
+            buf.gather(0, &idx, None, &mut mb);
+        }
+        uniform.push(1e6 * t.elapsed().as_secs_f64() / sizes.sample_draws as f64);
+        let t = Instant::now();
+        for _ in 0..sizes.sample_draws {
+            per.sample(0, batch, buf.len(), 0.5, &mut rng, &mut idx, &mut w);
+            buf.gather(0, &idx, None, &mut mb);
+        }
+        prioritized.push(1e6 * t.elapsed().as_secs_f64() / sizes.sample_draws as f64);
+    }
+    (Stat::of(uniform), Stat::of(prioritized))
 }

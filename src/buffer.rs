@@ -48,6 +48,8 @@ pub struct Minibatch {
     pub rew: Vec<f32>,
     /// `[batch]`: the trained agent's terminated flag.
     pub done: Vec<f32>,
+    /// `[batch]` importance weights of the critic loss (PER); empty = all 1.
+    pub weights: Vec<f32>,
 }
 
 /// Ring buffer of joint transitions.
@@ -94,8 +96,8 @@ impl ReplayBuffer {
     }
 
     /// Append one joint transition, overwriting the oldest when full. `obs`/`next_obs` are flat
-    /// over agents, `act` flat over agents, `rew`/`done` one value per agent.
-    pub fn push(&mut self, obs: &[f64], act: &[f32], rew: &[f64], next_obs: &[f64], done: bool) {
+    /// over agents, `act` flat over agents, `rew`/`done` one value per agent. Returns the slot.
+    pub fn push(&mut self, obs: &[f64], act: &[f32], rew: &[f64], next_obs: &[f64], done: bool) -> usize {
         let (to, ta, n) = (self.layout.total_obs, self.layout.total_act, self.layout.n_agents());
         let k = self.next;
         for (d, s) in self.obs[k * to..(k + 1) * to].iter_mut().zip(obs) {
@@ -111,6 +113,7 @@ impl ReplayBuffer {
         self.done[k * n..(k + 1) * n].iter_mut().for_each(|d| *d = f32::from(u8::from(done)));
         self.next = (k + 1) % self.capacity;
         self.len = (self.len + 1).min(self.capacity);
+        k
     }
 
     /// `batch` indices drawn uniformly with replacement from the filled part.

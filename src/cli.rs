@@ -32,6 +32,9 @@ pub enum Command {
         /// Override the run name.
         #[arg(long)]
         name: Option<String>,
+        /// Override the number of compute threads.
+        #[arg(long)]
+        threads: Option<usize>,
         /// Folder that holds the runs.
         #[arg(long, default_value = "runs")]
         runs: PathBuf,
@@ -59,6 +62,9 @@ pub enum Command {
         /// Seed of the evaluation episodes and action noise.
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Compute threads.
+        #[arg(long, default_value_t = 1)]
+        threads: usize,
         /// Act with the softmax mode instead of Gumbel-softmax samples.
         #[arg(long)]
         greedy: bool,
@@ -72,6 +78,15 @@ pub enum Command {
         #[arg(required = true)]
         files: Vec<PathBuf>,
     },
+    /// Results table of finished runs (runs named <group>-s<seed> are grouped over seeds).
+    Report {
+        /// Run folders.
+        #[arg(required = true)]
+        runs: Vec<PathBuf>,
+        /// Episodes at the end of each run that make its final value.
+        #[arg(long, default_value_t = 2000)]
+        window: usize,
+    },
     /// Measure simulator, acting, update and training speed.
     Bench {
         /// Config to measure.
@@ -80,6 +95,9 @@ pub enum Command {
         /// Override the device.
         #[arg(long, value_enum)]
         device: Option<DeviceKind>,
+        /// Override the number of compute threads.
+        #[arg(long)]
+        threads: Option<usize>,
         /// Repeats per measurement (the median is reported).
         #[arg(long, default_value_t = 5)]
         repeats: usize,

@@ -7,6 +7,9 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::algo::per::PerConfig;
+use crate::algo::schedule::EaConfig;
+use crate::augment::Groups;
 use crate::env::scenarios::simple_spread::{BenchmarkCount, SimpleSpread, SpreadReward};
 use crate::env::scenarios::simple_world_comm::{FoodSign, SimpleWorldComm};
 use crate::env::world::{ActionSign, Integrator};
@@ -217,8 +220,16 @@ pub struct AlgoConfig {
     pub buffer_capacity: usize,
     /// Transitions in the buffer before the first update (MADDPG: batch_size · 25).
     pub warmup: usize,
-    /// Environment steps between update rounds.
+    /// Environment steps between update rounds (the training interval τ).
     pub train_every: usize,
+    /// Ordinary updates per agent per interval.
+    pub updates_per_interval: usize,
+    /// Do those updates all on one minibatch (the paper's 1x4) instead of fresh ones (1+1+1+1).
+    pub repeat_minibatch: bool,
+    /// Experience Augmentation: E extra updates on shuffled experience.
+    pub ea: EaConfig,
+    /// Proportional prioritized replay.
+    pub per: PerConfig,
 }
 
 impl Default for AlgoConfig {
@@ -237,6 +248,10 @@ impl Default for AlgoConfig {
             buffer_capacity: 1_000_000,
             warmup: 25_600,
             train_every: 100,
+            updates_per_interval: 1,
+            repeat_minibatch: false,
+            ea: EaConfig::default(),
+            per: PerConfig::default(),
         }
     }
 }
@@ -274,11 +289,18 @@ pub struct RunConfig {
     /// `ndarray` or `flex`.
     #[serde(default = "default_device")]
     pub device: DeviceKind,
+    /// Compute threads for the networks (1 is fastest on 2 cores at these sizes).
+    #[serde(default = "default_threads")]
+    pub threads: usize,
     pub env: EnvConfig,
     #[serde(default)]
     pub algo: AlgoConfig,
     #[serde(default)]
     pub train: TrainConfig,
+}
+
+fn default_threads() -> usize {
+    1
 }
 
 fn default_device() -> DeviceKind {
@@ -360,6 +382,9 @@ impl RunConfig {
         if self.name.trim().is_empty() || self.name.contains(['/', '\\']) || self.name == ".." {
             return err("name", format!("{:?} is not a valid run name", self.name));
         }
+        if self.threads == 0 || self.threads > 256 {
+            return err("threads", format!("{} is outside 1..=256", self.threads));
+        }
         if e.max_steps == 0 {
             return err("env.max_steps", "must be at least 1".into());
         }
@@ -430,6 +455,37 @@ impl RunConfig {
         }
         if a.train_every == 0 {
             return err("algo.train_every", "must be at least 1".into());
+        }
+        if a.updates_per_interval == 0 && a.ea.times == 0 {
+            return err("algo.updates_per_interval", "0 ordinary and 0 EA updates: nothing would train".into());
+        }
+        if a.updates_per_interval > 1000 {
+            return err("algo.updates_per_interval", format!("{} is more than 1000", a.updates_per_interval));
+        }
+        if a.ea.times > 1000 {
+            return err("algo.ea.times", format!("{} is more than 1000", a.ea.times));
+        }
+        let spec = self.env.make(0).spec().clone();
+        let groups = a.ea.groups.clone().unwrap_or_else(|| spec.groups.clone());
+        let groups = Groups::new(groups, &spec).map_err(|m| ConfigError {
+            file: file.to_string(),
+            key: "algo.ea.groups".into(),
+            message: m,
+        })?;
+        if a.ea.times > 0 && !a.ea.include_identity && groups.n_permutations() < 2 {
+            return err("algo.ea.groups", "no group has two members: there is no permutation to augment with".into());
+        }
+        let p = &a.per;
+        if p.enabled {
+            if !(p.alpha >= 0.0 && p.alpha <= 1.0) {
+                return err("algo.per.alpha", format!("{} is outside [0, 1]", p.alpha));
+            }
+            if !(p.beta0 >= 0.0 && p.beta0 <= 1.0) {
+                return err("algo.per.beta0", format!("{} is outside [0, 1]", p.beta0));
+            }
+            if !(p.eps > 0.0 && p.eps.is_finite()) {
+                return err("algo.per.eps", format!("{} must be a positive number", p.eps));
+            }
         }
         if t.episodes == 0 {
             return err("train.episodes", "must be at least 1".into());

@@ -2,6 +2,7 @@
 //! world, with MADDPG/DDPG learners built on burn.
 
 pub mod algo;
+pub mod augment;
 pub mod bench;
 pub mod buffer;
 pub mod checkpoint;
@@ -11,6 +12,7 @@ pub mod conformance;
 pub mod env;
 pub mod eval;
 pub mod nets;
+pub mod report;
 pub mod rng;
 pub mod train;
 
@@ -39,8 +41,14 @@ impl Error {
     }
 }
 
-/// Run `f` on a worker of rayon's pool: burn's ndarray backend hands every op to that pool,
-/// and an op issued from a worker runs there directly instead of waiting for a hand-off.
-pub fn on_worker<R: Send>(f: impl FnOnce() -> R + Send) -> R {
-    rayon::scope(|_| f())
+/// Run `f` on a worker of a rayon pool of `threads` threads. burn's CPU backends hand their ops
+/// to the current rayon pool; an op issued from a worker runs there directly instead of waiting
+/// for a hand-off, and at these matrix sizes one thread is faster than two on 2 cores
+/// (`eamarl bench --threads`).
+pub fn on_worker<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> Result<R, Error> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.max(1))
+        .build()
+        .map_err(|e| Error::Usage(format!("cannot start {threads} compute threads: {e}")))?;
+    Ok(pool.install(f))
 }

@@ -8,7 +8,7 @@ use eamarl::config::RunConfig;
 
 fn run(cli: Cli) -> Result<(), Error> {
     match cli.command {
-        Command::Train { config, seed, episodes, device, name, runs, resume, force, quiet } => {
+        Command::Train { config, seed, episodes, device, name, threads, runs, resume, force, quiet } => {
             let (mut cfg, runs_root, resuming) = match &resume {
                 Some(run_dir) => {
                     let cfg = RunConfig::load(&run_dir.join("config.toml"))?;
@@ -32,6 +32,9 @@ fn run(cli: Cli) -> Result<(), Error> {
             if let Some(n) = name {
                 cfg.name = n;
             }
+            if let Some(t) = threads {
+                cfg.threads = t;
+            }
             cfg.validate("command line")?;
             let opts = eamarl::train::TrainOptions {
                 runs_root,
@@ -39,7 +42,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                 force,
                 progress: !quiet,
             };
-            let summary = eamarl::on_worker(|| eamarl::train::train(&cfg, &opts))?;
+            let summary = eamarl::on_worker(cfg.threads, || eamarl::train::train(&cfg, &opts))??;
             println!(
                 "trained {} episodes ({} steps, {} update rounds) in {:.1} s -> {}",
                 summary.episodes,
@@ -53,8 +56,8 @@ fn run(cli: Cli) -> Result<(), Error> {
             }
             Ok(())
         }
-        Command::Eval { run, checkpoint, episodes, seed, greedy, json } => {
-            let report = eamarl::on_worker(|| eamarl::eval::eval(&run, &checkpoint, episodes, seed, greedy))?;
+        Command::Eval { run, checkpoint, episodes, seed, threads, greedy, json } => {
+            let report = eamarl::on_worker(threads, || eamarl::eval::eval(&run, &checkpoint, episodes, seed, greedy))??;
             if json {
                 println!("{}", serde_json::to_string_pretty(&report).expect("report serialises"));
             } else {
@@ -74,17 +77,32 @@ fn run(cli: Cli) -> Result<(), Error> {
             }
             Ok(())
         }
-        Command::Bench { config, device, repeats, json } => {
+        Command::Report { runs, window } => {
+            if window == 0 {
+                return Err(Error::Usage("--window must be at least 1".into()));
+            }
+            let results = runs
+                .iter()
+                .map(|r| eamarl::report::read_run(r, window))
+                .collect::<Result<Vec<_>, _>>()?;
+            print!("{}", eamarl::report::table(&results, window));
+            Ok(())
+        }
+        Command::Bench { config, device, threads, repeats, json } => {
             let mut cfg = RunConfig::load(&config)?;
             if let Some(d) = device {
                 cfg.device = d;
             }
+            if let Some(t) = threads {
+                cfg.threads = t;
+            }
+            cfg.validate("command line")?;
             if repeats == 0 {
                 return Err(Error::Usage("--repeats must be at least 1".into()));
             }
             let sizes = eamarl::bench::BenchSizes { repeats, ..Default::default() };
             let label = config.display().to_string();
-            let report = eamarl::on_worker(|| eamarl::bench::bench(&cfg, &label, &sizes));
+            let report = eamarl::on_worker(cfg.threads, || eamarl::bench::bench(&cfg, &label, &sizes))?;
             if json {
                 println!("{}", serde_json::to_string_pretty(&report).expect("report serialises"));
             } else {

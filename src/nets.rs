@@ -4,6 +4,7 @@ use burn::module::{Module, Param};
 use burn::nn::Linear;
 use burn::tensor::activation::{relu, softmax};
 use burn::tensor::{Device, Tensor, TensorData};
+use rand::RngCore;
 
 use crate::rng::Pcg64;
 
@@ -88,12 +89,15 @@ impl Mlp {
     }
 }
 
-/// Fill `out` with standard Gumbel noise `g = −ln(−ln u)`, `u ~ U(0, 1)` (float32, as TF's
-/// `random_uniform`; the open interval keeps every value finite).
+/// Fill `out` with standard Gumbel noise `g = −ln(−ln u)`, `u ~ U(0, 1)`.
+///
+/// `u` is drawn and transformed in f64 from the open interval (53 random bits plus half an
+/// ulp), so neither end is ever hit: in f32 the largest such `u` would round to 1 and give
+/// `g = +inf`, which turns a softmax into NaN.
 pub fn gumbel_noise(rng: &mut Pcg64, out: &mut [f32]) {
     for g in out {
-        let u = ((rng.next_u64_pub() >> 40) as f32 + 0.5) * (1.0 / 16_777_216.0);
-        *g = -(-u.ln()).ln();
+        let u = ((rng.next_u64() >> 11) as f64 + 0.5) * (1.0 / 9_007_199_254_740_992.0);
+        *g = (-(-u.ln()).ln()) as f32;
     }
 }
 
@@ -110,4 +114,26 @@ pub fn gumbel_softmax(logits: Tensor<2>, noise: Tensor<2>, temperature: f64) -> 
 /// Upload a host buffer as a `[rows, cols]` tensor.
 pub fn upload(values: Vec<f32>, rows: usize, cols: usize, device: &Device) -> Tensor<2> {
     Tensor::from_data(TensorData::new(values, [rows, cols]), device)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gumbel_noise_is_finite_even_at_the_extremes() {
+        // the largest and smallest u the generator can produce
+        for bits in [u64::MAX >> 11, 0u64] {
+            let u = (bits as f64 + 0.5) * (1.0 / 9_007_199_254_740_992.0);
+            let g = (-(-u.ln()).ln()) as f32;
+            assert!(g.is_finite(), "u = {u} gives {g}");
+        }
+        let mut rng = Pcg64::from_seed_u64(0);
+        let mut out = vec![0.0f32; 100_000];
+        gumbel_noise(&mut rng, &mut out);
+        assert!(out.iter().all(|g| g.is_finite()));
+        let mean = out.iter().map(|&g| g as f64).sum::<f64>() / out.len() as f64;
+        // the standard Gumbel mean is the Euler–Mascheroni constant
+        assert!((mean - 0.5772).abs() < 0.02, "{mean}");
+    }
 }

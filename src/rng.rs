@@ -123,12 +123,6 @@ impl Pcg64 {
         lo + (hi - lo) * self.next_double()
     }
 
-    /// The next raw 64-bit output (the same as `RngCore::next_u64`).
-    #[inline]
-    pub fn next_u64_pub(&mut self) -> u64 {
-        RngCore::next_u64(self)
-    }
-
     /// A float32 in [0, 1) with 24 random bits.
     #[inline]
     pub fn next_f32(&mut self) -> f32 {

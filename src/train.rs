@@ -12,7 +12,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::Error;
 use crate::algo::maddpg::{Maddpg, UpdateStats};
-use crate::buffer::{Layout, Minibatch, ReplayBuffer};
+use crate::algo::per::Prioritized;
+use crate::algo::schedule::Schedule;
+use crate::augment::Groups;
+use crate::buffer::{Layout, ReplayBuffer};
 use crate::checkpoint::{self, TrainState};
 use crate::config::RunConfig;
 use crate::env::{Env, EpisodeMetrics};
@@ -29,6 +32,9 @@ pub struct Trainer {
     pub env: Env,
     pub algo: Maddpg,
     pub buffer: ReplayBuffer,
+    pub schedule: Schedule,
+    /// Priorities, when PER is on.
+    pub per: Option<Prioritized>,
     pub act_rng: Pcg64,
     pub learn_rng: Pcg64,
     /// Finished episodes.
@@ -39,8 +45,6 @@ pub struct Trainer {
     pub rounds: usize,
     obs: Vec<f64>,
     actions: Vec<f32>,
-    idx: Vec<usize>,
-    mb: Minibatch,
     ep_metrics: EpisodeMetrics,
 }
 
@@ -68,7 +72,17 @@ impl Trainer {
         let algo = Maddpg::new(&cfg.algo, layout.clone(), &cfg.device.device(), &mut init_rng);
         let n_act = layout.total_act;
         let ep_metrics = EpisodeMetrics::new(env.spec());
+        let a = &cfg.algo;
+        let groups = a.ea.groups.clone().unwrap_or_else(|| env.spec().groups.clone());
+        let groups = Groups::new(groups, env.spec()).expect("groups were validated with the config");
+        let schedule = Schedule::new(a.updates_per_interval, a.repeat_minibatch, a.ea.clone(), groups, a.batch_size);
+        let per = a
+            .per
+            .enabled
+            .then(|| Prioritized::new(a.per.clone(), layout.n_agents(), a.buffer_capacity));
         Self {
+            schedule,
+            per,
             cfg: cfg.clone(),
             obs: env.observations().to_vec(),
             actions: vec![0.0; n_act],
@@ -80,8 +94,6 @@ impl Trainer {
             episode: 0,
             step: 0,
             rounds: 0,
-            idx: Vec::new(),
-            mb: Minibatch::default(),
             ep_metrics,
         }
     }
@@ -91,16 +103,18 @@ impl Trainer {
         self.buffer.len() >= self.cfg.algo.warmup.max(1)
     }
 
-    /// One update round: each agent in index order samples its own minibatch and updates.
+    /// One training interval: every agent in index order does the schedule's updates, each
+    /// on minibatches it samples itself.
     pub fn update_round(&mut self) -> Vec<UpdateStats> {
-        let n = self.buffer.layout().n_agents();
-        let mut stats = Vec::with_capacity(n);
-        for i in 0..n {
-            self.buffer
-                .sample_indices(self.cfg.algo.batch_size, &mut self.learn_rng, &mut self.idx);
-            self.buffer.gather(i, &self.idx, None, &mut self.mb);
-            stats.push(self.algo.update(i, &self.mb, &mut self.learn_rng));
-        }
+        let total = (self.cfg.train.episodes * self.cfg.env.max_steps).max(1);
+        let progress = self.step as f64 / total as f64;
+        let stats = self.schedule.interval(
+            &mut self.algo,
+            &self.buffer,
+            self.per.as_mut(),
+            progress,
+            &mut self.learn_rng,
+        );
         self.rounds += 1;
         stats
     }
@@ -114,8 +128,12 @@ impl Trainer {
                 .act(&self.obs, false, &mut self.act_rng, &mut self.actions);
             let out = self.env.step(&self.actions);
             let truncated = out.truncated;
-            self.buffer
+            let slot = self
+                .buffer
                 .push(&self.obs, &self.actions, out.rewards, out.observations, out.terminated);
+            if let Some(p) = self.per.as_mut() {
+                p.on_push(slot);
+            }
             self.obs.copy_from_slice(out.observations);
             let m = self.env.step_metrics().to_vec();
             self.ep_metrics.add_step(&m);

@@ -1,1 +1,20 @@
-#[test] fn t(){}
+//! The one integration-test binary: golden conformance, determinism, buffer, augmentation,
+//! learner, checkpoints, CLI and bad-input errors.
+
+#[path = "it/common.rs"]
+mod common;
+
+#[path = "it/golden.rs"]
+mod golden;
+
+#[path = "it/env_props.rs"]
+mod env_props;
+
+#[path = "it/buffer_augment.rs"]
+mod buffer_augment;
+
+#[path = "it/learner.rs"]
+mod learner;
+
+#[path = "it/cli.rs"]
+mod cli;

@@ -43,10 +43,12 @@ pub struct AgentNets {
 }
 
 /// Losses of one update.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct UpdateStats {
     pub critic_loss: f32,
     pub actor_loss: f32,
+    /// |Q_i(o, a) − y| per sample, when asked for (PER priorities).
+    pub td_abs: Vec<f32>,
 }
 
 /// All agents' learners.
@@ -62,7 +64,8 @@ pub struct Maddpg {
     noise: Vec<f32>,
 }
 
-fn adam(cfg: &AlgoConfig) -> ModuleOptimizer {
+/// Adam with TensorFlow's epsilon and per-tensor gradient-norm clipping, as openai/maddpg.
+pub fn adam(cfg: &AlgoConfig) -> ModuleOptimizer {
     AdamConfig::new()
         .with_epsilon(cfg.adam_eps as f32)
         .with_grad_clipping(Some(GradientClippingConfig::Norm(cfg.grad_clip as f32)))
@@ -133,7 +136,8 @@ impl Maddpg {
 
     /// One full update of agent `i` on `mb` (critic step, actor step, soft target updates).
     /// Gumbel noise is drawn from `rng`: first the targets' (all agents), then the actor's.
-    pub fn update(&mut self, i: usize, mb: &Minibatch, rng: &mut Pcg64) -> UpdateStats {
+    /// Non-empty `mb.weights` weight the critic loss (PER); `want_td` returns |δ| per sample.
+    pub fn update(&mut self, i: usize, mb: &Minibatch, want_td: bool, rng: &mut Pcg64) -> UpdateStats {
         let l = &self.layout;
         let cfg = &self.cfg;
         let b = mb.batch;
@@ -168,7 +172,7 @@ impl Maddpg {
         let not_done = upload(mb.done.iter().map(|d| 1.0 - d).collect(), b, 1, &self.device);
         let y = rew.add(not_done.mul(q_next).mul_scalar(cfg.gamma));
 
-        // --- 2. critic step: L_Q = mean (Q_i(o, a) − y)²
+        // --- 2. critic step: L_Q = mean w·(Q_i(o, a) − y)²  (w = 1 without PER)
         let x = upload(mb.critic_in.clone(), b, width, &self.train_device);
         let critic_x = match cfg.kind {
             AlgoKind::Maddpg => x.clone(),
@@ -179,7 +183,19 @@ impl Maddpg {
         };
         let agent = &mut self.agents[i];
         let q = agent.critic.forward(critic_x);
-        let critic_loss = q.sub(Tensor::from_inner(y)).square().mean();
+        let td = q.sub(Tensor::from_inner(y));
+        let td_abs = if want_td {
+            let d = td.clone().inner().abs().into_data();
+            d.as_slice::<f32>().expect("f32 td errors").to_vec()
+        } else {
+            Vec::new()
+        };
+        let sq = td.square();
+        let critic_loss = if mb.weights.is_empty() {
+            sq.mean()
+        } else {
+            sq.mul(upload(mb.weights.clone(), b, 1, &self.train_device)).mean()
+        };
         let critic_loss_value = critic_loss.clone().into_scalar::<f32>();
         let grads = GradientsParams::from_grads(critic_loss.backward(), &agent.critic);
         agent.critic = agent.critic_optim.step(cfg.lr, agent.critic.clone(), grads);
@@ -210,14 +226,13 @@ impl Maddpg {
         agent.acting = agent.actor.valid();
 
         // --- 4. soft target updates: actor first, then critic
-        let ta_old = std::mem::replace(&mut agent.target_actor, agent.acting.clone());
-        agent.target_actor = ta_old.polyak_from(&agent.actor, cfg.tau);
-        let tc_old = std::mem::replace(&mut agent.target_critic, agent.acting.clone());
-        agent.target_critic = tc_old.polyak_from(&agent.critic, cfg.tau);
+        agent.target_actor = agent.target_actor.clone().polyak_from(&agent.actor, cfg.tau);
+        agent.target_critic = agent.target_critic.clone().polyak_from(&agent.critic, cfg.tau);
 
         UpdateStats {
             critic_loss: critic_loss_value,
             actor_loss: actor_loss_value,
+            td_abs,
         }
     }
 

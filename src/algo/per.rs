@@ -1,0 +1,162 @@
+//! Proportional prioritized replay (Schaul et al. 2015; `paper-spec.md` §1.4).
+//!
+//! One [`SumTree`] per agent over the buffer's slots: agent i's priority of slot k is
+//! (|δ_i| + ε)^α with δ_i its critic's TD error there. New transitions enter at the current
+//! maximum priority. Sampling is stratified-proportional, and importance weights
+//! w_k = (len · P(k))^−β are normalised by the minibatch maximum.
+
+use crate::rng::Pcg64;
+
+/// A binary sum tree over `capacity` leaves: O(log n) update and prefix search.
+#[derive(Clone, Debug)]
+pub struct SumTree {
+    /// Leaves start at `size`; node k's children are 2k and 2k + 1; node 1 is the root.
+    nodes: Vec<f64>,
+    size: usize,
+    capacity: usize,
+}
+
+impl SumTree {
+    pub fn new(capacity: usize) -> Self {
+        let size = capacity.next_power_of_two().max(1);
+        Self {
+            nodes: vec![0.0; 2 * size],
+            size,
+            capacity,
+        }
+    }
+
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// Sum of all priorities.
+    pub fn total(&self) -> f64 {
+        self.nodes[1]
+    }
+
+    pub fn get(&self, k: usize) -> f64 {
+        self.nodes[self.size + k]
+    }
+
+    /// Set leaf `k` to `p` and refresh its ancestors.
+    pub fn set(&mut self, k: usize, p: f64) {
+        let mut i = self.size + k;
+        self.nodes[i] = p;
+        while i > 1 {
+            i /= 2;
+            self.nodes[i] = self.nodes[2 * i] + self.nodes[2 * i + 1];
+        }
+    }
+
+    /// The leaf whose prefix-sum interval contains `u` (0 ≤ u < total).
+    pub fn find(&self, mut u: f64) -> usize {
+        let mut i = 1;
+        while i < self.size {
+            let left = self.nodes[2 * i];
+            if u < left {
+                i *= 2;
+            } else {
+                u -= left;
+                i = 2 * i + 1;
+            }
+        }
+        // rounding can walk past the last non-zero leaf: step back to a valid one
+        let mut k = (i - self.size).min(self.capacity - 1);
+        while self.get(k) == 0.0 && k > 0 {
+            k -= 1;
+        }
+        k
+    }
+}
+
+/// PER settings.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PerConfig {
+    /// Use prioritized replay.
+    pub enabled: bool,
+    /// Priority exponent α.
+    pub alpha: f64,
+    /// Initial importance exponent β, annealed linearly to 1 over the run.
+    pub beta0: f64,
+    /// Added to |δ| so no transition gets zero priority.
+    pub eps: f64,
+}
+
+impl Default for PerConfig {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            alpha: 0.6,
+            beta0: 0.4,
+            eps: 1e-6,
+        }
+    }
+}
+
+/// Per-agent priorities over the replay buffer's slots.
+#[derive(Clone, Debug)]
+pub struct Prioritized {
+    pub cfg: PerConfig,
+    trees: Vec<SumTree>,
+    /// Largest priority (already raised to α) seen per agent.
+    max_p: Vec<f64>,
+}
+
+impl Prioritized {
+    pub fn new(cfg: PerConfig, n_agents: usize, capacity: usize) -> Self {
+        Self {
+            cfg,
+            trees: (0..n_agents).map(|_| SumTree::new(capacity)).collect(),
+            max_p: vec![1.0; n_agents],
+        }
+    }
+
+    /// A new transition at slot `k`: every agent gives it its current maximum priority.
+    pub fn on_push(&mut self, k: usize) {
+        for (t, &m) in self.trees.iter_mut().zip(&self.max_p) {
+            t.set(k, m);
+        }
+    }
+
+    /// Stratified proportional sample of `batch` slots for `agent`, with IS weights for
+    /// exponent `beta`, normalised by their maximum. `len` is the buffer's fill.
+    pub fn sample(&self, agent: usize, batch: usize, len: usize, beta: f64, rng: &mut Pcg64, idx: &mut Vec<usize>, weights: &mut Vec<f32>) {
+        let t = &self.trees[agent];
+        let total = t.total();
+        let seg = total / batch as f64;
+        idx.clear();
+        weights.clear();
+        let mut max_w = 0.0f64;
+        let mut raw = Vec::with_capacity(batch);
+        for b in 0..batch {
+            let u = (b as f64 + rng.next_double()) * seg;
+            let k = t.find(u.min(total * (1.0 - f64::EPSILON)));
+            let p = t.get(k) / total;
+            let w = (len as f64 * p).powf(-beta);
+            max_w = max_w.max(w);
+            idx.push(k);
+            raw.push(w);
+        }
+        weights.extend(raw.iter().map(|w| (w / max_w) as f32));
+    }
+
+    /// New priorities from agent's absolute TD errors at `idx`.
+    pub fn update(&mut self, agent: usize, idx: &[usize], td_abs: &[f32]) {
+        for (&k, &d) in idx.iter().zip(td_abs) {
+            let p = (d as f64 + self.cfg.eps).powf(self.cfg.alpha);
+            self.max_p[agent] = self.max_p[agent].max(p);
+            self.trees[agent].set(k, p);
+        }
+    }
+
+    /// β after `progress` ∈ [0, 1] of the run.
+    pub fn beta(&self, progress: f64) -> f64 {
+        self.cfg.beta0 + (1.0 - self.cfg.beta0) * progress.clamp(0.0, 1.0)
+    }
+
+    pub fn tree(&self, agent: usize) -> &SumTree {
+        &self.trees[agent]
+    }
+}

@@ -1,0 +1,140 @@
+//! The update schedule: one description for every row of the paper's experiments
+//! (`paper-spec.md` §1.3–§1.4).
+//!
+//! Every `train_every` environment steps (once the buffer is warm), each agent i in index
+//! order does `updates_per_interval` ordinary MADDPG updates (each on a fresh minibatch, or all
+//! on one when `repeat_minibatch`), then `ea.times` (E) extra updates on shuffled minibatches:
+//! fresh samples (or the agent's own minibatch) in which each sample (or the whole batch) gets a
+//! σ drawn from the feasible permutations without the identity. Every update is a full
+//! MADDPG update with its soft target update.
+//!
+//! | config       | train_every | updates | repeat | E  |
+//! |--------------|-------------|---------|--------|----|
+//! | maddpg       | 100         | 1       | no     | 0  |
+//! | t25          | 25          | 1       | no     | 0  |
+//! | fresh4       | 100         | 4       | no     | 0  |
+//! | repeat4      | 100         | 4       | yes    | 0  |
+//! | eaE          | 100         | 1       | no     | E  |
+
+use serde::{Deserialize, Serialize};
+
+use crate::algo::maddpg::{Maddpg, UpdateStats};
+use crate::algo::per::Prioritized;
+use crate::augment::{Groups, PermutationMode, sample_slots};
+use crate::buffer::{Minibatch, ReplayBuffer};
+use crate::rng::Pcg64;
+
+/// Which minibatch the E extra updates permute.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EaMinibatch {
+    /// A freshly sampled minibatch per extra update (the paper's reading).
+    Fresh,
+    /// The agent's own minibatch of its ordinary update, re-permuted each time.
+    Own,
+}
+
+/// Experience Augmentation settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EaConfig {
+    /// E: extra updates per agent per interval on shuffled experience (0 = plain MADDPG).
+    pub times: usize,
+    /// `per_sample` (each sample its own σ) or `per_batch`.
+    pub permutation: PermutationMode,
+    /// Allow σ = identity among the shuffles.
+    pub include_identity: bool,
+    /// `fresh` minibatches for the extra updates, or the agent's `own`.
+    pub minibatch: EaMinibatch,
+    /// Override of the scenario's homogeneous groups (agent indices); must be homogeneous.
+    pub groups: Option<Vec<Vec<usize>>>,
+}
+
+impl Default for EaConfig {
+    fn default() -> Self {
+        Self {
+            times: 0,
+            permutation: PermutationMode::PerSample,
+            include_identity: false,
+            minibatch: EaMinibatch::Fresh,
+            groups: None,
+        }
+    }
+}
+
+/// The per-interval update plan, with its scratch buffers.
+pub struct Schedule {
+    pub updates_per_interval: usize,
+    pub repeat_minibatch: bool,
+    pub ea: EaConfig,
+    pub groups: Groups,
+    pub batch: usize,
+    idx: Vec<usize>,
+    weights: Vec<f32>,
+    slots: Vec<usize>,
+    mb: Minibatch,
+}
+
+impl Schedule {
+    pub fn new(updates_per_interval: usize, repeat_minibatch: bool, ea: EaConfig, groups: Groups, batch: usize) -> Self {
+        Self {
+            updates_per_interval,
+            repeat_minibatch,
+            ea,
+            groups,
+            batch,
+            idx: Vec::new(),
+            weights: Vec::new(),
+            slots: Vec::new(),
+            mb: Minibatch::default(),
+        }
+    }
+
+    /// Updates per agent per interval.
+    pub fn updates_per_agent(&self) -> usize {
+        self.updates_per_interval + self.ea.times
+    }
+
+    /// Draw minibatch indices (uniform, or proportional with IS weights under PER).
+    fn sample(&mut self, agent: usize, buffer: &ReplayBuffer, per: Option<&Prioritized>, beta: f64, rng: &mut Pcg64) {
+        match per {
+            Some(p) => p.sample(agent, self.batch, buffer.len(), beta, rng, &mut self.idx, &mut self.weights),
+            None => {
+                buffer.sample_indices(self.batch, rng, &mut self.idx);
+                self.weights.clear();
+            }
+        }
+    }
+
+    /// One interval for every agent, in index order. `progress` ∈ [0, 1] anneals PER's β.
+    pub fn interval(&mut self, algo: &mut Maddpg, buffer: &ReplayBuffer, mut per: Option<&mut Prioritized>, progress: f64, rng: &mut Pcg64) -> Vec<UpdateStats> {
+        let beta = per.as_ref().map_or(1.0, |p| p.beta(progress));
+        let n = buffer.layout().n_agents();
+        let mut stats = Vec::with_capacity(n * self.updates_per_agent());
+        for i in 0..n {
+            for u in 0..self.updates_per_interval {
+                if u == 0 || !self.repeat_minibatch {
+                    self.sample(i, buffer, per.as_deref(), beta, rng);
+                }
+                buffer.gather(i, &self.idx, None, &mut self.mb);
+                self.mb.weights.clone_from(&self.weights);
+                let s = algo.update(i, &self.mb, per.is_some(), rng);
+                if let Some(p) = per.as_deref_mut() {
+                    p.update(i, &self.idx, &s.td_abs);
+                }
+                stats.push(s);
+            }
+            for _ in 0..self.ea.times {
+                if self.ea.minibatch == EaMinibatch::Fresh || self.updates_per_interval == 0 {
+                    self.sample(i, buffer, per.as_deref(), beta, rng);
+                }
+                sample_slots(&self.groups, self.ea.permutation, self.ea.include_identity, self.idx.len(), rng, &mut self.slots);
+                buffer.gather(i, &self.idx, Some(&self.slots), &mut self.mb);
+                self.mb.weights.clone_from(&self.weights);
+                // shuffled samples are other transitions than slot k's: they leave priorities alone
+                stats.push(algo.update(i, &self.mb, false, rng));
+            }
+        }
+        stats
+    }
+}

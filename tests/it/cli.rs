@@ -1,0 +1,155 @@
+//! The binary end to end: train → eval, resume, conformance, and every bad-input error.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use crate::common::{TempDir, root};
+
+fn eamarl(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_eamarl"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("the binary runs")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).to_string()
+}
+
+/// The process failed with exit code 2 and one clear line on stderr containing `needles`.
+fn assert_clean_error(o: &Output, needles: &[&str]) {
+    let e = stderr(o);
+    assert_eq!(o.status.code(), Some(2), "stderr: {e}");
+    assert!(!e.contains("panicked"), "panic: {e}");
+    assert_eq!(e.trim().lines().count(), 1, "not one line: {e}");
+    for n in needles {
+        assert!(e.contains(n), "{e:?} lacks {n:?}");
+    }
+}
+
+fn csv_rows(p: &Path) -> Vec<String> {
+    std::fs::read_to_string(p).unwrap().lines().map(String::from).collect()
+}
+
+#[test]
+fn smoke_config_trains_evaluates_and_resumes() {
+    let runs = TempDir::new("cli");
+    let r = runs.path().to_str().unwrap();
+    let o = eamarl(&["train", "--config", "configs/smoke.toml", "--runs", r, "--episodes", "20", "--quiet"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let dir = runs.path().join("smoke");
+    for f in ["config.toml", "metrics.csv", "summary.json", "checkpoints/latest", "checkpoints/ep0000020/state.json"] {
+        assert!(dir.join(f).exists(), "{f} missing");
+    }
+    let rows = csv_rows(&dir.join("metrics.csv"));
+    assert_eq!(rows[0], "episode,step,wall_s,distance,collision,reward,critic_loss,actor_loss");
+    assert_eq!(rows.len(), 3);
+    // a second run of the same name is refused
+    let o = eamarl(&["train", "--config", "configs/smoke.toml", "--runs", r, "--quiet"]);
+    assert_clean_error(&o, &["exists", "--resume"]);
+    // resume to 40 episodes: counters continue, rows are appended
+    let o = eamarl(&["train", "--resume", dir.to_str().unwrap(), "--episodes", "40", "--quiet"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rows = csv_rows(&dir.join("metrics.csv"));
+    assert_eq!(rows.len(), 5, "{rows:?}");
+    assert!(rows[3].starts_with("30,750,"), "{rows:?}");
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["episodes"], 40);
+    assert_eq!(summary["steps"], 1000);
+    // eval, table and JSON; the same seed gives the same numbers
+    let o = eamarl(&["eval", "--run", dir.to_str().unwrap(), "--episodes", "4"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(table.contains("ep0000040") && table.contains("distance") && table.contains("collision"), "{table}");
+    let j1 = eamarl(&["eval", "--run", dir.to_str().unwrap(), "--episodes", "4", "--checkpoint", "20", "--json"]);
+    let j2 = eamarl(&["eval", "--run", dir.to_str().unwrap(), "--episodes", "4", "--checkpoint", "20", "--json"]);
+    assert_eq!(j1.stdout, j2.stdout);
+    let v: serde_json::Value = serde_json::from_slice(&j1.stdout).unwrap();
+    assert_eq!(v["trained_episodes"], 20);
+    assert!(v["metrics"][1]["mean"].as_f64().unwrap() >= 75.0, "self-collisions count: ≥ N·T");
+    let greedy = eamarl(&["eval", "--run", dir.to_str().unwrap(), "--episodes", "4", "--checkpoint", "20", "--json", "--greedy"]);
+    assert_ne!(greedy.stdout, j1.stdout);
+    // a checkpoint that does not exist
+    let o = eamarl(&["eval", "--run", dir.to_str().unwrap(), "--checkpoint", "7"]);
+    assert_clean_error(&o, &["ep0000007", "no such checkpoint"]);
+}
+
+#[test]
+fn corrupt_and_foreign_checkpoints_are_clear_errors() {
+    let runs = TempDir::new("cli");
+    let r = runs.path().to_str().unwrap();
+    let o = eamarl(&["train", "--config", "configs/smoke.toml", "--runs", r, "--episodes", "20", "--quiet"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let dir = runs.path().join("smoke");
+    let d = dir.to_str().unwrap();
+    // truncated network file
+    let f = dir.join("checkpoints/ep0000020/agent1_critic.bpk");
+    let bytes = std::fs::read(&f).unwrap();
+    std::fs::write(&f, &bytes[..bytes.len() / 2]).unwrap();
+    assert_clean_error(&eamarl(&["eval", "--run", d]), &["agent1_critic.bpk"]);
+    std::fs::write(&f, b"not a burnpack file").unwrap();
+    assert_clean_error(&eamarl(&["eval", "--run", d]), &["agent1_critic.bpk"]);
+    // a network file of another shape
+    std::fs::copy(dir.join("checkpoints/ep0000020/agent1_actor.bpk"), &f).unwrap();
+    assert_clean_error(&eamarl(&["eval", "--run", d]), &["agent1_critic.bpk"]);
+    // corrupt state file
+    std::fs::write(dir.join("checkpoints/ep0000020/state.json"), "{\"version\": 1").unwrap();
+    assert_clean_error(&eamarl(&["eval", "--run", d]), &["state.json"]);
+    // a run whose config was changed to other network sizes: foreign checkpoint
+    let o = eamarl(&["train", "--config", "configs/smoke.toml", "--runs", r, "--name", "b", "--episodes", "20", "--quiet"]);
+    assert!(o.status.success());
+    let cfg = dir.with_file_name("b").join("config.toml");
+    let text = std::fs::read_to_string(&cfg).unwrap().replace("hidden = 16", "hidden = 32");
+    std::fs::write(&cfg, text).unwrap();
+    assert_clean_error(&eamarl(&["eval", "--run", dir.with_file_name("b").to_str().unwrap()]), &["state.json", "different setup"]);
+    // no checkpoint at all
+    assert_clean_error(&eamarl(&["eval", "--run", r]), &["config.toml"]);
+}
+
+#[test]
+fn bad_configs_name_the_file_and_the_key() {
+    let dir = TempDir::new("cfg");
+    let base = std::fs::read_to_string(root().join("configs/smoke.toml")).unwrap();
+    let cases: [(&str, &str, &[&str]); 9] = [
+        ("unknown.toml", "batch_size = 32\nbogus = 1\n", &["unknown.toml", "algo", "bogus"]),
+        ("type.toml", "batch_size = \"big\"\n", &["type.toml", "algo.batch_size"]),
+        ("batch0.toml", "batch_size = 0\n", &["batch0.toml", "algo.batch_size"]),
+        ("gamma.toml", "batch_size = 32\ngamma = 1.5\n", &["gamma.toml", "algo.gamma"]),
+        ("gamma0.toml", "batch_size = 32\ngamma = 0.0\n", &["gamma0.toml", "algo.gamma"]),
+        ("cap.toml", "batch_size = 5000\n", &["cap.toml", "algo.buffer_capacity"]),
+        ("lr.toml", "batch_size = 32\nlr = -1.0\n", &["lr.toml", "algo.lr"]),
+        ("ea.toml", "batch_size = 32\n[algo.ea]\ntimes = 2\ngroups = [[0], [1], [2]]\n", &["ea.toml", "algo.ea.groups"]),
+        ("syntax.toml", "batch_size = = 3\n", &["syntax.toml"]),
+    ];
+    for (name, algo_tail, needles) in cases {
+        let text = base.replace("batch_size = 32\n", algo_tail);
+        let p = dir.path().join(name);
+        std::fs::write(&p, text).unwrap();
+        let o = eamarl(&["train", "--config", p.to_str().unwrap(), "--runs", dir.path().to_str().unwrap(), "--quiet"]);
+        assert_clean_error(&o, needles);
+    }
+    let o = eamarl(&["train", "--config", "configs/nope.toml", "--quiet"]);
+    assert_clean_error(&o, &["configs/nope.toml", "cannot read"]);
+    let p = dir.path().join("ok.toml");
+    std::fs::write(&p, &base).unwrap();
+    let o = eamarl(&["train", "--config", p.to_str().unwrap(), "--episodes", "0", "--quiet"]);
+    assert_clean_error(&o, &["train.episodes"]);
+    let o = eamarl(&["bench", "--config", "configs/nope.toml"]);
+    assert_clean_error(&o, &["configs/nope.toml"]);
+}
+
+#[test]
+fn conformance_command_checks_every_golden_file() {
+    let mut args = vec!["conformance".to_string()];
+    for e in std::fs::read_dir(root().join("tests/golden")).unwrap() {
+        args.push(e.unwrap().path().to_str().unwrap().to_string());
+    }
+    let a: Vec<&str> = args.iter().map(String::as_str).collect();
+    let o = eamarl(&a);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout).to_string();
+    assert_eq!(out.lines().filter(|l| l.starts_with("PASS")).count(), args.len() - 1, "{out}");
+    let o = eamarl(&["conformance", "configs/smoke.toml"]);
+    assert_clean_error(&o, &["configs/smoke.toml", "not valid JSON"]);
+}

@@ -1,0 +1,51 @@
+//! Helpers shared by the tests.
+
+use std::path::{Path, PathBuf};
+
+use eamarl::config::RunConfig;
+
+/// The repository root.
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// A fresh empty folder under the system temp dir, removed when dropped.
+pub struct TempDir(pub PathBuf);
+
+impl TempDir {
+    pub fn new(tag: &str) -> Self {
+        use std::sync::atomic::{AtomicUsize, Ordering};
+        static N: AtomicUsize = AtomicUsize::new(0);
+        let p = std::env::temp_dir().join(format!(
+            "eamarl-test-{tag}-{}-{}",
+            std::process::id(),
+            N.fetch_add(1, Ordering::SeqCst)
+        ));
+        let _ = std::fs::remove_dir_all(&p);
+        std::fs::create_dir_all(&p).unwrap();
+        Self(p)
+    }
+    pub fn path(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// The smoke config, with optional TOML appended (later keys must be in new tables).
+pub fn smoke() -> RunConfig {
+    RunConfig::load(&root().join("configs/smoke.toml")).unwrap()
+}
+
+/// A small config: spread with tiny networks and a tiny buffer.
+pub fn tiny(extra_algo: &str) -> RunConfig {
+    let text = format!(
+        "name = \"tiny\"\nseed = 3\n[env]\nscenario = \"simple_spread\"\n[algo]\nhidden = 16\nbatch_size = 32\n\
+         buffer_capacity = 1000\nwarmup = 100\ntrain_every = 25\n{extra_algo}\n[train]\nepisodes = 12\nlog_every = 4\nsave_every = 6\n"
+    );
+    RunConfig::from_toml(&text, "tiny.toml").unwrap()
+}
