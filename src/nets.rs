@@ -91,14 +91,21 @@ impl Mlp {
 
 /// Fill `out` with standard Gumbel noise `g = −ln(−ln u)`, `u ~ U(0, 1)`.
 ///
-/// `u` is drawn and transformed in f64 from the open interval (53 random bits plus half an
-/// ulp), so neither end is ever hit: in f32 the largest such `u` would round to 1 and give
-/// `g = +inf`, which turns a softmax into NaN.
+/// `u = (k + 1/2)·2⁻⁵²` for a random 52-bit `k` is transformed in f64: every such value is
+/// exactly representable and lies strictly inside (0, 1), so `g` is always finite. (In f32, or
+/// with 53 bits, the largest `u` rounds to 1 and gives `g = +inf`, which turns a softmax into
+/// NaN.)
 pub fn gumbel_noise(rng: &mut Pcg64, out: &mut [f32]) {
     for g in out {
-        let u = ((rng.next_u64() >> 11) as f64 + 0.5) * (1.0 / 9_007_199_254_740_992.0);
-        *g = (-(-u.ln()).ln()) as f32;
+        *g = gumbel_of(rng.next_u64() >> 12);
     }
+}
+
+/// The Gumbel value of 52 random bits `k`.
+#[inline]
+fn gumbel_of(k: u64) -> f32 {
+    let u = (k as f64 + 0.5) * (1.0 / 4_503_599_627_370_496.0);
+    (-(-u.ln()).ln()) as f32
 }
 
 /// Gumbel-softmax sample `softmax((logits + g) / temperature)` over the last dimension.
@@ -123,10 +130,9 @@ mod tests {
     #[test]
     fn gumbel_noise_is_finite_even_at_the_extremes() {
         // the largest and smallest u the generator can produce
-        for bits in [u64::MAX >> 11, 0u64] {
-            let u = (bits as f64 + 0.5) * (1.0 / 9_007_199_254_740_992.0);
-            let g = (-(-u.ln()).ln()) as f32;
-            assert!(g.is_finite(), "u = {u} gives {g}");
+        for k in [u64::MAX >> 12, 0u64] {
+            let g = gumbel_of(k);
+            assert!(g.is_finite(), "k = {k} gives {g}");
         }
         let mut rng = Pcg64::from_seed_u64(0);
         let mut out = vec![0.0f32; 100_000];

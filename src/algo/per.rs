@@ -50,23 +50,39 @@ impl SumTree {
     }
 
     /// The leaf whose prefix-sum interval contains `u` (0 ≤ u < total).
-    pub fn find(&self, mut u: f64) -> usize {
-        let mut i = 1;
-        while i < self.size {
-            let left = self.nodes[2 * i];
-            if u < left {
-                i *= 2;
-            } else {
-                u -= left;
-                i = 2 * i + 1;
+    pub fn find(&self, u: f64) -> usize {
+        let mut out = [0];
+        self.find_many(&[u], &mut out);
+        out[0]
+    }
+
+    /// [`SumTree::find`] for many values at once, descending level by level: the loads of one
+    /// level are independent, so the CPU overlaps their cache misses instead of waiting for
+    /// one root-to-leaf chain at a time.
+    pub fn find_many(&self, us: &[f64], out: &mut [usize]) {
+        let mut rem = us.to_vec();
+        out.iter_mut().for_each(|i| *i = 1);
+        let mut width = 1;
+        while width < self.size {
+            for (i, u) in out.iter_mut().zip(rem.iter_mut()) {
+                let left = self.nodes[2 * *i];
+                if *u < left {
+                    *i *= 2;
+                } else {
+                    *u -= left;
+                    *i = 2 * *i + 1;
+                }
             }
+            width *= 2;
         }
-        // rounding can walk past the last non-zero leaf: step back to a valid one
-        let mut k = (i - self.size).min(self.capacity - 1);
-        while self.get(k) == 0.0 && k > 0 {
-            k -= 1;
+        for i in out.iter_mut() {
+            // rounding can walk past the last non-zero leaf: step back to a valid one
+            let mut k = (*i - self.size).min(self.capacity - 1);
+            while self.get(k) == 0.0 && k > 0 {
+                k -= 1;
+            }
+            *i = k;
         }
-        k
     }
 }
 
@@ -126,20 +142,16 @@ impl Prioritized {
         let t = &self.trees[agent];
         let total = t.total();
         let seg = total / batch as f64;
-        idx.clear();
+        let us: Vec<f64> = (0..batch)
+            .map(|b| ((b as f64 + rng.next_double()) * seg).min(total * (1.0 - f64::EPSILON)))
+            .collect();
+        idx.resize(batch, 0);
+        t.find_many(&us, idx);
+        // w_k = (len · P(k))^−β, normalised by the largest (the least likely slot's)
+        let p_min = idx.iter().map(|&k| t.get(k)).fold(f64::INFINITY, f64::min) / total;
+        let w_max = (len as f64 * p_min).powf(-beta);
         weights.clear();
-        let mut max_w = 0.0f64;
-        let mut raw = Vec::with_capacity(batch);
-        for b in 0..batch {
-            let u = (b as f64 + rng.next_double()) * seg;
-            let k = t.find(u.min(total * (1.0 - f64::EPSILON)));
-            let p = t.get(k) / total;
-            let w = (len as f64 * p).powf(-beta);
-            max_w = max_w.max(w);
-            idx.push(k);
-            raw.push(w);
-        }
-        weights.extend(raw.iter().map(|w| (w / max_w) as f32));
+        weights.extend(idx.iter().map(|&k| ((len as f64 * t.get(k) / total).powf(-beta) / w_max) as f32));
     }
 
     /// New priorities from agent's absolute TD errors at `idx`.

@@ -119,7 +119,7 @@ fn bad_configs_name_the_file_and_the_key() {
         ("gamma0.toml", "batch_size = 32\ngamma = 0.0\n", &["gamma0.toml", "algo.gamma"]),
         ("cap.toml", "batch_size = 5000\n", &["cap.toml", "algo.buffer_capacity"]),
         ("lr.toml", "batch_size = 32\nlr = -1.0\n", &["lr.toml", "algo.lr"]),
-        ("ea.toml", "batch_size = 32\n[algo.ea]\ntimes = 2\ngroups = [[0], [1], [2]]\n", &["ea.toml", "algo.ea.groups"]),
+        ("ea.toml", "batch_size = 32\nea = { times = 2, groups = [[0], [1], [2]] }\n", &["ea.toml", "algo.ea.groups"]),
         ("syntax.toml", "batch_size = = 3\n", &["syntax.toml"]),
     ];
     for (name, algo_tail, needles) in cases {

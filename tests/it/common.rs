@@ -36,11 +36,6 @@ impl Drop for TempDir {
     }
 }
 
-/// The smoke config, with optional TOML appended (later keys must be in new tables).
-pub fn smoke() -> RunConfig {
-    RunConfig::load(&root().join("configs/smoke.toml")).unwrap()
-}
-
 /// A small config: spread with tiny networks and a tiny buffer.
 pub fn tiny(extra_algo: &str) -> RunConfig {
     let text = format!(

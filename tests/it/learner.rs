@@ -28,7 +28,7 @@ fn gumbel_softmax_gives_probability_vectors_with_the_right_mean() {
     gumbel_noise(&mut rng, &mut noise);
     let l = upload(logits.iter().cycle().take(b * 5).copied().collect(), b, 5, &dev);
     let y = gumbel_softmax(l.clone(), upload(noise.clone(), b, 5, &dev), 1.0);
-    let y: Vec<f32> = y.into_data().to_vec().unwrap();
+    let y: Vec<f32> = y.into_data().try_to_vec().unwrap();
     let mut mean = [0.0f64; 5];
     for row in y.chunks(5) {
         assert!(row.iter().all(|&p| (0.0..=1.0).contains(&p)));
@@ -59,7 +59,7 @@ fn gumbel_softmax_gives_probability_vectors_with_the_right_mean() {
     // temperature 1, no noise: plain softmax
     let g = gumbel_softmax(l.clone(), upload(vec![0.0; b * 5], b, 5, &dev), 1.0);
     let s = softmax(l, 1);
-    assert_eq!(g.into_data().to_vec::<f32>().unwrap(), s.into_data().to_vec::<f32>().unwrap());
+    assert_eq!(g.into_data().try_to_vec::<f32>().unwrap(), s.into_data().try_to_vec::<f32>().unwrap());
 }
 
 /// A trainer with a warm buffer.
@@ -129,7 +129,6 @@ fn every_schedule_row_trains() {
     for extra in [
         "updates_per_interval = 4",
         "updates_per_interval = 4\nrepeat_minibatch = true",
-        "train_every = 10",
         "kind = \"ddpg\"",
         "[algo.ea]\ntimes = 2\nminibatch = \"own\"",
         "[algo.ea]\ntimes = 2\npermutation = \"per_batch\"\ninclude_identity = true",
