@@ -86,6 +86,9 @@ pub enum Command {
         /// Episodes at the end of each run that make its final value.
         #[arg(long, default_value_t = 2000)]
         window: usize,
+        /// End the window at this episode instead of each run's last row.
+        #[arg(long)]
+        at: Option<usize>,
     },
     /// Measure simulator, acting, update and training speed.
     Bench {

@@ -77,13 +77,13 @@ fn run(cli: Cli) -> Result<(), Error> {
             }
             Ok(())
         }
-        Command::Report { runs, window } => {
+        Command::Report { runs, window, at } => {
             if window == 0 {
                 return Err(Error::Usage("--window must be at least 1".into()));
             }
             let results = runs
                 .iter()
-                .map(|r| eamarl::report::read_run(r, window))
+                .map(|r| eamarl::report::read_run(r, window, at))
                 .collect::<Result<Vec<_>, _>>()?;
             print!("{}", eamarl::report::table(&results, window));
             Ok(())

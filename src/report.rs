@@ -19,11 +19,9 @@ pub struct RunResult {
     pub episodes: usize,
 }
 
+/// An input that cannot be read is bad input (exit 2), like a malformed one.
 fn io(path: &Path, e: impl std::fmt::Display) -> Error {
-    Error::Io {
-        path: path.display().to_string(),
-        message: e.to_string(),
-    }
+    Error::Usage(format!("{}: cannot read: {e}", path.display()))
 }
 
 fn bad(path: &Path, field: &str, msg: &str) -> Error {
@@ -38,8 +36,8 @@ pub fn group_of(name: &str) -> String {
     }
 }
 
-/// Read one run folder.
-pub fn read_run(dir: &Path, window: usize) -> Result<RunResult, Error> {
+/// Read one run folder; the window ends at episode `at` (default: the run's last row).
+pub fn read_run(dir: &Path, window: usize, at: Option<usize>) -> Result<RunResult, Error> {
     let csv_path = dir.join("metrics.csv");
     let text = std::fs::read_to_string(&csv_path).map_err(|e| io(&csv_path, e))?;
     let mut lines = text.lines();
@@ -57,7 +55,8 @@ pub fn read_run(dir: &Path, window: usize) -> Result<RunResult, Error> {
                 .map_err(|_| bad(&csv_path, &format!("row {}", i + 2), "not numbers"))
         })
         .collect::<Result<_, _>>()?;
-    let last = rows.last().ok_or_else(|| bad(&csv_path, "rows", "no rows"))?;
+    let rows: Vec<Vec<f64>> = rows.into_iter().filter(|r| at.is_none_or(|a| r[0] <= a as f64)).collect();
+    let last = rows.last().ok_or_else(|| bad(&csv_path, "rows", "no rows up to that episode"))?;
     let end = last[0];
     let in_window: Vec<&Vec<f64>> = rows.iter().filter(|r| r[0] > end - window as f64).collect();
     let metrics = metric_cols
@@ -114,5 +113,5 @@ pub fn table(runs: &[RunResult], window: usize) -> String {
         s += &row;
         s.push('\n');
     }
-    s + &format!("\nFinal window: the last {window} episodes of each run; mean ± sample std over seeds.\n")
+    s + &format!("\nWindow: the last {window} episodes up to the episode shown; mean ± sample std over seeds.\n")
 }

@@ -153,3 +153,29 @@ fn conformance_command_checks_every_golden_file() {
     let o = eamarl(&["conformance", "configs/smoke.toml"]);
     assert_clean_error(&o, &["configs/smoke.toml", "not valid JSON"]);
 }
+
+#[test]
+fn report_groups_runs_over_seeds() {
+    let runs = TempDir::new("report");
+    let r = runs.path().to_str().unwrap();
+    for seed in ["1", "2"] {
+        let name = format!("sm-s{seed}");
+        let o = eamarl(&["train", "--config", "configs/smoke.toml", "--runs", r, "--name", &name, "--seed", seed, "--episodes", "20", "--quiet"]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let d1 = runs.path().join("sm-s1");
+    let d2 = runs.path().join("sm-s2");
+    let o = eamarl(&["report", d1.to_str().unwrap(), d2.to_str().unwrap(), "--window", "10"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout).to_string();
+    let row = out.lines().find(|l| l.starts_with("| sm |")).unwrap_or_else(|| panic!("{out}"));
+    assert!(row.starts_with("| sm | 2 | 20 |"), "{row}");
+    // the window mean of one run equals the mean of its last rows
+    let csv = std::fs::read_to_string(d1.join("metrics.csv")).unwrap();
+    let last: Vec<f64> = csv.lines().last().unwrap().split(',').map(|x| x.parse().unwrap_or(f64::NAN)).collect();
+    let o = eamarl(&["report", d1.to_str().unwrap(), "--window", "10"]);
+    let out = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(out.contains(&format!("{:.4} ± 0.0000", last[3])), "{out} vs {last:?}");
+    let o = eamarl(&["report", r]);
+    assert_clean_error(&o, &["metrics.csv"]);
+}
