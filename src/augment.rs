@@ -112,7 +112,12 @@ fn permutations(items: &[usize]) -> Vec<Vec<usize>> {
     }
     let mut out = Vec::new();
     for (k, &first) in items.iter().enumerate() {
-        let rest: Vec<usize> = items.iter().enumerate().filter(|&(i, _)| i != k).map(|(_, &x)| x).collect();
+        let rest: Vec<usize> = items
+            .iter()
+            .enumerate()
+            .filter(|&(i, _)| i != k)
+            .map(|(_, &x)| x)
+            .collect();
         for mut p in permutations(&rest) {
             p.insert(0, first);
             out.push(p);
@@ -132,7 +137,14 @@ pub enum PermutationMode {
 }
 
 /// Fill `slots` (`batch · N`) with one σ per sample or one per batch.
-pub fn sample_slots(groups: &Groups, mode: PermutationMode, include_identity: bool, batch: usize, rng: &mut Pcg64, slots: &mut Vec<usize>) {
+pub fn sample_slots(
+    groups: &Groups,
+    mode: PermutationMode,
+    include_identity: bool,
+    batch: usize,
+    rng: &mut Pcg64,
+    slots: &mut Vec<usize>,
+) {
     let n = groups.n_agents();
     slots.resize(batch * n, 0);
     match mode {

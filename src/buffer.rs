@@ -97,8 +97,19 @@ impl ReplayBuffer {
 
     /// Append one joint transition, overwriting the oldest when full. `obs`/`next_obs` are flat
     /// over agents, `act` flat over agents, `rew`/`done` one value per agent. Returns the slot.
-    pub fn push(&mut self, obs: &[f64], act: &[f32], rew: &[f64], next_obs: &[f64], done: bool) -> usize {
-        let (to, ta, n) = (self.layout.total_obs, self.layout.total_act, self.layout.n_agents());
+    pub fn push(
+        &mut self,
+        obs: &[f64],
+        act: &[f32],
+        rew: &[f64],
+        next_obs: &[f64],
+        done: bool,
+    ) -> usize {
+        let (to, ta, n) = (
+            self.layout.total_obs,
+            self.layout.total_act,
+            self.layout.n_agents(),
+        );
         let k = self.next;
         for (d, s) in self.obs[k * to..(k + 1) * to].iter_mut().zip(obs) {
             *d = *s as f32;
@@ -110,7 +121,9 @@ impl ReplayBuffer {
         for (d, s) in self.next_obs[k * to..(k + 1) * to].iter_mut().zip(next_obs) {
             *d = *s as f32;
         }
-        self.done[k * n..(k + 1) * n].iter_mut().for_each(|d| *d = f32::from(u8::from(done)));
+        self.done[k * n..(k + 1) * n]
+            .iter_mut()
+            .for_each(|d| *d = f32::from(u8::from(done)));
         self.next = (k + 1) % self.capacity;
         self.len = (self.len + 1).min(self.capacity);
         k
@@ -126,7 +139,13 @@ impl ReplayBuffer {
     /// Gather rows `idx` for training `agent`. With `slots = Some(s)` (length `idx.len() · N`),
     /// sample b's slot j takes agent `s[b·N + j]`'s blocks (the shuffle trick); `None` is the
     /// identity.
-    pub fn gather(&self, agent: usize, idx: &[usize], slots: Option<&[usize]>, out: &mut Minibatch) {
+    pub fn gather(
+        &self,
+        agent: usize,
+        idx: &[usize],
+        slots: Option<&[usize]>,
+        out: &mut Minibatch,
+    ) {
         let l = &self.layout;
         let n = l.n_agents();
         let (to, ta, w) = (l.total_obs, l.total_act, l.critic_width());

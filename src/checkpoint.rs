@@ -45,8 +45,14 @@ pub enum CheckpointError {
     Io { path: String, message: String },
     #[error("{path}: not a readable checkpoint: {message}")]
     Corrupt { path: String, message: String },
-    #[error("{path}: checkpoint of a different setup (config hash {found}, this run has {expected})")]
-    Foreign { path: String, found: String, expected: String },
+    #[error(
+        "{path}: checkpoint of a different setup (config hash {found}, this run has {expected})"
+    )]
+    Foreign {
+        path: String,
+        found: String,
+        expected: String,
+    },
 }
 
 fn io(path: &Path, e: impl std::fmt::Display) -> CheckpointError {
@@ -94,7 +100,10 @@ pub fn resolve(root: &Path, which: &str) -> Result<PathBuf, CheckpointError> {
             .to_string()
     } else {
         let ep: usize = which.parse().map_err(|_| {
-            io(root, format!("--checkpoint {which:?} is neither `latest` nor an episode number"))
+            io(
+                root,
+                format!("--checkpoint {which:?} is neither `latest` nor an episode number"),
+            )
         })?;
         name_of(ep)
     };
@@ -116,7 +125,10 @@ pub fn read_state(dir: &Path, expected_hash: &str) -> Result<TrainState, Checkpo
     if state.version != STATE_VERSION {
         return Err(CheckpointError::Corrupt {
             path: p.display().to_string(),
-            message: format!("state version {} (this build reads {STATE_VERSION})", state.version),
+            message: format!(
+                "state version {} (this build reads {STATE_VERSION})",
+                state.version
+            ),
         });
     }
     if state.config_hash != expected_hash {
@@ -131,10 +143,11 @@ pub fn read_state(dir: &Path, expected_hash: &str) -> Result<TrainState, Checkpo
 
 /// Load the networks and optimisers of a checkpoint into `algo`.
 pub fn load_nets(dir: &Path, algo: &mut Maddpg) -> Result<(), CheckpointError> {
-    algo.load(dir).map_err(|(path, e)| CheckpointError::Corrupt {
-        path,
-        message: e.to_string().lines().next().unwrap_or("").to_string(),
-    })
+    algo.load(dir)
+        .map_err(|(path, e)| CheckpointError::Corrupt {
+            path,
+            message: e.to_string().lines().next().unwrap_or("").to_string(),
+        })
 }
 
 /// FNV-1a of a string, hex.

@@ -7,7 +7,11 @@ use clap::{Parser, Subcommand};
 use crate::config::DeviceKind;
 
 #[derive(Parser, Debug)]
-#[command(name = "eamarl", version, about = "Experience Augmentation for multi-agent RL on an MPE-exact particle world")]
+#[command(
+    name = "eamarl",
+    version,
+    about = "Experience Augmentation for multi-agent RL on an MPE-exact particle world"
+)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,

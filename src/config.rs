@@ -325,7 +325,11 @@ fn key_at(text: &str, offset: usize) -> String {
     let line_start = upto.rfind('\n').map_or(0, |i| i + 1);
     let line = text[line_start..].lines().next().unwrap_or("");
     let key = line.split('=').next().unwrap_or("").trim();
-    let key = if key.starts_with('[') || line.find('=').is_none() { "" } else { key };
+    let key = if key.starts_with('[') || line.find('=').is_none() {
+        ""
+    } else {
+        key
+    };
     match (table.is_empty(), key.is_empty()) {
         (true, true) => "(top level)".to_string(),
         (true, false) => key.to_string(),
@@ -346,7 +350,11 @@ impl RunConfig {
             ConfigError {
                 file: file.to_string(),
                 key,
-                message: if line > 0 { format!("line {line}: {msg}") } else { msg },
+                message: if line > 0 {
+                    format!("line {line}: {msg}")
+                } else {
+                    msg
+                },
             }
         })?;
         cfg.validate(file)?;
@@ -392,22 +400,37 @@ impl RunConfig {
             ScenarioKind::SimpleSpread => {
                 let s = &e.simple_spread;
                 if s.n_agents < 1 || s.n_agents > 16 {
-                    return err("env.simple_spread.n_agents", format!("{} is outside 1..=16", s.n_agents));
+                    return err(
+                        "env.simple_spread.n_agents",
+                        format!("{} is outside 1..=16", s.n_agents),
+                    );
                 }
                 if !(0.0..=1.0).contains(&s.local_ratio) {
-                    return err("env.simple_spread.local_ratio", format!("{} is outside [0, 1]", s.local_ratio));
+                    return err(
+                        "env.simple_spread.local_ratio",
+                        format!("{} is outside [0, 1]", s.local_ratio),
+                    );
                 }
             }
             ScenarioKind::SimpleWorldComm => {
                 let w = &e.simple_world_comm;
                 if w.num_adversaries < 1 {
-                    return err("env.simple_world_comm.num_adversaries", "needs at least the leader (1)".into());
+                    return err(
+                        "env.simple_world_comm.num_adversaries",
+                        "needs at least the leader (1)".into(),
+                    );
                 }
                 if w.num_good < 1 {
-                    return err("env.simple_world_comm.num_good", "must be at least 1".into());
+                    return err(
+                        "env.simple_world_comm.num_good",
+                        "must be at least 1".into(),
+                    );
                 }
                 if w.num_food < 1 {
-                    return err("env.simple_world_comm.num_food", "must be at least 1".into());
+                    return err(
+                        "env.simple_world_comm.num_food",
+                        "must be at least 1".into(),
+                    );
                 }
                 if w.num_forests > 16 {
                     return err("env.simple_world_comm.num_forests", "at most 16".into());
@@ -430,37 +453,61 @@ impl RunConfig {
             return err("algo.tau", format!("{} is outside (0, 1]", a.tau));
         }
         if !(a.grad_clip > 0.0 && a.grad_clip.is_finite()) {
-            return err("algo.grad_clip", format!("{} must be a positive number", a.grad_clip));
+            return err(
+                "algo.grad_clip",
+                format!("{} must be a positive number", a.grad_clip),
+            );
         }
         if !(a.p_reg >= 0.0 && a.p_reg.is_finite()) {
-            return err("algo.p_reg", format!("{} must be a non-negative number", a.p_reg));
+            return err(
+                "algo.p_reg",
+                format!("{} must be a non-negative number", a.p_reg),
+            );
         }
         if !(a.temperature > 0.0 && a.temperature.is_finite()) {
-            return err("algo.temperature", format!("{} must be a positive number", a.temperature));
+            return err(
+                "algo.temperature",
+                format!("{} must be a positive number", a.temperature),
+            );
         }
         if !(a.adam_eps > 0.0 && a.adam_eps.is_finite()) {
-            return err("algo.adam_eps", format!("{} must be a positive number", a.adam_eps));
+            return err(
+                "algo.adam_eps",
+                format!("{} must be a positive number", a.adam_eps),
+            );
         }
         if a.buffer_capacity < a.batch_size {
             return err(
                 "algo.buffer_capacity",
-                format!("{} is smaller than algo.batch_size ({})", a.buffer_capacity, a.batch_size),
+                format!(
+                    "{} is smaller than algo.batch_size ({})",
+                    a.buffer_capacity, a.batch_size
+                ),
             );
         }
         if a.warmup > a.buffer_capacity {
             return err(
                 "algo.warmup",
-                format!("{} exceeds algo.buffer_capacity ({}): training would never start", a.warmup, a.buffer_capacity),
+                format!(
+                    "{} exceeds algo.buffer_capacity ({}): training would never start",
+                    a.warmup, a.buffer_capacity
+                ),
             );
         }
         if a.train_every == 0 {
             return err("algo.train_every", "must be at least 1".into());
         }
         if a.updates_per_interval == 0 && a.ea.times == 0 {
-            return err("algo.updates_per_interval", "0 ordinary and 0 EA updates: nothing would train".into());
+            return err(
+                "algo.updates_per_interval",
+                "0 ordinary and 0 EA updates: nothing would train".into(),
+            );
         }
         if a.updates_per_interval > 1000 {
-            return err("algo.updates_per_interval", format!("{} is more than 1000", a.updates_per_interval));
+            return err(
+                "algo.updates_per_interval",
+                format!("{} is more than 1000", a.updates_per_interval),
+            );
         }
         if a.ea.times > 1000 {
             return err("algo.ea.times", format!("{} is more than 1000", a.ea.times));
@@ -473,7 +520,10 @@ impl RunConfig {
             message: m,
         })?;
         if a.ea.times > 0 && !a.ea.include_identity && groups.n_permutations() < 2 {
-            return err("algo.ea.groups", "no group has two members: there is no permutation to augment with".into());
+            return err(
+                "algo.ea.groups",
+                "no group has two members: there is no permutation to augment with".into(),
+            );
         }
         let p = &a.per;
         if p.enabled {
@@ -484,7 +534,10 @@ impl RunConfig {
                 return err("algo.per.beta0", format!("{} is outside [0, 1]", p.beta0));
             }
             if !(p.eps > 0.0 && p.eps.is_finite()) {
-                return err("algo.per.eps", format!("{} must be a positive number", p.eps));
+                return err(
+                    "algo.per.eps",
+                    format!("{} must be a positive number", p.eps),
+                );
             }
         }
         if t.episodes == 0 {

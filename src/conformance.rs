@@ -27,7 +27,14 @@ pub struct TraceError {
 
 /// Quantities compared at every step.
 pub const QUANTITIES: [&str; 8] = [
-    "applied_u", "applied_c", "pos", "vel", "c", "obs_f64", "obs_f32", "benchmark",
+    "applied_u",
+    "applied_c",
+    "pos",
+    "vel",
+    "c",
+    "obs_f64",
+    "obs_f32",
+    "benchmark",
 ];
 
 /// Outcome of replaying one trace.
@@ -82,14 +89,18 @@ impl Trace<'_> {
         }
     }
     fn get<'v>(&self, v: &'v Value, path: &str) -> Result<&'v Value, TraceError> {
-        path.split('.').try_fold(v, |v, k| match k.parse::<usize>() {
-            Ok(i) => v.get(i),
-            Err(_) => v.get(k),
-        }
-        .ok_or_else(|| self.err(path, "missing")))
+        path.split('.').try_fold(v, |v, k| {
+            match k.parse::<usize>() {
+                Ok(i) => v.get(i),
+                Err(_) => v.get(k),
+            }
+            .ok_or_else(|| self.err(path, "missing"))
+        })
     }
     fn f64(&self, v: &Value, path: &str) -> Result<f64, TraceError> {
-        self.get(v, path)?.as_f64().ok_or_else(|| self.err(path, "not a number"))
+        self.get(v, path)?
+            .as_f64()
+            .ok_or_else(|| self.err(path, "not a number"))
     }
     fn vec(&self, v: &Value, path: &str) -> Result<Vec<f64>, TraceError> {
         let a = self.get(v, path)?;
@@ -99,7 +110,10 @@ impl Trace<'_> {
             _ => return Err(self.err(path, "not a number array")),
         };
         arr.iter()
-            .map(|x| x.as_f64().ok_or_else(|| self.err(path, "not a number array")))
+            .map(|x| {
+                x.as_f64()
+                    .ok_or_else(|| self.err(path, "not a number array"))
+            })
             .collect()
     }
     fn usize(&self, v: &Value, path: &str) -> Result<usize, TraceError> {
@@ -112,7 +126,10 @@ impl Trace<'_> {
 
 /// Build the scenario a trace was recorded with.
 fn scenario_of(t: &Trace, d: &Value) -> Result<(Box<dyn Scenario>, usize, bool), TraceError> {
-    let module = t.get(d, "env.module")?.as_str().ok_or_else(|| t.err("env.module", "not a string"))?;
+    let module = t
+        .get(d, "env.module")?
+        .as_str()
+        .ok_or_else(|| t.err("env.module", "not a string"))?;
     let kw = t.get(d, "env.kwargs")?;
     let original = t.get(d, "package.name")?.as_str() == Some("multiagent-particle-envs");
     let (integrator, action_sign) = if original {
@@ -135,8 +152,16 @@ fn scenario_of(t: &Trace, d: &Value) -> Result<(Box<dyn Scenario>, usize, bool),
     let scenario: Box<dyn Scenario> = match name.trim_end_matches("_v3") {
         "simple_spread" => Box::new(SimpleSpread {
             n_agents: opt("N", 3)?,
-            reward: if original { SpreadReward::Original } else { SpreadReward::Mpe2 },
-            local_ratio: if original { 0.0 } else { t.f64(kw, "local_ratio")? },
+            reward: if original {
+                SpreadReward::Original
+            } else {
+                SpreadReward::Mpe2
+            },
+            local_ratio: if original {
+                0.0
+            } else {
+                t.f64(kw, "local_ratio")?
+            },
             benchmark_count: if original {
                 BenchmarkCount::WithSelf
             } else {
@@ -153,7 +178,11 @@ fn scenario_of(t: &Trace, d: &Value) -> Result<(Box<dyn Scenario>, usize, bool),
             num_forests: opt("num_forests", 2)?,
             catch_reward: 5.0,
             food_reward: 2.0,
-            food_sign: if original { FoodSign::Original } else { FoodSign::Fixed },
+            food_sign: if original {
+                FoodSign::Original
+            } else {
+                FoodSign::Fixed
+            },
             integrator,
             action_sign,
         }),
@@ -184,8 +213,10 @@ fn dev(max: &mut f64, got: &[f64], want: &[f64]) {
 pub fn check_file(path: &Path) -> Result<Report, TraceError> {
     let file = path.display().to_string();
     let t = Trace { file: &file };
-    let text = std::fs::read_to_string(path).map_err(|e| t.err("(file)", format!("cannot read: {e}")))?;
-    let d: Value = serde_json::from_str(&text).map_err(|e| t.err("(file)", format!("not valid JSON: {e}")))?;
+    let text =
+        std::fs::read_to_string(path).map_err(|e| t.err("(file)", format!("cannot read: {e}")))?;
+    let d: Value =
+        serde_json::from_str(&text).map_err(|e| t.err("(file)", format!("not valid JSON: {e}")))?;
     match t.get(&d, "schema_version")?.as_u64() {
         Some(1) => {}
         _ => return Err(t.err("schema_version", "only schema_version 1 is understood")),
@@ -202,7 +233,14 @@ pub fn check_file(path: &Path) -> Result<Report, TraceError> {
         .map(|v| v.as_str().unwrap_or("").to_string())
         .collect();
     if names.len() != spec.n_agents() {
-        return Err(t.err("agent_order", format!("{} agents, the scenario has {}", names.len(), spec.n_agents())));
+        return Err(t.err(
+            "agent_order",
+            format!(
+                "{} agents, the scenario has {}",
+                names.len(),
+                spec.n_agents()
+            ),
+        ));
     }
     // static properties must match the world we built
     for (i, name) in names.iter().enumerate() {
@@ -210,29 +248,50 @@ pub fn check_file(path: &Path) -> Result<Report, TraceError> {
         let a = t.get(&d, &p)?;
         let e = &env.world.entities[i];
         let opt = |k: &str| a.get(k).and_then(Value::as_f64);
-        if t.f64(a, "size")? != e.size || opt("accel") != e.accel || opt("max_speed") != e.max_speed {
-            return Err(t.err(&p, format!("agent {name:?} differs from this simulator's scenario")));
+        if t.f64(a, "size")? != e.size || opt("accel") != e.accel || opt("max_speed") != e.max_speed
+        {
+            return Err(t.err(
+                &p,
+                format!("agent {name:?} differs from this simulator's scenario"),
+            ));
         }
-        for (k, dims) in [("obs_dims", &spec.obs_dims), ("action_dims", &spec.act_dims)] {
+        for (k, dims) in [
+            ("obs_dims", &spec.obs_dims),
+            ("action_dims", &spec.act_dims),
+        ] {
             let key = format!("{k}.{name}");
-            let v = t.usize(t.get(&d, k)?, name).map_err(|_| t.err(&key, "missing"))?;
+            let v = t
+                .usize(t.get(&d, k)?, name)
+                .map_err(|_| t.err(&key, "missing"))?;
             if v != dims[i] {
                 return Err(t.err(&key, format!("{v}, the scenario has {}", dims[i])));
             }
         }
     }
     let n_lm = env.world.landmarks().len();
-    let lms = t.get(&d, "static.landmarks")?.as_array().map_or(0, Vec::len);
+    let lms = t
+        .get(&d, "static.landmarks")?
+        .as_array()
+        .map_or(0, Vec::len);
     if lms != n_lm {
-        return Err(t.err("static.landmarks", format!("{lms} landmarks, the scenario has {n_lm}")));
+        return Err(t.err(
+            "static.landmarks",
+            format!("{lms} landmarks, the scenario has {n_lm}"),
+        ));
     }
     let load_state = |env: &mut Env, st: &Value, at: &str| -> Result<(), TraceError> {
         let n = env.world.n_agents();
         for i in 0..n {
             let p = format!("{at}.agents.{i}");
-            let pos = t.vec(st, &format!("agents.{i}.p_pos")).map_err(|_| t.err(&p, "bad p_pos"))?;
-            let vel = t.vec(st, &format!("agents.{i}.p_vel")).map_err(|_| t.err(&p, "bad p_vel"))?;
-            let c = t.vec(st, &format!("agents.{i}.c")).map_err(|_| t.err(&p, "bad c"))?;
+            let pos = t
+                .vec(st, &format!("agents.{i}.p_pos"))
+                .map_err(|_| t.err(&p, "bad p_pos"))?;
+            let vel = t
+                .vec(st, &format!("agents.{i}.p_vel"))
+                .map_err(|_| t.err(&p, "bad p_vel"))?;
+            let c = t
+                .vec(st, &format!("agents.{i}.c"))
+                .map_err(|_| t.err(&p, "bad c"))?;
             env.world.entities[i].pos = [pos[0], pos[1]];
             env.world.entities[i].vel = [vel[0], vel[1]];
             if c.len() != env.world.dim_c {
@@ -253,16 +312,26 @@ pub fn check_file(path: &Path) -> Result<Report, TraceError> {
     load_state(&mut env, initial, "initial.state")?;
     env.observe();
     for (i, name) in names.iter().enumerate() {
-        dev(&mut max_abs[5], env.obs(i), &t.vec(&d, &format!("initial.obs_f64.{name}"))?);
+        dev(
+            &mut max_abs[5],
+            env.obs(i),
+            &t.vec(&d, &format!("initial.obs_f64.{name}"))?,
+        );
     }
-    let steps = t.get(&d, "steps")?.as_array().ok_or_else(|| t.err("steps", "not an array"))?;
+    let steps = t
+        .get(&d, "steps")?
+        .as_array()
+        .ok_or_else(|| t.err("steps", "not an array"))?;
     for k in 0..steps.len() {
         let sp = |q: &str, name: &str| format!("steps.{k}.{q}.{name}");
         let mut actions = Vec::with_capacity(spec.total_act());
         for (i, name) in names.iter().enumerate() {
             let a = t.vec(&d, &sp("actions", name))?;
             if a.len() != spec.act_dims[i] {
-                return Err(t.err(&sp("actions", name), format!("length {}, expected {}", a.len(), spec.act_dims[i])));
+                return Err(t.err(
+                    &sp("actions", name),
+                    format!("length {}, expected {}", a.len(), spec.act_dims[i]),
+                ));
             }
             actions.extend(a);
         }
@@ -276,14 +345,34 @@ pub fn check_file(path: &Path) -> Result<Report, TraceError> {
         }
         for (i, name) in names.iter().enumerate() {
             let w = &env.world;
-            dev(&mut max_abs[0], &w.agents[i].u, &t.vec(&d, &sp("applied_u", name))?);
+            dev(
+                &mut max_abs[0],
+                &w.agents[i].u,
+                &t.vec(&d, &sp("applied_u", name))?,
+            );
             let want_c = t.vec(&d, &sp("applied_c", name))?;
-            let got_c = if w.agents[i].silent { vec![0.0; want_c.len()] } else { w.agents[i].ac.clone() };
+            let got_c = if w.agents[i].silent {
+                vec![0.0; want_c.len()]
+            } else {
+                w.agents[i].ac.clone()
+            };
             dev(&mut max_abs[1], &got_c, &want_c);
             let sa = format!("steps.{k}.state.agents.{i}");
-            dev(&mut max_abs[2], &w.entities[i].pos, &t.vec(&d, &format!("{sa}.p_pos"))?);
-            dev(&mut max_abs[3], &w.entities[i].vel, &t.vec(&d, &format!("{sa}.p_vel"))?);
-            dev(&mut max_abs[4], &w.agents[i].c, &t.vec(&d, &format!("{sa}.c"))?);
+            dev(
+                &mut max_abs[2],
+                &w.entities[i].pos,
+                &t.vec(&d, &format!("{sa}.p_pos"))?,
+            );
+            dev(
+                &mut max_abs[3],
+                &w.entities[i].vel,
+                &t.vec(&d, &format!("{sa}.p_vel"))?,
+            );
+            dev(
+                &mut max_abs[4],
+                &w.agents[i].c,
+                &t.vec(&d, &format!("{sa}.c"))?,
+            );
             let o = env.obs(i);
             dev(&mut max_abs[5], o, &t.vec(&d, &sp("obs_f64", name))?);
             // MPE2 hands out float32 observations; the original MPE float64 ones.
@@ -294,11 +383,21 @@ pub fn check_file(path: &Path) -> Result<Report, TraceError> {
             };
             let want_obs = t.vec(&d, &sp("obs", name))?;
             dev(&mut max_abs[6], &o32, &want_obs);
-            dev(&mut max_abs[7], &env.benchmark(i), &t.vec(&d, &sp("benchmark_data", name))?);
+            dev(
+                &mut max_abs[7],
+                &env.benchmark(i),
+                &t.vec(&d, &sp("benchmark_data", name))?,
+            );
             let want_r = t.f64(&d, &sp("rewards", name))?;
             let got_r = env.rewards()[i];
             let rel = (got_r - want_r).abs() / want_r.abs().max(1e-300);
-            let rel = if got_r == want_r { 0.0 } else if rel.is_nan() { f64::INFINITY } else { rel };
+            let rel = if got_r == want_r {
+                0.0
+            } else if rel.is_nan() {
+                f64::INFINITY
+            } else {
+                rel
+            };
             reward_rel = reward_rel.max(rel);
         }
     }

@@ -48,7 +48,13 @@ impl EvalReport {
 }
 
 /// Evaluate the checkpoint `which` (`latest` or an episode number) of the run in `run_dir`.
-pub fn eval(run_dir: &Path, which: &str, episodes: usize, seed: u64, greedy: bool) -> Result<EvalReport, Error> {
+pub fn eval(
+    run_dir: &Path,
+    which: &str,
+    episodes: usize,
+    seed: u64,
+    greedy: bool,
+) -> Result<EvalReport, Error> {
     if episodes == 0 {
         return Err(Error::Usage("--episodes must be at least 1".into()));
     }
@@ -57,7 +63,12 @@ pub fn eval(run_dir: &Path, which: &str, episodes: usize, seed: u64, greedy: boo
     let state = checkpoint::read_state(&dir, &setup_hash(&cfg))?;
     let mut env = cfg.env.make(seed);
     let layout = Layout::new(env.spec());
-    let mut algo = Maddpg::new(&cfg.algo, layout.clone(), &cfg.device.device(), &mut Pcg64::from_seed_u64(seed));
+    let mut algo = Maddpg::new(
+        &cfg.algo,
+        layout.clone(),
+        &cfg.device.device(),
+        &mut Pcg64::from_seed_u64(seed),
+    );
     checkpoint::load_nets(&dir, &mut algo)?;
     let mut rng = Pcg64::derived(seed, 7);
     let mut actions = vec![0.0f32; layout.total_act];
@@ -81,7 +92,10 @@ pub fn eval(run_dir: &Path, which: &str, episodes: usize, seed: u64, greedy: boo
     let names: Vec<&str> = env.spec().metrics.iter().map(|m| m.0).collect();
     Ok(EvalReport {
         run: run_dir.display().to_string(),
-        checkpoint: dir.file_name().map(|s| s.to_string_lossy().to_string()).unwrap_or_default(),
+        checkpoint: dir
+            .file_name()
+            .map(|s| s.to_string_lossy().to_string())
+            .unwrap_or_default(),
         trained_episodes: state.episode,
         episodes,
         seed,

@@ -8,11 +8,29 @@ use eamarl::config::RunConfig;
 
 fn run(cli: Cli) -> Result<(), Error> {
     match cli.command {
-        Command::Train { config, seed, episodes, device, name, threads, runs, resume, force, quiet } => {
+        Command::Train {
+            config,
+            seed,
+            episodes,
+            device,
+            name,
+            threads,
+            runs,
+            resume,
+            force,
+            quiet,
+        } => {
             let (mut cfg, runs_root, resuming) = match &resume {
                 Some(run_dir) => {
-                    let cfg = RunConfig::load(&run_dir.join("config.toml"))?;
-                    let root = run_dir.parent().map(|p| p.to_path_buf()).unwrap_or_default();
+                    let mut cfg = RunConfig::load(&run_dir.join("config.toml"))?;
+                    // the folder is the run, whatever name its config carries
+                    if let Some(name) = run_dir.file_name() {
+                        cfg.name = name.to_string_lossy().to_string();
+                    }
+                    let root = run_dir
+                        .parent()
+                        .map(|p| p.to_path_buf())
+                        .unwrap_or_default();
                     (cfg, root, true)
                 }
                 None => {
@@ -52,14 +70,30 @@ fn run(cli: Cli) -> Result<(), Error> {
                 opts.runs_root.join(&cfg.name).display()
             );
             for m in &summary.final_metrics {
-                println!("  {:<18} {:>12.6} ± {:.6} (last {} episodes)", m.name, m.mean, m.std, summary.final_window);
+                println!(
+                    "  {:<18} {:>12.6} ± {:.6} (last {} episodes)",
+                    m.name, m.mean, m.std, summary.final_window
+                );
             }
             Ok(())
         }
-        Command::Eval { run, checkpoint, episodes, seed, threads, greedy, json } => {
-            let report = eamarl::on_worker(threads, || eamarl::eval::eval(&run, &checkpoint, episodes, seed, greedy))??;
+        Command::Eval {
+            run,
+            checkpoint,
+            episodes,
+            seed,
+            threads,
+            greedy,
+            json,
+        } => {
+            let report = eamarl::on_worker(threads, || {
+                eamarl::eval::eval(&run, &checkpoint, episodes, seed, greedy)
+            })??;
             if json {
-                println!("{}", serde_json::to_string_pretty(&report).expect("report serialises"));
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&report).expect("report serialises")
+                );
             } else {
                 print!("{}", report.table());
             }
@@ -73,7 +107,10 @@ fn run(cli: Cli) -> Result<(), Error> {
                 failed += usize::from(!report.passed());
             }
             if failed > 0 {
-                return Err(Error::Usage(format!("{failed} of {} traces deviate beyond tolerance", files.len())));
+                return Err(Error::Usage(format!(
+                    "{failed} of {} traces deviate beyond tolerance",
+                    files.len()
+                )));
             }
             Ok(())
         }
@@ -88,7 +125,13 @@ fn run(cli: Cli) -> Result<(), Error> {
             print!("{}", eamarl::report::table(&results, window));
             Ok(())
         }
-        Command::Bench { config, device, threads, repeats, json } => {
+        Command::Bench {
+            config,
+            device,
+            threads,
+            repeats,
+            json,
+        } => {
             let mut cfg = RunConfig::load(&config)?;
             if let Some(d) = device {
                 cfg.device = d;
@@ -100,11 +143,18 @@ fn run(cli: Cli) -> Result<(), Error> {
             if repeats == 0 {
                 return Err(Error::Usage("--repeats must be at least 1".into()));
             }
-            let sizes = eamarl::bench::BenchSizes { repeats, ..Default::default() };
+            let sizes = eamarl::bench::BenchSizes {
+                repeats,
+                ..Default::default()
+            };
             let label = config.display().to_string();
-            let report = eamarl::on_worker(cfg.threads, || eamarl::bench::bench(&cfg, &label, &sizes))?;
+            let report =
+                eamarl::on_worker(cfg.threads, || eamarl::bench::bench(&cfg, &label, &sizes))?;
             if json {
-                println!("{}", serde_json::to_string_pretty(&report).expect("report serialises"));
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&report).expect("report serialises")
+                );
             } else {
                 print!("{}", report.table());
             }

@@ -25,7 +25,10 @@ fn glorot_linear(fan_in: usize, fan_out: usize, rng: &mut Pcg64, device: &Device
         .map(|_| rng.uniform(-limit, limit) as f32)
         .collect();
     Linear {
-        weight: Param::from_tensor(Tensor::from_data(TensorData::new(w, [fan_in, fan_out]), device)),
+        weight: Param::from_tensor(Tensor::from_data(
+            TensorData::new(w, [fan_in, fan_out]),
+            device,
+        )),
         bias: Some(Param::from_tensor(Tensor::zeros([fan_out], device))),
     }
 }
@@ -54,25 +57,25 @@ impl Mlp {
     /// `θ' ← (1 − tau)·θ' + tau·θ`. Parameter ids are kept.
     pub fn polyak_from(self, online: &Mlp, tau: f64) -> Mlp {
         let mix = |t: Tensor<2>, o: Tensor<2>| t.mul_scalar(1.0 - tau).add(o.mul_scalar(tau));
-        let layers = self
-            .layers
-            .into_iter()
-            .zip(&online.layers)
-            .map(|(t, o)| {
-                let ow = o.weight.val().inner();
-                let weight = t.weight.map(|w| mix(w, ow));
-                let bias = match (t.bias, &o.bias) {
-                    (Some(tb), Some(ob)) => {
-                        let obv = ob.val().inner();
-                        Some(tb.map(|b| {
-                            mix(b.unsqueeze_dim(0), obv.unsqueeze_dim(0)).squeeze_dim(0)
-                        }))
-                    }
-                    (tb, _) => tb,
-                };
-                Linear { weight, bias }
-            })
-            .collect();
+        let layers =
+            self.layers
+                .into_iter()
+                .zip(&online.layers)
+                .map(|(t, o)| {
+                    let ow = o.weight.val().inner();
+                    let weight = t.weight.map(|w| mix(w, ow));
+                    let bias = match (t.bias, &o.bias) {
+                        (Some(tb), Some(ob)) => {
+                            let obv = ob.val().inner();
+                            Some(tb.map(|b| {
+                                mix(b.unsqueeze_dim(0), obv.unsqueeze_dim(0)).squeeze_dim(0)
+                            }))
+                        }
+                        (tb, _) => tb,
+                    };
+                    Linear { weight, bias }
+                })
+                .collect();
         Mlp { layers }
     }
 
@@ -80,7 +83,13 @@ impl Mlp {
     pub fn flat_params(&self) -> Vec<f32> {
         let mut out = Vec::new();
         for l in &self.layers {
-            out.extend(l.weight.val().into_data().try_to_vec::<f32>().expect("f32 weights"));
+            out.extend(
+                l.weight
+                    .val()
+                    .into_data()
+                    .try_to_vec::<f32>()
+                    .expect("f32 weights"),
+            );
             if let Some(b) = &l.bias {
                 out.extend(b.val().into_data().try_to_vec::<f32>().expect("f32 bias"));
             }
@@ -114,7 +123,11 @@ fn gumbel_of(k: u64) -> f32 {
 /// `logits, noise: [batch, actions]` → `[batch, actions]`.
 pub fn gumbel_softmax(logits: Tensor<2>, noise: Tensor<2>, temperature: f64) -> Tensor<2> {
     let z = logits.add(noise);
-    let z = if temperature == 1.0 { z } else { z.div_scalar(temperature) };
+    let z = if temperature == 1.0 {
+        z
+    } else {
+        z.div_scalar(temperature)
+    };
     softmax(z, 1)
 }
 

@@ -53,7 +53,9 @@ fn seed_sequence(seed: u64) -> [u64; 4] {
         v ^ (v >> 16)
     };
     let mix = |x: u32, y: u32| {
-        let r = MIX_MULT_L.wrapping_mul(x).wrapping_sub(MIX_MULT_R.wrapping_mul(y));
+        let r = MIX_MULT_L
+            .wrapping_mul(x)
+            .wrapping_sub(MIX_MULT_R.wrapping_mul(y));
         r ^ (r >> 16)
     };
     let mut pool = [0u32; POOL];

@@ -69,13 +69,28 @@ impl Trainer {
         let env = cfg.env.make(cfg.seed);
         let layout = Layout::new(env.spec());
         let mut init_rng = Pcg64::derived(cfg.seed, STREAM_INIT);
-        let algo = Maddpg::new(&cfg.algo, layout.clone(), &cfg.device.device(), &mut init_rng);
+        let algo = Maddpg::new(
+            &cfg.algo,
+            layout.clone(),
+            &cfg.device.device(),
+            &mut init_rng,
+        );
         let n_act = layout.total_act;
         let ep_metrics = EpisodeMetrics::new(env.spec());
         let a = &cfg.algo;
-        let groups = a.ea.groups.clone().unwrap_or_else(|| env.spec().groups.clone());
-        let groups = Groups::new(groups, env.spec()).expect("groups were validated with the config");
-        let schedule = Schedule::new(a.updates_per_interval, a.repeat_minibatch, a.ea.clone(), groups, a.batch_size);
+        let groups =
+            a.ea.groups
+                .clone()
+                .unwrap_or_else(|| env.spec().groups.clone());
+        let groups =
+            Groups::new(groups, env.spec()).expect("groups were validated with the config");
+        let schedule = Schedule::new(
+            a.updates_per_interval,
+            a.repeat_minibatch,
+            a.ea.clone(),
+            groups,
+            a.batch_size,
+        );
         let per = a
             .per
             .enabled
@@ -128,9 +143,13 @@ impl Trainer {
                 .act(&self.obs, false, &mut self.act_rng, &mut self.actions);
             let out = self.env.step(&self.actions);
             let truncated = out.truncated;
-            let slot = self
-                .buffer
-                .push(&self.obs, &self.actions, out.rewards, out.observations, out.terminated);
+            let slot = self.buffer.push(
+                &self.obs,
+                &self.actions,
+                out.rewards,
+                out.observations,
+                out.terminated,
+            );
             if let Some(p) = self.per.as_mut() {
                 p.on_push(slot);
             }
@@ -250,6 +269,29 @@ fn io_err(path: &Path, e: impl std::fmt::Display) -> Error {
     }
 }
 
+/// Keep only the header and the rows up to `episode` of a metrics.csv (rows written after the
+/// checkpoint a run resumes from would otherwise appear twice).
+fn drop_rows_after(csv_path: &Path, episode: usize) -> Result<(), Error> {
+    let Ok(text) = fs::read_to_string(csv_path) else {
+        return Ok(());
+    };
+    let kept: Vec<&str> = text
+        .lines()
+        .enumerate()
+        .filter(|(i, l)| {
+            *i == 0
+                || l.split(',')
+                    .next()
+                    .and_then(|e| e.parse::<usize>().ok())
+                    .is_some_and(|e| e <= episode)
+        })
+        .map(|(_, l)| l)
+        .collect();
+    let tmp = csv_path.with_extension("csv.tmp");
+    fs::write(&tmp, kept.join("\n") + "\n").map_err(|e| io_err(&tmp, e))?;
+    fs::rename(&tmp, csv_path).map_err(|e| io_err(csv_path, e))
+}
+
 /// Train `cfg` with outputs under `opts.runs_root/<name>/`.
 pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<Summary, Error> {
     let dir = opts.runs_root.join(&cfg.name);
@@ -261,6 +303,7 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<Summary, Error> {
         let latest = checkpoint::resolve(&ckpt_root, "latest")?;
         let state = trainer.restore(&latest)?;
         wall_offset = state.wall_s;
+        drop_rows_after(&csv_path, state.episode)?;
         if trainer.episode >= cfg.train.episodes {
             return Err(Error::Usage(format!(
                 "{}: already trained {} episodes; pass --episodes N with N > {} to continue",
@@ -291,8 +334,12 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<Summary, Error> {
     }
     .map_err(|e| io_err(&csv_path, e))?;
     if !opts.resume || csv.metadata().map(|m| m.len() == 0).unwrap_or(true) {
-        writeln!(csv, "episode,step,wall_s,{},critic_loss,actor_loss", names.join(","))
-            .map_err(|e| io_err(&csv_path, e))?;
+        writeln!(
+            csv,
+            "episode,step,wall_s,{},critic_loss,actor_loss",
+            names.join(",")
+        )
+        .map_err(|e| io_err(&csv_path, e))?;
     }
     let reward_col = names.iter().position(|n| n.contains("reward")).unwrap_or(0);
 
@@ -340,13 +387,21 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<Summary, Error> {
             let cols: Vec<String> = means.iter().map(|m| format!("{:.6}", m.mean)).collect();
             let (cl, al) = if window_losses.2 > 0 {
                 let k = window_losses.2 as f64;
-                (format!("{:.6}", window_losses.0 / k), format!("{:.6}", window_losses.1 / k))
+                (
+                    format!("{:.6}", window_losses.0 / k),
+                    format!("{:.6}", window_losses.1 / k),
+                )
             } else {
                 (String::new(), String::new())
             };
-            writeln!(csv, "{ep},{},{wall:.3},{},{cl},{al}", trainer.step, cols.join(","))
-                .and_then(|_| csv.flush())
-                .map_err(|e| io_err(&csv_path, e))?;
+            writeln!(
+                csv,
+                "{ep},{},{wall:.3},{},{cl},{al}",
+                trainer.step,
+                cols.join(",")
+            )
+            .and_then(|_| csv.flush())
+            .map_err(|e| io_err(&csv_path, e))?;
             window.clear();
             window_losses = (0.0, 0.0, 0);
         }
@@ -357,7 +412,10 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<Summary, Error> {
             let dt = last_bar.0.elapsed().as_secs_f64().max(1e-9);
             let sps = (trainer.step - last_bar.1) as f64 / dt;
             let rew = recent.back().map_or(f64::NAN, |m| m[reward_col]);
-            bar.set_message(format!("| {sps:.0} steps/s | {} {rew:.3}", names[reward_col]));
+            bar.set_message(format!(
+                "| {sps:.0} steps/s | {} {rew:.3}",
+                names[reward_col]
+            ));
             last_bar = (Instant::now(), trainer.step);
         }
         bar.set_position(ep as u64);
@@ -381,7 +439,10 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<Summary, Error> {
         final_metrics: mean_std(&names, recent.make_contiguous()),
     };
     let sp = dir.join("summary.json");
-    fs::write(&sp, serde_json::to_string_pretty(&summary).expect("summary serialises"))
-        .map_err(|e| io_err(&sp, e))?;
+    fs::write(
+        &sp,
+        serde_json::to_string_pretty(&summary).expect("summary serialises"),
+    )
+    .map_err(|e| io_err(&sp, e))?;
     Ok(summary)
 }

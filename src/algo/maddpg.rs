@@ -137,7 +137,13 @@ impl Maddpg {
     /// One full update of agent `i` on `mb` (critic step, actor step, soft target updates).
     /// Gumbel noise is drawn from `rng`: first the targets' (all agents), then the actor's.
     /// Non-empty `mb.weights` weight the critic loss (PER); `want_td` returns |δ| per sample.
-    pub fn update(&mut self, i: usize, mb: &Minibatch, want_td: bool, rng: &mut Pcg64) -> UpdateStats {
+    pub fn update(
+        &mut self,
+        i: usize,
+        mb: &Minibatch,
+        want_td: bool,
+        rng: &mut Pcg64,
+    ) -> UpdateStats {
         let l = &self.layout;
         let cfg = &self.cfg;
         let b = mb.batch;
@@ -154,8 +160,14 @@ impl Maddpg {
         let target_act = |j: usize| {
             let (o, d) = (l.obs_offsets[j], l.obs_dims[j]);
             let (a, k) = (l.act_offsets[j], l.act_dims[j]);
-            let logits = self.agents[j].target_actor.forward(next.clone().slice([0..b, o..o + d]));
-            gumbel_softmax(logits, noise.clone().slice([0..b, a..a + k]), cfg.temperature)
+            let logits = self.agents[j]
+                .target_actor
+                .forward(next.clone().slice([0..b, o..o + d]));
+            gumbel_softmax(
+                logits,
+                noise.clone().slice([0..b, a..a + k]),
+                cfg.temperature,
+            )
         };
         let q_next_in = match cfg.kind {
             AlgoKind::Maddpg => {
@@ -163,13 +175,19 @@ impl Maddpg {
                 parts.extend((0..n).map(target_act));
                 Tensor::cat(parts, 1)
             }
-            AlgoKind::Ddpg => {
-                Tensor::cat(vec![next.clone().slice([0..b, oo..oo + od]), target_act(i)], 1)
-            }
+            AlgoKind::Ddpg => Tensor::cat(
+                vec![next.clone().slice([0..b, oo..oo + od]), target_act(i)],
+                1,
+            ),
         };
         let q_next = self.agents[i].target_critic.forward(q_next_in);
         let rew = upload(mb.rew.clone(), b, 1, &self.device);
-        let not_done = upload(mb.done.iter().map(|d| 1.0 - d).collect(), b, 1, &self.device);
+        let not_done = upload(
+            mb.done.iter().map(|d| 1.0 - d).collect(),
+            b,
+            1,
+            &self.device,
+        );
         let y = rew.add(not_done.mul(q_next).mul_scalar(cfg.gamma));
 
         // --- 2. critic step: L_Q = mean w·(Q_i(o, a) − y)²  (w = 1 without PER)
@@ -177,7 +195,10 @@ impl Maddpg {
         let critic_x = match cfg.kind {
             AlgoKind::Maddpg => x.clone(),
             AlgoKind::Ddpg => Tensor::cat(
-                vec![x.clone().slice([0..b, oo..oo + od]), x.clone().slice([0..b, ao..ao + ad])],
+                vec![
+                    x.clone().slice([0..b, oo..oo + od]),
+                    x.clone().slice([0..b, ao..ao + ad]),
+                ],
                 1,
             ),
         };
@@ -194,7 +215,8 @@ impl Maddpg {
         let critic_loss = if mb.weights.is_empty() {
             sq.mean()
         } else {
-            sq.mul(upload(mb.weights.clone(), b, 1, &self.train_device)).mean()
+            sq.mul(upload(mb.weights.clone(), b, 1, &self.train_device))
+                .mean()
         };
         let critic_loss_value = critic_loss.clone().into_scalar::<f32>();
         let grads = GradientsParams::from_grads(critic_loss.backward(), &agent.critic);
@@ -226,8 +248,14 @@ impl Maddpg {
         agent.acting = agent.actor.valid();
 
         // --- 4. soft target updates: actor first, then critic
-        agent.target_actor = agent.target_actor.clone().polyak_from(&agent.actor, cfg.tau);
-        agent.target_critic = agent.target_critic.clone().polyak_from(&agent.critic, cfg.tau);
+        agent.target_actor = agent
+            .target_actor
+            .clone()
+            .polyak_from(&agent.actor, cfg.tau);
+        agent.target_critic = agent
+            .target_critic
+            .clone()
+            .polyak_from(&agent.critic, cfg.tau);
 
         UpdateStats {
             critic_loss: critic_loss_value,
@@ -239,12 +267,22 @@ impl Maddpg {
     /// Write every network and optimiser of every agent as burnpack files into `dir`.
     pub fn save(&self, dir: &Path) -> Result<(), burn::store::RecordError> {
         for (i, a) in self.agents.iter().enumerate() {
-            a.actor.clone().save_file(dir.join(format!("agent{i}_actor.bpk")))?;
-            a.critic.clone().save_file(dir.join(format!("agent{i}_critic.bpk")))?;
-            a.target_actor.clone().save_file(dir.join(format!("agent{i}_target_actor.bpk")))?;
-            a.target_critic.clone().save_file(dir.join(format!("agent{i}_target_critic.bpk")))?;
-            a.actor_optim.save(dir.join(format!("agent{i}_actor_optim.bpk")))?;
-            a.critic_optim.save(dir.join(format!("agent{i}_critic_optim.bpk")))?;
+            a.actor
+                .clone()
+                .save_file(dir.join(format!("agent{i}_actor.bpk")))?;
+            a.critic
+                .clone()
+                .save_file(dir.join(format!("agent{i}_critic.bpk")))?;
+            a.target_actor
+                .clone()
+                .save_file(dir.join(format!("agent{i}_target_actor.bpk")))?;
+            a.target_critic
+                .clone()
+                .save_file(dir.join(format!("agent{i}_target_critic.bpk")))?;
+            a.actor_optim
+                .save(dir.join(format!("agent{i}_actor_optim.bpk")))?;
+            a.critic_optim
+                .save(dir.join(format!("agent{i}_critic_optim.bpk")))?;
         }
         Ok(())
     }
@@ -257,8 +295,16 @@ impl Maddpg {
         };
         for (i, a) in self.agents.iter_mut().enumerate() {
             let f = |s: &str| format!("agent{i}_{s}.bpk");
-            a.actor = a.actor.clone().try_load_file(dir.join(f("actor"))).map_err(named(f("actor")))?;
-            a.critic = a.critic.clone().try_load_file(dir.join(f("critic"))).map_err(named(f("critic")))?;
+            a.actor = a
+                .actor
+                .clone()
+                .try_load_file(dir.join(f("actor")))
+                .map_err(named(f("actor")))?;
+            a.critic = a
+                .critic
+                .clone()
+                .try_load_file(dir.join(f("critic")))
+                .map_err(named(f("critic")))?;
             a.target_actor = a
                 .target_actor
                 .clone()

@@ -138,7 +138,16 @@ impl Prioritized {
 
     /// Stratified proportional sample of `batch` slots for `agent`, with IS weights for
     /// exponent `beta`, normalised by their maximum. `len` is the buffer's fill.
-    pub fn sample(&self, agent: usize, batch: usize, len: usize, beta: f64, rng: &mut Pcg64, idx: &mut Vec<usize>, weights: &mut Vec<f32>) {
+    pub fn sample(
+        &self,
+        agent: usize,
+        batch: usize,
+        len: usize,
+        beta: f64,
+        rng: &mut Pcg64,
+        idx: &mut Vec<usize>,
+        weights: &mut Vec<f32>,
+    ) {
         let t = &self.trees[agent];
         let total = t.total();
         let seg = total / batch as f64;
@@ -151,7 +160,10 @@ impl Prioritized {
         let p_min = idx.iter().map(|&k| t.get(k)).fold(f64::INFINITY, f64::min) / total;
         let w_max = (len as f64 * p_min).powf(-beta);
         weights.clear();
-        weights.extend(idx.iter().map(|&k| ((len as f64 * t.get(k) / total).powf(-beta) / w_max) as f32));
+        weights.extend(
+            idx.iter()
+                .map(|&k| ((len as f64 * t.get(k) / total).powf(-beta) / w_max) as f32),
+        );
     }
 
     /// New priorities from agent's absolute TD errors at `idx`.

@@ -76,7 +76,13 @@ pub struct Schedule {
 }
 
 impl Schedule {
-    pub fn new(updates_per_interval: usize, repeat_minibatch: bool, ea: EaConfig, groups: Groups, batch: usize) -> Self {
+    pub fn new(
+        updates_per_interval: usize,
+        repeat_minibatch: bool,
+        ea: EaConfig,
+        groups: Groups,
+        batch: usize,
+    ) -> Self {
         Self {
             updates_per_interval,
             repeat_minibatch,
@@ -96,9 +102,24 @@ impl Schedule {
     }
 
     /// Draw minibatch indices (uniform, or proportional with IS weights under PER).
-    fn sample(&mut self, agent: usize, buffer: &ReplayBuffer, per: Option<&Prioritized>, beta: f64, rng: &mut Pcg64) {
+    fn sample(
+        &mut self,
+        agent: usize,
+        buffer: &ReplayBuffer,
+        per: Option<&Prioritized>,
+        beta: f64,
+        rng: &mut Pcg64,
+    ) {
         match per {
-            Some(p) => p.sample(agent, self.batch, buffer.len(), beta, rng, &mut self.idx, &mut self.weights),
+            Some(p) => p.sample(
+                agent,
+                self.batch,
+                buffer.len(),
+                beta,
+                rng,
+                &mut self.idx,
+                &mut self.weights,
+            ),
             None => {
                 buffer.sample_indices(self.batch, rng, &mut self.idx);
                 self.weights.clear();
@@ -107,7 +128,14 @@ impl Schedule {
     }
 
     /// One interval for every agent, in index order. `progress` ∈ [0, 1] anneals PER's β.
-    pub fn interval(&mut self, algo: &mut Maddpg, buffer: &ReplayBuffer, mut per: Option<&mut Prioritized>, progress: f64, rng: &mut Pcg64) -> Vec<UpdateStats> {
+    pub fn interval(
+        &mut self,
+        algo: &mut Maddpg,
+        buffer: &ReplayBuffer,
+        mut per: Option<&mut Prioritized>,
+        progress: f64,
+        rng: &mut Pcg64,
+    ) -> Vec<UpdateStats> {
         let beta = per.as_ref().map_or(1.0, |p| p.beta(progress));
         let n = buffer.layout().n_agents();
         let mut stats = Vec::with_capacity(n * self.updates_per_agent());
@@ -128,7 +156,14 @@ impl Schedule {
                 if self.ea.minibatch == EaMinibatch::Fresh || self.updates_per_interval == 0 {
                     self.sample(i, buffer, per.as_deref(), beta, rng);
                 }
-                sample_slots(&self.groups, self.ea.permutation, self.ea.include_identity, self.idx.len(), rng, &mut self.slots);
+                sample_slots(
+                    &self.groups,
+                    self.ea.permutation,
+                    self.ea.include_identity,
+                    self.idx.len(),
+                    rng,
+                    &mut self.slots,
+                );
                 buffer.gather(i, &self.idx, Some(&self.slots), &mut self.mb);
                 self.mb.weights.clone_from(&self.weights);
                 // shuffled samples are other transitions than slot k's: they leave priorities alone

@@ -154,7 +154,8 @@ impl Env {
     pub fn step<S: ActionScalar>(&mut self, actions: &[S]) -> StepOutput<'_> {
         for i in 0..self.spec.n_agents() {
             let o = self.spec.act_offsets[i];
-            self.world.set_action(i, &actions[o..o + self.spec.act_dims[i]]);
+            self.world
+                .set_action(i, &actions[o..o + self.spec.act_dims[i]]);
         }
         self.world.step();
         self.t += 1;

@@ -55,7 +55,13 @@ pub fn put2(out: &mut [f64], v: [f64; 2]) -> &mut [f64] {
 }
 
 /// Draw `U(lo, hi)²` (x then y) for each entity index in `ids`, with zero velocity.
-pub fn place_uniform(world: &mut World, ids: impl IntoIterator<Item = usize>, lo: f64, hi: f64, rng: &mut Pcg64) {
+pub fn place_uniform(
+    world: &mut World,
+    ids: impl IntoIterator<Item = usize>,
+    lo: f64,
+    hi: f64,
+    rng: &mut Pcg64,
+) {
     for i in ids {
         let e = &mut world.entities[i];
         e.pos = [rng.uniform(lo, hi), rng.uniform(lo, hi)];

@@ -209,7 +209,12 @@ impl World {
 
     /// Length of an agent's action vector: movement entries plus comm entries when not silent.
     pub fn action_dim(&self, agent: usize) -> usize {
-        self.move_dim(agent) + if self.agents[agent].silent { 0 } else { self.dim_c }
+        self.move_dim(agent)
+            + if self.agents[agent].silent {
+                0
+            } else {
+                self.dim_c
+            }
     }
 
     /// Map a soft action vector to `u` (force, sensitivity applied) and the comm action

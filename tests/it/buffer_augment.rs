@@ -125,13 +125,27 @@ fn inhomogeneous_or_broken_groups_are_rejected() {
     let wc = RunConfig::from_toml(text, "w.toml").unwrap().env.make(0);
     let spec = wc.spec();
     // the leader has 9 action entries, the others 5
-    assert!(Groups::new(vec![vec![0, 1], vec![2, 3], vec![4, 5]], spec).unwrap_err().contains("not homogeneous"));
+    assert!(
+        Groups::new(vec![vec![0, 1], vec![2, 3], vec![4, 5]], spec)
+            .unwrap_err()
+            .contains("not homogeneous")
+    );
     // adversaries and prey see different observation lengths
-    assert!(Groups::new(vec![vec![0], vec![1, 2, 3, 4], vec![5]], spec).unwrap_err().contains("not homogeneous"));
-    assert!(Groups::new(vec![vec![0], vec![1, 2, 3]], spec).unwrap_err().contains("no group"));
+    assert!(
+        Groups::new(vec![vec![0], vec![1, 2, 3, 4], vec![5]], spec)
+            .unwrap_err()
+            .contains("not homogeneous")
+    );
+    assert!(
+        Groups::new(vec![vec![0], vec![1, 2, 3]], spec)
+            .unwrap_err()
+            .contains("no group")
+    );
     assert!(Groups::new(vec![vec![0, 0]], spec).is_err());
     let bad = format!("{text}[algo.ea]\ntimes = 3\ngroups = [[0, 1], [2, 3], [4, 5]]\n");
-    let e = RunConfig::from_toml(&bad, "w.toml").unwrap_err().to_string();
+    let e = RunConfig::from_toml(&bad, "w.toml")
+        .unwrap_err()
+        .to_string();
     assert!(e.starts_with("w.toml: algo.ea.groups:"), "{e}");
 }
 
@@ -200,7 +214,11 @@ fn sum_tree_totals_updates_and_proportional_sampling() {
     assert_eq!(t.find(6.0), 2);
     assert_eq!(t.find(12.99), 3);
     // proportional frequencies through the stratified sampler
-    let cfg = PerConfig { enabled: true, alpha: 1.0, ..Default::default() };
+    let cfg = PerConfig {
+        enabled: true,
+        alpha: 1.0,
+        ..Default::default()
+    };
     let mut per = Prioritized::new(cfg, 1, 4);
     for k in 0..4 {
         per.on_push(k);
@@ -219,13 +237,19 @@ fn sum_tree_totals_updates_and_proportional_sampling() {
         let max_k = idx.iter().copied().min().unwrap();
         for (&k, &wk) in idx.iter().zip(&w) {
             let expect = (max_k as f64 + 1.0 + 1e-6) / (k as f64 + 1.0 + 1e-6);
-            assert!((wk as f64 - expect).abs() < 1e-5, "k={k} w={wk} expect {expect}");
+            assert!(
+                (wk as f64 - expect).abs() < 1e-5,
+                "k={k} w={wk} expect {expect}"
+            );
         }
     }
     let total: usize = counts.iter().sum();
     for (k, &c) in counts.iter().enumerate() {
         let expect = (k as f64 + 1.0) / 10.0;
-        assert!((c as f64 / total as f64 - expect).abs() < 0.01, "{counts:?}");
+        assert!(
+            (c as f64 / total as f64 - expect).abs() < 0.01,
+            "{counts:?}"
+        );
     }
     // new transitions enter at the maximum priority seen so far
     per.on_push(0);

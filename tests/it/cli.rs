@@ -29,46 +29,124 @@ fn assert_clean_error(o: &Output, needles: &[&str]) {
 }
 
 fn csv_rows(p: &Path) -> Vec<String> {
-    std::fs::read_to_string(p).unwrap().lines().map(String::from).collect()
+    std::fs::read_to_string(p)
+        .unwrap()
+        .lines()
+        .map(String::from)
+        .collect()
 }
 
 #[test]
 fn smoke_config_trains_evaluates_and_resumes() {
     let runs = TempDir::new("cli");
     let r = runs.path().to_str().unwrap();
-    let o = eamarl(&["train", "--config", "configs/smoke.toml", "--runs", r, "--episodes", "20", "--quiet"]);
+    let o = eamarl(&[
+        "train",
+        "--config",
+        "configs/smoke.toml",
+        "--runs",
+        r,
+        "--episodes",
+        "20",
+        "--quiet",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let dir = runs.path().join("smoke");
-    for f in ["config.toml", "metrics.csv", "summary.json", "checkpoints/latest", "checkpoints/ep0000020/state.json"] {
+    for f in [
+        "config.toml",
+        "metrics.csv",
+        "summary.json",
+        "checkpoints/latest",
+        "checkpoints/ep0000020/state.json",
+    ] {
         assert!(dir.join(f).exists(), "{f} missing");
     }
     let rows = csv_rows(&dir.join("metrics.csv"));
-    assert_eq!(rows[0], "episode,step,wall_s,distance,collision,reward,critic_loss,actor_loss");
+    assert_eq!(
+        rows[0],
+        "episode,step,wall_s,distance,collision,reward,critic_loss,actor_loss"
+    );
     assert_eq!(rows.len(), 3);
     // a second run of the same name is refused
-    let o = eamarl(&["train", "--config", "configs/smoke.toml", "--runs", r, "--quiet"]);
+    let o = eamarl(&[
+        "train",
+        "--config",
+        "configs/smoke.toml",
+        "--runs",
+        r,
+        "--quiet",
+    ]);
     assert_clean_error(&o, &["exists", "--resume"]);
+    // a row written after the last checkpoint (a crash between the two) is not kept twice
+    let mut text = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    text += "30,750,1.0,0.5,75.0,-3.0,0.1,0.2\n";
+    std::fs::write(dir.join("metrics.csv"), text).unwrap();
     // resume to 40 episodes: counters continue, rows are appended
-    let o = eamarl(&["train", "--resume", dir.to_str().unwrap(), "--episodes", "40", "--quiet"]);
+    let o = eamarl(&[
+        "train",
+        "--resume",
+        dir.to_str().unwrap(),
+        "--episodes",
+        "40",
+        "--quiet",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let rows = csv_rows(&dir.join("metrics.csv"));
     assert_eq!(rows.len(), 5, "{rows:?}");
-    assert!(rows[3].starts_with("30,750,"), "{rows:?}");
-    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert!(
+        rows[3].starts_with("30,750,") && !rows[3].starts_with("30,750,1.0,"),
+        "{rows:?}"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["episodes"], 40);
     assert_eq!(summary["steps"], 1000);
     // eval, table and JSON; the same seed gives the same numbers
     let o = eamarl(&["eval", "--run", dir.to_str().unwrap(), "--episodes", "4"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let table = String::from_utf8_lossy(&o.stdout).to_string();
-    assert!(table.contains("ep0000040") && table.contains("distance") && table.contains("collision"), "{table}");
-    let j1 = eamarl(&["eval", "--run", dir.to_str().unwrap(), "--episodes", "4", "--checkpoint", "20", "--json"]);
-    let j2 = eamarl(&["eval", "--run", dir.to_str().unwrap(), "--episodes", "4", "--checkpoint", "20", "--json"]);
+    assert!(
+        table.contains("ep0000040") && table.contains("distance") && table.contains("collision"),
+        "{table}"
+    );
+    let j1 = eamarl(&[
+        "eval",
+        "--run",
+        dir.to_str().unwrap(),
+        "--episodes",
+        "4",
+        "--checkpoint",
+        "20",
+        "--json",
+    ]);
+    let j2 = eamarl(&[
+        "eval",
+        "--run",
+        dir.to_str().unwrap(),
+        "--episodes",
+        "4",
+        "--checkpoint",
+        "20",
+        "--json",
+    ]);
     assert_eq!(j1.stdout, j2.stdout);
     let v: serde_json::Value = serde_json::from_slice(&j1.stdout).unwrap();
     assert_eq!(v["trained_episodes"], 20);
-    assert!(v["metrics"][1]["mean"].as_f64().unwrap() >= 75.0, "self-collisions count: ≥ N·T");
-    let greedy = eamarl(&["eval", "--run", dir.to_str().unwrap(), "--episodes", "4", "--checkpoint", "20", "--json", "--greedy"]);
+    assert!(
+        v["metrics"][1]["mean"].as_f64().unwrap() >= 75.0,
+        "self-collisions count: ≥ N·T"
+    );
+    let greedy = eamarl(&[
+        "eval",
+        "--run",
+        dir.to_str().unwrap(),
+        "--episodes",
+        "4",
+        "--checkpoint",
+        "20",
+        "--json",
+        "--greedy",
+    ]);
     assert_ne!(greedy.stdout, j1.stdout);
     // a checkpoint that does not exist
     let o = eamarl(&["eval", "--run", dir.to_str().unwrap(), "--checkpoint", "7"]);
@@ -79,7 +157,16 @@ fn smoke_config_trains_evaluates_and_resumes() {
 fn corrupt_and_foreign_checkpoints_are_clear_errors() {
     let runs = TempDir::new("cli");
     let r = runs.path().to_str().unwrap();
-    let o = eamarl(&["train", "--config", "configs/smoke.toml", "--runs", r, "--episodes", "20", "--quiet"]);
+    let o = eamarl(&[
+        "train",
+        "--config",
+        "configs/smoke.toml",
+        "--runs",
+        r,
+        "--episodes",
+        "20",
+        "--quiet",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let dir = runs.path().join("smoke");
     let d = dir.to_str().unwrap();
@@ -94,15 +181,35 @@ fn corrupt_and_foreign_checkpoints_are_clear_errors() {
     std::fs::copy(dir.join("checkpoints/ep0000020/agent1_actor.bpk"), &f).unwrap();
     assert_clean_error(&eamarl(&["eval", "--run", d]), &["agent1_critic.bpk"]);
     // corrupt state file
-    std::fs::write(dir.join("checkpoints/ep0000020/state.json"), "{\"version\": 1").unwrap();
+    std::fs::write(
+        dir.join("checkpoints/ep0000020/state.json"),
+        "{\"version\": 1",
+    )
+    .unwrap();
     assert_clean_error(&eamarl(&["eval", "--run", d]), &["state.json"]);
     // a run whose config was changed to other network sizes: foreign checkpoint
-    let o = eamarl(&["train", "--config", "configs/smoke.toml", "--runs", r, "--name", "b", "--episodes", "20", "--quiet"]);
+    let o = eamarl(&[
+        "train",
+        "--config",
+        "configs/smoke.toml",
+        "--runs",
+        r,
+        "--name",
+        "b",
+        "--episodes",
+        "20",
+        "--quiet",
+    ]);
     assert!(o.status.success());
     let cfg = dir.with_file_name("b").join("config.toml");
-    let text = std::fs::read_to_string(&cfg).unwrap().replace("hidden = 16", "hidden = 32");
+    let text = std::fs::read_to_string(&cfg)
+        .unwrap()
+        .replace("hidden = 16", "hidden = 32");
     std::fs::write(&cfg, text).unwrap();
-    assert_clean_error(&eamarl(&["eval", "--run", dir.with_file_name("b").to_str().unwrap()]), &["state.json", "different setup"]);
+    assert_clean_error(
+        &eamarl(&["eval", "--run", dir.with_file_name("b").to_str().unwrap()]),
+        &["state.json", "different setup"],
+    );
     // no checkpoint at all
     assert_clean_error(&eamarl(&["eval", "--run", r]), &["config.toml"]);
 }
@@ -112,28 +219,74 @@ fn bad_configs_name_the_file_and_the_key() {
     let dir = TempDir::new("cfg");
     let base = std::fs::read_to_string(root().join("configs/smoke.toml")).unwrap();
     let cases: [(&str, &str, &[&str]); 9] = [
-        ("unknown.toml", "batch_size = 32\nbogus = 1\n", &["unknown.toml", "algo", "bogus"]),
-        ("type.toml", "batch_size = \"big\"\n", &["type.toml", "algo.batch_size"]),
-        ("batch0.toml", "batch_size = 0\n", &["batch0.toml", "algo.batch_size"]),
-        ("gamma.toml", "batch_size = 32\ngamma = 1.5\n", &["gamma.toml", "algo.gamma"]),
-        ("gamma0.toml", "batch_size = 32\ngamma = 0.0\n", &["gamma0.toml", "algo.gamma"]),
-        ("cap.toml", "batch_size = 5000\n", &["cap.toml", "algo.buffer_capacity"]),
-        ("lr.toml", "batch_size = 32\nlr = -1.0\n", &["lr.toml", "algo.lr"]),
-        ("ea.toml", "batch_size = 32\nea = { times = 2, groups = [[0], [1], [2]] }\n", &["ea.toml", "algo.ea.groups"]),
+        (
+            "unknown.toml",
+            "batch_size = 32\nbogus = 1\n",
+            &["unknown.toml", "algo", "bogus"],
+        ),
+        (
+            "type.toml",
+            "batch_size = \"big\"\n",
+            &["type.toml", "algo.batch_size"],
+        ),
+        (
+            "batch0.toml",
+            "batch_size = 0\n",
+            &["batch0.toml", "algo.batch_size"],
+        ),
+        (
+            "gamma.toml",
+            "batch_size = 32\ngamma = 1.5\n",
+            &["gamma.toml", "algo.gamma"],
+        ),
+        (
+            "gamma0.toml",
+            "batch_size = 32\ngamma = 0.0\n",
+            &["gamma0.toml", "algo.gamma"],
+        ),
+        (
+            "cap.toml",
+            "batch_size = 5000\n",
+            &["cap.toml", "algo.buffer_capacity"],
+        ),
+        (
+            "lr.toml",
+            "batch_size = 32\nlr = -1.0\n",
+            &["lr.toml", "algo.lr"],
+        ),
+        (
+            "ea.toml",
+            "batch_size = 32\nea = { times = 2, groups = [[0], [1], [2]] }\n",
+            &["ea.toml", "algo.ea.groups"],
+        ),
         ("syntax.toml", "batch_size = = 3\n", &["syntax.toml"]),
     ];
     for (name, algo_tail, needles) in cases {
         let text = base.replace("batch_size = 32\n", algo_tail);
         let p = dir.path().join(name);
         std::fs::write(&p, text).unwrap();
-        let o = eamarl(&["train", "--config", p.to_str().unwrap(), "--runs", dir.path().to_str().unwrap(), "--quiet"]);
+        let o = eamarl(&[
+            "train",
+            "--config",
+            p.to_str().unwrap(),
+            "--runs",
+            dir.path().to_str().unwrap(),
+            "--quiet",
+        ]);
         assert_clean_error(&o, needles);
     }
     let o = eamarl(&["train", "--config", "configs/nope.toml", "--quiet"]);
     assert_clean_error(&o, &["configs/nope.toml", "cannot read"]);
     let p = dir.path().join("ok.toml");
     std::fs::write(&p, &base).unwrap();
-    let o = eamarl(&["train", "--config", p.to_str().unwrap(), "--episodes", "0", "--quiet"]);
+    let o = eamarl(&[
+        "train",
+        "--config",
+        p.to_str().unwrap(),
+        "--episodes",
+        "0",
+        "--quiet",
+    ]);
     assert_clean_error(&o, &["train.episodes"]);
     let o = eamarl(&["bench", "--config", "configs/nope.toml"]);
     assert_clean_error(&o, &["configs/nope.toml"]);
@@ -149,7 +302,11 @@ fn conformance_command_checks_every_golden_file() {
     let o = eamarl(&a);
     assert!(o.status.success(), "{}", stderr(&o));
     let out = String::from_utf8_lossy(&o.stdout).to_string();
-    assert_eq!(out.lines().filter(|l| l.starts_with("PASS")).count(), args.len() - 1, "{out}");
+    assert_eq!(
+        out.lines().filter(|l| l.starts_with("PASS")).count(),
+        args.len() - 1,
+        "{out}"
+    );
     let o = eamarl(&["conformance", "configs/smoke.toml"]);
     assert_clean_error(&o, &["configs/smoke.toml", "not valid JSON"]);
 }
@@ -160,22 +317,53 @@ fn report_groups_runs_over_seeds() {
     let r = runs.path().to_str().unwrap();
     for seed in ["1", "2"] {
         let name = format!("sm-s{seed}");
-        let o = eamarl(&["train", "--config", "configs/smoke.toml", "--runs", r, "--name", &name, "--seed", seed, "--episodes", "20", "--quiet"]);
+        let o = eamarl(&[
+            "train",
+            "--config",
+            "configs/smoke.toml",
+            "--runs",
+            r,
+            "--name",
+            &name,
+            "--seed",
+            seed,
+            "--episodes",
+            "20",
+            "--quiet",
+        ]);
         assert!(o.status.success(), "{}", stderr(&o));
     }
     let d1 = runs.path().join("sm-s1");
     let d2 = runs.path().join("sm-s2");
-    let o = eamarl(&["report", d1.to_str().unwrap(), d2.to_str().unwrap(), "--window", "10"]);
+    let o = eamarl(&[
+        "report",
+        d1.to_str().unwrap(),
+        d2.to_str().unwrap(),
+        "--window",
+        "10",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let out = String::from_utf8_lossy(&o.stdout).to_string();
-    let row = out.lines().find(|l| l.starts_with("| sm |")).unwrap_or_else(|| panic!("{out}"));
+    let row = out
+        .lines()
+        .find(|l| l.starts_with("| sm |"))
+        .unwrap_or_else(|| panic!("{out}"));
     assert!(row.starts_with("| sm | 2 | 20 |"), "{row}");
     // the window mean of one run equals the mean of its last rows
     let csv = std::fs::read_to_string(d1.join("metrics.csv")).unwrap();
-    let last: Vec<f64> = csv.lines().last().unwrap().split(',').map(|x| x.parse().unwrap_or(f64::NAN)).collect();
+    let last: Vec<f64> = csv
+        .lines()
+        .last()
+        .unwrap()
+        .split(',')
+        .map(|x| x.parse().unwrap_or(f64::NAN))
+        .collect();
     let o = eamarl(&["report", d1.to_str().unwrap(), "--window", "10"]);
     let out = String::from_utf8_lossy(&o.stdout).to_string();
-    assert!(out.contains(&format!("{:.4} ± 0.0000", last[3])), "{out} vs {last:?}");
+    assert!(
+        out.contains(&format!("{:.4} ± 0.0000", last[3])),
+        "{out} vs {last:?}"
+    );
     let o = eamarl(&["report", r]);
     assert_clean_error(&o, &["metrics.csv"]);
 }

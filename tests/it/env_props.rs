@@ -70,7 +70,11 @@ fn permute_agents(env: &mut Env, sigma: &[usize]) {
 #[test]
 fn permuting_group_mates_permutes_rewards_and_reorders_observations() {
     let mut rng = Pcg64::from_seed_u64(2024);
-    for reward in [SpreadReward::Original, SpreadReward::Mpe2, SpreadReward::Paper] {
+    for reward in [
+        SpreadReward::Original,
+        SpreadReward::Mpe2,
+        SpreadReward::Paper,
+    ] {
         for n in [3usize, 4] {
             let sc = spread(n, reward);
             let mut env = Env::new(Box::new(sc.clone()), 25, 1);
@@ -83,7 +87,9 @@ fn permuting_group_mates_permutes_rewards_and_reorders_observations() {
                 let obs0: Vec<Vec<f64>> = (0..n).map(|i| env.obs(i).to_vec()).collect();
                 let mut r0 = vec![0.0; n];
                 sc.rewards(&env.world, &mut r0);
-                collisions_seen += usize::from((0..n).any(|i| (0..n).any(|j| i != j && env.world.is_collision(i, j))));
+                collisions_seen += usize::from(
+                    (0..n).any(|i| (0..n).any(|j| i != j && env.world.is_collision(i, j))),
+                );
                 let saved = env.world.entities.clone();
                 for sigma in &perms {
                     permute_agents(&mut env, sigma);
@@ -93,8 +99,15 @@ fn permuting_group_mates_permutes_rewards_and_reorders_observations() {
                     for j in 0..n {
                         let (got, want) = (r1[j], r0[sigma[j]]);
                         // the original's shared sum adds the same terms in another order
-                        let tol = if reward == SpreadReward::Original { 1e-12 } else { 0.0 };
-                        assert!((got - want).abs() <= tol, "{reward:?} σ={sigma:?} slot {j}: {got} vs {want}");
+                        let tol = if reward == SpreadReward::Original {
+                            1e-12
+                        } else {
+                            0.0
+                        };
+                        assert!(
+                            (got - want).abs() <= tol,
+                            "{reward:?} σ={sigma:?} slot {j}: {got} vs {want}"
+                        );
                         let (a, b) = (env.obs(j), &obs0[sigma[j]]);
                         // own velocity, position and landmarks: identical
                         assert_eq!(&a[..2 + 2 + 2 * n], &b[..2 + 2 + 2 * n]);
@@ -113,7 +126,10 @@ fn permuting_group_mates_permutes_rewards_and_reorders_observations() {
                     env.world.entities = saved.clone();
                 }
             }
-            assert!(collisions_seen > 30, "the random states should exercise collisions");
+            assert!(
+                collisions_seen > 30,
+                "the random states should exercise collisions"
+            );
         }
     }
 }

@@ -31,7 +31,8 @@ fn every_golden_trace_is_reproduced_bit_for_bit() {
 #[test]
 fn seeded_resets_reproduce_the_recorded_initial_states() {
     for f in golden_files() {
-        let d: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&f).unwrap()).unwrap();
+        let d: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&f).unwrap()).unwrap();
         if d["package"]["name"] != "mpe2" {
             continue; // the original MPE reset from numpy's global MT19937
         }
@@ -39,27 +40,60 @@ fn seeded_resets_reproduce_the_recorded_initial_states() {
         let seed = d["env"]["reset_seed"].as_u64().unwrap();
         let kw = &d["env"]["kwargs"];
         let table = if module.contains("spread") {
-            format!("scenario = \"simple_spread\"\n[env.simple_spread]\nn_agents = {}\n", kw["N"])
+            format!(
+                "scenario = \"simple_spread\"\n[env.simple_spread]\nn_agents = {}\n",
+                kw["N"]
+            )
         } else {
             let mut t = "scenario = \"simple_world_comm\"\n[env.simple_world_comm]\n".to_string();
-            for k in ["num_good", "num_adversaries", "num_obstacles", "num_food", "num_forests"] {
+            for k in [
+                "num_good",
+                "num_adversaries",
+                "num_obstacles",
+                "num_food",
+                "num_forests",
+            ] {
                 t += &format!("{k} = {}\n", kw[k]);
             }
             t
         };
-        let text = format!("name = \"x\"\n[env]\nintegrator = \"mpe2\"\naction_sign = \"mpe2\"\n{table}");
+        let text =
+            format!("name = \"x\"\n[env]\nintegrator = \"mpe2\"\naction_sign = \"mpe2\"\n{table}");
         let cfg = eamarl::config::RunConfig::from_toml(&text, "x.toml").unwrap();
-        assert_eq!((cfg.env.integrator, cfg.env.action_sign), (Integrator::Mpe2, ActionSign::Mpe2));
+        assert_eq!(
+            (cfg.env.integrator, cfg.env.action_sign),
+            (Integrator::Mpe2, ActionSign::Mpe2)
+        );
         let env = cfg.env.make(seed);
         let st = &d["initial"]["state"];
         for (i, a) in st["agents"].as_array().unwrap().iter().enumerate() {
-            let want: Vec<f64> = a["p_pos"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
-            assert_eq!(env.world.entities[i].pos.to_vec(), want, "{}: agent {i}", f.display());
+            let want: Vec<f64> = a["p_pos"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect();
+            assert_eq!(
+                env.world.entities[i].pos.to_vec(),
+                want,
+                "{}: agent {i}",
+                f.display()
+            );
         }
         let n = env.world.n_agents();
         for (l, lm) in st["landmarks"].as_array().unwrap().iter().enumerate() {
-            let want: Vec<f64> = lm["p_pos"].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
-            assert_eq!(env.world.entities[n + l].pos.to_vec(), want, "{}: landmark {l}", f.display());
+            let want: Vec<f64> = lm["p_pos"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect();
+            assert_eq!(
+                env.world.entities[n + l].pos.to_vec(),
+                want,
+                "{}: landmark {l}",
+                f.display()
+            );
         }
     }
 }
@@ -68,8 +102,11 @@ fn seeded_resets_reproduce_the_recorded_initial_states() {
 fn a_perturbed_trace_fails() {
     let dir = TempDir::new("golden");
     let src = root().join("tests/golden/simple_spread_v3_seed10.json");
-    let mut d: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(src).unwrap()).unwrap();
-    let x = d["steps"][7]["state"]["agents"][1]["p_pos"][0].as_f64().unwrap();
+    let mut d: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(src).unwrap()).unwrap();
+    let x = d["steps"][7]["state"]["agents"][1]["p_pos"][0]
+        .as_f64()
+        .unwrap();
     d["steps"][7]["state"]["agents"][1]["p_pos"][0] = serde_json::json!(x + 1e-9);
     let p = dir.path().join("bad.json");
     std::fs::write(&p, serde_json::to_string(&d).unwrap()).unwrap();
@@ -82,12 +119,16 @@ fn a_perturbed_trace_fails() {
 fn an_unsupported_scenario_is_a_clear_error() {
     let dir = TempDir::new("golden");
     let src = root().join("tests/golden/simple_spread_v3_seed0.json");
-    let mut d: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(src).unwrap()).unwrap();
+    let mut d: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(src).unwrap()).unwrap();
     d["env"]["module"] = serde_json::json!("mpe2.simple_tag_v3");
     let p = dir.path().join("tag.json");
     std::fs::write(&p, serde_json::to_string(&d).unwrap()).unwrap();
     let e = check_file(&p).unwrap_err().to_string();
-    assert!(e.contains("tag.json") && e.contains("env.module") && e.contains("not supported"), "{e}");
+    assert!(
+        e.contains("tag.json") && e.contains("env.module") && e.contains("not supported"),
+        "{e}"
+    );
     std::fs::write(&p, "{ not json").unwrap();
     let e = check_file(&p).unwrap_err().to_string();
     assert!(e.contains("not valid JSON"), "{e}");

@@ -14,7 +14,9 @@ use crate::common::{TempDir, tiny};
 fn all_params(algo: &Maddpg) -> Vec<Vec<f32>> {
     algo.agents
         .iter()
-        .flat_map(|a| [&a.actor, &a.critic, &a.target_actor, &a.target_critic].map(Mlp::flat_params))
+        .flat_map(|a| {
+            [&a.actor, &a.critic, &a.target_actor, &a.target_critic].map(Mlp::flat_params)
+        })
         .collect()
 }
 
@@ -26,7 +28,12 @@ fn gumbel_softmax_gives_probability_vectors_with_the_right_mean() {
     let mut rng = Pcg64::from_seed_u64(3);
     let mut noise = vec![0.0f32; b * 5];
     gumbel_noise(&mut rng, &mut noise);
-    let l = upload(logits.iter().cycle().take(b * 5).copied().collect(), b, 5, &dev);
+    let l = upload(
+        logits.iter().cycle().take(b * 5).copied().collect(),
+        b,
+        5,
+        &dev,
+    );
     let y = gumbel_softmax(l.clone(), upload(noise.clone(), b, 5, &dev), 1.0);
     let y: Vec<f32> = y.into_data().try_to_vec().unwrap();
     let mut mean = [0.0f64; 5];
@@ -59,7 +66,10 @@ fn gumbel_softmax_gives_probability_vectors_with_the_right_mean() {
     // temperature 1, no noise: plain softmax
     let g = gumbel_softmax(l.clone(), upload(vec![0.0; b * 5], b, 5, &dev), 1.0);
     let s = softmax(l, 1);
-    assert_eq!(g.into_data().try_to_vec::<f32>().unwrap(), s.into_data().try_to_vec::<f32>().unwrap());
+    assert_eq!(
+        g.into_data().try_to_vec::<f32>().unwrap(),
+        s.into_data().try_to_vec::<f32>().unwrap()
+    );
 }
 
 /// A trainer with a warm buffer.
@@ -140,7 +150,12 @@ fn every_schedule_row_trains() {
         let mut updates = 0;
         for _ in 0..8 {
             let r = t.run_episode();
-            assert!(r.updates.iter().all(|u| u.critic_loss.is_finite() && u.actor_loss.is_finite()), "{extra}");
+            assert!(
+                r.updates
+                    .iter()
+                    .all(|u| u.critic_loss.is_finite() && u.actor_loss.is_finite()),
+                "{extra}"
+            );
             updates += r.updates.len();
         }
         let per_agent = cfg.algo.updates_per_interval + cfg.algo.ea.times;
@@ -165,7 +180,12 @@ fn a_reloaded_checkpoint_acts_and_trains_identically() {
     let saved = checkpoint::save(dir.path(), &t.algo, &t.state(1.0)).unwrap();
     assert_eq!(checkpoint::resolve(dir.path(), "latest").unwrap(), saved);
     // fresh networks from another seed, then the checkpoint
-    let mut other = Maddpg::new(&cfg.algo, t.algo.layout.clone(), &cfg.device.device(), &mut Pcg64::from_seed_u64(999));
+    let mut other = Maddpg::new(
+        &cfg.algo,
+        t.algo.layout.clone(),
+        &cfg.device.device(),
+        &mut Pcg64::from_seed_u64(999),
+    );
     assert_ne!(all_params(&other), all_params(&t.algo));
     checkpoint::load_nets(&saved, &mut other).unwrap();
     assert_eq!(all_params(&other), all_params(&t.algo));
@@ -177,7 +197,8 @@ fn a_reloaded_checkpoint_acts_and_trains_identically() {
     assert_eq!(a1, a2);
     // one further update (Adam moments included) gives bit-identical parameters
     let mut idx = Vec::new();
-    t.buffer.sample_indices(32, &mut Pcg64::from_seed_u64(6), &mut idx);
+    t.buffer
+        .sample_indices(32, &mut Pcg64::from_seed_u64(6), &mut idx);
     let mut mb = Minibatch::default();
     for agent in 0..3 {
         t.buffer.gather(agent, &idx, None, &mut mb);
@@ -187,13 +208,26 @@ fn a_reloaded_checkpoint_acts_and_trains_identically() {
     }
     assert_eq!(all_params(&other), all_params(&t.algo));
     // a fresh optimiser would not give the same step
-    let mut fresh = Maddpg::new(&cfg.algo, t.algo.layout.clone(), &cfg.device.device(), &mut Pcg64::from_seed_u64(999));
+    let mut fresh = Maddpg::new(
+        &cfg.algo,
+        t.algo.layout.clone(),
+        &cfg.device.device(),
+        &mut Pcg64::from_seed_u64(999),
+    );
     checkpoint::load_nets(&saved, &mut fresh).unwrap();
     fresh.agents[0].actor_optim = eamarl::algo::maddpg::adam(&cfg.algo);
     t.buffer.gather(0, &idx, None, &mut mb);
-    let mut reference = Maddpg::new(&cfg.algo, t.algo.layout.clone(), &cfg.device.device(), &mut Pcg64::from_seed_u64(999));
+    let mut reference = Maddpg::new(
+        &cfg.algo,
+        t.algo.layout.clone(),
+        &cfg.device.device(),
+        &mut Pcg64::from_seed_u64(999),
+    );
     checkpoint::load_nets(&saved, &mut reference).unwrap();
     fresh.update(0, &mb, false, &mut rng.clone());
     reference.update(0, &mb, false, &mut rng.clone());
-    assert_ne!(fresh.agents[0].actor.flat_params(), reference.agents[0].actor.flat_params());
+    assert_ne!(
+        fresh.agents[0].actor.flat_params(),
+        reference.agents[0].actor.flat_params()
+    );
 }

@@ -147,7 +147,11 @@ impl Scenario for SimpleSpread {
                 for (i, r) in out.iter_mut().enumerate() {
                     let mut local = 0.0;
                     for a in 0..self.n_agents {
-                        local -= if a != i && world.is_collision(a, i) { 1.0 } else { 0.0 };
+                        local -= if a != i && world.is_collision(a, i) {
+                            1.0
+                        } else {
+                            0.0
+                        };
                     }
                     *r = global * (1.0 - self.local_ratio) + local * self.local_ratio;
                 }

@@ -77,7 +77,11 @@ impl SimpleWorldComm {
     /// Colliding (adversary, good) pairs in the world.
     fn caught(&self, world: &World) -> usize {
         self.goods()
-            .map(|g| self.adversaries().filter(|&a| world.is_collision(g, a)).count())
+            .map(|g| {
+                self.adversaries()
+                    .filter(|&a| world.is_collision(g, a))
+                    .count()
+            })
             .sum()
     }
 }
@@ -96,13 +100,21 @@ impl Scenario for SimpleWorldComm {
                     if adv { ADVERSARY_SIZE } else { GOOD_SIZE },
                 );
                 e.accel = Some(if adv { ADVERSARY_ACCEL } else { GOOD_ACCEL });
-                e.max_speed = Some(if adv { ADVERSARY_MAX_SPEED } else { GOOD_MAX_SPEED });
+                e.max_speed = Some(if adv {
+                    ADVERSARY_MAX_SPEED
+                } else {
+                    GOOD_MAX_SPEED
+                });
                 (e, i > 0)
             })
             .collect();
         let mut landmarks = Vec::new();
         for i in 0..self.num_obstacles {
-            landmarks.push(Entity::landmark(format!("landmark {i}"), OBSTACLE_SIZE, true));
+            landmarks.push(Entity::landmark(
+                format!("landmark {i}"),
+                OBSTACLE_SIZE,
+                true,
+            ));
         }
         for i in 0..self.num_food {
             landmarks.push(Entity::landmark(format!("food {i}"), FOOD_SIZE, false));
@@ -124,7 +136,11 @@ impl Scenario for SimpleWorldComm {
     }
 
     fn groups(&self) -> Vec<Vec<usize>> {
-        vec![vec![0], (1..self.num_adversaries).collect(), self.goods().collect()]
+        vec![
+            vec![0],
+            (1..self.num_adversaries).collect(),
+            self.goods().collect(),
+        ]
     }
 
     fn reset(&self, world: &mut World, rng: &mut Pcg64) {
@@ -161,7 +177,10 @@ impl Scenario for SimpleWorldComm {
         };
         for o in (0..self.n_agents()).filter(|&o| o != agent) {
             let rel = if visible(o) {
-                [world.entities[o].pos[0] - me.pos[0], world.entities[o].pos[1] - me.pos[1]]
+                [
+                    world.entities[o].pos[0] - me.pos[0],
+                    world.entities[o].pos[1] - me.pos[1],
+                ]
             } else {
                 [0.0; 2]
             };
@@ -170,7 +189,11 @@ impl Scenario for SimpleWorldComm {
         let good_vels = |rest: &'_ mut [f64]| -> usize {
             let mut k = 0;
             for o in self.goods().filter(|&o| o != agent) {
-                let v = if visible(o) { world.entities[o].vel } else { [0.0; 2] };
+                let v = if visible(o) {
+                    world.entities[o].vel
+                } else {
+                    [0.0; 2]
+                };
                 rest[k] = v[0];
                 rest[k + 1] = v[1];
                 k += 2;
@@ -229,7 +252,9 @@ impl Scenario for SimpleWorldComm {
 
     fn benchmark(&self, world: &World, agent: usize) -> Vec<f64> {
         let hits = if self.is_adversary(agent) {
-            self.goods().filter(|&g| world.is_collision(g, agent)).count()
+            self.goods()
+                .filter(|&g| world.is_collision(g, agent))
+                .count()
         } else {
             0
         };
