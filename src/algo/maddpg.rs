@@ -42,6 +42,27 @@ pub struct AgentNets {
     pub critic_optim: ModuleOptimizer,
 }
 
+impl AgentNets {
+    /// The four networks with their checkpoint names.
+    pub fn nets(&self) -> [(&'static str, &Mlp); 4] {
+        [
+            ("actor", &self.actor),
+            ("critic", &self.critic),
+            ("target_actor", &self.target_actor),
+            ("target_critic", &self.target_critic),
+        ]
+    }
+
+    fn nets_mut(&mut self) -> [(&'static str, &mut Mlp); 4] {
+        [
+            ("actor", &mut self.actor),
+            ("critic", &mut self.critic),
+            ("target_actor", &mut self.target_actor),
+            ("target_critic", &mut self.target_critic),
+        ]
+    }
+}
+
 /// Losses of one update.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct UpdateStats {
@@ -264,63 +285,38 @@ impl Maddpg {
         }
     }
 
-    /// Write every network and optimiser of every agent as burnpack files into `dir`.
+    /// Write every network and optimiser of every agent as burnpack files into `dir`
+    /// (`agent{i}_{actor,critic,target_actor,target_critic}.bpk` and `agent{i}_*_optim.bpk`).
     pub fn save(&self, dir: &Path) -> Result<(), burn::store::RecordError> {
         for (i, a) in self.agents.iter().enumerate() {
-            a.actor
-                .clone()
-                .save_file(dir.join(format!("agent{i}_actor.bpk")))?;
-            a.critic
-                .clone()
-                .save_file(dir.join(format!("agent{i}_critic.bpk")))?;
-            a.target_actor
-                .clone()
-                .save_file(dir.join(format!("agent{i}_target_actor.bpk")))?;
-            a.target_critic
-                .clone()
-                .save_file(dir.join(format!("agent{i}_target_critic.bpk")))?;
-            a.actor_optim
-                .save(dir.join(format!("agent{i}_actor_optim.bpk")))?;
-            a.critic_optim
-                .save(dir.join(format!("agent{i}_critic_optim.bpk")))?;
+            let file = |name: &str| dir.join(format!("agent{i}_{name}.bpk"));
+            for (name, net) in a.nets() {
+                net.clone().save_file(file(name))?;
+            }
+            a.actor_optim.save(file("actor_optim"))?;
+            a.critic_optim.save(file("critic_optim"))?;
         }
         Ok(())
     }
 
-    /// Load what [`Maddpg::save`] wrote, into networks of the same shapes.
+    /// Load what [`Maddpg::save`] wrote, into networks of the same shapes. The error names the
+    /// file that failed.
     pub fn load(&mut self, dir: &Path) -> Result<(), (String, burn::store::RecordError)> {
-        let named = |name: String| {
-            let p = dir.join(&name);
-            move |e| (p.display().to_string(), e)
-        };
         for (i, a) in self.agents.iter_mut().enumerate() {
-            let f = |s: &str| format!("agent{i}_{s}.bpk");
-            a.actor = a
-                .actor
-                .clone()
-                .try_load_file(dir.join(f("actor")))
-                .map_err(named(f("actor")))?;
-            a.critic = a
-                .critic
-                .clone()
-                .try_load_file(dir.join(f("critic")))
-                .map_err(named(f("critic")))?;
-            a.target_actor = a
-                .target_actor
-                .clone()
-                .try_load_file(dir.join(f("target_actor")))
-                .map_err(named(f("target_actor")))?;
-            a.target_critic = a
-                .target_critic
-                .clone()
-                .try_load_file(dir.join(f("target_critic")))
-                .map_err(named(f("target_critic")))?;
+            let file = |name: &str| dir.join(format!("agent{i}_{name}.bpk"));
+            let named = |name: &str| {
+                let p = file(name).display().to_string();
+                move |e| (p, e)
+            };
+            for (name, net) in a.nets_mut() {
+                *net = net.clone().try_load_file(file(name)).map_err(named(name))?;
+            }
             a.actor_optim = adam(&self.cfg)
-                .load(dir.join(f("actor_optim")))
-                .map_err(named(f("actor_optim")))?;
+                .load(file("actor_optim"))
+                .map_err(named("actor_optim"))?;
             a.critic_optim = adam(&self.cfg)
-                .load(dir.join(f("critic_optim")))
-                .map_err(named(f("critic_optim")))?;
+                .load(file("critic_optim"))
+                .map_err(named("critic_optim"))?;
             a.acting = a.actor.valid();
         }
         Ok(())

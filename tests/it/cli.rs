@@ -36,21 +36,28 @@ fn csv_rows(p: &Path) -> Vec<String> {
         .collect()
 }
 
-#[test]
-fn smoke_config_trains_evaluates_and_resumes() {
-    let runs = TempDir::new("cli");
-    let r = runs.path().to_str().unwrap();
-    let o = eamarl(&[
+/// Train the smoke config for 20 episodes into `runs`, with extra flags; it must succeed.
+fn train_smoke(runs: &str, extra: &[&str]) {
+    let mut args = vec![
         "train",
         "--config",
         "configs/smoke.toml",
         "--runs",
-        r,
+        runs,
         "--episodes",
         "20",
         "--quiet",
-    ]);
+    ];
+    args.extend_from_slice(extra);
+    let o = eamarl(&args);
     assert!(o.status.success(), "{}", stderr(&o));
+}
+
+#[test]
+fn smoke_config_trains_evaluates_and_resumes() {
+    let runs = TempDir::new("cli");
+    let r = runs.path().to_str().unwrap();
+    train_smoke(r, &[]);
     let dir = runs.path().join("smoke");
     for f in [
         "config.toml",
@@ -157,17 +164,7 @@ fn smoke_config_trains_evaluates_and_resumes() {
 fn corrupt_and_foreign_checkpoints_are_clear_errors() {
     let runs = TempDir::new("cli");
     let r = runs.path().to_str().unwrap();
-    let o = eamarl(&[
-        "train",
-        "--config",
-        "configs/smoke.toml",
-        "--runs",
-        r,
-        "--episodes",
-        "20",
-        "--quiet",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    train_smoke(r, &[]);
     let dir = runs.path().join("smoke");
     let d = dir.to_str().unwrap();
     // truncated network file
@@ -188,19 +185,7 @@ fn corrupt_and_foreign_checkpoints_are_clear_errors() {
     .unwrap();
     assert_clean_error(&eamarl(&["eval", "--run", d]), &["state.json"]);
     // a run whose config was changed to other network sizes: foreign checkpoint
-    let o = eamarl(&[
-        "train",
-        "--config",
-        "configs/smoke.toml",
-        "--runs",
-        r,
-        "--name",
-        "b",
-        "--episodes",
-        "20",
-        "--quiet",
-    ]);
-    assert!(o.status.success());
+    train_smoke(r, &["--name", "b"]);
     let cfg = dir.with_file_name("b").join("config.toml");
     let text = std::fs::read_to_string(&cfg)
         .unwrap()
@@ -317,21 +302,7 @@ fn report_groups_runs_over_seeds() {
     let r = runs.path().to_str().unwrap();
     for seed in ["1", "2"] {
         let name = format!("sm-s{seed}");
-        let o = eamarl(&[
-            "train",
-            "--config",
-            "configs/smoke.toml",
-            "--runs",
-            r,
-            "--name",
-            &name,
-            "--seed",
-            seed,
-            "--episodes",
-            "20",
-            "--quiet",
-        ]);
-        assert!(o.status.success(), "{}", stderr(&o));
+        train_smoke(r, &["--name", &name, "--seed", seed]);
     }
     let d1 = runs.path().join("sm-s1");
     let d2 = runs.path().join("sm-s2");
