@@ -116,26 +116,22 @@ fn smoke_config_trains_evaluates_and_resumes() {
         table.contains("ep0000040") && table.contains("distance") && table.contains("collision"),
         "{table}"
     );
-    let j1 = eamarl(&[
-        "eval",
-        "--run",
-        dir.to_str().unwrap(),
-        "--episodes",
-        "4",
-        "--checkpoint",
-        "20",
-        "--json",
-    ]);
-    let j2 = eamarl(&[
-        "eval",
-        "--run",
-        dir.to_str().unwrap(),
-        "--episodes",
-        "4",
-        "--checkpoint",
-        "20",
-        "--json",
-    ]);
+    let d = dir.to_str().unwrap();
+    let eval20 = |extra: &[&str]| {
+        let mut args = vec![
+            "eval",
+            "--run",
+            d,
+            "--episodes",
+            "4",
+            "--checkpoint",
+            "20",
+            "--json",
+        ];
+        args.extend_from_slice(extra);
+        eamarl(&args)
+    };
+    let (j1, j2) = (eval20(&[]), eval20(&[]));
     assert_eq!(j1.stdout, j2.stdout);
     let v: serde_json::Value = serde_json::from_slice(&j1.stdout).unwrap();
     assert_eq!(v["trained_episodes"], 20);
@@ -143,17 +139,7 @@ fn smoke_config_trains_evaluates_and_resumes() {
         v["metrics"][1]["mean"].as_f64().unwrap() >= 75.0,
         "self-collisions count: ≥ N·T"
     );
-    let greedy = eamarl(&[
-        "eval",
-        "--run",
-        dir.to_str().unwrap(),
-        "--episodes",
-        "4",
-        "--checkpoint",
-        "20",
-        "--json",
-        "--greedy",
-    ]);
+    let greedy = eval20(&["--greedy"]);
     assert_ne!(greedy.stdout, j1.stdout);
     // a checkpoint that does not exist
     let o = eamarl(&["eval", "--run", dir.to_str().unwrap(), "--checkpoint", "7"]);

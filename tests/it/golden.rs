@@ -66,32 +66,23 @@ fn seeded_resets_reproduce_the_recorded_initial_states() {
         );
         let env = cfg.env.make(seed);
         let st = &d["initial"]["state"];
-        for (i, a) in st["agents"].as_array().unwrap().iter().enumerate() {
-            let want: Vec<f64> = a["p_pos"]
+        // entities are the agents, then the landmarks
+        let recorded = st["agents"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .chain(st["landmarks"].as_array().unwrap());
+        for (k, e) in recorded.enumerate() {
+            let want: Vec<f64> = e["p_pos"]
                 .as_array()
                 .unwrap()
                 .iter()
                 .map(|x| x.as_f64().unwrap())
                 .collect();
             assert_eq!(
-                env.world.entities[i].pos.to_vec(),
+                env.world.entities[k].pos.to_vec(),
                 want,
-                "{}: agent {i}",
-                f.display()
-            );
-        }
-        let n = env.world.n_agents();
-        for (l, lm) in st["landmarks"].as_array().unwrap().iter().enumerate() {
-            let want: Vec<f64> = lm["p_pos"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|x| x.as_f64().unwrap())
-                .collect();
-            assert_eq!(
-                env.world.entities[n + l].pos.to_vec(),
-                want,
-                "{}: landmark {l}",
+                "{}: entity {k}",
                 f.display()
             );
         }
