@@ -35,7 +35,7 @@ pub struct Stat {
 }
 
 impl Stat {
-    fn of(mut samples: Vec<f64>) -> Self {
+    fn of(samples: Vec<f64>) -> Self {
         let mut s = samples.clone();
         s.sort_by(f64::total_cmp);
         let median = if s.is_empty() {
@@ -45,7 +45,6 @@ impl Stat {
         } else {
             0.5 * (s[s.len() / 2 - 1] + s[s.len() / 2])
         };
-        samples.shrink_to_fit();
         Self { median, samples }
     }
 }

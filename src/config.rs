@@ -13,7 +13,7 @@ use crate::augment::Groups;
 use crate::env::scenarios::simple_spread::{BenchmarkCount, SimpleSpread, SpreadReward};
 use crate::env::scenarios::simple_world_comm::{FoodSign, SimpleWorldComm};
 use crate::env::world::{ActionSign, Integrator};
-use crate::env::{Env, scenario::Scenario};
+use crate::env::{Env, EnvSpec, scenario::Scenario};
 
 /// A configuration problem: which file, which key, what is wrong.
 #[derive(Debug, thiserror::Error)]
@@ -253,6 +253,18 @@ impl Default for AlgoConfig {
             ea: EaConfig::default(),
             per: PerConfig::default(),
         }
+    }
+}
+
+impl AlgoConfig {
+    /// The homogeneous groups EA permutes within: the config's override, else the scenario's.
+    pub fn groups(&self, spec: &EnvSpec) -> Result<Groups, String> {
+        let groups = self
+            .ea
+            .groups
+            .clone()
+            .unwrap_or_else(|| spec.groups.clone());
+        Groups::new(groups, spec)
     }
 }
 
@@ -513,8 +525,7 @@ impl RunConfig {
             return err("algo.ea.times", format!("{} is more than 1000", a.ea.times));
         }
         let spec = self.env.make(0).spec().clone();
-        let groups = a.ea.groups.clone().unwrap_or_else(|| spec.groups.clone());
-        let groups = Groups::new(groups, &spec).map_err(|m| ConfigError {
+        let groups = a.groups(&spec).map_err(|m| ConfigError {
             file: file.to_string(),
             key: "algo.ea.groups".into(),
             message: m,

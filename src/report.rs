@@ -105,7 +105,8 @@ pub fn read_run(dir: &Path, window: usize, at: Option<usize>) -> Result<RunResul
     })
 }
 
-fn mean_std(v: &[f64]) -> (f64, f64) {
+/// Mean and sample (n − 1) standard deviation over runs.
+fn mean_sample_std(v: &[f64]) -> (f64, f64) {
     let n = v.len() as f64;
     let m = v.iter().sum::<f64>() / n;
     let s = if v.len() > 1 {
@@ -141,11 +142,11 @@ pub fn table(runs: &[RunResult], window: usize) -> String {
         let mut row = format!("| {g} | {} | {} |", rs.len(), eps.join(", "));
         for k in 0..names.len() {
             let v: Vec<f64> = rs.iter().map(|r| r.metrics[k].1).collect();
-            let (m, sd) = mean_std(&v);
+            let (m, sd) = mean_sample_std(&v);
             row += &format!(" {m:.4} ± {sd:.4} |");
         }
         let t: Vec<f64> = rs.iter().map(|r| r.s_per_1000).collect();
-        let (m, sd) = mean_std(&t);
+        let (m, sd) = mean_sample_std(&t);
         row += &format!(" {m:.1} ± {sd:.1} |");
         s += &row;
         s.push('\n');

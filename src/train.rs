@@ -14,7 +14,6 @@ use crate::Error;
 use crate::algo::maddpg::{Maddpg, UpdateStats};
 use crate::algo::per::Prioritized;
 use crate::algo::schedule::Schedule;
-use crate::augment::Groups;
 use crate::buffer::{Layout, ReplayBuffer};
 use crate::checkpoint::{self, TrainState};
 use crate::config::RunConfig;
@@ -78,12 +77,9 @@ impl Trainer {
         let n_act = layout.total_act;
         let ep_metrics = EpisodeMetrics::new(env.spec());
         let a = &cfg.algo;
-        let groups =
-            a.ea.groups
-                .clone()
-                .unwrap_or_else(|| env.spec().groups.clone());
-        let groups =
-            Groups::new(groups, env.spec()).expect("groups were validated with the config");
+        let groups = a
+            .groups(env.spec())
+            .expect("groups were validated with the config");
         let schedule = Schedule::new(
             a.updates_per_interval,
             a.repeat_minibatch,
@@ -154,8 +150,7 @@ impl Trainer {
                 p.on_push(slot);
             }
             self.obs.copy_from_slice(out.observations);
-            let m = self.env.step_metrics().to_vec();
-            self.ep_metrics.add_step(&m);
+            self.ep_metrics.add_step(self.env.step_metrics());
             self.step += 1;
             if self.warm() && self.step % every == 0 {
                 updates.extend(self.update_round());

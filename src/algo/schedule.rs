@@ -70,7 +70,6 @@ pub struct Schedule {
     pub groups: Groups,
     pub batch: usize,
     idx: Vec<usize>,
-    weights: Vec<f32>,
     slots: Vec<usize>,
     mb: Minibatch,
 }
@@ -90,7 +89,6 @@ impl Schedule {
             groups,
             batch,
             idx: Vec::new(),
-            weights: Vec::new(),
             slots: Vec::new(),
             mb: Minibatch::default(),
         }
@@ -101,7 +99,8 @@ impl Schedule {
         self.updates_per_interval + self.ea.times
     }
 
-    /// Draw minibatch indices (uniform, or proportional with IS weights under PER).
+    /// Draw minibatch indices (uniform, or proportional with IS weights under PER). The weights
+    /// go straight into the minibatch: [`ReplayBuffer::gather`] leaves them alone.
     fn sample(
         &mut self,
         agent: usize,
@@ -118,11 +117,11 @@ impl Schedule {
                 beta,
                 rng,
                 &mut self.idx,
-                &mut self.weights,
+                &mut self.mb.weights,
             ),
             None => {
                 buffer.sample_indices(self.batch, rng, &mut self.idx);
-                self.weights.clear();
+                self.mb.weights.clear();
             }
         }
     }
@@ -145,7 +144,6 @@ impl Schedule {
                     self.sample(i, buffer, per.as_deref(), beta, rng);
                 }
                 buffer.gather(i, &self.idx, None, &mut self.mb);
-                self.mb.weights.clone_from(&self.weights);
                 let s = algo.update(i, &self.mb, per.is_some(), rng);
                 if let Some(p) = per.as_deref_mut() {
                     p.update(i, &self.idx, &s.td_abs);
@@ -165,7 +163,6 @@ impl Schedule {
                     &mut self.slots,
                 );
                 buffer.gather(i, &self.idx, Some(&self.slots), &mut self.mb);
-                self.mb.weights.clone_from(&self.weights);
                 // shuffled samples are other transitions than slot k's: they leave priorities alone
                 stats.push(algo.update(i, &self.mb, false, rng));
             }
