@@ -7,9 +7,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::algo::per::{PerConfig, Prioritized};
 use crate::buffer::{Layout, Minibatch, ReplayBuffer};
+use crate::checkpoint;
 use crate::config::RunConfig;
 use crate::rng::Pcg64;
-use crate::train::Trainer;
+use crate::train::{Diverged, Trainer};
 
 /// Medians (and all samples) of each measurement.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -26,6 +27,19 @@ pub struct BenchReport {
     /// Microseconds to sample and gather one minibatch from a full 10^6-slot buffer.
     pub sample_uniform_us: Stat,
     pub sample_per_us: Stat,
+    /// Checkpoint cost per buffer size (`--checkpoint`).
+    pub checkpoint: Vec<CheckpointCost>,
+}
+
+/// Writing (and resuming from) one checkpoint whose new buffer segment holds `transitions`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CheckpointCost {
+    pub transitions: usize,
+    /// Bytes on disk (networks, optimisers, state, priorities, the segment).
+    pub bytes: u64,
+    pub save_ms: Stat,
+    /// Verify + restore (networks, buffer, priorities) into a fresh trainer.
+    pub restore_ms: Stat,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -72,7 +86,19 @@ impl BenchReport {
             self.sample_uniform_us.median,
             self.sample_per_us.median,
             self.sample_per_us.median / self.sample_uniform_us.median,
-        )
+        ) + &self
+            .checkpoint
+            .iter()
+            .map(|c| {
+                format!(
+                    "checkpoint, {:>8} new transitions  {:>11.1} ms save, {:.1} ms resume, {:.1} MB\n",
+                    c.transitions,
+                    c.save_ms.median,
+                    c.restore_ms.median,
+                    c.bytes as f64 / 1e6
+                )
+            })
+            .collect::<String>()
     }
 }
 
@@ -86,6 +112,8 @@ pub struct BenchSizes {
     pub train_episodes: usize,
     pub sample_slots: usize,
     pub sample_draws: usize,
+    /// Buffer sizes at which to measure a checkpoint (empty: none).
+    pub checkpoint_transitions: Vec<usize>,
 }
 
 impl Default for BenchSizes {
@@ -98,6 +126,7 @@ impl Default for BenchSizes {
             train_episodes: 200,
             sample_slots: 1_000_000,
             sample_draws: 200,
+            checkpoint_transitions: Vec::new(),
         }
     }
 }
@@ -118,7 +147,7 @@ fn random_actions(rng: &mut Pcg64, dims: &[usize], out: &mut [f32]) {
 }
 
 /// Run every measurement for `cfg`.
-pub fn bench(cfg: &RunConfig, label: &str, sizes: &BenchSizes) -> BenchReport {
+pub fn bench(cfg: &RunConfig, label: &str, sizes: &BenchSizes) -> Result<BenchReport, Diverged> {
     let mut rng = Pcg64::from_seed_u64(cfg.seed);
     let mut env = cfg.env.make(cfg.seed);
     let dims = env.spec().act_dims.clone();
@@ -166,29 +195,34 @@ pub fn bench(cfg: &RunConfig, label: &str, sizes: &BenchSizes) -> BenchReport {
 
     // warm the buffer the way training does, then time update rounds
     while !tr.warm() {
-        tr.run_episode();
+        tr.run_episode()?;
     }
-    tr.update_round(); // first round allocates optimiser state
+    tr.update_round()?; // first round allocates optimiser state
     let mut round_ms = Vec::new();
     for _ in 0..sizes.repeats {
         let t = Instant::now();
         for _ in 0..sizes.update_rounds {
-            tr.update_round();
+            tr.update_round()?;
         }
         round_ms.push(1000.0 * t.elapsed().as_secs_f64() / sizes.update_rounds as f64);
     }
-    let per_1000 = training_speed(&mut tr, sizes);
+    let per_1000 = training_speed(&mut tr, sizes)?;
     drop(tr);
     let mut ea_cfg = cfg.clone();
     ea_cfg.algo.ea.times = 3;
     let mut ea = Trainer::new(&ea_cfg);
     while !ea.warm() {
-        ea.run_episode();
+        ea.run_episode()?;
     }
-    let ea_per_1000 = training_speed(&mut ea, sizes);
+    let ea_per_1000 = training_speed(&mut ea, sizes)?;
     drop(ea);
     let (uniform_us, per_us) = sampling_speed(cfg, sizes);
-    BenchReport {
+    let checkpoint = sizes
+        .checkpoint_transitions
+        .iter()
+        .map(|&n| checkpoint_cost(cfg, n, sizes.repeats))
+        .collect();
+    Ok(BenchReport {
         config: label.to_string(),
         device: format!("{:?}", cfg.device).to_lowercase(),
         repeats: sizes.repeats,
@@ -199,21 +233,80 @@ pub fn bench(cfg: &RunConfig, label: &str, sizes: &BenchSizes) -> BenchReport {
         ea3_s_per_1000_episodes: ea_per_1000,
         sample_uniform_us: uniform_us,
         sample_per_us: per_us,
-    }
+        checkpoint,
+    })
 }
 
 /// Wall seconds per 1000 training episodes of a warm trainer.
-fn training_speed(tr: &mut Trainer, sizes: &BenchSizes) -> Stat {
-    tr.run_episode(); // the first update allocates optimiser state
+fn training_speed(tr: &mut Trainer, sizes: &BenchSizes) -> Result<Stat, Diverged> {
+    tr.run_episode()?; // the first update allocates optimiser state
     let mut per_1000 = Vec::new();
     for _ in 0..sizes.repeats {
         let t = Instant::now();
         for _ in 0..sizes.train_episodes {
-            tr.run_episode();
+            tr.run_episode()?;
         }
         per_1000.push(1000.0 * t.elapsed().as_secs_f64() / sizes.train_episodes as f64);
     }
-    Stat::of(per_1000)
+    Ok(Stat::of(per_1000))
+}
+
+/// Cost of one checkpoint whose buffer segment holds `n` new transitions (and of resuming
+/// from it): `n` synthetic transitions are pushed into a trainer, then saved and restored.
+fn checkpoint_cost(cfg: &RunConfig, n: usize, repeats: usize) -> CheckpointCost {
+    let mut c = cfg.clone();
+    c.algo.buffer_capacity = c.algo.buffer_capacity.max(n);
+    c.train.save_buffer = true;
+    let mut rng = Pcg64::from_seed_u64(cfg.seed);
+    let (mut save_ms, mut restore_ms, mut bytes) = (Vec::new(), Vec::new(), 0);
+    for r in 0..repeats {
+        let mut tr = Trainer::new(&c);
+        let l = tr.buffer.layout().clone();
+        let obs: Vec<f64> = (0..l.total_obs).map(|_| rng.next_double()).collect();
+        let act: Vec<f32> = (0..l.total_act).map(|_| rng.next_f32()).collect();
+        let rew = vec![0.5; l.n_agents()];
+        for _ in 0..n {
+            let k = tr.buffer.push(&obs, &act, &rew, &obs, false);
+            if let Some(p) = tr.per.as_mut() {
+                p.on_push(k);
+            }
+        }
+        let root =
+            std::env::temp_dir().join(format!("eamarl-bench-ckpt-{}-{n}-{r}", std::process::id()));
+        let t = Instant::now();
+        let saved = tr.checkpoint(&root, 0.0, 0, Default::default());
+        save_ms.push(1000.0 * t.elapsed().as_secs_f64());
+        if let Ok(dir) = saved {
+            bytes = dir_bytes(&root);
+            let t = Instant::now();
+            let ok = checkpoint::verify(&dir, &c.setup())
+                .and_then(|v| Trainer::new(&c).restore(&v, &root));
+            if ok.is_ok() {
+                restore_ms.push(1000.0 * t.elapsed().as_secs_f64());
+            }
+        }
+        // the folder is this function's own, made above under a unique name
+        let _ = std::fs::remove_dir_all(&root);
+    }
+    CheckpointCost {
+        transitions: n,
+        bytes,
+        save_ms: Stat::of(save_ms),
+        restore_ms: Stat::of(restore_ms),
+    }
+}
+
+/// Bytes of every file under `dir`.
+fn dir_bytes(dir: &std::path::Path) -> u64 {
+    std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .filter_map(|e| e.ok())
+        .map(|e| match e.file_type() {
+            Ok(t) if t.is_dir() => dir_bytes(&e.path()),
+            _ => e.metadata().map_or(0, |m| m.len()),
+        })
+        .sum()
 }
 
 /// Microseconds per minibatch (indices + gather) from a full buffer: uniform vs. PER.

@@ -58,12 +58,19 @@ pub struct ReplayBuffer {
     capacity: usize,
     len: usize,
     next: usize,
+    /// Transitions pushed since the buffer was created (push p lives in slot p mod capacity).
+    pushed: u64,
     obs: Vec<f32>,
     act: Vec<f32>,
     rew: Vec<f32>,
     next_obs: Vec<f32>,
     done: Vec<f32>,
 }
+
+/// Magic bytes and version of a buffer segment file.
+const SEGMENT_MAGIC: &[u8; 8] = b"EAMARLB1";
+/// Bytes of a segment header: magic, start, count, total_obs, total_act, n_agents.
+const SEGMENT_HEADER: usize = 8 + 8 + 8 + 4 + 4 + 4;
 
 impl ReplayBuffer {
     /// Preallocate `capacity` joint transitions.
@@ -79,6 +86,7 @@ impl ReplayBuffer {
             capacity,
             len: 0,
             next: 0,
+            pushed: 0,
         }
     }
 
@@ -126,7 +134,129 @@ impl ReplayBuffer {
             .for_each(|d| *d = f32::from(u8::from(done)));
         self.next = (k + 1) % self.capacity;
         self.len = (self.len + 1).min(self.capacity);
+        self.pushed += 1;
         k
+    }
+
+    /// Transitions pushed since creation (push `p` lives in slot `p % capacity` until
+    /// overwritten).
+    pub fn pushed(&self) -> u64 {
+        self.pushed
+    }
+
+    /// Floats of one transition: obs, act, rew, next obs, done.
+    pub fn floats_per_transition(&self) -> usize {
+        let l = &self.layout;
+        2 * l.total_obs + l.total_act + 2 * l.n_agents()
+    }
+
+    /// The bytes of a segment file holding pushes `from..self.pushed()` (the part of them
+    /// still in the ring: at most the last `capacity`). Layout: a header (magic, start push,
+    /// count, widths), then each array's rows in push order (obs, act, rew, next obs, done),
+    /// little-endian f32. Returns the first push actually stored and the bytes.
+    pub fn segment_bytes(&self, from: u64) -> (u64, Vec<u8>) {
+        let start = from.max(self.pushed.saturating_sub(self.capacity as u64));
+        let count = (self.pushed - start.min(self.pushed)) as usize;
+        let l = &self.layout;
+        let n = l.n_agents();
+        let mut out = Vec::with_capacity(SEGMENT_HEADER + 4 * count * self.floats_per_transition());
+        out.extend_from_slice(SEGMENT_MAGIC);
+        out.extend_from_slice(&start.to_le_bytes());
+        out.extend_from_slice(&(count as u64).to_le_bytes());
+        for w in [l.total_obs, l.total_act, n] {
+            out.extend_from_slice(&(w as u32).to_le_bytes());
+        }
+        let first = (start % self.capacity as u64) as usize;
+        for (data, w) in [
+            (&self.obs, l.total_obs),
+            (&self.act, l.total_act),
+            (&self.rew, n),
+            (&self.next_obs, l.total_obs),
+            (&self.done, n),
+        ] {
+            // the pushes occupy slots first.. (wrapping once at most)
+            let head = count.min(self.capacity - first);
+            for range in [first * w..(first + head) * w, 0..(count - head) * w] {
+                for x in &data[range] {
+                    out.extend_from_slice(&x.to_le_bytes());
+                }
+            }
+        }
+        (start, out)
+    }
+
+    /// Write a segment made by [`ReplayBuffer::segment_bytes`] back into the ring: each push
+    /// `p` of it goes to slot `p % capacity`; pushes that a later one overwrote are skipped.
+    /// Segments must be applied in push order, each starting where the previous one ended
+    /// (the first into an empty buffer anywhere); `pushed` ends at the segment's end. The
+    /// caller checks that the first one starts early enough to fill every live slot.
+    pub fn apply_segment(&mut self, bytes: &[u8]) -> Result<(), String> {
+        if bytes.len() < SEGMENT_HEADER || &bytes[..8] != SEGMENT_MAGIC {
+            return Err("not a replay-buffer segment".into());
+        }
+        let u64_at = |o: usize| u64::from_le_bytes(bytes[o..o + 8].try_into().expect("8 bytes"));
+        let u32_at = |o: usize| u32::from_le_bytes(bytes[o..o + 4].try_into().expect("4 bytes"));
+        let (start, count) = (u64_at(8), u64_at(16) as usize);
+        let l = self.layout.clone();
+        let n = l.n_agents();
+        let widths = [
+            u32_at(24) as usize,
+            u32_at(28) as usize,
+            u32_at(32) as usize,
+        ];
+        if widths != [l.total_obs, l.total_act, n] {
+            return Err(format!(
+                "segment of another layout (obs, act, agents = {widths:?}, this run has {:?})",
+                [l.total_obs, l.total_act, n]
+            ));
+        }
+        let expected = SEGMENT_HEADER + 4 * count * self.floats_per_transition();
+        if bytes.len() != expected {
+            return Err(format!("{} bytes, expected {expected}", bytes.len()));
+        }
+        // segments follow each other without gap or overlap; the first of a restore may start
+        // later than push 0 (what came before it was overwritten in the ring)
+        if self.pushed == 0 {
+            self.pushed = start;
+        } else if start != self.pushed {
+            return Err(format!(
+                "segment starts at push {start} but the previous one ended at {} (a segment is missing)",
+                self.pushed
+            ));
+        }
+        let end = start + count as u64;
+        let cap = self.capacity as u64;
+        let mut off = SEGMENT_HEADER;
+        for (which, w) in [
+            (0, l.total_obs),
+            (1, l.total_act),
+            (2, n),
+            (3, l.total_obs),
+            (4, n),
+        ] {
+            let data = match which {
+                0 => &mut self.obs,
+                1 => &mut self.act,
+                2 => &mut self.rew,
+                3 => &mut self.next_obs,
+                _ => &mut self.done,
+            };
+            for p in start..end {
+                let row = &bytes[off..off + 4 * w];
+                off += 4 * w;
+                if p + cap < end {
+                    continue; // overwritten later in this same segment
+                }
+                let k = (p % cap) as usize;
+                for (d, c) in data[k * w..(k + 1) * w].iter_mut().zip(row.chunks_exact(4)) {
+                    *d = f32::from_le_bytes(c.try_into().expect("4 bytes"));
+                }
+            }
+        }
+        self.pushed = self.pushed.max(end);
+        self.len = self.pushed.min(cap) as usize;
+        self.next = (self.pushed % cap) as usize;
+        Ok(())
     }
 
     /// `batch` indices drawn uniformly with replacement from the filled part.

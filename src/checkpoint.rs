@@ -1,22 +1,69 @@
-//! Checkpoints: burnpack files for every network and optimiser plus `state.json`, written to a
-//! temporary folder and renamed, so a crash never leaves a half-written checkpoint. The file
-//! `latest` names the newest complete one.
+//! Checkpoints: burnpack files for every network and optimiser, `state.json` (counters, RNG
+//! states, the log window, the replay buffer's segment list), PER priorities, and a
+//! `SHA256SUMS` manifest of every file in the folder (`sha256sum -c SHA256SUMS` checks it by
+//! hand). A checkpoint is written into a temporary folder and renamed, so a crash never leaves
+//! a half-written one; load verifies every checksum before it reads a byte.
+//!
+//! The replay buffer is persisted incrementally: each checkpoint writes one segment file with
+//! the transitions pushed since the previous checkpoint, and its `state.json` lists (with their
+//! SHA-256) the segments that together hold what the ring holds now.
 //!
 //! ```text
-//! runs/<name>/checkpoints/ep0005000/{agent0_actor.bpk, …, state.json}
+//! runs/<name>/checkpoints/ep0005000/{agent0_actor.bpk, …, per.bin, state.json, SHA256SUMS}
+//! runs/<name>/checkpoints/buffer/seg-000000000000-000000125000.bin
 //! runs/<name>/checkpoints/latest        → "ep0005000"
 //! ```
 
+use std::collections::{BTreeMap, BTreeSet};
 use std::fs;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
 
 use crate::algo::maddpg::Maddpg;
 use crate::rng::Pcg64;
 
 /// Format version of `state.json`.
-pub const STATE_VERSION: u32 = 1;
+pub const STATE_VERSION: u32 = 2;
+/// The manifest of a checkpoint folder.
+pub const SUMS: &str = "SHA256SUMS";
+/// The state file of a checkpoint folder.
+pub const STATE: &str = "state.json";
+/// PER priorities (when PER is on).
+pub const PER: &str = "per.bin";
+/// Folder (under `checkpoints/`) of the replay buffer's segments.
+pub const BUFFER_DIR: &str = "buffer";
+
+/// A segment of the persisted replay buffer.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SegmentRef {
+    /// File name under `checkpoints/buffer/`.
+    pub file: String,
+    pub sha256: String,
+}
+
+/// The replay buffer at a checkpoint: how many pushes, and the segments that hold them.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BufferState {
+    pub pushed: u64,
+    pub segments: Vec<SegmentRef>,
+}
+
+/// The metrics window in progress (episodes since the last `metrics.csv` row) and the recent
+/// episodes that make the summary's final window.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WindowState {
+    pub rows: Vec<Vec<f64>>,
+    pub critic_loss_sum: f64,
+    pub actor_loss_sum: f64,
+    pub updates: usize,
+    pub recent: Vec<Vec<f64>>,
+}
 
 /// Counters and RNG states of a run at a checkpoint.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -29,13 +76,23 @@ pub struct TrainState {
     pub step: usize,
     /// Update rounds done.
     pub rounds: usize,
+    /// Single-agent updates done.
+    pub updates: usize,
     /// Wall seconds of training so far.
     pub wall_s: f64,
-    /// Hash of the network-shaping part of the config (catches a foreign checkpoint).
-    pub config_hash: String,
+    /// What shapes the networks and the data (dotted key → value), to refuse a foreign one.
+    pub setup: BTreeMap<String, String>,
+    /// The environment RNG before the reset that starts the next episode.
     pub env_rng: Pcg64,
     pub act_rng: Pcg64,
     pub learn_rng: Pcg64,
+    /// Length of `metrics.csv` when this checkpoint was taken.
+    pub metrics_bytes: u64,
+    pub window: WindowState,
+    /// `None` when the run does not persist its buffer (resume refills it by warm-up).
+    pub buffer: Option<BufferState>,
+    /// Whether `per.bin` holds PER priorities.
+    pub per: bool,
 }
 
 /// A checkpoint problem, naming the path.
@@ -45,14 +102,8 @@ pub enum CheckpointError {
     Io { path: String, message: String },
     #[error("{path}: not a readable checkpoint: {message}")]
     Corrupt { path: String, message: String },
-    #[error(
-        "{path}: checkpoint of a different setup (config hash {found}, this run has {expected})"
-    )]
-    Foreign {
-        path: String,
-        found: String,
-        expected: String,
-    },
+    #[error("{path}: checkpoint of a different setup: {differences}")]
+    Foreign { path: String, differences: String },
 }
 
 fn io(path: &Path, e: impl std::fmt::Display) -> CheckpointError {
@@ -62,32 +113,252 @@ fn io(path: &Path, e: impl std::fmt::Display) -> CheckpointError {
     }
 }
 
+fn corrupt(path: &Path, message: impl Into<String>) -> CheckpointError {
+    CheckpointError::Corrupt {
+        path: path.display().to_string(),
+        message: message.into(),
+    }
+}
+
+/// Lower-case hex SHA-256 of `bytes`.
+pub fn sha256_hex(bytes: &[u8]) -> String {
+    Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// Write `bytes` to `path` and flush them to disk.
+fn write_synced(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
+    let mut f = fs::File::create(path).map_err(|e| io(path, e))?;
+    f.write_all(bytes)
+        .and_then(|_| f.sync_all())
+        .map_err(|e| io(path, e))
+}
+
 /// Folder name of the checkpoint after `episode` episodes.
 pub fn name_of(episode: usize) -> String {
     format!("ep{episode:07}")
 }
 
-/// Write a checkpoint of `algo` + `state` under `root/ep…`, atomically.
-pub fn save(root: &Path, algo: &Maddpg, state: &TrainState) -> Result<PathBuf, CheckpointError> {
+/// The episode of a checkpoint folder name (`ep0005000` → 5000).
+pub fn episode_of(name: &str) -> Option<usize> {
+    let digits = name.strip_prefix("ep")?;
+    (digits.len() == 7 && digits.bytes().all(|b| b.is_ascii_digit()))
+        .then(|| digits.parse().ok())
+        .flatten()
+}
+
+/// Whether `name` is a file a checkpoint folder holds.
+pub fn is_checkpoint_file(name: &str) -> bool {
+    name == STATE
+        || name == SUMS
+        || name == PER
+        || (name.starts_with("agent") && name.ends_with(".bpk"))
+}
+
+/// File name of the buffer segment holding pushes `start..end`.
+pub fn segment_name(start: u64, end: u64) -> String {
+    format!("seg-{start:012}-{end:012}.bin")
+}
+
+/// Whether `name` is a buffer segment file (or its temporary).
+pub fn is_segment_file(name: &str) -> bool {
+    let n = name.strip_prefix(".tmp-").unwrap_or(name);
+    n.starts_with("seg-") && n.ends_with(".bin")
+}
+
+/// What a new checkpoint writes besides the networks and the state.
+pub struct Extras<'a> {
+    /// PER priorities ([`crate::algo::per::Prioritized::to_bytes`]).
+    pub per: Option<Vec<u8>>,
+    /// The new buffer segment: its first push and bytes
+    /// ([`crate::buffer::ReplayBuffer::segment_bytes`]); the state's segment list must end
+    /// with it.
+    pub segment: Option<(u64, &'a [u8])>,
+}
+
+/// Write a checkpoint of `algo` + `state` (+ extras) under `root/ep…`, atomically, and point
+/// `latest` at it. The new segment goes to `root/buffer/` first, so a checkpoint never lists a
+/// segment that is not on disk.
+pub fn save(
+    root: &Path,
+    algo: &Maddpg,
+    state: &TrainState,
+    extras: Extras<'_>,
+) -> Result<PathBuf, CheckpointError> {
     fs::create_dir_all(root).map_err(|e| io(root, e))?;
+    if let Some((_, bytes)) = extras.segment {
+        let seg = state
+            .buffer
+            .as_ref()
+            .and_then(|b| b.segments.last())
+            .expect("a new segment is listed last in the state");
+        let dir = root.join(BUFFER_DIR);
+        fs::create_dir_all(&dir).map_err(|e| io(&dir, e))?;
+        let tmp = dir.join(format!(".tmp-{}", seg.file));
+        write_synced(&tmp, bytes)?;
+        fs::rename(&tmp, dir.join(&seg.file)).map_err(|e| io(&dir.join(&seg.file), e))?;
+    }
     let name = name_of(state.episode);
     let tmp = root.join(format!(".tmp-{name}"));
     let fin = root.join(&name);
-    if tmp.exists() {
+    if tmp.exists() || tmp.is_symlink() {
+        // an interrupted earlier attempt: the temporary folder and all in it are eamarl's own
         fs::remove_dir_all(&tmp).map_err(|e| io(&tmp, e))?;
     }
     fs::create_dir_all(&tmp).map_err(|e| io(&tmp, e))?;
     algo.save(&tmp).map_err(|e| io(&tmp, e))?;
     let json = serde_json::to_string_pretty(state).expect("state serialises");
-    fs::write(tmp.join("state.json"), json).map_err(|e| io(&tmp, e))?;
+    write_synced(&tmp.join(STATE), json.as_bytes())?;
+    if let Some(per) = &extras.per {
+        write_synced(&tmp.join(PER), per)?;
+    }
+    // exactly the files this checkpoint consists of, whatever else the folder holds
+    let mut names = algo.file_names();
+    names.push(STATE.to_string());
+    if extras.per.is_some() {
+        names.push(PER.to_string());
+    }
+    names.sort();
+    let mut sums = String::new();
+    for n in &names {
+        let p = tmp.join(n);
+        let bytes = fs::read(&p).map_err(|e| io(&p, e))?;
+        sums += &format!("{}  {n}\n", sha256_hex(&bytes));
+    }
+    write_synced(&tmp.join(SUMS), sums.as_bytes())?;
     if fin.exists() {
-        fs::remove_dir_all(&fin).map_err(|e| io(&fin, e))?;
+        // a checkpoint of the same episode from before a resume: ours, replaced
+        crate::rundir::remove_ours(&fin)?;
     }
     fs::rename(&tmp, &fin).map_err(|e| io(&fin, e))?;
     let latest_tmp = root.join(".latest.tmp");
     fs::write(&latest_tmp, &name).map_err(|e| io(&latest_tmp, e))?;
     fs::rename(&latest_tmp, root.join("latest")).map_err(|e| io(root, e))?;
     Ok(fin)
+}
+
+/// A checkpoint whose manifest and files checked out.
+#[derive(Clone, Debug)]
+pub struct Verified {
+    pub dir: PathBuf,
+    pub state: TrainState,
+    /// Files listed (and verified) in the manifest.
+    pub files: BTreeSet<String>,
+}
+
+impl Verified {
+    /// The path of a listed file, or an error naming it when the manifest does not list it.
+    pub fn file(&self, name: &str) -> Result<PathBuf, CheckpointError> {
+        let p = self.dir.join(name);
+        if self.files.contains(name) {
+            Ok(p)
+        } else {
+            Err(corrupt(&p, format!("missing from {SUMS}")))
+        }
+    }
+}
+
+/// Read and check the manifest of checkpoint `dir` and every file it lists, then parse its
+/// state and check it belongs to `setup`. Every truncation, bit flip or missing file is
+/// reported with the file's path.
+pub fn verify(dir: &Path, setup: &BTreeMap<String, String>) -> Result<Verified, CheckpointError> {
+    if !dir.is_dir() {
+        return Err(io(dir, "no such checkpoint"));
+    }
+    let sums_path = dir.join(SUMS);
+    let sums = fs::read(&sums_path).map_err(|e| {
+        corrupt(
+            &sums_path,
+            format!("cannot read the manifest ({e}); made by an older eamarl or interrupted"),
+        )
+    })?;
+    let sums = String::from_utf8(sums).map_err(|_| corrupt(&sums_path, "not text"))?;
+    let mut files = BTreeSet::new();
+    for (k, line) in sums.lines().enumerate() {
+        let bad = || {
+            corrupt(
+                &sums_path,
+                format!("line {} is not `<sha256>  <file>`", k + 1),
+            )
+        };
+        let (hash, name) = line.split_once("  ").ok_or_else(bad)?;
+        let hex_ok = hash.len() == 64 && hash.bytes().all(|b| b.is_ascii_hexdigit());
+        if !hex_ok || !is_checkpoint_file(name) || name == SUMS {
+            return Err(bad());
+        }
+        let p = dir.join(name);
+        let bytes = fs::read(&p).map_err(|e| corrupt(&p, format!("listed in {SUMS}: {e}")))?;
+        if sha256_hex(&bytes) != hash {
+            return Err(corrupt(
+                &p,
+                format!(
+                    "checksum mismatch ({} bytes; corrupt or truncated)",
+                    bytes.len()
+                ),
+            ));
+        }
+        files.insert(name.to_string());
+    }
+    if !sums.ends_with('\n') {
+        return Err(corrupt(&sums_path, "truncated"));
+    }
+    let state_path = dir.join(STATE);
+    if !files.contains(STATE) {
+        return Err(corrupt(&state_path, format!("missing from {SUMS}")));
+    }
+    let text = fs::read_to_string(&state_path).map_err(|e| io(&state_path, e))?;
+    let state: TrainState = serde_json::from_str(&text).map_err(|e| {
+        corrupt(
+            &state_path,
+            format!("{e} (state version {STATE_VERSION} expected)"),
+        )
+    })?;
+    if state.version != STATE_VERSION {
+        return Err(corrupt(
+            &state_path,
+            format!(
+                "state version {} (this build reads {STATE_VERSION})",
+                state.version
+            ),
+        ));
+    }
+    let differences = setup_differences(&state.setup, setup);
+    if !differences.is_empty() {
+        return Err(CheckpointError::Foreign {
+            path: state_path.display().to_string(),
+            differences,
+        });
+    }
+    if state.per && !files.contains(PER) {
+        return Err(corrupt(&dir.join(PER), format!("missing from {SUMS}")));
+    }
+    Ok(Verified {
+        dir: dir.to_path_buf(),
+        state,
+        files,
+    })
+}
+
+/// `key: A in the checkpoint, B here` for every key whose value differs.
+pub fn setup_differences(
+    checkpoint: &BTreeMap<String, String>,
+    here: &BTreeMap<String, String>,
+) -> String {
+    let keys: BTreeSet<&String> = checkpoint.keys().chain(here.keys()).collect();
+    keys.into_iter()
+        .filter(|k| checkpoint.get(*k) != here.get(*k))
+        .map(|k| {
+            let show = |v: Option<&String>| v.cloned().unwrap_or_else(|| "(unset)".into());
+            format!(
+                "{k} = {} in the checkpoint, {} here",
+                show(checkpoint.get(k)),
+                show(here.get(k))
+            )
+        })
+        .collect::<Vec<_>>()
+        .join("; ")
 }
 
 /// Resolve `latest` or an episode number to a checkpoint folder under `root`.
@@ -114,48 +385,49 @@ pub fn resolve(root: &Path, which: &str) -> Result<PathBuf, CheckpointError> {
     Ok(dir)
 }
 
-/// Read `state.json` of a checkpoint and check it belongs to this setup.
-pub fn read_state(dir: &Path, expected_hash: &str) -> Result<TrainState, CheckpointError> {
-    let p = dir.join("state.json");
-    let text = fs::read_to_string(&p).map_err(|e| io(&p, e))?;
-    let state: TrainState = serde_json::from_str(&text).map_err(|e| CheckpointError::Corrupt {
-        path: p.display().to_string(),
-        message: e.to_string(),
-    })?;
-    if state.version != STATE_VERSION {
-        return Err(CheckpointError::Corrupt {
-            path: p.display().to_string(),
-            message: format!(
-                "state version {} (this build reads {STATE_VERSION})",
-                state.version
-            ),
-        });
-    }
-    if state.config_hash != expected_hash {
-        return Err(CheckpointError::Foreign {
-            path: p.display().to_string(),
-            found: state.config_hash,
-            expected: expected_hash.to_string(),
-        });
-    }
-    Ok(state)
+/// Checkpoint folders under `root`, newest (highest episode) first.
+pub fn list(root: &Path) -> Vec<(usize, PathBuf)> {
+    let mut out: Vec<(usize, PathBuf)> = fs::read_dir(root)
+        .into_iter()
+        .flatten()
+        .filter_map(|e| e.ok())
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().to_string();
+            episode_of(&name).map(|ep| (ep, e.path()))
+        })
+        .filter(|(_, p)| p.is_dir())
+        .collect();
+    out.sort_by_key(|e| std::cmp::Reverse(e.0));
+    out
 }
 
-/// Load the networks and optimisers of a checkpoint into `algo`.
-pub fn load_nets(dir: &Path, algo: &mut Maddpg) -> Result<(), CheckpointError> {
-    algo.load(dir)
+/// Load the networks and optimisers of a verified checkpoint into `algo`.
+pub fn load_nets(ckpt: &Verified, algo: &mut Maddpg) -> Result<(), CheckpointError> {
+    for name in algo.file_names() {
+        ckpt.file(&name)?;
+    }
+    algo.load(&ckpt.dir)
         .map_err(|(path, e)| CheckpointError::Corrupt {
             path,
             message: e.to_string().lines().next().unwrap_or("").to_string(),
         })
 }
 
-/// FNV-1a of a string, hex.
-pub fn fnv_hex(s: &str) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in s.bytes() {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x0100_0000_01b3);
+/// Read a buffer segment and check it against its reference.
+pub fn read_segment(root: &Path, seg: &SegmentRef) -> Result<Vec<u8>, CheckpointError> {
+    let p = root.join(BUFFER_DIR).join(&seg.file);
+    if !is_segment_file(&seg.file) || seg.file.starts_with(".tmp-") {
+        return Err(corrupt(&p, "not a segment file name"));
     }
-    format!("{h:016x}")
+    let bytes = fs::read(&p).map_err(|e| corrupt(&p, format!("replay-buffer segment: {e}")))?;
+    if sha256_hex(&bytes) != seg.sha256 {
+        return Err(corrupt(
+            &p,
+            format!(
+                "checksum mismatch ({} bytes; corrupt or truncated)",
+                bytes.len()
+            ),
+        ));
+    }
+    Ok(bytes)
 }

@@ -3,6 +3,7 @@
 //! Precedence: CLI flags > file > defaults. Unknown keys, wrong types and impossible values
 //! are errors that name the file and the key.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -277,6 +278,11 @@ pub struct TrainConfig {
     pub log_every: usize,
     /// Episodes between checkpoints (one more is written at the end).
     pub save_every: usize,
+    /// Keep the newest K valid checkpoints (unset: all).
+    pub keep_checkpoints: Option<usize>,
+    /// Persist the replay buffer with each checkpoint (incrementally), so `--resume` continues
+    /// exactly; false: resume refills the buffer by warm-up.
+    pub save_buffer: bool,
 }
 
 impl Default for TrainConfig {
@@ -285,6 +291,8 @@ impl Default for TrainConfig {
             episodes: 20_000,
             log_every: 1000,
             save_every: 5000,
+            keep_checkpoints: None,
+            save_buffer: true,
         }
     }
 }
@@ -321,13 +329,22 @@ fn default_device() -> DeviceKind {
 
 /// Line (1-based) of a byte offset.
 fn line_of(text: &str, offset: usize) -> usize {
-    text[..offset.min(text.len())].matches('\n').count() + 1
+    text[..char_floor(text, offset)].matches('\n').count() + 1
+}
+
+/// The largest char boundary of `text` at or before `offset`.
+fn char_floor(text: &str, offset: usize) -> usize {
+    let mut o = offset.min(text.len());
+    while !text.is_char_boundary(o) {
+        o -= 1;
+    }
+    o
 }
 
 /// The dotted key a TOML parse error points at, reconstructed from the source text.
 fn key_at(text: &str, offset: usize) -> String {
     let mut table = String::new();
-    let upto = &text[..offset.min(text.len())];
+    let upto = &text[..char_floor(text, offset)];
     for line in upto.lines() {
         let l = line.trim();
         if l.starts_with('[') && l.ends_with(']') {
@@ -399,14 +416,17 @@ impl RunConfig {
         let a = &self.algo;
         let t = &self.train;
         let e = &self.env;
-        if self.name.trim().is_empty() || self.name.contains(['/', '\\']) || self.name == ".." {
-            return err("name", format!("{:?} is not a valid run name", self.name));
+        if let Err(m) = crate::rundir::check_name(&self.name) {
+            return err("name", m);
         }
         if self.threads == 0 || self.threads > 256 {
             return err("threads", format!("{} is outside 1..=256", self.threads));
         }
-        if e.max_steps == 0 {
-            return err("env.max_steps", "must be at least 1".into());
+        if e.max_steps == 0 || e.max_steps > 1_000_000 {
+            return err(
+                "env.max_steps",
+                format!("{} is outside 1..=1000000", e.max_steps),
+            );
         }
         match e.scenario {
             ScenarioKind::SimpleSpread => {
@@ -426,6 +446,30 @@ impl RunConfig {
             }
             ScenarioKind::SimpleWorldComm => {
                 let w = &e.simple_world_comm;
+                for (key, v) in [
+                    ("num_good", w.num_good),
+                    ("num_adversaries", w.num_adversaries),
+                    ("num_obstacles", w.num_obstacles),
+                    ("num_food", w.num_food),
+                ] {
+                    if v > 16 {
+                        return err(
+                            &format!("env.simple_world_comm.{key}"),
+                            format!("{v} is more than 16"),
+                        );
+                    }
+                }
+                for (key, v) in [
+                    ("catch_reward", w.catch_reward),
+                    ("food_reward", w.food_reward),
+                ] {
+                    if !v.is_finite() {
+                        return err(
+                            &format!("env.simple_world_comm.{key}"),
+                            format!("{v} is not a finite number"),
+                        );
+                    }
+                }
                 if w.num_adversaries < 1 {
                     return err(
                         "env.simple_world_comm.num_adversaries",
@@ -449,8 +493,8 @@ impl RunConfig {
                 }
             }
         }
-        if a.hidden == 0 {
-            return err("algo.hidden", "must be at least 1".into());
+        if a.hidden == 0 || a.hidden > 4096 {
+            return err("algo.hidden", format!("{} is outside 1..=4096", a.hidden));
         }
         if !(a.lr > 0.0 && a.lr.is_finite()) {
             return err("algo.lr", format!("{} must be a positive number", a.lr));
@@ -458,8 +502,11 @@ impl RunConfig {
         if !(a.gamma > 0.0 && a.gamma <= 1.0) {
             return err("algo.gamma", format!("{} is outside (0, 1]", a.gamma));
         }
-        if a.batch_size == 0 {
-            return err("algo.batch_size", "must be at least 1".into());
+        if a.batch_size == 0 || a.batch_size > 1 << 20 {
+            return err(
+                "algo.batch_size",
+                format!("{} is outside 1..=1048576", a.batch_size),
+            );
         }
         if !(a.tau > 0.0 && a.tau <= 1.0) {
             return err("algo.tau", format!("{} is outside (0, 1]", a.tau));
@@ -497,6 +544,21 @@ impl RunConfig {
                 ),
             );
         }
+        let spec = self.env.make(0).spec().clone();
+        let row_bytes = 4 * (2 * spec.total_obs() + spec.total_act() + 2 * spec.n_agents());
+        let need = a.buffer_capacity as u128 * row_bytes as u128;
+        let limit = memory_bytes();
+        if need > limit as u128 {
+            return err(
+                "algo.buffer_capacity",
+                format!(
+                    "{} transitions need {:.1} GB for the replay buffer; this machine has {:.1} GB",
+                    a.buffer_capacity,
+                    need as f64 / 1e9,
+                    limit as f64 / 1e9
+                ),
+            );
+        }
         if a.warmup > a.buffer_capacity {
             return err(
                 "algo.warmup",
@@ -524,7 +586,6 @@ impl RunConfig {
         if a.ea.times > 1000 {
             return err("algo.ea.times", format!("{} is more than 1000", a.ea.times));
         }
-        let spec = self.env.make(0).spec().clone();
         let groups = a.groups(&spec).map_err(|m| ConfigError {
             file: file.to_string(),
             key: "algo.ea.groups".into(),
@@ -550,6 +611,9 @@ impl RunConfig {
                     format!("{} must be a positive number", p.eps),
                 );
             }
+            if p.anneal_episodes == Some(0) {
+                return err("algo.per.anneal_episodes", "must be at least 1".into());
+            }
         }
         if t.episodes == 0 {
             return err("train.episodes", "must be at least 1".into());
@@ -560,8 +624,54 @@ impl RunConfig {
         if t.save_every == 0 {
             return err("train.save_every", "must be at least 1".into());
         }
+        if t.keep_checkpoints == Some(0) {
+            return err(
+                "train.keep_checkpoints",
+                "must be at least 1 (leave it unset to keep all)".into(),
+            );
+        }
         Ok(())
     }
+
+    /// What a checkpoint must agree with to be loaded into this config: the environment
+    /// (scenario, sizes, rewards, physics options) and the networks' shapes, as dotted keys.
+    pub fn setup(&self) -> BTreeMap<String, String> {
+        let mut out = BTreeMap::new();
+        let env = toml::Value::try_from(&self.env).expect("env config serialises");
+        flatten("env", &env, &mut out);
+        out.insert(
+            "algo.kind".into(),
+            format!("{:?}", self.algo.kind).to_lowercase(),
+        );
+        out.insert("algo.hidden".into(), self.algo.hidden.to_string());
+        out
+    }
+}
+
+fn flatten(prefix: &str, v: &toml::Value, out: &mut BTreeMap<String, String>) {
+    match v {
+        toml::Value::Table(t) => {
+            for (k, v) in t {
+                flatten(&format!("{prefix}.{k}"), v, out);
+            }
+        }
+        other => {
+            out.insert(prefix.to_string(), other.to_string());
+        }
+    }
+}
+
+/// This machine's memory (MemTotal), or 2^40 bytes where it cannot be read.
+fn memory_bytes() -> u64 {
+    std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("MemTotal:"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|kb| kb.parse::<u64>().ok())
+        })
+        .map_or(1 << 40, |kb| kb * 1024)
 }
 
 /// Where a run's outputs live.

@@ -209,12 +209,32 @@ fn dev(max: &mut f64, got: &[f64], want: &[f64]) {
     }
 }
 
-/// Replay one golden trace file.
+/// The SHA-256 that a `SHA256SUMS` file (sha256sum's format) beside `path` lists for it.
+fn listed_checksum(path: &Path) -> Option<String> {
+    let name = path.file_name()?.to_str()?;
+    let sums = std::fs::read_to_string(path.with_file_name("SHA256SUMS")).ok()?;
+    sums.lines().find_map(|l| {
+        let (hash, file) = l.split_once(|c: char| c.is_whitespace())?;
+        (file.trim_start().trim_start_matches('*') == name).then(|| hash.to_ascii_lowercase())
+    })
+}
+
+/// Replay one golden trace file. When a `SHA256SUMS` beside it lists the file, its checksum
+/// is verified first.
 pub fn check_file(path: &Path) -> Result<Report, TraceError> {
     let file = path.display().to_string();
     let t = Trace { file: &file };
+    let bytes = std::fs::read(path).map_err(|e| t.err("(file)", format!("cannot read: {e}")))?;
+    if let Some(want) = listed_checksum(path)
+        && crate::checkpoint::sha256_hex(&bytes) != want
+    {
+        return Err(t.err(
+            "(file)",
+            "checksum differs from the one in SHA256SUMS beside it (modified or corrupt trace)",
+        ));
+    }
     let text =
-        std::fs::read_to_string(path).map_err(|e| t.err("(file)", format!("cannot read: {e}")))?;
+        String::from_utf8(bytes).map_err(|_| t.err("(file)", "cannot read: not UTF-8 text"))?;
     let d: Value =
         serde_json::from_str(&text).map_err(|e| t.err("(file)", format!("not valid JSON: {e}")))?;
     match t.get(&d, "schema_version")?.as_u64() {

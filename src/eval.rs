@@ -12,7 +12,7 @@ use crate::checkpoint;
 use crate::config::RunConfig;
 use crate::env::EpisodeMetrics;
 use crate::rng::Pcg64;
-use crate::train::{MetricValue, mean_std, setup_hash};
+use crate::train::{MetricValue, mean_std};
 
 /// Result of `eamarl eval`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -60,7 +60,8 @@ pub fn eval(
     }
     let cfg = RunConfig::load(&run_dir.join("config.toml"))?;
     let dir = checkpoint::resolve(&run_dir.join("checkpoints"), which)?;
-    let state = checkpoint::read_state(&dir, &setup_hash(&cfg))?;
+    let ckpt = checkpoint::verify(&dir, &cfg.setup())?;
+    let state = &ckpt.state;
     let mut env = cfg.env.make(seed);
     let layout = Layout::new(env.spec());
     let mut algo = Maddpg::new(
@@ -69,7 +70,7 @@ pub fn eval(
         &cfg.device.device(),
         &mut Pcg64::from_seed_u64(seed),
     );
-    checkpoint::load_nets(&dir, &mut algo)?;
+    checkpoint::load_nets(&ckpt, &mut algo)?;
     let mut rng = Pcg64::derived(seed, 7);
     let mut actions = vec![0.0f32; layout.total_act];
     let mut obs = env.observations().to_vec();

@@ -11,9 +11,11 @@ pub mod config;
 pub mod conformance;
 pub mod env;
 pub mod eval;
+pub mod metrics;
 pub mod nets;
 pub mod report;
 pub mod rng;
+pub mod rundir;
 pub mod train;
 
 /// Every error the library reports: each names the file or run it concerns.
@@ -29,13 +31,22 @@ pub enum Error {
     Io { path: String, message: String },
     #[error("{0}")]
     Usage(String),
+    /// Training met a non-finite loss, gradient norm or parameter.
+    #[error("{0}")]
+    Diverged(String),
+    /// Training was stopped by SIGINT/SIGTERM after writing a checkpoint.
+    #[error("{0}")]
+    Interrupted(String),
 }
 
 impl Error {
-    /// Process exit code: 2 for bad input (config, checkpoint, trace, usage), 1 for I/O.
+    /// Process exit code: 2 for bad input (config, checkpoint, trace, usage), 1 for I/O,
+    /// 3 for a diverged run, 130 for an interrupted one.
     pub fn exit_code(&self) -> i32 {
         match self {
             Error::Io { .. } => 1,
+            Error::Diverged(_) => 3,
+            Error::Interrupted(_) => 130,
             _ => 2,
         }
     }

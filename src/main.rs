@@ -1,4 +1,9 @@
+use std::path::PathBuf;
 use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+
+use signal_hook::consts::{SIGINT, SIGTERM};
 
 use clap::Parser;
 
@@ -22,6 +27,12 @@ fn run(cli: Cli) -> Result<(), Error> {
         } => {
             let (mut cfg, runs_root, resuming) = match &resume {
                 Some(run_dir) => {
+                    if !eamarl::rundir::is_run(run_dir) {
+                        return Err(Error::Usage(format!(
+                            "{}: not an eamarl run (no config.toml and run.json); nothing to resume",
+                            run_dir.display()
+                        )));
+                    }
                     let mut cfg = RunConfig::load(&run_dir.join("config.toml"))?;
                     // the folder is the run, whatever name its config carries
                     if let Some(name) = run_dir.file_name() {
@@ -54,11 +65,20 @@ fn run(cli: Cli) -> Result<(), Error> {
                 cfg.threads = t;
             }
             cfg.validate("command line")?;
+            // Ctrl-C / SIGTERM: stop at the next episode boundary with a checkpoint; a second
+            // one ends the process at once
+            let stop = Arc::new(AtomicBool::new(false));
+            for sig in [SIGINT, SIGTERM] {
+                signal_hook::flag::register_conditional_shutdown(sig, 130, stop.clone())
+                    .and_then(|_| signal_hook::flag::register(sig, stop.clone()))
+                    .map_err(|e| Error::Usage(format!("cannot install signal handlers: {e}")))?;
+            }
             let opts = eamarl::train::TrainOptions {
                 runs_root,
                 resume: resuming,
                 force,
                 progress: !quiet,
+                stop: Some(stop),
             };
             let summary = eamarl::on_worker(cfg.threads, || eamarl::train::train(&cfg, &opts))??;
             println!(
@@ -118,7 +138,18 @@ fn run(cli: Cli) -> Result<(), Error> {
             if window == 0 {
                 return Err(Error::Usage("--window must be at least 1".into()));
             }
-            let results = runs
+            let (dirs, skipped): (Vec<&PathBuf>, Vec<&PathBuf>) =
+                runs.iter().partition(|r| eamarl::rundir::is_run(r));
+            if dirs.is_empty() {
+                return Err(Error::Usage(format!(
+                    "no run folders among the arguments ({} is not a run)",
+                    skipped[0].display()
+                )));
+            }
+            for r in &skipped {
+                eprintln!("skipping {}: not a run folder", r.display());
+            }
+            let results = dirs
                 .iter()
                 .map(|r| eamarl::report::read_run(r, window, at))
                 .collect::<Result<Vec<_>, _>>()?;
@@ -130,6 +161,7 @@ fn run(cli: Cli) -> Result<(), Error> {
             device,
             threads,
             repeats,
+            checkpoint,
             json,
         } => {
             let mut cfg = RunConfig::load(&config)?;
@@ -145,11 +177,17 @@ fn run(cli: Cli) -> Result<(), Error> {
             }
             let sizes = eamarl::bench::BenchSizes {
                 repeats,
+                checkpoint_transitions: if checkpoint {
+                    vec![100_000, 1_000_000]
+                } else {
+                    Vec::new()
+                },
                 ..Default::default()
             };
             let label = config.display().to_string();
             let report =
-                eamarl::on_worker(cfg.threads, || eamarl::bench::bench(&cfg, &label, &sizes))?;
+                eamarl::on_worker(cfg.threads, || eamarl::bench::bench(&cfg, &label, &sizes))?
+                    .map_err(|d| Error::Diverged(format!("{}: {d}", config.display())))?;
             if json {
                 println!(
                     "{}",

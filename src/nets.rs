@@ -2,6 +2,7 @@
 
 use burn::module::{Module, Param};
 use burn::nn::Linear;
+use burn::optim::GradientsParams;
 use burn::tensor::activation::{relu, softmax};
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::RngCore;
@@ -77,6 +78,34 @@ impl Mlp {
                 })
                 .collect();
         Mlp { layers }
+    }
+
+    /// The sum of every parameter, as a one-element tensor on the plain device: finite exactly
+    /// when every parameter is (short of the sum overflowing).
+    pub fn param_sum(&self) -> Tensor<1> {
+        let mut parts = Vec::with_capacity(2 * self.layers.len());
+        for l in &self.layers {
+            parts.push(l.weight.val().inner().sum());
+            if let Some(b) = &l.bias {
+                parts.push(b.val().inner().sum());
+            }
+        }
+        Tensor::cat(parts, 0).sum()
+    }
+
+    /// The squared global norm of this network's gradients in `grads` (before clipping), as a
+    /// one-element tensor.
+    pub fn grad_sq_norm(&self, grads: &GradientsParams) -> Tensor<1> {
+        let mut parts = Vec::with_capacity(2 * self.layers.len());
+        for l in &self.layers {
+            if let Some(g) = grads.get::<2>(l.weight.id) {
+                parts.push(g.square().sum());
+            }
+            if let Some(g) = l.bias.as_ref().and_then(|b| grads.get::<1>(b.id)) {
+                parts.push(g.square().sum());
+            }
+        }
+        Tensor::cat(parts, 0).sum()
     }
 
     /// Every parameter value flattened in layer order (weights then bias), for comparisons.

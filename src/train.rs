@@ -1,24 +1,28 @@
 //! The training loop (`mpe-spec.md` §7.7): act, step, store, update every `train_every`
 //! steps once the buffer is warm, log a metrics row every `log_every` episodes, checkpoint
-//! every `save_every` episodes and at the end.
+//! every `save_every` episodes and at the end. The run folder's rules live in
+//! [`crate::rundir`], the CSV in [`crate::metrics`].
 
-use std::collections::VecDeque;
-use std::fs::{self, File, OpenOptions};
-use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
 use crate::Error;
-use crate::algo::maddpg::{Maddpg, UpdateStats};
+use crate::algo::maddpg::{Maddpg, NonFinite, UpdateStats};
 use crate::algo::per::Prioritized;
 use crate::algo::schedule::Schedule;
 use crate::buffer::{Layout, ReplayBuffer};
-use crate::checkpoint::{self, TrainState};
+use crate::checkpoint::{
+    self, BufferState, CheckpointError, Extras, SegmentRef, TrainState, Verified, WindowState,
+};
 use crate::config::RunConfig;
 use crate::env::{Env, EpisodeMetrics};
+use crate::metrics::{LogWindow, MetricsWriter};
 use crate::rng::Pcg64;
+use crate::rundir::RunDir;
 
 /// RNG stream tags derived from the run seed.
 const STREAM_INIT: u64 = 1;
@@ -42,6 +46,13 @@ pub struct Trainer {
     pub step: usize,
     /// Update rounds (all agents) done.
     pub rounds: usize,
+    /// Single-agent updates done.
+    pub updates: usize,
+    /// The env RNG just before the reset that started the current episode (what a checkpoint
+    /// at this episode boundary saves, so a resume redoes that reset).
+    episode_start_rng: Pcg64,
+    /// The persisted part of the replay buffer, as of the last checkpoint.
+    saved_buffer: BufferState,
     obs: Vec<f64>,
     actions: Vec<f32>,
     ep_metrics: EpisodeMetrics,
@@ -56,10 +67,31 @@ pub struct EpisodeResult {
     pub updates: Vec<UpdateStats>,
 }
 
-/// Hash of the parts of a config that shape the networks and the data.
-pub fn setup_hash(cfg: &RunConfig) -> String {
-    let env = toml::to_string(&cfg.env).expect("env config serialises");
-    checkpoint::fnv_hex(&format!("{env}|{:?}|{}", cfg.algo.kind, cfg.algo.hidden))
+/// Training stopped on a non-finite value.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Diverged {
+    pub what: NonFinite,
+    /// The failing single-agent update, counted from 1 over the run.
+    pub update: usize,
+    /// The update round it belonged to, counted from 1.
+    pub round: usize,
+    /// The episode it happened in, counted from 1.
+    pub episode: usize,
+}
+
+impl std::fmt::Display for Diverged {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "non-finite {} ({}) of agent {} at update {} (update round {}, episode {})",
+            self.what.quantity,
+            self.what.value,
+            self.what.agent,
+            self.update,
+            self.round,
+            self.episode
+        )
+    }
 }
 
 impl Trainer {
@@ -105,6 +137,9 @@ impl Trainer {
             episode: 0,
             step: 0,
             rounds: 0,
+            updates: 0,
+            episode_start_rng: Pcg64::from_seed_u64(cfg.seed),
+            saved_buffer: BufferState::default(),
             ep_metrics,
         }
     }
@@ -116,22 +151,32 @@ impl Trainer {
 
     /// One training interval: every agent in index order does the schedule's updates, each
     /// on minibatches it samples itself.
-    pub fn update_round(&mut self) -> Vec<UpdateStats> {
-        let total = (self.cfg.train.episodes * self.cfg.env.max_steps).max(1);
-        let progress = self.step as f64 / total as f64;
-        let stats = self.schedule.interval(
-            &mut self.algo,
-            &self.buffer,
-            self.per.as_mut(),
-            progress,
-            &mut self.learn_rng,
-        );
+    pub fn update_round(&mut self) -> Result<Vec<UpdateStats>, Diverged> {
+        let a = &self.cfg.algo;
+        let anneal = a.per.anneal_episodes.unwrap_or(self.cfg.train.episodes);
+        let progress = self.step as f64 / (anneal * self.cfg.env.max_steps).max(1) as f64;
+        let stats = self
+            .schedule
+            .interval(
+                &mut self.algo,
+                &self.buffer,
+                self.per.as_mut(),
+                progress,
+                &mut self.learn_rng,
+            )
+            .map_err(|(done, what)| Diverged {
+                what,
+                update: self.updates + done + 1,
+                round: self.rounds + 1,
+                episode: self.episode + 1,
+            })?;
         self.rounds += 1;
-        stats
+        self.updates += stats.len();
+        Ok(stats)
     }
 
     /// Run one training episode (acting, storing, updating on schedule).
-    pub fn run_episode(&mut self) -> EpisodeResult {
+    pub fn run_episode(&mut self) -> Result<EpisodeResult, Diverged> {
         let mut updates = Vec::new();
         let every = self.cfg.algo.train_every;
         loop {
@@ -153,50 +198,176 @@ impl Trainer {
             self.ep_metrics.add_step(self.env.step_metrics());
             self.step += 1;
             if self.warm() && self.step % every == 0 {
-                updates.extend(self.update_round());
+                updates.extend(self.update_round()?);
             }
             if truncated {
                 break;
             }
         }
+        self.episode_start_rng = self.env.rng().clone();
         self.env.reset(None);
         self.obs.copy_from_slice(self.env.observations());
         self.episode += 1;
-        EpisodeResult {
+        Ok(EpisodeResult {
             metrics: self.ep_metrics.finish(),
             updates,
-        }
+        })
     }
 
-    pub fn state(&self, wall_s: f64) -> TrainState {
+    /// The run state at this episode boundary (the buffer as of the last checkpoint).
+    pub fn state(&self, wall_s: f64, metrics_bytes: u64, window: WindowState) -> TrainState {
         TrainState {
             version: checkpoint::STATE_VERSION,
             episode: self.episode,
             step: self.step,
             rounds: self.rounds,
+            updates: self.updates,
             wall_s,
-            config_hash: setup_hash(&self.cfg),
-            env_rng: self.env.rng().clone(),
+            setup: self.cfg.setup(),
+            env_rng: self.episode_start_rng.clone(),
             act_rng: self.act_rng.clone(),
             learn_rng: self.learn_rng.clone(),
+            metrics_bytes,
+            window,
+            buffer: self
+                .cfg
+                .train
+                .save_buffer
+                .then(|| self.saved_buffer.clone()),
+            per: self.per.is_some() && self.cfg.train.save_buffer,
         }
     }
 
-    /// Restore networks, optimisers, counters and RNG states from a checkpoint folder. The
-    /// replay buffer starts empty and is refilled by warm-up, as the reference does.
-    pub fn restore(&mut self, dir: &Path) -> Result<TrainState, Error> {
-        let state = checkpoint::read_state(dir, &setup_hash(&self.cfg))?;
-        checkpoint::load_nets(dir, &mut self.algo)?;
+    /// Write a checkpoint under `root`: networks, optimisers, state, PER priorities, and the
+    /// transitions pushed since the previous checkpoint as one new buffer segment.
+    pub fn checkpoint(
+        &mut self,
+        root: &Path,
+        wall_s: f64,
+        metrics_bytes: u64,
+        window: WindowState,
+    ) -> Result<PathBuf, CheckpointError> {
+        let mut segment = None;
+        if self.cfg.train.save_buffer {
+            let pushed = self.buffer.pushed();
+            let oldest_live = pushed.saturating_sub(self.buffer.capacity() as u64);
+            // segments whose pushes were all overwritten since are no longer needed
+            self.saved_buffer
+                .segments
+                .retain(|s| segment_end(&s.file).is_some_and(|end| end > oldest_live));
+            if pushed > self.saved_buffer.pushed {
+                let (start, bytes) = self.buffer.segment_bytes(self.saved_buffer.pushed);
+                self.saved_buffer.segments.push(SegmentRef {
+                    file: checkpoint::segment_name(start, pushed),
+                    sha256: checkpoint::sha256_hex(&bytes),
+                });
+                segment = Some((start, bytes));
+            }
+            self.saved_buffer.pushed = pushed;
+        }
+        let state = self.state(wall_s, metrics_bytes, window);
+        let per = state
+            .per
+            .then(|| self.per.as_ref().map(|p| p.to_bytes(self.buffer.len())))
+            .flatten();
+        checkpoint::save(
+            root,
+            &self.algo,
+            &state,
+            Extras {
+                per,
+                segment: segment.as_ref().map(|(s, b)| (*s, b.as_slice())),
+            },
+        )
+    }
+
+    /// Restore networks, optimisers, counters, RNG states, the replay buffer and PER
+    /// priorities from a verified checkpoint (`root` is the run's `checkpoints/`). A
+    /// checkpoint without a buffer (or a config with `save_buffer = false`) starts with an
+    /// empty buffer that warm-up refills.
+    pub fn restore(&mut self, ckpt: &Verified, root: &Path) -> Result<(), CheckpointError> {
+        let state = &ckpt.state;
+        checkpoint::load_nets(ckpt, &mut self.algo)?;
         self.episode = state.episode;
         self.step = state.step;
         self.rounds = state.rounds;
+        self.updates = state.updates;
         self.env.set_rng(state.env_rng.clone());
+        self.episode_start_rng = state.env_rng.clone();
         self.env.reset(None);
         self.obs.copy_from_slice(self.env.observations());
         self.act_rng = state.act_rng.clone();
         self.learn_rng = state.learn_rng.clone();
-        Ok(state)
+        let Some(b) = state.buffer.as_ref().filter(|_| self.cfg.train.save_buffer) else {
+            return Ok(());
+        };
+        let first = b
+            .segments
+            .first()
+            .and_then(|s| segment_start(&s.file))
+            .unwrap_or(0);
+        if first > b.pushed.saturating_sub(self.buffer.capacity() as u64) {
+            return Err(CheckpointError::Corrupt {
+                path: ckpt.dir.join(checkpoint::STATE).display().to_string(),
+                message: format!(
+                    "its buffer segments start at push {first}, after the oldest transition still in the buffer"
+                ),
+            });
+        }
+        for seg in &b.segments {
+            let bytes = checkpoint::read_segment(root, seg)?;
+            self.buffer
+                .apply_segment(&bytes)
+                .map_err(|m| CheckpointError::Corrupt {
+                    path: root
+                        .join(checkpoint::BUFFER_DIR)
+                        .join(&seg.file)
+                        .display()
+                        .to_string(),
+                    message: m,
+                })?;
+        }
+        if self.buffer.pushed() != b.pushed {
+            return Err(CheckpointError::Corrupt {
+                path: ckpt.dir.join(checkpoint::STATE).display().to_string(),
+                message: format!(
+                    "its buffer segments hold {} transitions, the state says {}",
+                    self.buffer.pushed(),
+                    b.pushed
+                ),
+            });
+        }
+        self.saved_buffer = b.clone();
+        if let (true, Some(p)) = (state.per, self.per.as_mut()) {
+            let path = ckpt.file(checkpoint::PER)?;
+            let bytes = std::fs::read(&path).map_err(|e| CheckpointError::Io {
+                path: path.display().to_string(),
+                message: e.to_string(),
+            })?;
+            p.load_bytes(&bytes).map_err(|m| CheckpointError::Corrupt {
+                path: path.display().to_string(),
+                message: m,
+            })?;
+        }
+        Ok(())
     }
+}
+
+/// The (start, end) pushes of a segment file name (`seg-START-END.bin`).
+fn segment_range(file: &str) -> Option<(u64, u64)> {
+    let (a, b) = file
+        .strip_prefix("seg-")?
+        .strip_suffix(".bin")?
+        .split_once('-')?;
+    Some((a.parse().ok()?, b.parse().ok()?))
+}
+
+fn segment_start(file: &str) -> Option<u64> {
+    segment_range(file).map(|r| r.0)
+}
+
+fn segment_end(file: &str) -> Option<u64> {
+    segment_range(file).map(|r| r.1)
 }
 
 /// Options of `eamarl train` beyond the config.
@@ -204,18 +375,26 @@ impl Trainer {
 pub struct TrainOptions {
     /// Folder holding `runs/<name>/`.
     pub runs_root: PathBuf,
-    /// Continue the run from its latest checkpoint.
+    /// Continue the run from its newest valid checkpoint.
     pub resume: bool,
     /// Replace an existing run of the same name.
     pub force: bool,
     /// Draw a progress bar on stderr.
     pub progress: bool,
+    /// Set (by SIGINT/SIGTERM) to stop at the next episode boundary with a checkpoint.
+    pub stop: Option<Arc<AtomicBool>>,
 }
 
 /// What a finished run reports in `summary.json`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
     pub name: String,
+    /// `finished`, `interrupted` (Ctrl-C / SIGTERM) or `diverged` (non-finite values).
+    #[serde(default = "finished")]
+    pub status: String,
+    /// What stopped a diverged run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
     pub seed: u64,
     pub device: String,
     pub episodes: usize,
@@ -257,6 +436,10 @@ pub fn mean_std(names: &[&str], rows: &[Vec<f64>]) -> Vec<MetricValue> {
         .collect()
 }
 
+fn finished() -> String {
+    "finished".into()
+}
+
 fn io_err(path: &Path, e: impl std::fmt::Display) -> Error {
     Error::Io {
         path: path.display().to_string(),
@@ -264,81 +447,109 @@ fn io_err(path: &Path, e: impl std::fmt::Display) -> Error {
     }
 }
 
-/// Keep only the header and the rows up to `episode` of a metrics.csv (rows written after the
-/// checkpoint a run resumes from would otherwise appear twice).
-fn drop_rows_after(csv_path: &Path, episode: usize) -> Result<(), Error> {
-    let Ok(text) = fs::read_to_string(csv_path) else {
-        return Ok(());
-    };
-    let kept: Vec<&str> = text
-        .lines()
-        .enumerate()
-        .filter(|(i, l)| {
-            *i == 0
-                || l.split(',')
-                    .next()
-                    .and_then(|e| e.parse::<usize>().ok())
-                    .is_some_and(|e| e <= episode)
-        })
-        .map(|(_, l)| l)
-        .collect();
-    let tmp = csv_path.with_extension("csv.tmp");
-    fs::write(&tmp, kept.join("\n") + "\n").map_err(|e| io_err(&tmp, e))?;
-    fs::rename(&tmp, csv_path).map_err(|e| io_err(csv_path, e))
+/// Write the resolved config as the run's `config.toml` (temporary name, then renamed).
+fn write_config(run: &RunDir, cfg: &RunConfig) -> Result<(), Error> {
+    let path = run.file("config.toml");
+    let tmp = run.file(crate::rundir::CONFIG_TMP);
+    std::fs::write(&tmp, cfg.to_toml())
+        .and_then(|_| std::fs::rename(&tmp, &path))
+        .map_err(|e| io_err(&path, e))
+}
+
+/// The run restored from its newest valid checkpoint (older ones are tried when newer ones
+/// are corrupt, saying so on stderr), or a fresh one when it has none. A checkpoint of another
+/// setup is an error, not something to skip.
+fn resume_latest(
+    run: &RunDir,
+    cfg: &RunConfig,
+    names: &[&str],
+    window: &mut LogWindow,
+) -> Result<(Trainer, MetricsWriter, f64), Error> {
+    let root = run.checkpoints();
+    let csv = run.file("metrics.csv");
+    let mut skipped = 0;
+    for (path, v) in run.checkpoints_verified(&cfg.setup()) {
+        let outcome = v.and_then(|v| {
+            let mut t = Trainer::new(cfg);
+            t.restore(&v, &root).map(|()| (t, v))
+        });
+        match outcome {
+            Ok((t, v)) => {
+                if skipped > 0 {
+                    eprintln!(
+                        "resuming from {}, the newest valid checkpoint",
+                        path.display()
+                    );
+                }
+                window.restore(&v.state.window);
+                let metrics = MetricsWriter::resume(&csv, names, v.state.metrics_bytes)?;
+                return Ok((t, metrics, v.state.wall_s));
+            }
+            Err(e @ CheckpointError::Foreign { .. }) => return Err(e.into()),
+            Err(e) => {
+                eprintln!("warning: skipping checkpoint {}: {e}", path.display());
+                skipped += 1;
+            }
+        }
+    }
+    eprintln!(
+        "{}: no valid checkpoint{}; starting from episode 0",
+        run.path.display(),
+        if skipped > 0 { " left" } else { " yet" }
+    );
+    Ok((Trainer::new(cfg), MetricsWriter::create(&csv, names)?, 0.0))
 }
 
 /// Train `cfg` with outputs under `opts.runs_root/<name>/`.
+///
+/// Errors: bad input (exit 2), [`Error::Diverged`] after a non-finite value (exit 3; the last
+/// good checkpoint is kept and `summary.json` says what happened), [`Error::Interrupted`] when
+/// `opts.stop` was set (exit 130, after writing a checkpoint).
 pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<Summary, Error> {
-    let dir = opts.runs_root.join(&cfg.name);
-    let ckpt_root = dir.join("checkpoints");
-    let csv_path = dir.join("metrics.csv");
-    let mut trainer = Trainer::new(cfg);
-    let mut wall_offset = 0.0;
-    if opts.resume {
-        let latest = checkpoint::resolve(&ckpt_root, "latest")?;
-        let state = trainer.restore(&latest)?;
-        wall_offset = state.wall_s;
-        drop_rows_after(&csv_path, state.episode)?;
-        if trainer.episode >= cfg.train.episodes {
-            return Err(Error::Usage(format!(
-                "{}: already trained {} episodes; pass --episodes N with N > {} to continue",
-                dir.display(),
-                trainer.episode,
-                trainer.episode
-            )));
-        }
-    } else if dir.join("config.toml").exists() && !opts.force {
-        return Err(Error::Usage(format!(
-            "{}: a run of this name exists; use --resume {} to continue it, --force to replace it, or --name",
-            dir.display(),
-            dir.display()
-        )));
-    } else if dir.exists() {
-        fs::remove_dir_all(&dir).map_err(|e| io_err(&dir, e))?;
-    }
-    fs::create_dir_all(&dir).map_err(|e| io_err(&dir, e))?;
-    let cfg_path = dir.join("config.toml");
-    fs::write(&cfg_path, cfg.to_toml()).map_err(|e| io_err(&cfg_path, e))?;
-
-    let spec = trainer.env.spec().clone();
-    let names: Vec<&str> = spec.metrics.iter().map(|m| m.0).collect();
-    let mut csv = if opts.resume && csv_path.exists() {
-        OpenOptions::new().append(true).open(&csv_path)
+    let mut cfg = cfg.clone();
+    let run = if opts.resume {
+        RunDir::open(&opts.runs_root.join(&cfg.name))?
     } else {
-        File::create(&csv_path)
+        if cfg.algo.per.anneal_episodes.is_none() {
+            cfg.algo.per.anneal_episodes = Some(cfg.train.episodes);
+        }
+        RunDir::create(&opts.runs_root, &cfg.name, opts.force)?
+    };
+    let cfg = &cfg;
+    if !opts.resume {
+        // first, so that a run killed from here on is recognisably a run
+        write_config(&run, cfg)?;
     }
-    .map_err(|e| io_err(&csv_path, e))?;
-    if !opts.resume || csv.metadata().map(|m| m.len() == 0).unwrap_or(true) {
-        writeln!(
-            csv,
-            "episode,step,wall_s,{},critic_loss,actor_loss",
-            names.join(",")
-        )
-        .map_err(|e| io_err(&csv_path, e))?;
+    let ckpt_root = run.checkpoints();
+    let spec = cfg.env.make(cfg.seed).spec().clone();
+    let names: Vec<&str> = spec.metrics.iter().map(|m| m.0).collect();
+    let total = cfg.train.episodes;
+    let final_window = cfg.train.log_every.min(total);
+    let mut window = LogWindow::new(final_window);
+    let (mut trainer, mut metrics, wall_offset) = if opts.resume {
+        resume_latest(&run, cfg, &names, &mut window)?
+    } else {
+        let csv = run.file("metrics.csv");
+        (Trainer::new(cfg), MetricsWriter::create(&csv, &names)?, 0.0)
+    };
+    // a run killed after its last checkpoint but before its summary: only the summary is left
+    let finished_before = std::fs::read_to_string(run.file("summary.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<Summary>(&t).ok())
+        .is_some_and(|s| s.status == "finished" && s.episodes == trainer.episode);
+    if trainer.episode >= total && (finished_before || trainer.episode > total) {
+        return Err(Error::Usage(format!(
+            "{}: already trained {} episodes; pass --episodes N with N > {} to continue",
+            run.path.display(),
+            trainer.episode,
+            trainer.episode
+        )));
+    }
+    if opts.resume {
+        write_config(&run, cfg)?;
     }
     let reward_col = names.iter().position(|n| n.contains("reward")).unwrap_or(0);
 
-    let total = cfg.train.episodes;
     let bar = if opts.progress {
         indicatif::ProgressBar::new(total as u64)
     } else {
@@ -354,59 +565,113 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<Summary, Error> {
     bar.set_position(trainer.episode as u64);
 
     let start = Instant::now();
-    let final_window = cfg.train.log_every.min(total);
-    let mut recent: VecDeque<Vec<f64>> = VecDeque::with_capacity(final_window + 1);
-    let mut window: Vec<Vec<f64>> = Vec::new();
-    let mut window_losses = (0.0f64, 0.0f64, 0usize);
     let mut train_start: Option<(f64, usize)> = None;
     let mut last_bar = (Instant::now(), trainer.step);
+    let mut last_saved = trainer.episode;
+    let summary = |trainer: &Trainer,
+                   window: &mut LogWindow,
+                   status: &str,
+                   error: Option<String>,
+                   train_start: Option<(f64, usize)>| {
+        let wall = start.elapsed().as_secs_f64();
+        let recent = window.recent();
+        Summary {
+            name: cfg.name.clone(),
+            status: status.to_string(),
+            error,
+            seed: cfg.seed,
+            device: format!("{:?}", cfg.device).to_lowercase(),
+            episodes: trainer.episode,
+            steps: trainer.step,
+            update_rounds: trainer.rounds,
+            wall_s: wall_offset + wall,
+            s_per_1000_episodes: 1000.0 * (wall_offset + wall) / trainer.episode.max(1) as f64,
+            s_per_1000_episodes_training: train_start.and_then(|(t0, e0)| {
+                let eps = trainer.episode.saturating_sub(e0);
+                (eps > 0).then(|| 1000.0 * (wall - t0) / eps as f64)
+            }),
+            final_window: recent.len(),
+            final_metrics: mean_std(&names, recent),
+        }
+    };
+    let write_summary = |s: &Summary| {
+        let sp = run.file("summary.json");
+        std::fs::write(
+            &sp,
+            serde_json::to_string_pretty(s).expect("summary serialises"),
+        )
+        .map_err(|e| io_err(&sp, e))
+    };
     while trainer.episode < total {
-        let r = trainer.run_episode();
+        if opts.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst)) {
+            bar.abandon();
+            let wall = wall_offset + start.elapsed().as_secs_f64();
+            let dir = if last_saved == trainer.episode
+                && ckpt_root
+                    .join(checkpoint::name_of(trainer.episode))
+                    .is_dir()
+            {
+                ckpt_root.join(checkpoint::name_of(trainer.episode))
+            } else {
+                trainer.checkpoint(&ckpt_root, wall, metrics.bytes(), window.state())?
+            };
+            write_summary(&summary(
+                &trainer,
+                &mut window,
+                "interrupted",
+                None,
+                train_start,
+            ))?;
+            return Err(Error::Interrupted(format!(
+                "interrupted at episode {}: checkpoint {} written; continue with: eamarl train --resume {}",
+                trainer.episode,
+                dir.display(),
+                run.path.display()
+            )));
+        }
+        let r = match trainer.run_episode() {
+            Ok(r) => r,
+            Err(d) => {
+                bar.abandon();
+                let last_good = checkpoint::list(&ckpt_root)
+                    .first()
+                    .map_or("none".to_string(), |(_, p)| p.display().to_string());
+                let message = format!(
+                    "{}: {d}; training stopped (last good checkpoint: {last_good})",
+                    run.path.display()
+                );
+                write_summary(&summary(
+                    &trainer,
+                    &mut window,
+                    "diverged",
+                    Some(d.to_string()),
+                    train_start,
+                ))?;
+                return Err(Error::Diverged(message));
+            }
+        };
         if train_start.is_none() && !r.updates.is_empty() {
             train_start = Some((start.elapsed().as_secs_f64(), trainer.episode - 1));
         }
-        for u in &r.updates {
-            window_losses.0 += u.critic_loss as f64;
-            window_losses.1 += u.actor_loss as f64;
-            window_losses.2 += 1;
-        }
-        recent.push_back(r.metrics.clone());
-        if recent.len() > final_window {
-            recent.pop_front();
-        }
-        window.push(r.metrics);
+        window.add(
+            r.metrics,
+            r.updates.iter().map(|u| (u.critic_loss, u.actor_loss)),
+        );
         let ep = trainer.episode;
         let wall = wall_offset + start.elapsed().as_secs_f64();
         if ep % cfg.train.log_every == 0 || ep == total {
-            let means = mean_std(&names, &window);
-            let cols: Vec<String> = means.iter().map(|m| format!("{:.6}", m.mean)).collect();
-            let (cl, al) = if window_losses.2 > 0 {
-                let k = window_losses.2 as f64;
-                (
-                    format!("{:.6}", window_losses.0 / k),
-                    format!("{:.6}", window_losses.1 / k),
-                )
-            } else {
-                (String::new(), String::new())
-            };
-            writeln!(
-                csv,
-                "{ep},{},{wall:.3},{},{cl},{al}",
-                trainer.step,
-                cols.join(",")
-            )
-            .and_then(|_| csv.flush())
-            .map_err(|e| io_err(&csv_path, e))?;
-            window.clear();
-            window_losses = (0.0, 0.0, 0);
+            let (means, losses) = window.take_row(&names);
+            metrics.row(ep, trainer.step, wall, &means, losses)?;
         }
         if ep % cfg.train.save_every == 0 || ep == total {
-            checkpoint::save(&ckpt_root, &trainer.algo, &trainer.state(wall))?;
+            trainer.checkpoint(&ckpt_root, wall, metrics.bytes(), window.state())?;
+            run.prune(cfg.train.keep_checkpoints, &cfg.setup())?;
+            last_saved = ep;
         }
         if last_bar.0.elapsed().as_secs_f64() > 0.5 || ep == total {
             let dt = last_bar.0.elapsed().as_secs_f64().max(1e-9);
             let sps = (trainer.step - last_bar.1) as f64 / dt;
-            let rew = recent.back().map_or(f64::NAN, |m| m[reward_col]);
+            let rew = window.last().map_or(f64::NAN, |m| m[reward_col]);
             bar.set_message(format!(
                 "| {sps:.0} steps/s | {} {rew:.3}",
                 names[reward_col]
@@ -416,28 +681,7 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<Summary, Error> {
         bar.set_position(ep as u64);
     }
     bar.finish();
-    let wall = start.elapsed().as_secs_f64();
-    let summary = Summary {
-        name: cfg.name.clone(),
-        seed: cfg.seed,
-        device: format!("{:?}", cfg.device).to_lowercase(),
-        episodes: trainer.episode,
-        steps: trainer.step,
-        update_rounds: trainer.rounds,
-        wall_s: wall_offset + wall,
-        s_per_1000_episodes: 1000.0 * (wall_offset + wall) / trainer.episode.max(1) as f64,
-        s_per_1000_episodes_training: train_start.and_then(|(t0, e0)| {
-            let eps = trainer.episode.saturating_sub(e0);
-            (eps > 0).then(|| 1000.0 * (wall - t0) / eps as f64)
-        }),
-        final_window: recent.len(),
-        final_metrics: mean_std(&names, recent.make_contiguous()),
-    };
-    let sp = dir.join("summary.json");
-    fs::write(
-        &sp,
-        serde_json::to_string_pretty(&summary).expect("summary serialises"),
-    )
-    .map_err(|e| io_err(&sp, e))?;
-    Ok(summary)
+    let s = summary(&trainer, &mut window, "finished", None, train_start);
+    write_summary(&s)?;
+    Ok(s)
 }

@@ -18,3 +18,9 @@ mod learner;
 
 #[path = "it/cli.rs"]
 mod cli;
+
+#[path = "it/runs.rs"]
+mod runs;
+
+#[path = "it/fuzz.rs"]
+mod fuzz;

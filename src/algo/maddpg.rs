@@ -72,6 +72,44 @@ pub struct UpdateStats {
     pub td_abs: Vec<f32>,
 }
 
+/// A non-finite value met during an update: training must stop before it spreads.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NonFinite {
+    pub agent: usize,
+    /// `critic loss`, `critic gradient norm`, `critic parameters`, or the actor's.
+    pub quantity: &'static str,
+    pub value: f32,
+}
+
+/// `Err` naming `quantity` when `value` is NaN or infinite.
+fn finite(agent: usize, quantity: &'static str, value: f32) -> Result<f32, NonFinite> {
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(NonFinite {
+            agent,
+            quantity,
+            value,
+        })
+    }
+}
+
+/// The squared gradient norm (before clipping) and the parameter sum (after the step) of one
+/// network, read back together: either is non-finite exactly when some gradient or some
+/// parameter is (barring overflow of the sum itself, which only a diverged network reaches).
+fn check_step(
+    agent: usize,
+    [grad_name, param_name]: [&'static str; 2],
+    grad_sq: Tensor<1>,
+    params: &Mlp,
+) -> Result<(), NonFinite> {
+    let both = Tensor::cat(vec![grad_sq, params.param_sum()], 0).into_data();
+    let v = both.as_slice::<f32>().expect("f32 checks");
+    finite(agent, grad_name, v[0].sqrt())?;
+    finite(agent, param_name, v[1])?;
+    Ok(())
+}
+
 /// All agents' learners.
 pub struct Maddpg {
     pub cfg: AlgoConfig,
@@ -158,13 +196,17 @@ impl Maddpg {
     /// One full update of agent `i` on `mb` (critic step, actor step, soft target updates).
     /// Gumbel noise is drawn from `rng`: first the targets' (all agents), then the actor's.
     /// Non-empty `mb.weights` weight the critic loss (PER); `want_td` returns |δ| per sample.
+    ///
+    /// A non-finite loss, gradient norm or parameter is an `Err`: a non-finite loss stops the
+    /// update before its step; the target networks are touched only after both steps checked
+    /// out (polyak averaging of finite values stays finite).
     pub fn update(
         &mut self,
         i: usize,
         mb: &Minibatch,
         want_td: bool,
         rng: &mut Pcg64,
-    ) -> UpdateStats {
+    ) -> Result<UpdateStats, NonFinite> {
         let l = &self.layout;
         let cfg = &self.cfg;
         let b = mb.batch;
@@ -239,9 +281,16 @@ impl Maddpg {
             sq.mul(upload(mb.weights.clone(), b, 1, &self.train_device))
                 .mean()
         };
-        let critic_loss_value = critic_loss.clone().into_scalar::<f32>();
+        let critic_loss_value = finite(i, "critic loss", critic_loss.clone().into_scalar())?;
         let grads = GradientsParams::from_grads(critic_loss.backward(), &agent.critic);
+        let grad_sq = agent.critic.grad_sq_norm(&grads);
         agent.critic = agent.critic_optim.step(cfg.lr, agent.critic.clone(), grads);
+        check_step(
+            i,
+            ["critic gradient norm", "critic parameters"],
+            grad_sq,
+            &agent.critic,
+        )?;
 
         // --- 3. actor step through the updated critic (its parameters take no gradient)
         let logits = agent.actor.forward(x.clone().slice([0..b, oo..oo + od]));
@@ -263,9 +312,16 @@ impl Maddpg {
         let q = frozen_critic.forward(q_in);
         let p_reg = logits.square().mean().mul_scalar(cfg.p_reg);
         let actor_loss = q.mean().neg().add(p_reg);
-        let actor_loss_value = actor_loss.clone().into_scalar::<f32>();
+        let actor_loss_value = finite(i, "actor loss", actor_loss.clone().into_scalar())?;
         let grads = GradientsParams::from_grads(actor_loss.backward(), &agent.actor);
+        let grad_sq = agent.actor.grad_sq_norm(&grads);
         agent.actor = agent.actor_optim.step(cfg.lr, agent.actor.clone(), grads);
+        check_step(
+            i,
+            ["actor gradient norm", "actor parameters"],
+            grad_sq,
+            &agent.actor,
+        )?;
         agent.acting = agent.actor.valid();
 
         // --- 4. soft target updates: actor first, then critic
@@ -278,11 +334,28 @@ impl Maddpg {
             .clone()
             .polyak_from(&agent.critic, cfg.tau);
 
-        UpdateStats {
+        Ok(UpdateStats {
             critic_loss: critic_loss_value,
             actor_loss: actor_loss_value,
             td_abs,
-        }
+        })
+    }
+
+    /// The files [`Maddpg::save`] writes, in order.
+    pub fn file_names(&self) -> Vec<String> {
+        (0..self.agents.len())
+            .flat_map(|i| {
+                [
+                    "actor",
+                    "critic",
+                    "target_actor",
+                    "target_critic",
+                    "actor_optim",
+                    "critic_optim",
+                ]
+                .map(|n| format!("agent{i}_{n}.bpk"))
+            })
+            .collect()
     }
 
     /// Write every network and optimiser of every agent as burnpack files into `dir`

@@ -98,6 +98,10 @@ pub struct PerConfig {
     pub beta0: f64,
     /// Added to |δ| so no transition gets zero priority.
     pub eps: f64,
+    /// Episodes over which β anneals to 1. Unset in a config: the run's `train.episodes`,
+    /// fixed when the run starts, so extending a run (`--resume --episodes N`) keeps β's
+    /// schedule and continues at β = 1 past it.
+    pub anneal_episodes: Option<usize>,
 }
 
 impl Default for PerConfig {
@@ -107,6 +111,7 @@ impl Default for PerConfig {
             alpha: 0.6,
             beta0: 0.4,
             eps: 1e-6,
+            anneal_episodes: None,
         }
     }
 }
@@ -182,5 +187,58 @@ impl Prioritized {
 
     pub fn tree(&self, agent: usize) -> &SumTree {
         &self.trees[agent]
+    }
+
+    /// The priorities of slots `0..len` of every agent and each agent's maximum, as bytes
+    /// (little-endian f64: agents, len, then per agent max_p and its leaves) for a checkpoint.
+    pub fn to_bytes(&self, len: usize) -> Vec<u8> {
+        let mut out = Vec::with_capacity(16 + self.trees.len() * 8 * (len + 1));
+        out.extend_from_slice(&(self.trees.len() as u64).to_le_bytes());
+        out.extend_from_slice(&(len as u64).to_le_bytes());
+        for (t, m) in self.trees.iter().zip(&self.max_p) {
+            out.extend_from_slice(&m.to_le_bytes());
+            for k in 0..len {
+                out.extend_from_slice(&t.get(k).to_le_bytes());
+            }
+        }
+        out
+    }
+
+    /// Restore what [`Prioritized::to_bytes`] wrote (the trees are rebuilt from the leaves).
+    pub fn load_bytes(&mut self, bytes: &[u8]) -> Result<(), String> {
+        let word = |i: usize| -> Result<[u8; 8], String> {
+            bytes
+                .get(8 * i..8 * i + 8)
+                .map(|b| b.try_into().expect("8 bytes"))
+                .ok_or_else(|| format!("truncated at {} bytes", bytes.len()))
+        };
+        let agents = u64::from_le_bytes(word(0)?) as usize;
+        let len = u64::from_le_bytes(word(1)?) as usize;
+        if agents != self.trees.len() || len > self.trees[0].capacity() {
+            return Err(format!(
+                "priorities of {agents} agents × {len} slots, this run has {} × {}",
+                self.trees.len(),
+                self.trees[0].capacity()
+            ));
+        }
+        if bytes.len() != 8 * (2 + agents * (len + 1)) {
+            return Err(format!(
+                "{} bytes, expected {}",
+                bytes.len(),
+                8 * (2 + agents * (len + 1))
+            ));
+        }
+        let mut w = 2;
+        for a in 0..agents {
+            self.max_p[a] = f64::from_le_bytes(word(w)?);
+            w += 1;
+            let mut tree = SumTree::new(self.trees[a].capacity());
+            for k in 0..len {
+                tree.set(k, f64::from_le_bytes(word(w)?));
+                w += 1;
+            }
+            self.trees[a] = tree;
+        }
+        Ok(())
     }
 }

@@ -18,7 +18,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::algo::maddpg::{Maddpg, UpdateStats};
+use crate::algo::maddpg::{Maddpg, NonFinite, UpdateStats};
 use crate::algo::per::Prioritized;
 use crate::augment::{Groups, PermutationMode, sample_slots};
 use crate::buffer::{Minibatch, ReplayBuffer};
@@ -127,6 +127,8 @@ impl Schedule {
     }
 
     /// One interval for every agent, in index order. `progress` ∈ [0, 1] anneals PER's β.
+    /// A non-finite update stops the interval at once: `Err` carries how many updates of it
+    /// had succeeded.
     pub fn interval(
         &mut self,
         algo: &mut Maddpg,
@@ -134,7 +136,7 @@ impl Schedule {
         mut per: Option<&mut Prioritized>,
         progress: f64,
         rng: &mut Pcg64,
-    ) -> Vec<UpdateStats> {
+    ) -> Result<Vec<UpdateStats>, (usize, NonFinite)> {
         let beta = per.as_ref().map_or(1.0, |p| p.beta(progress));
         let n = buffer.layout().n_agents();
         let mut stats = Vec::with_capacity(n * self.updates_per_agent());
@@ -144,7 +146,9 @@ impl Schedule {
                     self.sample(i, buffer, per.as_deref(), beta, rng);
                 }
                 buffer.gather(i, &self.idx, None, &mut self.mb);
-                let s = algo.update(i, &self.mb, per.is_some(), rng);
+                let s = algo
+                    .update(i, &self.mb, per.is_some(), rng)
+                    .map_err(|e| (stats.len(), e))?;
                 if let Some(p) = per.as_deref_mut() {
                     p.update(i, &self.idx, &s.td_abs);
                 }
@@ -164,9 +168,12 @@ impl Schedule {
                 );
                 buffer.gather(i, &self.idx, Some(&self.slots), &mut self.mb);
                 // shuffled samples are other transitions than slot k's: they leave priorities alone
-                stats.push(algo.update(i, &self.mb, false, rng));
+                let s = algo
+                    .update(i, &self.mb, false, rng)
+                    .map_err(|e| (stats.len(), e))?;
+                stats.push(s);
             }
         }
-        stats
+        Ok(stats)
     }
 }

@@ -1,57 +1,6 @@
 //! The binary end to end: train → eval, resume, conformance, and every bad-input error.
 
-use std::path::Path;
-use std::process::{Command, Output};
-
-use crate::common::{TempDir, root};
-
-fn eamarl(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_eamarl"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("the binary runs")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).to_string()
-}
-
-/// The process failed with exit code 2 and one clear line on stderr containing `needles`.
-fn assert_clean_error(o: &Output, needles: &[&str]) {
-    let e = stderr(o);
-    assert_eq!(o.status.code(), Some(2), "stderr: {e}");
-    assert!(!e.contains("panicked"), "panic: {e}");
-    assert_eq!(e.trim().lines().count(), 1, "not one line: {e}");
-    for n in needles {
-        assert!(e.contains(n), "{e:?} lacks {n:?}");
-    }
-}
-
-fn csv_rows(p: &Path) -> Vec<String> {
-    std::fs::read_to_string(p)
-        .unwrap()
-        .lines()
-        .map(String::from)
-        .collect()
-}
-
-/// Train the smoke config for 20 episodes into `runs`, with extra flags; it must succeed.
-fn train_smoke(runs: &str, extra: &[&str]) {
-    let mut args = vec![
-        "train",
-        "--config",
-        "configs/smoke.toml",
-        "--runs",
-        runs,
-        "--episodes",
-        "20",
-        "--quiet",
-    ];
-    args.extend_from_slice(extra);
-    let o = eamarl(&args);
-    assert!(o.status.success(), "{}", stderr(&o));
-}
+use crate::common::{TempDir, assert_clean_error, csv_rows, eamarl, root, stderr, train_smoke};
 
 #[test]
 fn smoke_config_trains_evaluates_and_resumes() {
@@ -153,6 +102,23 @@ fn corrupt_and_foreign_checkpoints_are_clear_errors() {
     train_smoke(r, &[]);
     let dir = runs.path().join("smoke");
     let d = dir.to_str().unwrap();
+    // one byte flipped in the middle of an actor's weights: the manifest catches it
+    let f = dir.join("checkpoints/ep0000020/agent0_actor.bpk");
+    let good = std::fs::read(&f).unwrap();
+    let mut bytes = good.clone();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x10;
+    std::fs::write(&f, &bytes).unwrap();
+    assert_clean_error(
+        &eamarl(&["eval", "--run", d]),
+        &["agent0_actor.bpk", "checksum mismatch"],
+    );
+    std::fs::write(&f, &good).unwrap();
+    assert!(
+        eamarl(&["eval", "--run", d, "--episodes", "1"])
+            .status
+            .success()
+    );
     // truncated network file
     let f = dir.join("checkpoints/ep0000020/agent1_critic.bpk");
     let bytes = std::fs::read(&f).unwrap();
@@ -160,8 +126,23 @@ fn corrupt_and_foreign_checkpoints_are_clear_errors() {
     assert_clean_error(&eamarl(&["eval", "--run", d]), &["agent1_critic.bpk"]);
     std::fs::write(&f, b"not a burnpack file").unwrap();
     assert_clean_error(&eamarl(&["eval", "--run", d]), &["agent1_critic.bpk"]);
-    // a network file of another shape
+    // a network file of another shape, with a manifest rewritten to match it: burnpack's own
+    // shape check still refuses it
     std::fs::copy(dir.join("checkpoints/ep0000020/agent1_actor.bpk"), &f).unwrap();
+    let sums_path = dir.join("checkpoints/ep0000020/SHA256SUMS");
+    let sums = std::fs::read_to_string(&sums_path).unwrap();
+    let new_hash = eamarl::checkpoint::sha256_hex(&std::fs::read(&f).unwrap());
+    let sums: String = sums
+        .lines()
+        .map(|l| {
+            if l.ends_with("  agent1_critic.bpk") {
+                format!("{new_hash}  agent1_critic.bpk\n")
+            } else {
+                format!("{l}\n")
+            }
+        })
+        .collect();
+    std::fs::write(&sums_path, sums).unwrap();
     assert_clean_error(&eamarl(&["eval", "--run", d]), &["agent1_critic.bpk"]);
     // corrupt state file
     std::fs::write(
@@ -179,7 +160,11 @@ fn corrupt_and_foreign_checkpoints_are_clear_errors() {
     std::fs::write(&cfg, text).unwrap();
     assert_clean_error(
         &eamarl(&["eval", "--run", dir.with_file_name("b").to_str().unwrap()]),
-        &["state.json", "different setup"],
+        &[
+            "state.json",
+            "different setup",
+            "algo.hidden = 16 in the checkpoint, 32 here",
+        ],
     );
     // no checkpoint at all
     assert_clean_error(&eamarl(&["eval", "--run", r]), &["config.toml"]);
@@ -267,7 +252,10 @@ fn bad_configs_name_the_file_and_the_key() {
 fn conformance_command_checks_every_golden_file() {
     let mut args = vec!["conformance".to_string()];
     for e in std::fs::read_dir(root().join("tests/golden")).unwrap() {
-        args.push(e.unwrap().path().to_str().unwrap().to_string());
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "json") {
+            args.push(p.to_str().unwrap().to_string());
+        }
     }
     let a: Vec<&str> = args.iter().map(String::as_str).collect();
     let o = eamarl(&a);
@@ -321,6 +309,22 @@ fn report_groups_runs_over_seeds() {
         out.contains(&format!("{:.4} ± 0.0000", last[3])),
         "{out} vs {last:?}"
     );
+    // a folder of runs with a README beside them: the README is skipped, saying so
+    std::fs::write(runs.path().join("README.md"), "notes\n").unwrap();
+    let readme = runs.path().join("README.md");
+    let o = eamarl(&[
+        "report",
+        d1.to_str().unwrap(),
+        readme.to_str().unwrap(),
+        "--window",
+        "10",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("skipping") && stderr(&o).contains("README.md"),
+        "{}",
+        stderr(&o)
+    );
     let o = eamarl(&["report", r]);
-    assert_clean_error(&o, &["metrics.csv"]);
+    assert_clean_error(&o, &["no run folders"]);
 }

@@ -1,6 +1,7 @@
 //! Helpers shared by the tests.
 
 use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
 
 use eamarl::config::RunConfig;
 
@@ -43,4 +44,52 @@ pub fn tiny(extra_algo: &str) -> RunConfig {
          buffer_capacity = 1000\nwarmup = 100\ntrain_every = 25\n{extra_algo}\n[train]\nepisodes = 12\nlog_every = 4\nsave_every = 6\n"
     );
     RunConfig::from_toml(&text, "tiny.toml").unwrap()
+}
+
+pub fn eamarl(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_eamarl"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("the binary runs")
+}
+
+pub fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).to_string()
+}
+
+/// The process failed with exit code 2 and one clear line on stderr containing `needles`.
+pub fn assert_clean_error(o: &Output, needles: &[&str]) {
+    let e = stderr(o);
+    assert_eq!(o.status.code(), Some(2), "stderr: {e}");
+    assert!(!e.contains("panicked"), "panic: {e}");
+    assert_eq!(e.trim().lines().count(), 1, "not one line: {e}");
+    for n in needles {
+        assert!(e.contains(n), "{e:?} lacks {n:?}");
+    }
+}
+
+pub fn csv_rows(p: &Path) -> Vec<String> {
+    std::fs::read_to_string(p)
+        .unwrap()
+        .lines()
+        .map(String::from)
+        .collect()
+}
+
+/// Train the smoke config for 20 episodes into `runs`, with extra flags; it must succeed.
+pub fn train_smoke(runs: &str, extra: &[&str]) {
+    let mut args = vec![
+        "train",
+        "--config",
+        "configs/smoke.toml",
+        "--runs",
+        runs,
+        "--episodes",
+        "20",
+        "--quiet",
+    ];
+    args.extend_from_slice(extra);
+    let o = eamarl(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
 }

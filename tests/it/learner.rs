@@ -76,7 +76,7 @@ fn gumbel_softmax_gives_probability_vectors_with_the_right_mean() {
 fn warm_trainer(cfg: &RunConfig) -> Trainer {
     let mut t = Trainer::new(cfg);
     while !t.warm() {
-        t.run_episode();
+        t.run_episode().unwrap();
     }
     t
 }
@@ -92,10 +92,18 @@ fn one_update_on_a_fixed_batch_lowers_the_critic_loss() {
     t.buffer.gather(0, &idx, None, &mut mb);
     // the same minibatch and the same noise each time: the reported loss is before the step
     let noise = Pcg64::from_seed_u64(2);
-    let first = t.algo.update(0, &mb, false, &mut noise.clone()).critic_loss;
+    let first = t
+        .algo
+        .update(0, &mb, false, &mut noise.clone())
+        .unwrap()
+        .critic_loss;
     let mut last = first;
     for _ in 0..5 {
-        last = t.algo.update(0, &mb, false, &mut noise.clone()).critic_loss;
+        last = t
+            .algo
+            .update(0, &mb, false, &mut noise.clone())
+            .unwrap()
+            .critic_loss;
     }
     assert!(last < first, "critic loss {first} -> {last}");
 }
@@ -105,7 +113,7 @@ fn identically_seeded_training_runs_agree_exactly() {
     let cfg = tiny("");
     let run = |cfg: &RunConfig| {
         let mut t = Trainer::new(cfg);
-        let metrics: Vec<Vec<f64>> = (0..12).map(|_| t.run_episode().metrics).collect();
+        let metrics: Vec<Vec<f64>> = (0..12).map(|_| t.run_episode().unwrap().metrics).collect();
         assert!(t.rounds > 0, "the run must train");
         (metrics, all_params(&t.algo))
     };
@@ -119,19 +127,200 @@ fn identically_seeded_training_runs_agree_exactly() {
     assert_ne!(m1, m3);
 }
 
+/// Plain MADDPG driven by hand, without the schedule: act, step, store, and every
+/// `train_every` steps one update per agent in index order on a fresh uniform minibatch.
+fn plain_maddpg_by_hand(cfg: &RunConfig, episodes: usize) -> (Vec<f64>, Vec<Vec<f32>>) {
+    let mut t = Trainer::new(cfg);
+    let l = t.algo.layout.clone();
+    let mut obs = t.env.observations().to_vec();
+    let mut actions = vec![0.0f32; l.total_act];
+    let (mut idx, mut mb) = (Vec::new(), Minibatch::default());
+    let mut rewards = Vec::new();
+    let mut step = 0;
+    for _ in 0..episodes {
+        loop {
+            t.algo.act(&obs, false, &mut t.act_rng, &mut actions);
+            let out = t.env.step(&actions);
+            let truncated = out.truncated;
+            rewards.push(out.rewards[0]);
+            t.buffer.push(
+                &obs,
+                &actions,
+                out.rewards,
+                out.observations,
+                out.terminated,
+            );
+            obs.copy_from_slice(out.observations);
+            step += 1;
+            if t.buffer.len() >= cfg.algo.warmup && step % cfg.algo.train_every == 0 {
+                for i in 0..l.n_agents() {
+                    t.buffer
+                        .sample_indices(cfg.algo.batch_size, &mut t.learn_rng, &mut idx);
+                    t.buffer.gather(i, &idx, None, &mut mb);
+                    t.algo.update(i, &mb, false, &mut t.learn_rng).unwrap();
+                }
+            }
+            if truncated {
+                break;
+            }
+        }
+        obs.copy_from_slice(t.env.reset(None));
+    }
+    (rewards, all_params(&t.algo))
+}
+
 #[test]
 fn ea_zero_is_plain_maddpg_bit_for_bit() {
-    let plain = tiny("");
-    let e0 = tiny("[algo.ea]\ntimes = 0\npermutation = \"per_batch\"\n");
-    let e1 = tiny("[algo.ea]\ntimes = 1\n");
+    // E = 0 with every EA option set away from its default: the schedule must then be exactly
+    // the hand-written MADDPG loop (no extra RNG draws, no permuted gathers, no extra updates)
+    let e0 = tiny(
+        "[algo.ea]\ntimes = 0\npermutation = \"per_batch\"\ninclude_identity = true\nminibatch = \"own\"\n",
+    );
+    let by_hand = plain_maddpg_by_hand(&e0, 10);
     let run = |cfg: &RunConfig| {
         let mut t = Trainer::new(cfg);
-        let m: Vec<Vec<f64>> = (0..10).map(|_| t.run_episode().metrics).collect();
-        (m, all_params(&t.algo))
+        for _ in 0..10 {
+            t.run_episode().unwrap();
+        }
+        assert!(t.rounds > 0, "the run must train");
+        all_params(&t.algo)
     };
-    let a = run(&plain);
-    assert_eq!(a, run(&e0));
-    assert_ne!(a.1, run(&e1).1, "E = 1 must change training");
+    assert_eq!(run(&e0), by_hand.1);
+    // the comparison can fail: one extra shuffled update per agent changes the networks
+    assert_ne!(
+        run(&tiny("[algo.ea]\ntimes = 1\n")),
+        by_hand.1,
+        "E = 1 must change training"
+    );
+}
+
+/// `sizes = [in, h, h, out]`, `params` as [`Mlp::flat_params`] lays them out (per layer W row-major
+/// `[in, out]`, then b): the network's output in f64.
+fn host_mlp(params: &[f32], sizes: &[usize], x: &[f64]) -> Vec<f64> {
+    let mut h = x.to_vec();
+    let mut o = 0;
+    for (k, w) in sizes.windows(2).enumerate() {
+        let (fi, fo) = (w[0], w[1]);
+        let (wts, bias) = (
+            &params[o..o + fi * fo],
+            &params[o + fi * fo..o + fi * fo + fo],
+        );
+        o += fi * fo + fo;
+        h = (0..fo)
+            .map(|j| {
+                let z =
+                    bias[j] as f64 + (0..fi).map(|i| h[i] * wts[i * fo + j] as f64).sum::<f64>();
+                if k + 2 < sizes.len() { z.max(0.0) } else { z }
+            })
+            .collect();
+    }
+    h
+}
+
+fn host_softmax(z: &[f64]) -> Vec<f64> {
+    let m = z.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+    let e: Vec<f64> = z.iter().map(|v| (v - m).exp()).collect();
+    let s: f64 = e.iter().sum();
+    e.iter().map(|v| v / s).collect()
+}
+
+#[test]
+fn the_update_reports_the_losses_of_its_equations() {
+    // recompute one update of agent 1 on a tiny batch on the host, from the networks'
+    // parameters and the same Gumbel noise: y = r + γ(1 − d)·Q'_1(o', μ'(o') + g),
+    // L_Q = mean (Q_1(o, a) − y)², L_π = −mean Q_1⁺(o, a with â_1 in slot 1) + p·mean μ_1(o_1)²
+    let mut cfg = tiny("");
+    cfg.algo.batch_size = 8;
+    let mut t = warm_trainer(&cfg);
+    let l = t.algo.layout.clone();
+    let (n, to, ta, w) = (l.n_agents(), l.total_obs, l.total_act, l.critic_width());
+    let h = cfg.algo.hidden;
+    let i = 1;
+    let mut idx = Vec::new();
+    t.buffer
+        .sample_indices(8, &mut Pcg64::from_seed_u64(4), &mut idx);
+    let mut mb = Minibatch::default();
+    t.buffer.gather(i, &idx, None, &mut mb);
+    let b = mb.batch;
+    let target_actors: Vec<Vec<f32>> = t
+        .algo
+        .agents
+        .iter()
+        .map(|a| a.target_actor.flat_params())
+        .collect();
+    let target_critic = t.algo.agents[i].target_critic.flat_params();
+    let critic_before = t.algo.agents[i].critic.flat_params();
+    let actor_before = t.algo.agents[i].actor.flat_params();
+    let rng = Pcg64::from_seed_u64(11);
+    let stats = t.algo.update(i, &mb, true, &mut rng.clone()).unwrap();
+    let critic_after = t.algo.agents[i].critic.flat_params();
+    assert_ne!(critic_before, critic_after, "the critic stepped");
+
+    let mut host_rng = rng.clone();
+    let mut g_target = vec![0.0f32; b * ta];
+    gumbel_noise(&mut host_rng, &mut g_target);
+    let mut g_actor = vec![0.0f32; b * l.act_dims[i]];
+    gumbel_noise(&mut host_rng, &mut g_actor);
+    let (mut critic_loss, mut actor_q, mut p_reg) = (0.0f64, 0.0f64, 0.0f64);
+    for row in 0..b {
+        let next = &mb.next_obs[row * to..(row + 1) * to];
+        let mut q_in: Vec<f64> = next.iter().map(|&v| v as f64).collect();
+        for j in 0..n {
+            let (oo, od, ao, ad) = (
+                l.obs_offsets[j],
+                l.obs_dims[j],
+                l.act_offsets[j],
+                l.act_dims[j],
+            );
+            let x: Vec<f64> = next[oo..oo + od].iter().map(|&v| v as f64).collect();
+            let logits = host_mlp(&target_actors[j], &[od, h, h, ad], &x);
+            let z: Vec<f64> = (0..ad)
+                .map(|k| logits[k] + g_target[row * ta + ao + k] as f64)
+                .collect();
+            q_in.extend(host_softmax(&z));
+        }
+        let q_next = host_mlp(&target_critic, &[w, h, h, 1], &q_in)[0];
+        let y = mb.rew[row] as f64 + cfg.algo.gamma * (1.0 - mb.done[row] as f64) * q_next;
+        let x: Vec<f64> = mb.critic_in[row * w..(row + 1) * w]
+            .iter()
+            .map(|&v| v as f64)
+            .collect();
+        let td = host_mlp(&critic_before, &[w, h, h, 1], &x)[0] - y;
+        assert!(
+            (td.abs() - stats.td_abs[row] as f64).abs() < 1e-4 * (1.0 + td.abs()),
+            "td {row}"
+        );
+        critic_loss += td * td / b as f64;
+        // actor: slot i's action replaced by the Gumbel-softmax of the (pre-step) actor
+        let (oo, od, ao, ad) = (
+            l.obs_offsets[i],
+            l.obs_dims[i],
+            l.act_offsets[i],
+            l.act_dims[i],
+        );
+        let logits = host_mlp(&actor_before, &[od, h, h, ad], &x[oo..oo + od]);
+        p_reg += logits.iter().map(|v| v * v).sum::<f64>() / (b * ad) as f64;
+        let z: Vec<f64> = (0..ad)
+            .map(|k| logits[k] + g_actor[row * ad + k] as f64)
+            .collect();
+        let mut xa = x.clone();
+        xa[to + ao..to + ao + ad].copy_from_slice(&host_softmax(&z));
+        actor_q += host_mlp(&critic_after, &[w, h, h, 1], &xa)[0] / b as f64;
+    }
+    let actor_loss = -actor_q + cfg.algo.p_reg * p_reg;
+    let close = |a: f64, b: f32| (a - b as f64).abs() <= 1e-4 * (1.0 + a.abs());
+    assert!(
+        close(critic_loss, stats.critic_loss),
+        "{critic_loss} vs {}",
+        stats.critic_loss
+    );
+    assert!(
+        close(actor_loss, stats.actor_loss),
+        "{actor_loss} vs {}",
+        stats.actor_loss
+    );
+    // and the recomputation is sensitive: without the p-regulariser it no longer matches
+    assert!(!close(-actor_q, stats.actor_loss) || p_reg * cfg.algo.p_reg < 1e-7);
 }
 
 #[test]
@@ -149,7 +338,7 @@ fn every_schedule_row_trains() {
         let mut t = Trainer::new(&cfg);
         let mut updates = 0;
         for _ in 0..8 {
-            let r = t.run_episode();
+            let r = t.run_episode().unwrap();
             assert!(
                 r.updates
                     .iter()
@@ -174,11 +363,14 @@ fn a_reloaded_checkpoint_acts_and_trains_identically() {
     let cfg = tiny("");
     let mut t = warm_trainer(&cfg);
     for _ in 0..3 {
-        t.update_round();
+        t.update_round().unwrap();
     }
     let dir = TempDir::new("ckpt");
-    let saved = checkpoint::save(dir.path(), &t.algo, &t.state(1.0)).unwrap();
+    let saved = t
+        .checkpoint(dir.path(), 1.0, 0, Default::default())
+        .unwrap();
     assert_eq!(checkpoint::resolve(dir.path(), "latest").unwrap(), saved);
+    let saved = checkpoint::verify(&saved, &cfg.setup()).unwrap();
     // fresh networks from another seed, then the checkpoint
     let mut other = Maddpg::new(
         &cfg.algo,
@@ -202,8 +394,8 @@ fn a_reloaded_checkpoint_acts_and_trains_identically() {
     let mut mb = Minibatch::default();
     for agent in 0..3 {
         t.buffer.gather(agent, &idx, None, &mut mb);
-        let s1 = t.algo.update(agent, &mb, false, &mut rng.clone());
-        let s2 = other.update(agent, &mb, false, &mut rng.clone());
+        let s1 = t.algo.update(agent, &mb, false, &mut rng.clone()).unwrap();
+        let s2 = other.update(agent, &mb, false, &mut rng.clone()).unwrap();
         assert_eq!(s1, s2);
     }
     assert_eq!(all_params(&other), all_params(&t.algo));
@@ -224,8 +416,8 @@ fn a_reloaded_checkpoint_acts_and_trains_identically() {
         &mut Pcg64::from_seed_u64(999),
     );
     checkpoint::load_nets(&saved, &mut reference).unwrap();
-    fresh.update(0, &mb, false, &mut rng.clone());
-    reference.update(0, &mb, false, &mut rng.clone());
+    fresh.update(0, &mb, false, &mut rng.clone()).unwrap();
+    reference.update(0, &mb, false, &mut rng.clone()).unwrap();
     assert_ne!(
         fresh.agents[0].actor.flat_params(),
         reference.agents[0].actor.flat_params()

@@ -1,0 +1,557 @@
+//! Runs that lose nothing: run folders that never delete a user's files, a lock, exact resume
+//! after SIGKILL at random points and after Ctrl-C, checkpoint fall-back and pruning, the
+//! NaN guard.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use eamarl::checkpoint;
+use eamarl::rng::Pcg64;
+use eamarl::rundir::RunDir;
+
+use crate::common::{TempDir, assert_clean_error, eamarl, root, stderr, train_smoke};
+
+/// The smoke config with `extra` appended to its `[algo]` table and `train` replaced: small
+/// checkpoints every 3 episodes and a buffer that wraps (25 pushes per episode into 400 slots).
+fn resume_config(dir: &Path, file: &str, algo_extra: &str, episodes: usize) -> PathBuf {
+    let base = std::fs::read_to_string(root().join("configs/smoke.toml")).unwrap();
+    let (head, _) = base.split_once("[train]").unwrap();
+    // the smoke config's last table before [train] is [algo]: `algo_extra` lands there
+    let text = head
+        .replace("buffer_capacity = 2000", "buffer_capacity = 400")
+        .replace("warmup = 256", "warmup = 100")
+        + algo_extra
+        + &format!("\n[train]\nepisodes = {episodes}\nlog_every = 2\nsave_every = 3\n");
+    let p = dir.join(file);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// metrics.csv without the wall-clock column.
+fn metrics_without_wall(run: &Path) -> Vec<String> {
+    std::fs::read_to_string(run.join("metrics.csv"))
+        .unwrap()
+        .lines()
+        .map(|l| {
+            let mut cols: Vec<&str> = l.split(',').collect();
+            cols.remove(2);
+            cols.join(",")
+        })
+        .collect()
+}
+
+fn spawn(args: &[&str]) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_eamarl"))
+        .args(args)
+        .current_dir(root())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the binary starts")
+}
+
+/// Wait for `child` up to `limit`; `None` if it is still running then.
+fn wait_for(child: &mut Child, limit: Duration) -> Option<std::process::ExitStatus> {
+    let t = Instant::now();
+    loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            return Some(s);
+        }
+        if t.elapsed() > limit {
+            return None;
+        }
+        std::thread::sleep(Duration::from_millis(3));
+    }
+}
+
+/// Train `cfg` uninterrupted as `full`, and as `cut` killed with SIGKILL at random moments and
+/// resumed until done; the two metrics.csv must agree in every column but wall_s. Returns the
+/// number of kills.
+fn killed_and_resumed_equals_uninterrupted(cfg: &Path, seed: u64) -> usize {
+    let runs = TempDir::new("kill");
+    let r = runs.path().to_str().unwrap();
+    let c = cfg.to_str().unwrap();
+    let o = eamarl(&[
+        "train", "--config", c, "--runs", r, "--name", "full", "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let t0 = Instant::now();
+    let cut = runs.path().join("cut");
+    let cut_s = cut.to_str().unwrap().to_string();
+    let mut rng = Pcg64::from_seed_u64(seed);
+    let mut kills = 0;
+    loop {
+        let fresh = !cut.join("config.toml").exists();
+        let args: Vec<&str> = if fresh {
+            vec![
+                "train", "--config", c, "--runs", r, "--name", "cut", "--quiet",
+            ]
+        } else {
+            vec!["train", "--resume", &cut_s, "--quiet"]
+        };
+        let mut child = spawn(&args);
+        // random points: anywhere in a run, checkpoint writes included
+        let limit = Duration::from_millis(20 + rng.below(300));
+        match wait_for(
+            &mut child,
+            if kills < 12 {
+                limit
+            } else {
+                Duration::from_secs(600)
+            },
+        ) {
+            Some(status) => {
+                let mut err = String::new();
+                use std::io::Read;
+                child
+                    .stderr
+                    .take()
+                    .unwrap()
+                    .read_to_string(&mut err)
+                    .unwrap();
+                assert!(status.success(), "{args:?}: {err}");
+                break;
+            }
+            None => {
+                child.kill().unwrap();
+                child.wait().unwrap();
+                kills += 1;
+            }
+        }
+    }
+    assert_eq!(
+        metrics_without_wall(&runs.path().join("full")),
+        metrics_without_wall(&cut),
+        "{} after {kills} kills ({:.1} s)",
+        cfg.display(),
+        t0.elapsed().as_secs_f64()
+    );
+    eprintln!("{}: {kills} kills, resumed runs equal", cfg.display());
+    kills
+}
+
+#[test]
+fn sigkill_at_random_points_then_resume_reproduces_the_run() {
+    let dir = TempDir::new("killcfg");
+    let mut total = 0;
+    for (k, (file, extra)) in [
+        ("maddpg.toml", ""),
+        ("ea.toml", "[algo.ea]\ntimes = 2\n"),
+        ("per.toml", "[algo.per]\nenabled = true\n"),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let cfg = resume_config(dir.path(), file, extra, 120);
+        total += killed_and_resumed_equals_uninterrupted(&cfg, 40 + k as u64);
+    }
+    assert!(
+        total >= 6,
+        "only {total} kills landed: the runs finished too fast to test"
+    );
+}
+
+#[test]
+fn ctrl_c_checkpoints_and_says_how_to_resume() {
+    let dir = TempDir::new("sigint");
+    let cfg = resume_config(dir.path(), "c.toml", "", 120);
+    let c = cfg.to_str().unwrap();
+    let r = dir.path().to_str().unwrap();
+    let o = eamarl(&[
+        "train", "--config", c, "--runs", r, "--name", "full", "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let run = dir.path().join("int");
+    let mut child = spawn(&[
+        "train", "--config", c, "--runs", r, "--name", "int", "--quiet",
+    ]);
+    // wait until training is under way, then SIGINT between two checkpoints
+    let t = Instant::now();
+    while checkpoint::list(&run.join("checkpoints")).is_empty() && t.elapsed().as_secs() < 60 {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    std::thread::sleep(Duration::from_millis(20));
+    let kill = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let status = child.wait().unwrap();
+    let mut err = String::new();
+    use std::io::Read;
+    child
+        .stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut err)
+        .unwrap();
+    assert_eq!(status.code(), Some(130), "{err}");
+    assert!(
+        err.contains("interrupted at episode") && err.contains("--resume"),
+        "{err}"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["status"], "interrupted");
+    let o = eamarl(&["train", "--resume", run.to_str().unwrap(), "--quiet"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        metrics_without_wall(&dir.path().join("full")),
+        metrics_without_wall(&run)
+    );
+}
+
+#[test]
+fn a_second_trainer_of_the_same_run_is_refused_and_a_crash_leaves_no_stale_lock() {
+    let dir = TempDir::new("lock");
+    let cfg = resume_config(dir.path(), "c.toml", "", 4000);
+    let c = cfg.to_str().unwrap();
+    let r = dir.path().to_str().unwrap();
+    let run = dir.path().join("busy");
+    let mut child = spawn(&[
+        "train", "--config", c, "--runs", r, "--name", "busy", "--quiet",
+    ]);
+    let t = Instant::now();
+    while !run.join("config.toml").exists() && t.elapsed().as_secs() < 60 {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let o = eamarl(&["train", "--resume", run.to_str().unwrap(), "--quiet"]);
+    assert_clean_error(&o, &["busy", "being trained by another process"]);
+    let o = eamarl(&[
+        "train", "--config", c, "--runs", r, "--name", "busy", "--force", "--quiet",
+    ]);
+    assert_clean_error(&o, &["being trained by another process"]);
+    child.kill().unwrap();
+    child.wait().unwrap();
+    // the lock died with the process: resume (to a few more episodes) works
+    let o = eamarl(&[
+        "train",
+        "--resume",
+        run.to_str().unwrap(),
+        "--episodes",
+        "6",
+        "--quiet",
+    ]);
+    assert!(
+        o.status.success() || stderr(&o).contains("already trained"),
+        "{}",
+        stderr(&o)
+    );
+    // in one process: the lock is held as long as the RunDir lives
+    let held = RunDir::open(&run).unwrap();
+    assert!(RunDir::open(&run).is_err());
+    drop(held);
+    assert!(RunDir::open(&run).is_ok());
+}
+
+/// Every path below `dir`, relative, sorted.
+fn tree(dir: &Path) -> Vec<String> {
+    let mut out = Vec::new();
+    fn walk(base: &Path, d: &Path, out: &mut Vec<String>) {
+        for e in std::fs::read_dir(d).unwrap() {
+            let p = e.unwrap().path();
+            out.push(p.strip_prefix(base).unwrap().display().to_string());
+            if p.is_dir() {
+                walk(base, &p, out);
+            }
+        }
+    }
+    walk(dir, dir, &mut out);
+    out.sort();
+    out
+}
+
+#[test]
+fn nothing_eamarl_did_not_make_is_ever_deleted() {
+    let runs = TempDir::new("safe");
+    let r = runs.path().to_str().unwrap();
+    // a folder of results with a README (like runs/reference), and a source-like tree
+    let results = runs.path().join("reference");
+    std::fs::create_dir_all(results.join("spread-maddpg-s1")).unwrap();
+    std::fs::write(results.join("README.md"), "tables\n").unwrap();
+    std::fs::write(results.join("spread-maddpg-s1/metrics.csv"), "episode\n").unwrap();
+    let src = runs.path().join("src");
+    std::fs::create_dir_all(&src).unwrap();
+    std::fs::write(src.join("main.rs"), "fn main() {}\n").unwrap();
+    std::fs::write(runs.path().join("file"), "x").unwrap();
+    let before = tree(runs.path());
+    for name in ["reference", "src", "file"] {
+        for force in [false, true] {
+            let mut args = vec![
+                "train",
+                "--config",
+                "configs/smoke.toml",
+                "--runs",
+                r,
+                "--name",
+                name,
+                "--quiet",
+            ];
+            if force {
+                args.push("--force");
+            }
+            assert_clean_error(&eamarl(&args), &[name, "not an eamarl run", "refusing"]);
+        }
+    }
+    for bad in ["..", ".", "a/b", "", "../x"] {
+        let o = eamarl(&[
+            "train",
+            "--config",
+            "configs/smoke.toml",
+            "--runs",
+            r,
+            "--name",
+            bad,
+            "--quiet",
+        ]);
+        assert_clean_error(&o, &["name"]);
+    }
+    let o = eamarl(&["train", "--resume", src.to_str().unwrap(), "--quiet"]);
+    assert_clean_error(&o, &["not an eamarl run"]);
+    assert_eq!(before, tree(runs.path()), "a user's file was touched");
+
+    // --force replaces a real run: eamarl's files go, the user's notes stay
+    train_smoke(r, &[]);
+    let run = runs.path().join("smoke");
+    std::fs::write(run.join("notes.txt"), "keep me").unwrap();
+    std::fs::write(run.join("checkpoints/ep0000020/mine.txt"), "mine").unwrap();
+    let o = eamarl(&[
+        "train",
+        "--config",
+        "configs/smoke.toml",
+        "--runs",
+        r,
+        "--episodes",
+        "10",
+        "--force",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        std::fs::read_to_string(run.join("notes.txt")).unwrap(),
+        "keep me"
+    );
+    assert!(run.join("checkpoints/ep0000020/mine.txt").exists());
+    assert!(
+        !run.join("checkpoints/ep0000020/state.json").exists(),
+        "old checkpoint files stay"
+    );
+    assert!(run.join("checkpoints/ep0000010/state.json").exists());
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["episodes"], 10);
+}
+
+#[test]
+fn keep_checkpoints_prunes_old_ones_but_never_the_newest_valid() {
+    let dir = TempDir::new("keep");
+    let cfg = resume_config(dir.path(), "k.toml", "", 12);
+    let text = std::fs::read_to_string(&cfg).unwrap() + "keep_checkpoints = 2\n";
+    std::fs::write(&cfg, text).unwrap();
+    let r = dir.path().to_str().unwrap();
+    let o = eamarl(&[
+        "train",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--runs",
+        r,
+        "--name",
+        "k",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let root = dir.path().join("k/checkpoints");
+    let eps: Vec<usize> = checkpoint::list(&root)
+        .into_iter()
+        .map(|(e, _)| e)
+        .collect();
+    assert_eq!(eps, vec![12, 9]);
+    // every segment on disk is listed by a remaining checkpoint, and they suffice to resume
+    let setup = eamarl::config::RunConfig::load(&dir.path().join("k/config.toml"))
+        .unwrap()
+        .setup();
+    let listed: Vec<String> = checkpoint::list(&root)
+        .iter()
+        .flat_map(|(_, p)| {
+            checkpoint::verify(p, &setup)
+                .unwrap()
+                .state
+                .buffer
+                .unwrap()
+                .segments
+        })
+        .map(|s| s.file)
+        .collect();
+    for e in std::fs::read_dir(root.join("buffer")).unwrap() {
+        let name = e.unwrap().file_name().to_string_lossy().to_string();
+        assert!(listed.contains(&name), "{name} kept but unused");
+    }
+    // a corrupt newest checkpoint: keep = 1 keeps it (for inspection) and the newest valid one
+    let run = RunDir::open(&dir.path().join("k")).unwrap();
+    let f = root.join("ep0000012/state.json");
+    let mut bytes = std::fs::read(&f).unwrap();
+    bytes[10] ^= 1;
+    std::fs::write(&f, bytes).unwrap();
+    let removed = run.prune(Some(1), &setup).unwrap();
+    assert!(
+        removed.iter().all(|p| !p.ends_with("ep0000009")),
+        "{removed:?}"
+    );
+    let eps: Vec<usize> = checkpoint::list(&root)
+        .into_iter()
+        .map(|(e, _)| e)
+        .collect();
+    assert_eq!(eps, vec![12, 9]);
+    drop(run);
+    // resume falls back to the valid one, saying so, and extends the run
+    let o = eamarl(&[
+        "train",
+        "--resume",
+        dir.path().join("k").to_str().unwrap(),
+        "--episodes",
+        "15",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains("skipping checkpoint") && e.contains("ep0000012") && e.contains("ep0000009"),
+        "{e}"
+    );
+}
+
+#[test]
+fn extending_a_run_keeps_per_beta_schedule_and_a_corrupt_segment_falls_back() {
+    let dir = TempDir::new("fallback");
+    let cfg = resume_config(dir.path(), "f.toml", "[algo.per]\nenabled = true\n", 12);
+    let c = cfg.to_str().unwrap();
+    let r = dir.path().to_str().unwrap();
+    // trained to 9 episodes: β anneals over those 9, fixed in the run's config
+    let o = eamarl(&[
+        "train",
+        "--config",
+        c,
+        "--runs",
+        r,
+        "--name",
+        "cut",
+        "--episodes",
+        "9",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let cut = dir.path().join("cut");
+    let cut_cfg = std::fs::read_to_string(cut.join("config.toml")).unwrap();
+    assert!(cut_cfg.contains("anneal_episodes = 9"), "{cut_cfg}");
+    // the newest buffer segment (the one only ep0000009 lists) is truncated
+    let seg_dir = cut.join("checkpoints/buffer");
+    let mut segs: Vec<PathBuf> = std::fs::read_dir(&seg_dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    segs.sort();
+    let newest = segs.last().unwrap();
+    let mut bytes = std::fs::read(newest).unwrap();
+    bytes.truncate(bytes.len() - 7);
+    std::fs::write(newest, bytes).unwrap();
+    // extended to 12: resumes from ep0000006, saying why, keeps β annealed over 9 (then 1)
+    let o = eamarl(&[
+        "train",
+        "--resume",
+        cut.to_str().unwrap(),
+        "--episodes",
+        "12",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains("checksum mismatch") && e.contains("ep0000006"),
+        "{e}"
+    );
+    // ... which is exactly a run told to anneal over 9 and trained to 12 in one go
+    let text = std::fs::read_to_string(&cfg)
+        .unwrap()
+        .replace("enabled = true", "enabled = true\nanneal_episodes = 9");
+    std::fs::write(&cfg, text).unwrap();
+    let o = eamarl(&[
+        "train", "--config", c, "--runs", r, "--name", "one_go", "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        metrics_without_wall(&dir.path().join("one_go")),
+        metrics_without_wall(&cut)
+    );
+    // while annealing over 12 gives another run (β is used: the rule is visible)
+    let text = std::fs::read_to_string(&cfg)
+        .unwrap()
+        .replace("anneal_episodes = 9", "anneal_episodes = 12");
+    std::fs::write(&cfg, text).unwrap();
+    let o = eamarl(&[
+        "train", "--config", c, "--runs", r, "--name", "over12b", "--quiet",
+    ]);
+    assert!(o.status.success());
+    assert_ne!(
+        metrics_without_wall(&dir.path().join("over12b")),
+        metrics_without_wall(&cut)
+    );
+}
+
+#[test]
+fn a_diverging_run_stops_with_exit_3_and_keeps_the_last_good_checkpoint() {
+    let dir = TempDir::new("nan");
+    let cfg = resume_config(dir.path(), "nan.toml", "lr = 1e6\n", 200);
+    let r = dir.path().to_str().unwrap();
+    let o = eamarl(&[
+        "train",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--runs",
+        r,
+        "--name",
+        "nan",
+        "--quiet",
+    ]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(3), "{e}");
+    assert!(!e.contains("panicked"), "{e}");
+    assert!(
+        e.contains("non-finite") && e.contains("of agent") && e.contains("at update"),
+        "{e}"
+    );
+    let run = dir.path().join("nan");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["status"], "diverged");
+    assert!(summary["error"].as_str().unwrap().contains("non-finite"));
+    let failed_in: usize = e
+        .split("episode ")
+        .nth(1)
+        .unwrap()
+        .split(')')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    // no checkpoint and no metrics row at or after the failing episode, no NaN anywhere
+    let setup = eamarl::config::RunConfig::load(&run.join("config.toml"))
+        .unwrap()
+        .setup();
+    for (ep, p) in checkpoint::list(&run.join("checkpoints")) {
+        assert!(
+            ep < failed_in,
+            "checkpoint {ep} after the failure in {failed_in}"
+        );
+        checkpoint::verify(&p, &setup).unwrap();
+    }
+    let csv = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
+    assert!(
+        !csv.to_lowercase().contains("nan") && !csv.contains("inf"),
+        "{csv}"
+    );
+    for row in csv.lines().skip(1) {
+        let ep: usize = row.split(',').next().unwrap().parse().unwrap();
+        assert!(ep < failed_in);
+    }
+}
