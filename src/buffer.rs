@@ -10,6 +10,8 @@ use crate::rng::Pcg64;
 pub struct Layout {
     pub obs_dims: Vec<usize>,
     pub act_dims: Vec<usize>,
+    /// Soft-categorical segments of each agent's action.
+    pub act_segments: Vec<Vec<usize>>,
     pub obs_offsets: Vec<usize>,
     pub act_offsets: Vec<usize>,
     pub total_obs: usize,
@@ -21,6 +23,7 @@ impl Layout {
         Self {
             obs_dims: spec.obs_dims.clone(),
             act_dims: spec.act_dims.clone(),
+            act_segments: spec.act_segments.clone(),
             obs_offsets: spec.obs_offsets.clone(),
             act_offsets: spec.act_offsets.clone(),
             total_obs: spec.total_obs(),

@@ -172,10 +172,9 @@ pub fn is_segment_file(name: &str) -> bool {
 pub struct Extras<'a> {
     /// PER priorities ([`crate::algo::per::Prioritized::to_bytes`]).
     pub per: Option<Vec<u8>>,
-    /// The new buffer segment: its first push and bytes
-    /// ([`crate::buffer::ReplayBuffer::segment_bytes`]); the state's segment list must end
-    /// with it.
-    pub segment: Option<(u64, &'a [u8])>,
+    /// The new buffer segment's bytes ([`crate::buffer::ReplayBuffer::segment_bytes`]); the
+    /// state's segment list must end with it.
+    pub segment: Option<&'a [u8]>,
 }
 
 /// Write a checkpoint of `algo` + `state` (+ extras) under `root/ep…`, atomically, and point
@@ -188,7 +187,7 @@ pub fn save(
     extras: Extras<'_>,
 ) -> Result<PathBuf, CheckpointError> {
     fs::create_dir_all(root).map_err(|e| io(root, e))?;
-    if let Some((_, bytes)) = extras.segment {
+    if let Some(bytes) = extras.segment {
         let seg = state
             .buffer
             .as_ref()

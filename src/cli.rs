@@ -55,8 +55,14 @@ pub enum Command {
     /// Evaluate a run's checkpoint without training and print its metrics.
     Eval {
         /// The run folder (runs/<name>).
-        #[arg(long)]
-        run: PathBuf,
+        #[arg(long, required_unless_present = "config")]
+        run: Option<PathBuf>,
+        /// A config to evaluate a baseline policy on, instead of a run.
+        #[arg(long, conflicts_with = "run")]
+        config: Option<PathBuf>,
+        /// `trained` (the run's checkpoint), or a baseline: `random` actions or `still`.
+        #[arg(long, value_enum, default_value = "trained")]
+        policy: crate::eval::Policy,
         /// `latest` or an episode number.
         #[arg(long, default_value = "latest")]
         checkpoint: String,

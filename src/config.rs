@@ -13,6 +13,7 @@ use crate::algo::schedule::EaConfig;
 use crate::augment::Groups;
 use crate::env::scenarios::simple_spread::{BenchmarkCount, SimpleSpread, SpreadReward};
 use crate::env::scenarios::simple_world_comm::{FoodSign, SimpleWorldComm};
+use crate::env::scenarios::uav_mbs::{UavMbs, UavParams};
 use crate::env::world::{ActionSign, Integrator};
 use crate::env::{Env, EnvSpec, scenario::Scenario};
 
@@ -50,6 +51,7 @@ impl DeviceKind {
 pub enum ScenarioKind {
     SimpleSpread,
     SimpleWorldComm,
+    UavMbs,
 }
 
 /// Critic input of each agent.
@@ -120,7 +122,7 @@ impl Default for WorldCommConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EnvConfig {
-    /// `simple_spread` or `simple_world_comm`.
+    /// `simple_spread`, `simple_world_comm` or `uav_mbs`.
     pub scenario: ScenarioKind,
     /// `original` (paper) or `mpe2`.
     #[serde(default = "default_integrator")]
@@ -135,6 +137,8 @@ pub struct EnvConfig {
     pub simple_spread: SpreadConfig,
     #[serde(default)]
     pub simple_world_comm: WorldCommConfig,
+    #[serde(default)]
+    pub uav_mbs: UavParams,
 }
 
 fn default_integrator() -> Integrator {
@@ -184,6 +188,12 @@ impl EnvConfig {
                     action_sign: self.action_sign,
                 })
             }
+            ScenarioKind::UavMbs => Box::new(UavMbs::new(
+                self.uav_mbs.clone(),
+                self.max_steps,
+                self.integrator,
+                self.action_sign,
+            )),
         }
     }
 
@@ -492,6 +502,39 @@ impl RunConfig {
                     return err("env.simple_world_comm.num_forests", "at most 16".into());
                 }
             }
+            ScenarioKind::UavMbs => {
+                let u = &e.uav_mbs;
+                if u.n_uavs < 1 || u.n_uavs > 16 {
+                    return err(
+                        "env.uav_mbs.n_uavs",
+                        format!("{} is outside 1..=16", u.n_uavs),
+                    );
+                }
+                if u.n_pois < 1 || u.n_pois > 10_000 {
+                    return err(
+                        "env.uav_mbs.n_pois",
+                        format!("{} is outside 1..=10000", u.n_pois),
+                    );
+                }
+                if u.centres.is_empty() || u.centres.iter().flatten().any(|c| !c.is_finite()) {
+                    return err(
+                        "env.uav_mbs.centres",
+                        "needs at least one centre of finite coordinates".into(),
+                    );
+                }
+                if !(u.sigma >= 0.0 && u.sigma.is_finite()) {
+                    return err(
+                        "env.uav_mbs.sigma",
+                        format!("{} must be a non-negative number", u.sigma),
+                    );
+                }
+                if !(u.r_cov > 0.0 && u.r_cov.is_finite()) {
+                    return err(
+                        "env.uav_mbs.r_cov",
+                        format!("{} must be a positive number", u.r_cov),
+                    );
+                }
+            }
         }
         if a.hidden == 0 || a.hidden > 4096 {
             return err("algo.hidden", format!("{} is outside 1..=4096", a.hidden));
@@ -637,7 +680,12 @@ impl RunConfig {
     /// (scenario, sizes, rewards, physics options) and the networks' shapes, as dotted keys.
     pub fn setup(&self) -> BTreeMap<String, String> {
         let mut out = BTreeMap::new();
-        let env = toml::Value::try_from(&self.env).expect("env config serialises");
+        let mut env = toml::Value::try_from(&self.env).expect("env config serialises");
+        // only the chosen scenario's parameters matter
+        let chosen = toml::Value::try_from(self.env.scenario).expect("scenario serialises");
+        if let (toml::Value::Table(t), Some(chosen)) = (&mut env, chosen.as_str()) {
+            t.retain(|k, v| !v.is_table() || k == chosen);
+        }
         flatten("env", &env, &mut out);
         out.insert(
             "algo.kind".into(),

@@ -18,6 +18,7 @@ use crate::train::{MetricValue, mean_std};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EvalReport {
     pub run: String,
+    pub policy: Policy,
     pub checkpoint: String,
     /// Episodes the checkpoint had trained.
     pub trained_episodes: usize,
@@ -31,8 +32,9 @@ impl EvalReport {
     /// A plain-text table: one row per metric.
     pub fn table(&self) -> String {
         let mut s = format!(
-            "run {}  checkpoint {} ({} training episodes)  {} episodes, seed {}, {} actions\n",
+            "run {}  policy {:?}  checkpoint {} ({} training episodes)  {} episodes, seed {}, {} actions\n",
             self.run,
+            self.policy,
             self.checkpoint,
             self.trained_episodes,
             self.episodes,
@@ -47,30 +49,95 @@ impl EvalReport {
     }
 }
 
-/// Evaluate the checkpoint `which` (`latest` or an episode number) of the run in `run_dir`.
+/// Who acts in `eamarl eval`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Policy {
+    /// The run's trained actors (a checkpoint).
+    Trained,
+    /// A uniformly random soft action per segment (a flat Dirichlet draw): the floor any
+    /// learned policy must beat.
+    Random,
+    /// No movement and the first comm symbol: the no-op action.
+    Still,
+}
+
+/// Write a baseline action for every agent into `out`.
+fn baseline_action(policy: Policy, layout: &Layout, rng: &mut Pcg64, out: &mut [f32]) {
+    for (i, segs) in layout.act_segments.iter().enumerate() {
+        let mut o = layout.act_offsets[i];
+        for &d in segs {
+            let block = &mut out[o..o + d];
+            match policy {
+                Policy::Random => {
+                    // −ln u normalised: uniform on the simplex
+                    block
+                        .iter_mut()
+                        .for_each(|x| *x = -(1.0 - rng.next_double()).ln() as f32);
+                    let sum: f32 = block.iter().sum();
+                    block.iter_mut().for_each(|x| *x /= sum);
+                }
+                Policy::Still | Policy::Trained => {
+                    block.iter_mut().for_each(|x| *x = 0.0);
+                    block[0] = 1.0;
+                }
+            }
+            o += d;
+        }
+    }
+}
+
+/// Evaluate the checkpoint `which` (`latest` or an episode number) of the run in `run_dir`,
+/// or a baseline policy on the run's config.
 pub fn eval(
     run_dir: &Path,
     which: &str,
     episodes: usize,
     seed: u64,
     greedy: bool,
+    policy: Policy,
+) -> Result<EvalReport, Error> {
+    let cfg = RunConfig::load(&run_dir.join("config.toml"))?;
+    eval_config(&cfg, Some(run_dir), which, episodes, seed, greedy, policy)
+}
+
+/// [`eval`] on a loaded config; `run_dir` is needed for [`Policy::Trained`] only.
+pub fn eval_config(
+    cfg: &RunConfig,
+    run_dir: Option<&Path>,
+    which: &str,
+    episodes: usize,
+    seed: u64,
+    greedy: bool,
+    policy: Policy,
 ) -> Result<EvalReport, Error> {
     if episodes == 0 {
         return Err(Error::Usage("--episodes must be at least 1".into()));
     }
-    let cfg = RunConfig::load(&run_dir.join("config.toml"))?;
-    let dir = checkpoint::resolve(&run_dir.join("checkpoints"), which)?;
-    let ckpt = checkpoint::verify(&dir, &cfg.setup())?;
-    let state = &ckpt.state;
     let mut env = cfg.env.make(seed);
     let layout = Layout::new(env.spec());
-    let mut algo = Maddpg::new(
-        &cfg.algo,
-        layout.clone(),
-        &cfg.device.device(),
-        &mut Pcg64::from_seed_u64(seed),
-    );
-    checkpoint::load_nets(&ckpt, &mut algo)?;
+    let mut trained = None;
+    let (mut checkpoint_name, mut trained_episodes) = ("-".to_string(), 0);
+    if policy == Policy::Trained {
+        let run_dir = run_dir.ok_or_else(|| {
+            Error::Usage("--policy trained needs --run (a trained run folder)".into())
+        })?;
+        let dir = checkpoint::resolve(&run_dir.join("checkpoints"), which)?;
+        let ckpt = checkpoint::verify(&dir, &cfg.setup())?;
+        let mut algo = Maddpg::new(
+            &cfg.algo,
+            layout.clone(),
+            &cfg.device.device(),
+            &mut Pcg64::from_seed_u64(seed),
+        );
+        checkpoint::load_nets(&ckpt, &mut algo)?;
+        checkpoint_name = dir
+            .file_name()
+            .map(|s| s.to_string_lossy().to_string())
+            .unwrap_or_default();
+        trained_episodes = ckpt.state.episode;
+        trained = Some(algo);
+    }
     let mut rng = Pcg64::derived(seed, 7);
     let mut actions = vec![0.0f32; layout.total_act];
     let mut obs = env.observations().to_vec();
@@ -78,7 +145,10 @@ pub fn eval(
     let mut rows = Vec::with_capacity(episodes);
     for _ in 0..episodes {
         loop {
-            algo.act(&obs, greedy, &mut rng, &mut actions);
+            match trained.as_mut() {
+                Some(algo) => algo.act(&obs, greedy, &mut rng, &mut actions),
+                None => baseline_action(policy, &layout, &mut rng, &mut actions),
+            }
             let truncated = env.step(&actions).truncated;
             obs.copy_from_slice(env.observations());
             acc.add_step(env.step_metrics());
@@ -92,12 +162,10 @@ pub fn eval(
     }
     let names: Vec<&str> = env.spec().metrics.iter().map(|m| m.0).collect();
     Ok(EvalReport {
-        run: run_dir.display().to_string(),
-        checkpoint: dir
-            .file_name()
-            .map(|s| s.to_string_lossy().to_string())
-            .unwrap_or_default(),
-        trained_episodes: state.episode,
+        run: run_dir.map_or_else(|| cfg.name.clone(), |d| d.display().to_string()),
+        policy,
+        checkpoint: checkpoint_name,
+        trained_episodes,
         episodes,
         seed,
         greedy,

@@ -99,6 +99,8 @@ fn run(cli: Cli) -> Result<(), Error> {
         }
         Command::Eval {
             run,
+            config,
+            policy,
             checkpoint,
             episodes,
             seed,
@@ -106,8 +108,21 @@ fn run(cli: Cli) -> Result<(), Error> {
             greedy,
             json,
         } => {
+            let cfg = match (&run, &config) {
+                (Some(r), _) => RunConfig::load(&r.join("config.toml"))?,
+                (None, Some(c)) => RunConfig::load(c)?,
+                (None, None) => return Err(Error::Usage("eval needs --run or --config".into())),
+            };
             let report = eamarl::on_worker(threads, || {
-                eamarl::eval::eval(&run, &checkpoint, episodes, seed, greedy)
+                eamarl::eval::eval_config(
+                    &cfg,
+                    run.as_deref(),
+                    &checkpoint,
+                    episodes,
+                    seed,
+                    greedy,
+                    policy,
+                )
             })??;
             if json {
                 println!(

@@ -160,6 +160,38 @@ pub fn gumbel_softmax(logits: Tensor<2>, noise: Tensor<2>, temperature: f64) -> 
     softmax(z, 1)
 }
 
+/// [`gumbel_softmax`] applied to each segment of the action separately (`segments` sums to
+/// the number of columns): one soft categorical per segment, concatenated (`mpe-spec.md`
+/// §7.3). A single segment is exactly [`gumbel_softmax`].
+///
+/// # Shapes
+/// `logits, noise: [batch, actions]` → `[batch, actions]`.
+pub fn gumbel_softmax_segments(
+    logits: Tensor<2>,
+    noise: Tensor<2>,
+    temperature: f64,
+    segments: &[usize],
+) -> Tensor<2> {
+    if segments.len() <= 1 {
+        return gumbel_softmax(logits, noise, temperature);
+    }
+    let rows = logits.dims()[0];
+    let mut start = 0;
+    let parts = segments
+        .iter()
+        .map(|&d| {
+            let cols = start..start + d;
+            start += d;
+            gumbel_softmax(
+                logits.clone().slice([0..rows, cols.clone()]),
+                noise.clone().slice([0..rows, cols]),
+                temperature,
+            )
+        })
+        .collect();
+    Tensor::cat(parts, 1)
+}
+
 /// Upload a host buffer as a `[rows, cols]` tensor.
 pub fn upload(values: Vec<f32>, rows: usize, cols: usize, device: &Device) -> Tensor<2> {
     Tensor::from_data(TensorData::new(values, [rows, cols]), device)

@@ -261,7 +261,7 @@ impl Trainer {
                     file: checkpoint::segment_name(start, pushed),
                     sha256: checkpoint::sha256_hex(&bytes),
                 });
-                segment = Some((start, bytes));
+                segment = Some(bytes);
             }
             self.saved_buffer.pushed = pushed;
         }
@@ -276,7 +276,7 @@ impl Trainer {
             &state,
             Extras {
                 per,
-                segment: segment.as_ref().map(|(s, b)| (*s, b.as_slice())),
+                segment: segment.as_deref(),
             },
         )
     }
@@ -549,51 +549,10 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<Summary, Error> {
         write_config(&run, cfg)?;
     }
     let reward_col = names.iter().position(|n| n.contains("reward")).unwrap_or(0);
-
-    let bar = if opts.progress {
-        indicatif::ProgressBar::new(total as u64)
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:30}] {pos}/{len} episodes {msg}",
-        )
-        .expect("valid template")
-        .progress_chars("=> "),
-    );
-    bar.set_position(trainer.episode as u64);
-
-    let start = Instant::now();
-    let mut train_start: Option<(f64, usize)> = None;
+    let bar = progress_bar(opts.progress, total, trainer.episode);
+    let mut clock = Clock::new(wall_offset);
     let mut last_bar = (Instant::now(), trainer.step);
     let mut last_saved = trainer.episode;
-    let summary = |trainer: &Trainer,
-                   window: &mut LogWindow,
-                   status: &str,
-                   error: Option<String>,
-                   train_start: Option<(f64, usize)>| {
-        let wall = start.elapsed().as_secs_f64();
-        let recent = window.recent();
-        Summary {
-            name: cfg.name.clone(),
-            status: status.to_string(),
-            error,
-            seed: cfg.seed,
-            device: format!("{:?}", cfg.device).to_lowercase(),
-            episodes: trainer.episode,
-            steps: trainer.step,
-            update_rounds: trainer.rounds,
-            wall_s: wall_offset + wall,
-            s_per_1000_episodes: 1000.0 * (wall_offset + wall) / trainer.episode.max(1) as f64,
-            s_per_1000_episodes_training: train_start.and_then(|(t0, e0)| {
-                let eps = trainer.episode.saturating_sub(e0);
-                (eps > 0).then(|| 1000.0 * (wall - t0) / eps as f64)
-            }),
-            final_window: recent.len(),
-            final_metrics: mean_std(&names, recent),
-        }
-    };
     let write_summary = |s: &Summary| {
         let sp = run.file("summary.json");
         std::fs::write(
@@ -605,7 +564,7 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<Summary, Error> {
     while trainer.episode < total {
         if opts.stop.as_ref().is_some_and(|s| s.load(Ordering::SeqCst)) {
             bar.abandon();
-            let wall = wall_offset + start.elapsed().as_secs_f64();
+            let wall = clock.wall();
             let dir = if last_saved == trainer.episode
                 && ckpt_root
                     .join(checkpoint::name_of(trainer.episode))
@@ -615,13 +574,7 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<Summary, Error> {
             } else {
                 trainer.checkpoint(&ckpt_root, wall, metrics.bytes(), window.state())?
             };
-            write_summary(&summary(
-                &trainer,
-                &mut window,
-                "interrupted",
-                None,
-                train_start,
-            ))?;
+            write_summary(&clock.summary(cfg, &names, &trainer, &mut window, "interrupted", None))?;
             return Err(Error::Interrupted(format!(
                 "interrupted at episode {}: checkpoint {} written; continue with: eamarl train --resume {}",
                 trainer.episode,
@@ -640,25 +593,27 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<Summary, Error> {
                     "{}: {d}; training stopped (last good checkpoint: {last_good})",
                     run.path.display()
                 );
-                write_summary(&summary(
+                let error = Some(d.to_string());
+                write_summary(&clock.summary(
+                    cfg,
+                    &names,
                     &trainer,
                     &mut window,
                     "diverged",
-                    Some(d.to_string()),
-                    train_start,
+                    error,
                 ))?;
                 return Err(Error::Diverged(message));
             }
         };
-        if train_start.is_none() && !r.updates.is_empty() {
-            train_start = Some((start.elapsed().as_secs_f64(), trainer.episode - 1));
+        if !r.updates.is_empty() {
+            clock.training_started(trainer.episode - 1);
         }
         window.add(
             r.metrics,
             r.updates.iter().map(|u| (u.critic_loss, u.actor_loss)),
         );
         let ep = trainer.episode;
-        let wall = wall_offset + start.elapsed().as_secs_f64();
+        let wall = clock.wall();
         if ep % cfg.train.log_every == 0 || ep == total {
             let (means, losses) = window.take_row(&names);
             metrics.row(ep, trainer.step, wall, &means, losses)?;
@@ -681,7 +636,87 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<Summary, Error> {
         bar.set_position(ep as u64);
     }
     bar.finish();
-    let s = summary(&trainer, &mut window, "finished", None, train_start);
+    let s = clock.summary(cfg, &names, &trainer, &mut window, "finished", None);
     write_summary(&s)?;
     Ok(s)
+}
+
+/// The progress bar (hidden when `show` is false).
+fn progress_bar(show: bool, total: usize, at: usize) -> indicatif::ProgressBar {
+    let bar = if show {
+        indicatif::ProgressBar::new(total as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] {pos}/{len} episodes {msg}",
+        )
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    bar.set_position(at as u64);
+    bar
+}
+
+/// Wall time of a run across resumes, and when its training (after warm-up) started.
+struct Clock {
+    start: Instant,
+    /// Wall seconds of the run before this process.
+    offset: f64,
+    /// Seconds into this process and episode when the first update happened.
+    train_start: Option<(f64, usize)>,
+}
+
+impl Clock {
+    fn new(offset: f64) -> Self {
+        Self {
+            start: Instant::now(),
+            offset,
+            train_start: None,
+        }
+    }
+
+    /// Wall seconds of the whole run so far.
+    fn wall(&self) -> f64 {
+        self.offset + self.start.elapsed().as_secs_f64()
+    }
+
+    fn training_started(&mut self, episode: usize) {
+        if self.train_start.is_none() {
+            self.train_start = Some((self.start.elapsed().as_secs_f64(), episode));
+        }
+    }
+
+    /// The run's `summary.json` content now.
+    fn summary(
+        &self,
+        cfg: &RunConfig,
+        names: &[&str],
+        trainer: &Trainer,
+        window: &mut LogWindow,
+        status: &str,
+        error: Option<String>,
+    ) -> Summary {
+        let here = self.start.elapsed().as_secs_f64();
+        let recent = window.recent();
+        Summary {
+            name: cfg.name.clone(),
+            status: status.to_string(),
+            error,
+            seed: cfg.seed,
+            device: format!("{:?}", cfg.device).to_lowercase(),
+            episodes: trainer.episode,
+            steps: trainer.step,
+            update_rounds: trainer.rounds,
+            wall_s: self.offset + here,
+            s_per_1000_episodes: 1000.0 * (self.offset + here) / trainer.episode.max(1) as f64,
+            s_per_1000_episodes_training: self.train_start.and_then(|(t0, e0)| {
+                let eps = trainer.episode.saturating_sub(e0);
+                (eps > 0).then(|| 1000.0 * (here - t0) / eps as f64)
+            }),
+            final_window: recent.len(),
+            final_metrics: mean_std(names, recent),
+        }
+    }
 }

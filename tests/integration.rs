@@ -24,3 +24,6 @@ mod runs;
 
 #[path = "it/fuzz.rs"]
 mod fuzz;
+
+#[path = "it/uav.rs"]
+mod uav;

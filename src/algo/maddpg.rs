@@ -23,7 +23,7 @@ use burn::tensor::{Device, Tensor};
 
 use crate::buffer::{Layout, Minibatch};
 use crate::config::{AlgoConfig, AlgoKind};
-use crate::nets::{Mlp, gumbel_noise, gumbel_softmax, upload};
+use crate::nets::{Mlp, gumbel_noise, gumbel_softmax_segments, upload};
 use crate::rng::Pcg64;
 
 /// One agent's networks and optimisers.
@@ -187,7 +187,12 @@ impl Maddpg {
                 gumbel_noise(rng, &mut self.noise);
             }
             let g = upload(self.noise.clone(), 1, ad, &self.device);
-            parts.push(gumbel_softmax(logits, g, self.cfg.temperature));
+            parts.push(gumbel_softmax_segments(
+                logits,
+                g,
+                self.cfg.temperature,
+                &l.act_segments[i],
+            ));
         }
         let all = Tensor::cat(parts, 1).into_data();
         out.copy_from_slice(all.as_slice::<f32>().expect("f32 actions"));
@@ -226,10 +231,11 @@ impl Maddpg {
             let logits = self.agents[j]
                 .target_actor
                 .forward(next.clone().slice([0..b, o..o + d]));
-            gumbel_softmax(
+            gumbel_softmax_segments(
                 logits,
                 noise.clone().slice([0..b, a..a + k]),
                 cfg.temperature,
+                &l.act_segments[j],
             )
         };
         let q_next_in = match cfg.kind {
@@ -297,7 +303,7 @@ impl Maddpg {
         self.noise.resize(b * ad, 0.0);
         gumbel_noise(rng, &mut self.noise);
         let g = upload(self.noise.clone(), b, ad, &self.train_device);
-        let a_hat = gumbel_softmax(logits.clone(), g, cfg.temperature);
+        let a_hat = gumbel_softmax_segments(logits.clone(), g, cfg.temperature, &l.act_segments[i]);
         let q_in = match cfg.kind {
             AlgoKind::Maddpg => {
                 let mut parts = vec![x.clone().slice([0..b, 0..ao]), a_hat];

@@ -19,6 +19,9 @@ pub struct EnvSpec {
     pub agent_names: Vec<String>,
     pub obs_dims: Vec<usize>,
     pub act_dims: Vec<usize>,
+    /// Each agent's action as soft-categorical segments (sum = its `act_dims` entry); each
+    /// segment gets its own softmax.
+    pub act_segments: Vec<Vec<usize>>,
     /// Start of each agent's block in a flat observation vector.
     pub obs_offsets: Vec<usize>,
     /// Start of each agent's block in a flat action vector.
@@ -82,6 +85,7 @@ impl Env {
         let n = world.n_agents();
         let obs_dims: Vec<usize> = (0..n).map(|i| scenario.obs_dim(&world, i)).collect();
         let act_dims: Vec<usize> = (0..n).map(|i| world.action_dim(i)).collect();
+        let act_segments: Vec<Vec<usize>> = (0..n).map(|i| world.action_segments(i)).collect();
         let spec = EnvSpec {
             scenario: scenario.name().to_string(),
             agent_names: scenario.agent_names(),
@@ -89,6 +93,7 @@ impl Env {
             act_offsets: offsets(&act_dims),
             obs_dims,
             act_dims,
+            act_segments,
             groups: scenario.groups(),
             metrics: scenario.metric_defs().to_vec(),
             max_steps,
@@ -158,6 +163,7 @@ impl Env {
                 .set_action(i, &actions[o..o + self.spec.act_dims[i]]);
         }
         self.world.step();
+        self.scenario.on_step(&self.world);
         self.t += 1;
         self.scenario.rewards(&self.world, &mut self.rewards);
         self.observe();
@@ -212,8 +218,11 @@ impl EpisodeMetrics {
     }
 
     pub fn add_step(&mut self, values: &[f64]) {
-        for (a, v) in self.acc.iter_mut().zip(values) {
-            *a += v;
+        for ((a, v), agg) in self.acc.iter_mut().zip(values).zip(&self.aggs) {
+            match agg {
+                Agg::Last => *a = *v,
+                Agg::Mean | Agg::Sum => *a += v,
+            }
         }
         self.steps += 1;
     }
@@ -227,7 +236,7 @@ impl EpisodeMetrics {
             .zip(&self.aggs)
             .map(|(v, agg)| match agg {
                 Agg::Mean => v / steps,
-                Agg::Sum => *v,
+                Agg::Sum | Agg::Last => *v,
             })
             .collect();
         self.acc.iter_mut().for_each(|a| *a = 0.0);

@@ -10,6 +10,8 @@ pub enum Agg {
     Mean,
     /// Sum over the episode's steps.
     Sum,
+    /// The value at the episode's last step.
+    Last,
 }
 
 /// One scenario of the particle world: make_world, reset, observation, reward, metrics.
@@ -22,8 +24,11 @@ pub trait Scenario: Send + Sync {
     fn agent_names(&self) -> Vec<String>;
     /// Partition of the agents into homogeneous groups (`paper-spec.md` §1.1).
     fn groups(&self) -> Vec<Vec<usize>>;
-    /// Draw a new initial state from `rng`.
-    fn reset(&self, world: &mut World, rng: &mut Pcg64);
+    /// Draw a new initial state from `rng` (and clear any per-episode state of the scenario).
+    fn reset(&mut self, world: &mut World, rng: &mut Pcg64);
+    /// Called once after every world step, before rewards and observations: a scenario with
+    /// per-episode state (coverage counters, a step count) updates it here.
+    fn on_step(&mut self, _world: &World) {}
     /// Observation length of `agent`.
     fn obs_dim(&self, world: &World, agent: usize) -> usize;
     /// Write the f64 observation of `agent` into `out` (length [`Scenario::obs_dim`]).

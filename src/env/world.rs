@@ -207,6 +207,21 @@ impl World {
         if self.entities[agent].movable { 5 } else { 0 }
     }
 
+    /// The soft-categorical segments of an agent's action vector (`mpe-spec.md` §7.3):
+    /// movement `[5]` when movable, then comm `[dim_c]` when not silent (world_comm's
+    /// leader: `[5, 4]`).
+    pub fn action_segments(&self, agent: usize) -> Vec<usize> {
+        let comm = if self.agents[agent].silent {
+            0
+        } else {
+            self.dim_c
+        };
+        [self.move_dim(agent), comm]
+            .into_iter()
+            .filter(|&d| d > 0)
+            .collect()
+    }
+
     /// Length of an agent's action vector: movement entries plus comm entries when not silent.
     pub fn action_dim(&self, agent: usize) -> usize {
         self.move_dim(agent)

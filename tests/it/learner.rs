@@ -423,3 +423,40 @@ fn a_reloaded_checkpoint_acts_and_trains_identically() {
         reference.agents[0].actor.flat_params()
     );
 }
+
+#[test]
+fn world_comm_leader_acts_with_one_soft_categorical_per_segment() {
+    let text = "name = \"w\"\nseed = 2\n[env]\nscenario = \"simple_world_comm\"\n[algo]\nhidden = 16\n\
+                batch_size = 32\nbuffer_capacity = 1000\nwarmup = 100\ntrain_every = 25\n";
+    let cfg = RunConfig::from_toml(text, "w.toml").unwrap();
+    let mut t = Trainer::new(&cfg);
+    let l = t.algo.layout.clone();
+    assert_eq!(l.act_segments[0], vec![5, 4], "the leader moves and speaks");
+    assert!(l.act_segments[1..].iter().all(|s| s == &vec![5]));
+    let obs = t.env.observations().to_vec();
+    let mut a = vec![0.0f32; l.total_act];
+    for greedy in [false, true] {
+        t.algo
+            .act(&obs, greedy, &mut Pcg64::from_seed_u64(3), &mut a);
+        for (i, segs) in l.act_segments.iter().enumerate() {
+            let mut o = l.act_offsets[i];
+            for &d in segs {
+                let sum: f32 = a[o..o + d].iter().sum();
+                assert!((sum - 1.0).abs() < 1e-5, "agent {i} segment at {o}: {sum}");
+                o += d;
+            }
+        }
+    }
+    // updates run and stay finite
+    let mut updates = 0;
+    for _ in 0..8 {
+        let r = t.run_episode().unwrap();
+        assert!(
+            r.updates
+                .iter()
+                .all(|u| u.critic_loss.is_finite() && u.actor_loss.is_finite())
+        );
+        updates += r.updates.len();
+    }
+    assert!(updates > 0);
+}

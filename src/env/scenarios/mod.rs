@@ -1,3 +1,4 @@
 //! One file per scenario.
 pub mod simple_spread;
 pub mod simple_world_comm;
+pub mod uav_mbs;

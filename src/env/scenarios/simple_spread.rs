@@ -98,7 +98,7 @@ impl Scenario for SimpleSpread {
         vec![(0..self.n_agents).collect()]
     }
 
-    fn reset(&self, world: &mut World, rng: &mut Pcg64) {
+    fn reset(&mut self, world: &mut World, rng: &mut Pcg64) {
         let n = self.n_agents;
         place_uniform(world, 0..n, -1.0, 1.0, rng);
         place_uniform(world, n..2 * n, -1.0, 1.0, rng);

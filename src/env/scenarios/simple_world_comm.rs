@@ -143,7 +143,7 @@ impl Scenario for SimpleWorldComm {
         ]
     }
 
-    fn reset(&self, world: &mut World, rng: &mut Pcg64) {
+    fn reset(&mut self, world: &mut World, rng: &mut Pcg64) {
         let n = self.n_agents();
         place_uniform(world, 0..n, -1.0, 1.0, rng);
         let (r, all) = (LANDMARK_RANGE, n..world.entities.len());
