@@ -315,14 +315,11 @@ fn sampling_speed(cfg: &RunConfig, sizes: &BenchSizes) -> (Stat, Stat) {
     let layout = Layout::new(env.spec());
     let n = layout.n_agents();
     let mut buf = ReplayBuffer::new(layout.clone(), sizes.sample_slots);
-    let mut per = Prioritized::new(
-        PerConfig {
-            enabled: true,
-            ..Default::default()
-        },
-        n,
-        sizes.sample_slots,
-    );
+    let per_cfg = PerConfig {
+        enabled: true,
+        ..Default::default()
+    };
+    let mut per = Prioritized::new(vec![per_cfg; n], sizes.sample_slots);
     let mut rng = Pcg64::from_seed_u64(cfg.seed);
     let obs: Vec<f64> = (0..layout.total_obs).map(|_| rng.next_double()).collect();
     let act: Vec<f32> = (0..layout.total_act).map(|_| rng.next_f32()).collect();

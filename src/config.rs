@@ -267,16 +267,38 @@ impl Default for AlgoConfig {
     }
 }
 
-impl AlgoConfig {
-    /// The homogeneous groups EA permutes within: the config's override, else the scenario's.
-    pub fn groups(&self, spec: &EnvSpec) -> Result<Groups, String> {
-        let groups = self
-            .ea
-            .groups
-            .clone()
-            .unwrap_or_else(|| spec.groups.clone());
-        Groups::new(groups, spec)
-    }
+/// One team's learner: what differs from `[algo]` (`[teams.<team>]`; unset keys take
+/// `[algo]`'s, and a `[teams.<team>.ea]` or `.per` table replaces `[algo.ea]` / `[algo.per]`
+/// whole).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TeamConfig {
+    /// `maddpg` or `ddpg`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kind: Option<AlgoKind>,
+    /// Adam learning rate.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lr: Option<f64>,
+    /// Experience Augmentation for this team's agents.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ea: Option<EaConfig>,
+    /// Prioritized replay for this team's agents.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub per: Option<PerConfig>,
+}
+
+/// One agent's learner, from `[algo]` and its team's section: the table the trainer is built
+/// from (the update reads it as data).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Learner {
+    pub team: String,
+    pub kind: AlgoKind,
+    pub lr: f64,
+    pub ea: EaConfig,
+    pub per: PerConfig,
+    /// The groups its shuffled updates permute: the scenario's (every σ over them is a valid
+    /// transition, opponents included), or with `ea.own_team` only those of its own team.
+    pub groups: Groups,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -327,6 +349,9 @@ pub struct RunConfig {
     pub algo: AlgoConfig,
     #[serde(default)]
     pub train: TrainConfig,
+    /// Per-team learners (`[teams.predators]`, …); teams without a section use `[algo]`.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub teams: BTreeMap<String, TeamConfig>,
 }
 
 fn default_threads() -> usize {
@@ -614,50 +639,14 @@ impl RunConfig {
         if a.train_every == 0 {
             return err("algo.train_every", "must be at least 1".into());
         }
-        if a.updates_per_interval == 0 && a.ea.times == 0 {
-            return err(
-                "algo.updates_per_interval",
-                "0 ordinary and 0 EA updates: nothing would train".into(),
-            );
-        }
         if a.updates_per_interval > 1000 {
             return err(
                 "algo.updates_per_interval",
                 format!("{} is more than 1000", a.updates_per_interval),
             );
         }
-        if a.ea.times > 1000 {
-            return err("algo.ea.times", format!("{} is more than 1000", a.ea.times));
-        }
-        let groups = a.groups(&spec).map_err(|m| ConfigError {
-            file: file.to_string(),
-            key: "algo.ea.groups".into(),
-            message: m,
-        })?;
-        if a.ea.times > 0 && !a.ea.include_identity && groups.n_permutations() < 2 {
-            return err(
-                "algo.ea.groups",
-                "no group has two members: there is no permutation to augment with".into(),
-            );
-        }
-        let p = &a.per;
-        if p.enabled {
-            if !(p.alpha >= 0.0 && p.alpha <= 1.0) {
-                return err("algo.per.alpha", format!("{} is outside [0, 1]", p.alpha));
-            }
-            if !(p.beta0 >= 0.0 && p.beta0 <= 1.0) {
-                return err("algo.per.beta0", format!("{} is outside [0, 1]", p.beta0));
-            }
-            if !(p.eps > 0.0 && p.eps.is_finite()) {
-                return err(
-                    "algo.per.eps",
-                    format!("{} must be a positive number", p.eps),
-                );
-            }
-            if p.anneal_episodes == Some(0) {
-                return err("algo.per.anneal_episodes", "must be at least 1".into());
-            }
-        }
+        // every agent's learner ([algo], or its team's section): EA, PER, lr
+        self.learners_of(&spec, file)?;
         if t.episodes == 0 {
             return err("train.episodes", "must be at least 1".into());
         }
@@ -676,6 +665,152 @@ impl RunConfig {
         Ok(())
     }
 
+    /// Every agent's learner, in agent order (the config must be valid).
+    pub fn learners(&self, spec: &EnvSpec) -> Vec<Learner> {
+        self.learners_of(spec, "config")
+            .expect("learners of a validated config")
+    }
+
+    /// Build and check every agent's learner; errors name `file` and the key.
+    fn learners_of(&self, spec: &EnvSpec, file: &str) -> Result<Vec<Learner>, ConfigError> {
+        let err = |key: String, message: String| ConfigError {
+            file: file.to_string(),
+            key,
+            message,
+        };
+        for name in self.teams.keys() {
+            if !spec.teams.iter().any(|(t, _)| t == name) {
+                let known: Vec<&str> = spec.teams.iter().map(|(t, _)| t.as_str()).collect();
+                return Err(err(
+                    format!("teams.{name}"),
+                    format!("{} has the teams {}", spec.scenario, known.join(", ")),
+                ));
+            }
+        }
+        let a = &self.algo;
+        let mut out: Vec<Option<Learner>> = vec![None; spec.n_agents()];
+        for (team, members) in &spec.teams {
+            let t = self.teams.get(team).cloned().unwrap_or_default();
+            let (ea_key, per_key, lr_key) = if self.teams.contains_key(team) {
+                (
+                    if t.ea.is_some() {
+                        format!("teams.{team}.ea")
+                    } else {
+                        "algo.ea".into()
+                    },
+                    if t.per.is_some() {
+                        format!("teams.{team}.per")
+                    } else {
+                        "algo.per".into()
+                    },
+                    if t.lr.is_some() {
+                        format!("teams.{team}.lr")
+                    } else {
+                        "algo.lr".into()
+                    },
+                )
+            } else {
+                ("algo.ea".into(), "algo.per".into(), "algo.lr".into())
+            };
+            let lr = t.lr.unwrap_or(a.lr);
+            if !(lr > 0.0 && lr.is_finite()) {
+                return Err(err(lr_key, format!("{lr} must be a positive number")));
+            }
+            let ea = t.ea.unwrap_or_else(|| a.ea.clone());
+            if a.updates_per_interval == 0 && ea.times == 0 {
+                return Err(err(
+                    "algo.updates_per_interval".into(),
+                    format!("0 ordinary and 0 EA updates: team {team} would not train"),
+                ));
+            }
+            if ea.times > 1000 {
+                return Err(err(
+                    format!("{ea_key}.times"),
+                    format!("{} is more than 1000", ea.times),
+                ));
+            }
+            let mut groups = ea.groups.clone().unwrap_or_else(|| spec.groups.clone());
+            if ea.own_team {
+                // groups outside the team stay fixed: split them into singletons
+                groups = groups
+                    .into_iter()
+                    .flat_map(|g| {
+                        if g.iter().all(|m| members.contains(m)) {
+                            vec![g]
+                        } else {
+                            g.into_iter().map(|m| vec![m]).collect()
+                        }
+                    })
+                    .collect();
+            }
+            let groups =
+                Groups::new(groups, spec).map_err(|m| err(format!("{ea_key}.groups"), m))?;
+            if ea.times > 0 && !ea.include_identity && groups.n_permutations() < 2 {
+                return Err(err(
+                    format!("{ea_key}.groups"),
+                    "no group has two members: there is no permutation to augment with".into(),
+                ));
+            }
+            let per = t.per.unwrap_or_else(|| a.per.clone());
+            if per.enabled {
+                if !(per.alpha >= 0.0 && per.alpha <= 1.0) {
+                    return Err(err(
+                        format!("{per_key}.alpha"),
+                        format!("{} is outside [0, 1]", per.alpha),
+                    ));
+                }
+                if !(per.beta0 >= 0.0 && per.beta0 <= 1.0) {
+                    return Err(err(
+                        format!("{per_key}.beta0"),
+                        format!("{} is outside [0, 1]", per.beta0),
+                    ));
+                }
+                if !(per.eps > 0.0 && per.eps.is_finite()) {
+                    return Err(err(
+                        format!("{per_key}.eps"),
+                        format!("{} must be a positive number", per.eps),
+                    ));
+                }
+                if per.anneal_episodes == Some(0) {
+                    return Err(err(
+                        format!("{per_key}.anneal_episodes"),
+                        "must be at least 1".into(),
+                    ));
+                }
+            }
+            for &m in members {
+                out[m] = Some(Learner {
+                    team: team.clone(),
+                    kind: t.kind.unwrap_or(a.kind),
+                    lr,
+                    ea: ea.clone(),
+                    per: per.clone(),
+                    groups: groups.clone(),
+                });
+            }
+        }
+        Ok(out
+            .into_iter()
+            .map(|l| l.expect("the scenario's teams cover every agent"))
+            .collect())
+    }
+
+    /// Fix PER's β schedule (`anneal_episodes`) of `[algo.per]` and of every team's `per` at
+    /// the current `train.episodes`, where unset: a new run does this once, so extending it
+    /// later keeps the schedule.
+    pub fn fix_anneal(&mut self) {
+        let e = self.train.episodes;
+        let fix = |p: &mut PerConfig| {
+            p.anneal_episodes.get_or_insert(e);
+        };
+        fix(&mut self.algo.per);
+        for t in self.teams.values_mut() {
+            if let Some(p) = t.per.as_mut() {
+                fix(p);
+            }
+        }
+    }
+
     /// What a checkpoint must agree with to be loaded into this config: the environment
     /// (scenario, sizes, rewards, physics options) and the networks' shapes, as dotted keys.
     pub fn setup(&self) -> BTreeMap<String, String> {
@@ -692,6 +827,14 @@ impl RunConfig {
             format!("{:?}", self.algo.kind).to_lowercase(),
         );
         out.insert("algo.hidden".into(), self.algo.hidden.to_string());
+        for (team, t) in &self.teams {
+            if let Some(k) = t.kind {
+                out.insert(
+                    format!("teams.{team}.kind"),
+                    format!("{k:?}").to_lowercase(),
+                );
+            }
+        }
         out
     }
 }

@@ -126,6 +126,7 @@ pub fn eval_config(
         let ckpt = checkpoint::verify(&dir, &cfg.setup())?;
         let mut algo = Maddpg::new(
             &cfg.algo,
+            &cfg.learners(env.spec()),
             layout.clone(),
             &cfg.device.device(),
             &mut Pcg64::from_seed_u64(seed),

@@ -100,8 +100,11 @@ impl Trainer {
         let env = cfg.env.make(cfg.seed);
         let layout = Layout::new(env.spec());
         let mut init_rng = Pcg64::derived(cfg.seed, STREAM_INIT);
+        // one learner per agent (its team's, or [algo]): the table everything is built from
+        let learners = cfg.learners(env.spec());
         let algo = Maddpg::new(
             &cfg.algo,
+            &learners,
             layout.clone(),
             &cfg.device.device(),
             &mut init_rng,
@@ -109,20 +112,21 @@ impl Trainer {
         let n_act = layout.total_act;
         let ep_metrics = EpisodeMetrics::new(env.spec());
         let a = &cfg.algo;
-        let groups = a
-            .groups(env.spec())
-            .expect("groups were validated with the config");
         let schedule = Schedule::new(
             a.updates_per_interval,
             a.repeat_minibatch,
-            a.ea.clone(),
-            groups,
+            learners
+                .iter()
+                .map(|l| (l.ea.clone(), l.groups.clone(), l.per.enabled))
+                .collect(),
             a.batch_size,
         );
-        let per = a
-            .per
-            .enabled
-            .then(|| Prioritized::new(a.per.clone(), layout.n_agents(), a.buffer_capacity));
+        let per = learners.iter().any(|l| l.per.enabled).then(|| {
+            Prioritized::new(
+                learners.iter().map(|l| l.per.clone()).collect(),
+                a.buffer_capacity,
+            )
+        });
         Self {
             schedule,
             per,
@@ -152,16 +156,24 @@ impl Trainer {
     /// One training interval: every agent in index order does the schedule's updates, each
     /// on minibatches it samples itself.
     pub fn update_round(&mut self) -> Result<Vec<UpdateStats>, Diverged> {
-        let a = &self.cfg.algo;
-        let anneal = a.per.anneal_episodes.unwrap_or(self.cfg.train.episodes);
-        let progress = self.step as f64 / (anneal * self.cfg.env.max_steps).max(1) as f64;
+        // each agent's PER β, annealed over its learner's anneal_episodes
+        let betas: Vec<f64> = match self.per.as_ref() {
+            Some(p) => (0..p.cfgs.len())
+                .map(|i| {
+                    let anneal = p.cfgs[i].anneal_episodes.unwrap_or(self.cfg.train.episodes);
+                    let total = (anneal * self.cfg.env.max_steps).max(1);
+                    p.beta(i, self.step as f64 / total as f64)
+                })
+                .collect(),
+            None => vec![1.0; self.buffer.layout().n_agents()],
+        };
         let stats = self
             .schedule
             .interval(
                 &mut self.algo,
                 &self.buffer,
                 self.per.as_mut(),
-                progress,
+                &betas,
                 &mut self.learn_rng,
             )
             .map_err(|(done, what)| Diverged {
@@ -510,9 +522,7 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<Summary, Error> {
     let run = if opts.resume {
         RunDir::open(&opts.runs_root.join(&cfg.name))?
     } else {
-        if cfg.algo.per.anneal_episodes.is_none() {
-            cfg.algo.per.anneal_episodes = Some(cfg.train.episodes);
-        }
+        cfg.fix_anneal();
         RunDir::create(&opts.runs_root, &cfg.name, opts.force)?
     };
     let cfg = &cfg;

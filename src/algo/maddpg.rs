@@ -11,9 +11,13 @@
 //!             L_π = −mean Q_i(o, a_0..â_i..a_{N−1}) + p_reg·mean(μ_i(o_i)²) → Adam step on μ_i
 //! 4. targets: μ'_i ← (1−τ)μ'_i + τμ_i, then Q'_i likewise.
 //!
-//! DDPG is the same with a local critic Q_i(o_i, a_i). The update only sees a [`Minibatch`]:
-//! whoever gathers it (plain sampling, the shuffle trick, PER) does not change the math.
+//! DDPG is the same with a local critic Q_i(o_i, a_i): which columns of the joint
+//! `[o_0..o_{N−1} | a_0..a_{N−1}]` layout a critic reads is data ([`CriticInput`]), fixed per
+//! agent at start-up from its learner (its team's `kind`), so the update never branches on the
+//! algorithm. The update only sees a [`Minibatch`]: whoever gathers it (plain sampling, the
+//! shuffle trick, PER) does not change the math.
 
+use std::ops::Range;
 use std::path::Path;
 
 use burn::grad_clipping::GradientClippingConfig;
@@ -22,9 +26,108 @@ use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
 
 use crate::buffer::{Layout, Minibatch};
-use crate::config::{AlgoConfig, AlgoKind};
+use crate::config::{AlgoConfig, AlgoKind, Learner};
 use crate::nets::{Mlp, gumbel_noise, gumbel_softmax_segments, upload};
 use crate::rng::Pcg64;
+
+/// A piece of a critic's input row.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Piece {
+    /// Columns of the replay row `[obs | act]` (next observations for the target).
+    Replay(Range<usize>),
+    /// Agent j's action (a target action for the target critic; the replay one otherwise).
+    Action(usize),
+}
+
+/// The columns agent i's critic reads, in order: MADDPG all observations then all actions,
+/// DDPG its own observation and action.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CriticInput {
+    pub obs: Vec<Range<usize>>,
+    pub actions: Vec<usize>,
+}
+
+impl CriticInput {
+    pub fn of(kind: AlgoKind, layout: &Layout, i: usize) -> Self {
+        match kind {
+            AlgoKind::Maddpg => Self {
+                obs: vec![0..layout.total_obs],
+                actions: (0..layout.n_agents()).collect(),
+            },
+            AlgoKind::Ddpg => {
+                let o = layout.obs_offsets[i];
+                Self {
+                    obs: vec![o..o + layout.obs_dims[i]],
+                    actions: vec![i],
+                }
+            }
+        }
+    }
+
+    pub fn width(&self, layout: &Layout) -> usize {
+        self.obs.iter().map(|r| r.len()).sum::<usize>()
+            + self
+                .actions
+                .iter()
+                .map(|&j| layout.act_dims[j])
+                .sum::<usize>()
+    }
+
+    /// Columns of agent j's action in the replay row.
+    fn action_cols(layout: &Layout, j: usize) -> Range<usize> {
+        let o = layout.total_obs + layout.act_offsets[j];
+        o..o + layout.act_dims[j]
+    }
+
+    /// The pieces of the row: the actions of agents `fresh(j)` are left to the caller, the
+    /// other columns are replay slices, neighbours merged into one.
+    fn pieces(&self, layout: &Layout, fresh: impl Fn(usize) -> bool) -> Vec<Piece> {
+        let mut out: Vec<Piece> = Vec::new();
+        let cols = self
+            .obs
+            .iter()
+            .cloned()
+            .map(Ok)
+            .chain(self.actions.iter().map(|&j| {
+                if fresh(j) {
+                    Err(j)
+                } else {
+                    Ok(Self::action_cols(layout, j))
+                }
+            }));
+        for c in cols {
+            match (c, out.last_mut()) {
+                (Ok(r), Some(Piece::Replay(last))) if last.end == r.start => last.end = r.end,
+                (Ok(r), _) => out.push(Piece::Replay(r)),
+                (Err(j), _) => out.push(Piece::Action(j)),
+            }
+        }
+        out
+    }
+}
+
+/// Concatenate the pieces of a critic input: replay columns sliced from `x`, actions from
+/// `action(j)`. One piece spanning all of `x` is `x` itself.
+fn assemble(
+    pieces: &[Piece],
+    x: &Tensor<2>,
+    mut action: impl FnMut(usize) -> Tensor<2>,
+) -> Tensor<2> {
+    let [b, w] = x.dims();
+    if let [Piece::Replay(r)] = pieces
+        && *r == (0..w)
+    {
+        return x.clone();
+    }
+    let parts = pieces
+        .iter()
+        .map(|p| match p {
+            Piece::Replay(r) => x.clone().slice([0..b, r.clone()]),
+            Piece::Action(j) => action(*j),
+        })
+        .collect();
+    Tensor::cat(parts, 1)
+}
 
 /// One agent's networks and optimisers.
 pub struct AgentNets {
@@ -40,6 +143,10 @@ pub struct AgentNets {
     pub acting: Mlp,
     pub actor_optim: ModuleOptimizer,
     pub critic_optim: ModuleOptimizer,
+    /// Adam learning rate of this agent's learner.
+    pub lr: f64,
+    /// The columns its critic reads.
+    pub critic_input: CriticInput,
 }
 
 impl AgentNets {
@@ -134,17 +241,21 @@ pub fn adam(cfg: &AlgoConfig) -> ModuleOptimizer {
 impl Maddpg {
     /// Fresh networks for every agent, drawn from `rng` in agent order
     /// (actor, critic, target actor, target critic).
-    pub fn new(cfg: &AlgoConfig, layout: Layout, device: &Device, rng: &mut Pcg64) -> Self {
+    pub fn new(
+        cfg: &AlgoConfig,
+        learners: &[Learner],
+        layout: Layout,
+        device: &Device,
+        rng: &mut Pcg64,
+    ) -> Self {
         let device = device.clone().inner();
         let train_device = device.clone().autodiff();
         let h = cfg.hidden;
         let agents = (0..layout.n_agents())
             .map(|i| {
                 let (od, ad) = (layout.obs_dims[i], layout.act_dims[i]);
-                let cin = match cfg.kind {
-                    AlgoKind::Maddpg => layout.critic_width(),
-                    AlgoKind::Ddpg => od + ad,
-                };
+                let critic_input = CriticInput::of(learners[i].kind, &layout, i);
+                let cin = critic_input.width(&layout);
                 let actor = Mlp::new(&[od, h, h, ad], rng, &train_device);
                 let critic = Mlp::new(&[cin, h, h, 1], rng, &train_device);
                 let target_actor = Mlp::new(&[od, h, h, ad], rng, &device);
@@ -157,6 +268,8 @@ impl Maddpg {
                     target_critic,
                     actor_optim: adam(cfg),
                     critic_optim: adam(cfg),
+                    lr: learners[i].lr,
+                    critic_input,
                 }
             })
             .collect();
@@ -215,12 +328,14 @@ impl Maddpg {
         let l = &self.layout;
         let cfg = &self.cfg;
         let b = mb.batch;
-        let (n, to, ta) = (l.n_agents(), l.total_obs, l.total_act);
-        let (oo, od) = (l.obs_offsets[i], l.obs_dims[i]);
-        let (ao, ad) = (to + l.act_offsets[i], l.act_dims[i]);
+        let (to, ta) = (l.total_obs, l.total_act);
+        let (oo, od, ad) = (l.obs_offsets[i], l.obs_dims[i], l.act_dims[i]);
         let width = l.critic_width();
+        let input = self.agents[i].critic_input.clone();
 
-        // --- 1. target y = r + γ(1 − d)·Q'_i(o', a'), all on the plain device
+        // --- 1. target y = r + γ(1 − d)·Q'_i(o', a'), all on the plain device; noise is drawn
+        // for every agent's action even where the critic reads only some (the same stream
+        // whatever the critic)
         let next = upload(mb.next_obs.clone(), b, to, &self.device);
         self.noise.resize(b * ta, 0.0);
         gumbel_noise(rng, &mut self.noise);
@@ -238,17 +353,7 @@ impl Maddpg {
                 &l.act_segments[j],
             )
         };
-        let q_next_in = match cfg.kind {
-            AlgoKind::Maddpg => {
-                let mut parts = vec![next.clone()];
-                parts.extend((0..n).map(target_act));
-                Tensor::cat(parts, 1)
-            }
-            AlgoKind::Ddpg => Tensor::cat(
-                vec![next.clone().slice([0..b, oo..oo + od]), target_act(i)],
-                1,
-            ),
-        };
+        let q_next_in = assemble(&input.pieces(l, |_| true), &next, target_act);
         let q_next = self.agents[i].target_critic.forward(q_next_in);
         let rew = upload(mb.rew.clone(), b, 1, &self.device);
         let not_done = upload(
@@ -261,16 +366,9 @@ impl Maddpg {
 
         // --- 2. critic step: L_Q = mean w·(Q_i(o, a) − y)²  (w = 1 without PER)
         let x = upload(mb.critic_in.clone(), b, width, &self.train_device);
-        let critic_x = match cfg.kind {
-            AlgoKind::Maddpg => x.clone(),
-            AlgoKind::Ddpg => Tensor::cat(
-                vec![
-                    x.clone().slice([0..b, oo..oo + od]),
-                    x.clone().slice([0..b, ao..ao + ad]),
-                ],
-                1,
-            ),
-        };
+        let critic_x = assemble(&input.pieces(l, |_| false), &x, |_| {
+            unreachable!("replay pieces only")
+        });
         let agent = &mut self.agents[i];
         let q = agent.critic.forward(critic_x);
         let td = q.sub(Tensor::from_inner(y));
@@ -290,7 +388,9 @@ impl Maddpg {
         let critic_loss_value = finite(i, "critic loss", critic_loss.clone().into_scalar())?;
         let grads = GradientsParams::from_grads(critic_loss.backward(), &agent.critic);
         let grad_sq = agent.critic.grad_sq_norm(&grads);
-        agent.critic = agent.critic_optim.step(cfg.lr, agent.critic.clone(), grads);
+        agent.critic = agent
+            .critic_optim
+            .step(agent.lr, agent.critic.clone(), grads);
         check_step(
             i,
             ["critic gradient norm", "critic parameters"],
@@ -298,22 +398,14 @@ impl Maddpg {
             &agent.critic,
         )?;
 
-        // --- 3. actor step through the updated critic (its parameters take no gradient)
+        // --- 3. actor step through the updated critic (its parameters take no gradient), with
+        // â_i in agent i's action slot and the replay actions elsewhere
         let logits = agent.actor.forward(x.clone().slice([0..b, oo..oo + od]));
         self.noise.resize(b * ad, 0.0);
         gumbel_noise(rng, &mut self.noise);
         let g = upload(self.noise.clone(), b, ad, &self.train_device);
         let a_hat = gumbel_softmax_segments(logits.clone(), g, cfg.temperature, &l.act_segments[i]);
-        let q_in = match cfg.kind {
-            AlgoKind::Maddpg => {
-                let mut parts = vec![x.clone().slice([0..b, 0..ao]), a_hat];
-                if ao + ad < width {
-                    parts.push(x.slice([0..b, ao + ad..width]));
-                }
-                Tensor::cat(parts, 1)
-            }
-            AlgoKind::Ddpg => Tensor::cat(vec![x.slice([0..b, oo..oo + od]), a_hat], 1),
-        };
+        let q_in = assemble(&input.pieces(l, |j| j == i), &x, |_| a_hat.clone());
         let frozen_critic = agent.critic.clone().no_grad();
         let q = frozen_critic.forward(q_in);
         let p_reg = logits.square().mean().mul_scalar(cfg.p_reg);
@@ -321,7 +413,7 @@ impl Maddpg {
         let actor_loss_value = finite(i, "actor loss", actor_loss.clone().into_scalar())?;
         let grads = GradientsParams::from_grads(actor_loss.backward(), &agent.actor);
         let grad_sq = agent.actor.grad_sq_norm(&grads);
-        agent.actor = agent.actor_optim.step(cfg.lr, agent.actor.clone(), grads);
+        agent.actor = agent.actor_optim.step(agent.lr, agent.actor.clone(), grads);
         check_step(
             i,
             ["actor gradient norm", "actor parameters"],

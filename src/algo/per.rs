@@ -116,19 +116,21 @@ impl Default for PerConfig {
     }
 }
 
-/// Per-agent priorities over the replay buffer's slots.
+/// Per-agent priorities over the replay buffer's slots (each agent with its learner's
+/// settings; agents whose learner does not use PER keep a tree that is never sampled).
 #[derive(Clone, Debug)]
 pub struct Prioritized {
-    pub cfg: PerConfig,
+    pub cfgs: Vec<PerConfig>,
     trees: Vec<SumTree>,
     /// Largest priority (already raised to α) seen per agent.
     max_p: Vec<f64>,
 }
 
 impl Prioritized {
-    pub fn new(cfg: PerConfig, n_agents: usize, capacity: usize) -> Self {
+    pub fn new(cfgs: Vec<PerConfig>, capacity: usize) -> Self {
+        let n_agents = cfgs.len();
         Self {
-            cfg,
+            cfgs,
             trees: (0..n_agents).map(|_| SumTree::new(capacity)).collect(),
             max_p: vec![1.0; n_agents],
         }
@@ -173,16 +175,18 @@ impl Prioritized {
 
     /// New priorities from agent's absolute TD errors at `idx`.
     pub fn update(&mut self, agent: usize, idx: &[usize], td_abs: &[f32]) {
+        let cfg = &self.cfgs[agent];
         for (&k, &d) in idx.iter().zip(td_abs) {
-            let p = (d as f64 + self.cfg.eps).powf(self.cfg.alpha);
+            let p = (d as f64 + cfg.eps).powf(cfg.alpha);
             self.max_p[agent] = self.max_p[agent].max(p);
             self.trees[agent].set(k, p);
         }
     }
 
-    /// β after `progress` ∈ [0, 1] of the run.
-    pub fn beta(&self, progress: f64) -> f64 {
-        self.cfg.beta0 + (1.0 - self.cfg.beta0) * progress.clamp(0.0, 1.0)
+    /// Agent's β after `progress` ∈ [0, 1] of its annealing.
+    pub fn beta(&self, agent: usize, progress: f64) -> f64 {
+        let b0 = self.cfgs[agent].beta0;
+        b0 + (1.0 - b0) * progress.clamp(0.0, 1.0)
     }
 
     pub fn tree(&self, agent: usize) -> &SumTree {

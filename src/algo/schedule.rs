@@ -48,6 +48,8 @@ pub struct EaConfig {
     pub minibatch: EaMinibatch,
     /// Override of the scenario's homogeneous groups (agent indices); must be homogeneous.
     pub groups: Option<Vec<Vec<usize>>>,
+    /// Permute only the groups of the agent's own team (opponents stay in place).
+    pub own_team: bool,
 }
 
 impl Default for EaConfig {
@@ -58,16 +60,18 @@ impl Default for EaConfig {
             include_identity: false,
             minibatch: EaMinibatch::Fresh,
             groups: None,
+            own_team: false,
         }
     }
 }
 
-/// The per-interval update plan, with its scratch buffers.
+/// The per-interval update plan, with its scratch buffers. Every agent has its own EA
+/// settings, groups and PER switch (its team's learner); the ordinary updates are common.
 pub struct Schedule {
     pub updates_per_interval: usize,
     pub repeat_minibatch: bool,
-    pub ea: EaConfig,
-    pub groups: Groups,
+    /// Per agent: EA settings, the groups its σ permute, and whether it samples with PER.
+    pub agents: Vec<(EaConfig, Groups, bool)>,
     pub batch: usize,
     idx: Vec<usize>,
     slots: Vec<usize>,
@@ -78,15 +82,13 @@ impl Schedule {
     pub fn new(
         updates_per_interval: usize,
         repeat_minibatch: bool,
-        ea: EaConfig,
-        groups: Groups,
+        agents: Vec<(EaConfig, Groups, bool)>,
         batch: usize,
     ) -> Self {
         Self {
             updates_per_interval,
             repeat_minibatch,
-            ea,
-            groups,
+            agents,
             batch,
             idx: Vec::new(),
             slots: Vec::new(),
@@ -94,9 +96,9 @@ impl Schedule {
         }
     }
 
-    /// Updates per agent per interval.
-    pub fn updates_per_agent(&self) -> usize {
-        self.updates_per_interval + self.ea.times
+    /// Updates of agent `i` per interval.
+    pub fn updates_per_agent(&self, i: usize) -> usize {
+        self.updates_per_interval + self.agents[i].0.times
     }
 
     /// Draw minibatch indices (uniform, or proportional with IS weights under PER). The weights
@@ -126,42 +128,44 @@ impl Schedule {
         }
     }
 
-    /// One interval for every agent, in index order. `progress` ∈ [0, 1] anneals PER's β.
-    /// A non-finite update stops the interval at once: `Err` carries how many updates of it
-    /// had succeeded.
+    /// One interval for every agent, in index order. `betas[i]` is agent i's PER exponent
+    /// now. A non-finite update stops the interval at once: `Err` carries how many updates
+    /// of it had succeeded.
     pub fn interval(
         &mut self,
         algo: &mut Maddpg,
         buffer: &ReplayBuffer,
         mut per: Option<&mut Prioritized>,
-        progress: f64,
+        betas: &[f64],
         rng: &mut Pcg64,
     ) -> Result<Vec<UpdateStats>, (usize, NonFinite)> {
-        let beta = per.as_ref().map_or(1.0, |p| p.beta(progress));
         let n = buffer.layout().n_agents();
-        let mut stats = Vec::with_capacity(n * self.updates_per_agent());
+        let mut stats = Vec::with_capacity((0..n).map(|i| self.updates_per_agent(i)).sum());
         for i in 0..n {
+            let (ea, groups, uses_per) = self.agents[i].clone();
             for u in 0..self.updates_per_interval {
                 if u == 0 || !self.repeat_minibatch {
-                    self.sample(i, buffer, per.as_deref(), beta, rng);
+                    let prio = if uses_per { per.as_deref() } else { None };
+                    self.sample(i, buffer, prio, betas[i], rng);
                 }
                 buffer.gather(i, &self.idx, None, &mut self.mb);
                 let s = algo
-                    .update(i, &self.mb, per.is_some(), rng)
+                    .update(i, &self.mb, uses_per, rng)
                     .map_err(|e| (stats.len(), e))?;
-                if let Some(p) = per.as_deref_mut() {
+                if let (true, Some(p)) = (uses_per, per.as_deref_mut()) {
                     p.update(i, &self.idx, &s.td_abs);
                 }
                 stats.push(s);
             }
-            for _ in 0..self.ea.times {
-                if self.ea.minibatch == EaMinibatch::Fresh || self.updates_per_interval == 0 {
-                    self.sample(i, buffer, per.as_deref(), beta, rng);
+            for _ in 0..ea.times {
+                if ea.minibatch == EaMinibatch::Fresh || self.updates_per_interval == 0 {
+                    let prio = if uses_per { per.as_deref() } else { None };
+                    self.sample(i, buffer, prio, betas[i], rng);
                 }
                 sample_slots(
-                    &self.groups,
-                    self.ea.permutation,
-                    self.ea.include_identity,
+                    &groups,
+                    ea.permutation,
+                    ea.include_identity,
                     self.idx.len(),
                     rng,
                     &mut self.slots,

@@ -28,6 +28,8 @@ pub struct EnvSpec {
     pub act_offsets: Vec<usize>,
     /// Homogeneous groups of agent indices.
     pub groups: Vec<Vec<usize>>,
+    /// Teams (name, members), each of which may have its own learner.
+    pub teams: Vec<(String, Vec<usize>)>,
     /// Per-episode metric names with their folding.
     pub metrics: Vec<(&'static str, Agg)>,
     pub max_steps: usize,
@@ -95,6 +97,11 @@ impl Env {
             act_dims,
             act_segments,
             groups: scenario.groups(),
+            teams: scenario
+                .teams()
+                .into_iter()
+                .map(|(t, m)| (t.to_string(), m))
+                .collect(),
             metrics: scenario.metric_defs().to_vec(),
             max_steps,
         };

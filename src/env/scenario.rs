@@ -24,6 +24,11 @@ pub trait Scenario: Send + Sync {
     fn agent_names(&self) -> Vec<String>;
     /// Partition of the agents into homogeneous groups (`paper-spec.md` §1.1).
     fn groups(&self) -> Vec<Vec<usize>>;
+    /// The teams, each of which a config may give its own learner (`[teams.<name>]`): a
+    /// partition of the agents. Cooperative scenarios have one team, `agents`.
+    fn teams(&self) -> Vec<(&'static str, Vec<usize>)> {
+        vec![("agents", (0..self.agent_names().len()).collect())]
+    }
     /// Draw a new initial state from `rng` (and clear any per-episode state of the scenario).
     fn reset(&mut self, world: &mut World, rng: &mut Pcg64);
     /// Called once after every world step, before rewards and observations: a scenario with

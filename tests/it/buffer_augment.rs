@@ -219,7 +219,7 @@ fn sum_tree_totals_updates_and_proportional_sampling() {
         alpha: 1.0,
         ..Default::default()
     };
-    let mut per = Prioritized::new(cfg, 1, 4);
+    let mut per = Prioritized::new(vec![cfg], 4);
     for k in 0..4 {
         per.on_push(k);
     }

@@ -348,6 +348,7 @@ fn every_schedule_row_trains() {
             updates += r.updates.len();
         }
         let per_agent = cfg.algo.updates_per_interval + cfg.algo.ea.times;
+        assert_eq!(t.schedule.updates_per_agent(0), per_agent);
         assert_eq!(updates, t.rounds * 3 * per_agent, "{extra}");
         assert!(t.rounds > 0, "{extra}");
         if cfg.algo.per.enabled {
@@ -374,6 +375,7 @@ fn a_reloaded_checkpoint_acts_and_trains_identically() {
     // fresh networks from another seed, then the checkpoint
     let mut other = Maddpg::new(
         &cfg.algo,
+        &cfg.learners(t.env.spec()),
         t.algo.layout.clone(),
         &cfg.device.device(),
         &mut Pcg64::from_seed_u64(999),
@@ -402,6 +404,7 @@ fn a_reloaded_checkpoint_acts_and_trains_identically() {
     // a fresh optimiser would not give the same step
     let mut fresh = Maddpg::new(
         &cfg.algo,
+        &cfg.learners(t.env.spec()),
         t.algo.layout.clone(),
         &cfg.device.device(),
         &mut Pcg64::from_seed_u64(999),
@@ -411,6 +414,7 @@ fn a_reloaded_checkpoint_acts_and_trains_identically() {
     t.buffer.gather(0, &idx, None, &mut mb);
     let mut reference = Maddpg::new(
         &cfg.algo,
+        &cfg.learners(t.env.spec()),
         t.algo.layout.clone(),
         &cfg.device.device(),
         &mut Pcg64::from_seed_u64(999),
@@ -459,4 +463,106 @@ fn world_comm_leader_acts_with_one_soft_categorical_per_segment() {
         updates += r.updates.len();
     }
     assert!(updates > 0);
+}
+
+/// The paper's world_comm variant with tiny networks and `teams` appended.
+fn world(teams: &str) -> Result<RunConfig, eamarl::config::ConfigError> {
+    let text = format!(
+        "name = \"w\"\nseed = 4\n[env]\nscenario = \"simple_world_comm\"\n[env.simple_world_comm]\n\
+         num_forests = 1\ncatch_reward = 10.0\n[algo]\nhidden = 16\nbatch_size = 32\n\
+         buffer_capacity = 1000\nwarmup = 100\ntrain_every = 25\n{teams}\n"
+    );
+    RunConfig::from_toml(&text, "world.toml")
+}
+
+#[test]
+fn teams_get_their_own_learners() {
+    // Table 3's MADDPG prey vs EA-MADDPG(E=3) predators
+    let cfg = world("[teams.predators.ea]\ntimes = 3\n").unwrap();
+    let mut t = Trainer::new(&cfg);
+    let spec = t.env.spec().clone();
+    assert_eq!(
+        spec.obs_dims,
+        vec![31, 31, 31, 31, 25, 25],
+        "paper-spec §3.3"
+    );
+    assert_eq!(
+        spec.teams,
+        vec![
+            ("predators".to_string(), vec![0, 1, 2, 3]),
+            ("prey".to_string(), vec![4, 5])
+        ]
+    );
+    let learners = cfg.learners(&spec);
+    assert!(
+        learners[..4]
+            .iter()
+            .all(|l| l.ea.times == 3 && l.team == "predators")
+    );
+    assert!(
+        learners[4..]
+            .iter()
+            .all(|l| l.ea.times == 0 && l.team == "prey")
+    );
+    // the predators' σ range over every group: {leader}, {3 predators}, {prey}: 3!·2! = 12
+    assert_eq!(learners[0].groups.n_permutations(), 12);
+    let mut updates = 0;
+    for _ in 0..8 {
+        updates += t.run_episode().unwrap().updates.len();
+    }
+    assert!(t.rounds > 0);
+    assert_eq!(updates, t.rounds * (4 * 4 + 2 * 1));
+
+    // own_team: the predators' shuffles leave the prey in place (3! = 6)
+    let own = world("[teams.predators.ea]\ntimes = 3\nown_team = true\n").unwrap();
+    let l = own.learners(&spec);
+    assert_eq!(l[0].groups.n_permutations(), 6);
+    assert!(l[0].groups.groups().contains(&vec![4]) && l[0].groups.groups().contains(&vec![5]));
+
+    // DDPG prey: local critics; the predators keep centralised ones
+    let cfg = world("[teams.prey]\nkind = \"ddpg\"\nlr = 0.01\n").unwrap();
+    let mut t = Trainer::new(&cfg);
+    let width = t.algo.layout.critic_width();
+    let first_layer =
+        |a: &eamarl::algo::maddpg::AgentNets| a.critic.layers[0].weight.val().dims()[0];
+    assert_eq!(first_layer(&t.algo.agents[0]), width);
+    assert_eq!(first_layer(&t.algo.agents[4]), 25 + 5);
+    assert_eq!(t.algo.agents[4].lr, 0.01);
+    assert_eq!(t.algo.agents[0].lr, cfg.algo.lr);
+    for _ in 0..8 {
+        let r = t.run_episode().unwrap();
+        assert!(
+            r.updates
+                .iter()
+                .all(|u| u.critic_loss.is_finite() && u.actor_loss.is_finite())
+        );
+    }
+    // a checkpoint of the DDPG-prey run is refused by an all-MADDPG config, naming the key
+    assert_ne!(cfg.setup(), world("").unwrap().setup());
+    let diff = eamarl::checkpoint::setup_differences(&cfg.setup(), &world("").unwrap().setup());
+    assert!(
+        diff.contains("teams.prey.kind = ddpg in the checkpoint"),
+        "{diff}"
+    );
+}
+
+#[test]
+fn bad_team_sections_name_the_key() {
+    let e = world("[teams.wolves]\nlr = 0.1\n").unwrap_err();
+    assert_eq!(e.key, "teams.wolves");
+    assert!(e.message.contains("predators, prey"), "{e}");
+    let e = world("[teams.prey]\nlr = -1.0\n").unwrap_err();
+    assert_eq!(e.key, "teams.prey.lr", "{e}");
+    let e = world("[teams.prey]\nspeed = 2\n").unwrap_err();
+    assert!(e.to_string().contains("speed"), "{e}");
+    let e =
+        world("[teams.prey.ea]\ntimes = 2\ngroups = [[0], [1], [2], [3], [4], [5]]\n").unwrap_err();
+    assert_eq!(e.key, "teams.prey.ea.groups", "{e}");
+    // spread has one team, `agents`
+    let e = RunConfig::from_toml(
+        "name = \"s\"\n[env]\nscenario = \"simple_spread\"\n[teams.agents]\nlr = 0.5\n[teams.good]\nlr = 0.1\n",
+        "s.toml",
+    )
+    .unwrap_err();
+    assert_eq!(e.key, "teams.good", "{e}");
 }

@@ -143,6 +143,13 @@ impl Scenario for SimpleWorldComm {
         ]
     }
 
+    fn teams(&self) -> Vec<(&'static str, Vec<usize>)> {
+        vec![
+            ("predators", (0..self.num_adversaries).collect()),
+            ("prey", self.goods().collect()),
+        ]
+    }
+
     fn reset(&mut self, world: &mut World, rng: &mut Pcg64) {
         let n = self.n_agents();
         place_uniform(world, 0..n, -1.0, 1.0, rng);
