@@ -11,7 +11,9 @@ use serde::{Deserialize, Serialize};
 use crate::algo::per::PerConfig;
 use crate::algo::schedule::EaConfig;
 use crate::augment::Groups;
+use crate::env::scenarios::simple_adversary::{AdversaryParams, SimpleAdversary};
 use crate::env::scenarios::simple_spread::{BenchmarkCount, SimpleSpread, SpreadReward};
+use crate::env::scenarios::simple_tag::{SimpleTag, TagParams};
 use crate::env::scenarios::simple_world_comm::{FoodSign, SimpleWorldComm};
 use crate::env::scenarios::uav_mbs::{UavMbs, UavParams};
 use crate::env::world::{ActionSign, Integrator};
@@ -52,6 +54,8 @@ pub enum ScenarioKind {
     SimpleSpread,
     SimpleWorldComm,
     UavMbs,
+    SimpleTag,
+    SimpleAdversary,
 }
 
 /// Critic input of each agent.
@@ -122,7 +126,7 @@ impl Default for WorldCommConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EnvConfig {
-    /// `simple_spread`, `simple_world_comm` or `uav_mbs`.
+    /// `simple_spread`, `simple_world_comm`, `uav_mbs`, `simple_tag` or `simple_adversary`.
     pub scenario: ScenarioKind,
     /// `original` (paper) or `mpe2`.
     #[serde(default = "default_integrator")]
@@ -139,6 +143,10 @@ pub struct EnvConfig {
     pub simple_world_comm: WorldCommConfig,
     #[serde(default)]
     pub uav_mbs: UavParams,
+    #[serde(default)]
+    pub simple_tag: TagParams,
+    #[serde(default)]
+    pub simple_adversary: AdversaryParams,
 }
 
 fn default_integrator() -> Integrator {
@@ -191,6 +199,16 @@ impl EnvConfig {
             ScenarioKind::UavMbs => Box::new(UavMbs::new(
                 self.uav_mbs.clone(),
                 self.max_steps,
+                self.integrator,
+                self.action_sign,
+            )),
+            ScenarioKind::SimpleTag => Box::new(SimpleTag::new(
+                &self.simple_tag,
+                self.integrator,
+                self.action_sign,
+            )),
+            ScenarioKind::SimpleAdversary => Box::new(SimpleAdversary::new(
+                &self.simple_adversary,
                 self.integrator,
                 self.action_sign,
             )),
@@ -525,6 +543,30 @@ impl RunConfig {
                 }
                 if w.num_forests > 16 {
                     return err("env.simple_world_comm.num_forests", "at most 16".into());
+                }
+            }
+            ScenarioKind::SimpleTag => {
+                let t = &e.simple_tag;
+                for (key, v, min) in [
+                    ("num_good", t.num_good, 1),
+                    ("num_adversaries", t.num_adversaries, 1),
+                    ("num_obstacles", t.num_obstacles, 0),
+                ] {
+                    if v < min || v > 16 {
+                        return err(
+                            &format!("env.simple_tag.{key}"),
+                            format!("{v} is outside {min}..=16"),
+                        );
+                    }
+                }
+            }
+            ScenarioKind::SimpleAdversary => {
+                let n = e.simple_adversary.n_good;
+                if !(1..=16).contains(&n) {
+                    return err(
+                        "env.simple_adversary.n_good",
+                        format!("{n} is outside 1..=16"),
+                    );
                 }
             }
             ScenarioKind::UavMbs => {

@@ -7,7 +7,9 @@ use serde_json::Value;
 
 use crate::env::Env;
 use crate::env::scenario::Scenario;
+use crate::env::scenarios::simple_adversary::{AdversaryParams, SimpleAdversary};
 use crate::env::scenarios::simple_spread::{BenchmarkCount, SimpleSpread, SpreadReward};
+use crate::env::scenarios::simple_tag::SimpleTag;
 use crate::env::scenarios::simple_world_comm::{FoodSign, SimpleWorldComm};
 use crate::env::world::{ActionSign, Integrator};
 
@@ -186,10 +188,27 @@ fn scenario_of(t: &Trace, d: &Value) -> Result<(Box<dyn Scenario>, usize, bool),
             integrator,
             action_sign,
         }),
+        "simple_tag" => Box::new(SimpleTag {
+            num_good: opt("num_good", 1)?,
+            num_adversaries: opt("num_adversaries", 3)?,
+            num_obstacles: opt("num_obstacles", 2)?,
+            integrator,
+            action_sign,
+        }),
+        "simple_adversary" => Box::new(SimpleAdversary::new(
+            &AdversaryParams {
+                n_good: opt("N", 2)?,
+                original_reward: original,
+            },
+            integrator,
+            action_sign,
+        )),
         _ => {
             return Err(t.err(
                 "env.module",
-                format!("scenario {module:?} is not supported (supported: simple_spread, simple_world_comm)"),
+                format!(
+                    "scenario {module:?} is not supported (supported: simple_spread, simple_world_comm, simple_tag, simple_adversary)"
+                ),
             ));
         }
     };
@@ -330,6 +349,31 @@ pub fn check_file(path: &Path) -> Result<Report, TraceError> {
     let mut flags_ok = true;
     let initial = t.get(&d, "initial.state")?;
     load_state(&mut env, initial, "initial.state")?;
+    if env.spec().scenario == "simple_adversary" {
+        // the goal is not recorded: it is the landmark a good agent's first observation
+        // (goal − own position) points at
+        let obs = t.vec(&d, &format!("initial.obs_f64.{}", names[1]))?;
+        let me = env.world.entities[1].pos;
+        let n = env.world.n_agents();
+        let goal = (0..n_lm)
+            .find(|&l| {
+                let p = env.world.entities[n + l].pos;
+                p[0] - me[0] == obs[0] && p[1] - me[1] == obs[1]
+            })
+            .ok_or_else(|| {
+                t.err(
+                    "initial.obs_f64",
+                    "no landmark is where the good agent's goal observation points",
+                )
+            })?;
+        if let Some(adv) = env
+            .scenario_mut()
+            .as_any_mut()
+            .and_then(|s| s.downcast_mut::<SimpleAdversary>())
+        {
+            adv.goal = goal;
+        }
+    }
     env.observe();
     for (i, name) in names.iter().enumerate() {
         dev(

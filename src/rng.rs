@@ -25,6 +25,9 @@ pub struct Pcg64 {
     state: u128,
     #[serde(with = "u128_str")]
     inc: u128,
+    /// numpy's buffered upper half of a u64, for the next 32-bit draw.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    buf32: Option<u32>,
 }
 
 mod u128_str {
@@ -96,6 +99,7 @@ impl Pcg64 {
         let mut rng = Self {
             state: 0,
             inc: (initseq << 1) | 1,
+            buf32: None,
         };
         rng.step();
         rng.state = rng.state.wrapping_add(initstate);
@@ -129,6 +133,30 @@ impl Pcg64 {
     #[inline]
     pub fn next_f32(&mut self) -> f32 {
         (self.next_u64() >> 40) as f32 * (1.0 / 16_777_216.0)
+    }
+
+    /// numpy's `next_uint32`: the buffered upper half of the last u64 if there is one, else
+    /// the lower half of a fresh u64 (buffering its upper half).
+    pub fn next_u32_numpy(&mut self) -> u32 {
+        if let Some(u) = self.buf32.take() {
+            return u;
+        }
+        let x = self.next_u64();
+        self.buf32 = Some((x >> 32) as u32);
+        x as u32
+    }
+
+    /// numpy `Generator.integers(n)` / `choice` of `n` items (0 < n < 2^32): Lemire's method
+    /// on buffered 32-bit draws (`mpe-spec.md` §2.3).
+    pub fn integers_u32(&mut self, n: u32) -> u32 {
+        let mut m = self.next_u32_numpy() as u64 * n as u64;
+        if (m as u32) < n {
+            let threshold = n.wrapping_neg() % n;
+            while (m as u32) < threshold {
+                m = self.next_u32_numpy() as u64 * n as u64;
+            }
+        }
+        (m >> 32) as u32
     }
 
     /// Uniform integer in `0..n` (n > 0), Lemire's method on 64 bits without bias.
@@ -178,6 +206,28 @@ mod tests {
             seen[rng.below(7) as usize] += 1;
         }
         assert!(seen.iter().all(|&c| c > 800 && c < 1200), "{seen:?}");
+    }
+
+    #[test]
+    fn buffered_32_bit_draws_match_numpy() {
+        // numpy: rng = default_rng(5); integers(2), random(), integers(2), integers(3),
+        // choice(5) -> [1, 0.8079407897364937, 1, 1, 2]; and integers(7) six times from a
+        // fresh default_rng(5) -> [4, 5, 0, 5, 3, 3]
+        let mut r = Pcg64::from_seed_u64(5);
+        assert_eq!(r.integers_u32(2), 1);
+        assert_eq!(r.next_double(), 0.8079407897364937);
+        assert_eq!(
+            [r.integers_u32(2), r.integers_u32(3), r.integers_u32(5)],
+            [1, 1, 2]
+        );
+        let mut r = Pcg64::from_seed_u64(5);
+        let v: Vec<u32> = (0..6).map(|_| r.integers_u32(7)).collect();
+        assert_eq!(v, [4, 5, 0, 5, 3, 3]);
+        // the buffered half survives a checkpoint
+        let mut r = Pcg64::from_seed_u64(8);
+        r.integers_u32(2);
+        let mut back: Pcg64 = serde_json::from_str(&serde_json::to_string(&r).unwrap()).unwrap();
+        assert_eq!(back.integers_u32(1000), r.integers_u32(1000));
     }
 
     #[test]

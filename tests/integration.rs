@@ -27,3 +27,6 @@ mod fuzz;
 
 #[path = "it/uav.rs"]
 mod uav;
+
+#[path = "it/configs.rs"]
+mod configs;

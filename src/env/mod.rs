@@ -127,6 +127,10 @@ impl Env {
         self.scenario.as_ref()
     }
 
+    pub fn scenario_mut(&mut self) -> &mut dyn Scenario {
+        self.scenario.as_mut()
+    }
+
     /// The reset RNG (saved in checkpoints).
     pub fn rng(&self) -> &Pcg64 {
         &self.rng

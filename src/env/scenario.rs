@@ -46,6 +46,11 @@ pub trait Scenario: Send + Sync {
     fn metric_defs(&self) -> &'static [(&'static str, Agg)];
     /// Per-step metric values for the current state and the rewards just computed.
     fn step_metrics(&self, world: &World, rewards: &[f64], out: &mut [f64]);
+    /// The scenario itself, for tools that set per-episode state a trace records (the
+    /// conformance check sets simple_adversary's goal).
+    fn as_any_mut(&mut self) -> Option<&mut dyn std::any::Any> {
+        None
+    }
 }
 
 /// Write `pos_b − pos_a` (two values) at `out[..2]`, returning the rest of `out`.

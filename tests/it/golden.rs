@@ -44,6 +44,16 @@ fn seeded_resets_reproduce_the_recorded_initial_states() {
                 "scenario = \"simple_spread\"\n[env.simple_spread]\nn_agents = {}\n",
                 kw["N"]
             )
+        } else if module.contains("simple_tag") {
+            format!(
+                "scenario = \"simple_tag\"\n[env.simple_tag]\nnum_good = {}\nnum_adversaries = {}\nnum_obstacles = {}\n",
+                kw["num_good"], kw["num_adversaries"], kw["num_obstacles"]
+            )
+        } else if module.contains("simple_adversary") {
+            format!(
+                "scenario = \"simple_adversary\"\n[env.simple_adversary]\nn_good = {}\n",
+                kw["N"]
+            )
         } else {
             let mut t = "scenario = \"simple_world_comm\"\n[env.simple_world_comm]\n".to_string();
             for k in [
@@ -86,6 +96,16 @@ fn seeded_resets_reproduce_the_recorded_initial_states() {
                 f.display()
             );
         }
+        // and the observations (simple_adversary's: the goal drawn first, too)
+        for (i, name) in d["agent_order"].as_array().unwrap().iter().enumerate() {
+            let want: Vec<f64> = d["initial"]["obs_f64"][name.as_str().unwrap()]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect();
+            assert_eq!(env.obs(i).to_vec(), want, "{}: agent {i}", f.display());
+        }
     }
 }
 
@@ -112,7 +132,7 @@ fn an_unsupported_scenario_is_a_clear_error() {
     let src = root().join("tests/golden/simple_spread_v3_seed0.json");
     let mut d: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(src).unwrap()).unwrap();
-    d["env"]["module"] = serde_json::json!("mpe2.simple_tag_v3");
+    d["env"]["module"] = serde_json::json!("mpe2.simple_crypto_v3");
     let p = dir.path().join("tag.json");
     std::fs::write(&p, serde_json::to_string(&d).unwrap()).unwrap();
     let e = check_file(&p).unwrap_err().to_string();

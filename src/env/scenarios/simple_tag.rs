@@ -1,0 +1,219 @@
+//! Predator–prey (`simple_tag`, `mpe-spec.md` §3.3).
+//!
+//! Adversaries (indices first) chase good agents around colliding obstacles. Every adversary
+//! gets +10 for each colliding (good, adversary) pair in the world; a good agent loses 10 per
+//! adversary touching it and pays MPE's boundary penalty. Original MPE and MPE2 differ only in
+//! the integrator and the action sign.
+
+use crate::env::scenario::{Agg, Scenario, bound, place_uniform, put_rel, put2};
+use crate::env::world::{ActionSign, Entity, Integrator, World};
+use crate::rng::Pcg64;
+
+const ADVERSARY_SIZE: f64 = 0.075;
+const GOOD_SIZE: f64 = 0.05;
+const ADVERSARY_ACCEL: f64 = 3.0;
+const GOOD_ACCEL: f64 = 4.0;
+const ADVERSARY_MAX_SPEED: f64 = 1.0;
+const GOOD_MAX_SPEED: f64 = 1.3;
+const OBSTACLE_SIZE: f64 = 0.2;
+/// Obstacles are placed in `U(−0.9, 0.9)²`.
+const OBSTACLE_RANGE: f64 = 0.9;
+/// Reward per colliding (good, adversary) pair.
+const CATCH_REWARD: f64 = 10.0;
+const DIM_C: usize = 2;
+
+/// The scenario's parameters, exactly as `[env.simple_tag]` in a config (MPE's defaults).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TagParams {
+    pub num_good: usize,
+    pub num_adversaries: usize,
+    pub num_obstacles: usize,
+}
+
+impl Default for TagParams {
+    fn default() -> Self {
+        Self {
+            num_good: 1,
+            num_adversaries: 3,
+            num_obstacles: 2,
+        }
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct SimpleTag {
+    pub num_good: usize,
+    pub num_adversaries: usize,
+    pub num_obstacles: usize,
+    pub integrator: Integrator,
+    pub action_sign: ActionSign,
+}
+
+impl SimpleTag {
+    pub fn new(p: &TagParams, integrator: Integrator, action_sign: ActionSign) -> Self {
+        Self {
+            num_good: p.num_good,
+            num_adversaries: p.num_adversaries,
+            num_obstacles: p.num_obstacles,
+            integrator,
+            action_sign,
+        }
+    }
+
+    fn n_agents(&self) -> usize {
+        self.num_good + self.num_adversaries
+    }
+    fn is_adversary(&self, i: usize) -> bool {
+        i < self.num_adversaries
+    }
+    fn adversaries(&self) -> std::ops::Range<usize> {
+        0..self.num_adversaries
+    }
+    fn goods(&self) -> std::ops::Range<usize> {
+        self.num_adversaries..self.n_agents()
+    }
+    /// Colliding (good, adversary) pairs in the world.
+    fn caught(&self, world: &World) -> usize {
+        self.goods()
+            .map(|g| {
+                self.adversaries()
+                    .filter(|&a| world.is_collision(g, a))
+                    .count()
+            })
+            .sum()
+    }
+}
+
+impl Scenario for SimpleTag {
+    fn name(&self) -> &'static str {
+        "simple_tag"
+    }
+
+    fn make_world(&self) -> World {
+        let agents = (0..self.n_agents())
+            .map(|i| {
+                let adv = self.is_adversary(i);
+                let mut e = Entity::agent(
+                    &self.agent_names()[i],
+                    if adv { ADVERSARY_SIZE } else { GOOD_SIZE },
+                );
+                e.accel = Some(if adv { ADVERSARY_ACCEL } else { GOOD_ACCEL });
+                e.max_speed = Some(if adv {
+                    ADVERSARY_MAX_SPEED
+                } else {
+                    GOOD_MAX_SPEED
+                });
+                (e, true)
+            })
+            .collect();
+        let landmarks = (0..self.num_obstacles)
+            .map(|i| Entity::landmark(format!("landmark {i}"), OBSTACLE_SIZE, true))
+            .collect();
+        World::new(agents, landmarks, DIM_C, self.integrator, self.action_sign)
+    }
+
+    fn agent_names(&self) -> Vec<String> {
+        (0..self.n_agents())
+            .map(|i| {
+                if self.is_adversary(i) {
+                    format!("adversary_{i}")
+                } else {
+                    format!("agent_{}", i - self.num_adversaries)
+                }
+            })
+            .collect()
+    }
+
+    fn groups(&self) -> Vec<Vec<usize>> {
+        vec![self.adversaries().collect(), self.goods().collect()]
+    }
+
+    fn teams(&self) -> Vec<(&'static str, Vec<usize>)> {
+        vec![
+            ("adversaries", self.adversaries().collect()),
+            ("good", self.goods().collect()),
+        ]
+    }
+
+    fn reset(&mut self, world: &mut World, rng: &mut Pcg64) {
+        let n = self.n_agents();
+        place_uniform(world, 0..n, -1.0, 1.0, rng);
+        let r = OBSTACLE_RANGE;
+        place_uniform(world, n..world.entities.len(), -r, r, rng);
+        world.zero_motion();
+    }
+
+    fn obs_dim(&self, world: &World, agent: usize) -> usize {
+        let goods_seen = self.num_good - usize::from(!self.is_adversary(agent));
+        4 + 2 * world.landmarks().len() + 2 * (self.n_agents() - 1) + 2 * goods_seen
+    }
+
+    /// Own velocity and position, obstacles and other agents relative to it, then the other
+    /// good agents' velocities.
+    fn observation(&self, world: &World, agent: usize, out: &mut [f64]) {
+        let me = &world.entities[agent];
+        let mut rest = put2(out, me.vel);
+        rest = put2(rest, me.pos);
+        for l in world.landmarks() {
+            rest = put_rel(rest, me.pos, l.pos);
+        }
+        for o in (0..self.n_agents()).filter(|&o| o != agent) {
+            rest = put_rel(rest, me.pos, world.entities[o].pos);
+        }
+        for o in self.goods().filter(|&o| o != agent) {
+            rest = put2(rest, world.entities[o].vel);
+        }
+    }
+
+    fn rewards(&self, world: &World, out: &mut [f64]) {
+        let caught = self.caught(world);
+        for (i, r) in out.iter_mut().enumerate() {
+            *r = if self.is_adversary(i) {
+                let mut r = 0.0;
+                for _ in 0..caught {
+                    r += CATCH_REWARD;
+                }
+                r
+            } else {
+                let mut r = 0.0;
+                for a in self.adversaries() {
+                    if world.is_collision(a, i) {
+                        r -= CATCH_REWARD;
+                    }
+                }
+                for p in 0..2 {
+                    r -= bound(world.entities[i].pos[p].abs());
+                }
+                r
+            };
+        }
+    }
+
+    fn benchmark(&self, world: &World, agent: usize) -> Vec<f64> {
+        let hits = if self.is_adversary(agent) {
+            self.goods()
+                .filter(|&g| world.is_collision(g, agent))
+                .count()
+        } else {
+            0
+        };
+        vec![hits as f64]
+    }
+
+    fn metric_defs(&self) -> &'static [(&'static str, Agg)] {
+        &[
+            ("caught", Agg::Sum),
+            ("good_reward", Agg::Mean),
+            ("adversary_reward", Agg::Mean),
+        ]
+    }
+
+    /// caught: colliding (good, adversary) pairs; each team's mean reward per agent and step.
+    fn step_metrics(&self, world: &World, rewards: &[f64], out: &mut [f64]) {
+        let na = self.num_adversaries;
+        out[0] = self.caught(world) as f64;
+        out[1] = rewards[na..].iter().sum::<f64>() / self.num_good as f64;
+        out[2] = rewards[..na].iter().sum::<f64>() / na as f64;
+    }
+}
