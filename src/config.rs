@@ -8,13 +8,11 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::algo::per::PerConfig;
-use crate::algo::schedule::EaConfig;
-use crate::augment::Groups;
+use crate::augment::{Groups, PermutationMode};
 use crate::env::scenarios::simple_adversary::{AdversaryParams, SimpleAdversary};
-use crate::env::scenarios::simple_spread::{BenchmarkCount, SimpleSpread, SpreadReward};
+use crate::env::scenarios::simple_spread::{SimpleSpread, SpreadParams};
 use crate::env::scenarios::simple_tag::{SimpleTag, TagParams};
-use crate::env::scenarios::simple_world_comm::{FoodSign, SimpleWorldComm};
+use crate::env::scenarios::simple_world_comm::{SimpleWorldComm, WorldCommParams};
 use crate::env::scenarios::uav_mbs::{UavMbs, UavParams};
 use crate::env::world::{ActionSign, Integrator};
 use crate::env::{Env, EnvSpec, scenario::Scenario};
@@ -69,61 +67,6 @@ pub enum AlgoKind {
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct SpreadConfig {
-    /// Agents (and landmarks).
-    pub n_agents: usize,
-    /// `original`, `mpe2` or `paper`.
-    pub reward: SpreadReward,
-    /// Weight of the local term in the `mpe2` reward.
-    pub local_ratio: f64,
-    /// Benchmark collision count includes the self pair (MPE); false = mpe2 1.1.
-    pub benchmark_self: bool,
-}
-
-impl Default for SpreadConfig {
-    fn default() -> Self {
-        Self {
-            n_agents: 3,
-            reward: SpreadReward::Paper,
-            local_ratio: 0.5,
-            benchmark_self: true,
-        }
-    }
-}
-
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct WorldCommConfig {
-    pub num_good: usize,
-    pub num_adversaries: usize,
-    pub num_obstacles: usize,
-    pub num_food: usize,
-    pub num_forests: usize,
-    /// Team reward per caught prey (MPE: 5, paper: 10).
-    pub catch_reward: f64,
-    /// Reward per food item touched.
-    pub food_reward: f64,
-    /// Use the original MPE's `+0.05·distance` food term (a sign bug) instead of `−`.
-    pub original_food_sign: bool,
-}
-
-impl Default for WorldCommConfig {
-    fn default() -> Self {
-        Self {
-            num_good: 2,
-            num_adversaries: 4,
-            num_obstacles: 1,
-            num_food: 2,
-            num_forests: 2,
-            catch_reward: 5.0,
-            food_reward: 2.0,
-            original_food_sign: false,
-        }
-    }
-}
-
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EnvConfig {
     /// `simple_spread`, `simple_world_comm`, `uav_mbs`, `simple_tag` or `simple_adversary`.
@@ -138,9 +81,9 @@ pub struct EnvConfig {
     #[serde(default = "default_max_steps")]
     pub max_steps: usize,
     #[serde(default)]
-    pub simple_spread: SpreadConfig,
+    pub simple_spread: SpreadParams,
     #[serde(default)]
-    pub simple_world_comm: WorldCommConfig,
+    pub simple_world_comm: WorldCommParams,
     #[serde(default)]
     pub uav_mbs: UavParams,
     #[serde(default)]
@@ -162,40 +105,16 @@ fn default_max_steps() -> usize {
 impl EnvConfig {
     pub fn scenario(&self) -> Box<dyn Scenario> {
         match self.scenario {
-            ScenarioKind::SimpleSpread => {
-                let c = &self.simple_spread;
-                Box::new(SimpleSpread {
-                    n_agents: c.n_agents,
-                    reward: c.reward,
-                    local_ratio: c.local_ratio,
-                    benchmark_count: if c.benchmark_self {
-                        BenchmarkCount::WithSelf
-                    } else {
-                        BenchmarkCount::WithoutSelf
-                    },
-                    integrator: self.integrator,
-                    action_sign: self.action_sign,
-                })
-            }
-            ScenarioKind::SimpleWorldComm => {
-                let c = &self.simple_world_comm;
-                Box::new(SimpleWorldComm {
-                    num_good: c.num_good,
-                    num_adversaries: c.num_adversaries,
-                    num_obstacles: c.num_obstacles,
-                    num_food: c.num_food,
-                    num_forests: c.num_forests,
-                    catch_reward: c.catch_reward,
-                    food_reward: c.food_reward,
-                    food_sign: if c.original_food_sign {
-                        FoodSign::Original
-                    } else {
-                        FoodSign::Fixed
-                    },
-                    integrator: self.integrator,
-                    action_sign: self.action_sign,
-                })
-            }
+            ScenarioKind::SimpleSpread => Box::new(SimpleSpread::new(
+                &self.simple_spread,
+                self.integrator,
+                self.action_sign,
+            )),
+            ScenarioKind::SimpleWorldComm => Box::new(SimpleWorldComm::new(
+                &self.simple_world_comm,
+                self.integrator,
+                self.action_sign,
+            )),
             ScenarioKind::UavMbs => Box::new(UavMbs::new(
                 self.uav_mbs.clone(),
                 self.max_steps,
@@ -218,6 +137,77 @@ impl EnvConfig {
     /// A fresh environment seeded with `seed`.
     pub fn make(&self, seed: u64) -> Env {
         Env::new(self.scenario(), self.max_steps, seed)
+    }
+}
+
+/// Which minibatch the E extra updates permute.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EaMinibatch {
+    /// A freshly sampled minibatch per extra update (the paper's reading).
+    Fresh,
+    /// The agent's own minibatch of its ordinary update, re-permuted each time.
+    Own,
+}
+
+/// Experience Augmentation settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EaConfig {
+    /// E: extra updates per agent per interval on shuffled experience (0 = plain MADDPG).
+    pub times: usize,
+    /// `per_sample` (each sample its own σ) or `per_batch`.
+    pub permutation: PermutationMode,
+    /// Allow σ = identity among the shuffles.
+    pub include_identity: bool,
+    /// `fresh` minibatches for the extra updates, or the agent's `own`.
+    pub minibatch: EaMinibatch,
+    /// Override of the scenario's homogeneous groups (agent indices); must be homogeneous.
+    pub groups: Option<Vec<Vec<usize>>>,
+    /// Permute only the groups of the agent's own team (opponents stay in place).
+    pub own_team: bool,
+}
+
+impl Default for EaConfig {
+    fn default() -> Self {
+        Self {
+            times: 0,
+            permutation: PermutationMode::PerSample,
+            include_identity: false,
+            minibatch: EaMinibatch::Fresh,
+            groups: None,
+            own_team: false,
+        }
+    }
+}
+
+/// PER settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PerConfig {
+    /// Use prioritized replay.
+    pub enabled: bool,
+    /// Priority exponent α.
+    pub alpha: f64,
+    /// Initial importance exponent β, annealed linearly to 1 over the run.
+    pub beta0: f64,
+    /// Added to |δ| so no transition gets zero priority.
+    pub eps: f64,
+    /// Episodes over which β anneals to 1. Unset in a config: the run's `train.episodes`,
+    /// fixed when the run starts, so extending a run (`--resume --episodes N`) keeps β's
+    /// schedule and continues at β = 1 past it.
+    pub anneal_episodes: Option<usize>,
+}
+
+impl Default for PerConfig {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            alpha: 0.6,
+            beta0: 0.4,
+            eps: 1e-6,
+            anneal_episodes: None,
+        }
     }
 }
 

@@ -16,54 +16,12 @@
 //! | repeat4      | 100         | 4       | yes    | 0  |
 //! | eaE          | 100         | 1       | no     | E  |
 
-use serde::{Deserialize, Serialize};
-
 use crate::algo::maddpg::{Maddpg, NonFinite, UpdateStats};
 use crate::algo::per::Prioritized;
-use crate::augment::{Groups, PermutationMode, sample_slots};
+use crate::augment::{Groups, sample_slots};
 use crate::buffer::{Minibatch, ReplayBuffer};
+use crate::config::{EaConfig, EaMinibatch};
 use crate::rng::Pcg64;
-
-/// Which minibatch the E extra updates permute.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum EaMinibatch {
-    /// A freshly sampled minibatch per extra update (the paper's reading).
-    Fresh,
-    /// The agent's own minibatch of its ordinary update, re-permuted each time.
-    Own,
-}
-
-/// Experience Augmentation settings.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct EaConfig {
-    /// E: extra updates per agent per interval on shuffled experience (0 = plain MADDPG).
-    pub times: usize,
-    /// `per_sample` (each sample its own σ) or `per_batch`.
-    pub permutation: PermutationMode,
-    /// Allow σ = identity among the shuffles.
-    pub include_identity: bool,
-    /// `fresh` minibatches for the extra updates, or the agent's `own`.
-    pub minibatch: EaMinibatch,
-    /// Override of the scenario's homogeneous groups (agent indices); must be homogeneous.
-    pub groups: Option<Vec<Vec<usize>>>,
-    /// Permute only the groups of the agent's own team (opponents stay in place).
-    pub own_team: bool,
-}
-
-impl Default for EaConfig {
-    fn default() -> Self {
-        Self {
-            times: 0,
-            permutation: PermutationMode::PerSample,
-            include_identity: false,
-            minibatch: EaMinibatch::Fresh,
-            groups: None,
-            own_team: false,
-        }
-    }
-}
 
 /// The per-interval update plan, with its scratch buffers. Every agent has its own EA
 /// settings, groups and PER switch (its team's learner); the ordinary updates are common.

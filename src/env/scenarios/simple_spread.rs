@@ -42,6 +42,31 @@ pub enum BenchmarkCount {
     WithoutSelf,
 }
 
+/// The scenario's parameters, exactly as `[env.simple_spread]` in a config.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SpreadParams {
+    /// Agents (and landmarks).
+    pub n_agents: usize,
+    /// `original`, `mpe2` or `paper`.
+    pub reward: SpreadReward,
+    /// Weight of the local term in the `mpe2` reward.
+    pub local_ratio: f64,
+    /// Benchmark collision count includes the self pair (MPE); false = mpe2 1.1.
+    pub benchmark_self: bool,
+}
+
+impl Default for SpreadParams {
+    fn default() -> Self {
+        Self {
+            n_agents: 3,
+            reward: SpreadReward::Paper,
+            local_ratio: 0.5,
+            benchmark_self: true,
+        }
+    }
+}
+
 #[derive(Clone, Debug)]
 pub struct SimpleSpread {
     pub n_agents: usize,
@@ -53,6 +78,21 @@ pub struct SimpleSpread {
 }
 
 impl SimpleSpread {
+    pub fn new(p: &SpreadParams, integrator: Integrator, action_sign: ActionSign) -> Self {
+        Self {
+            n_agents: p.n_agents,
+            reward: p.reward,
+            local_ratio: p.local_ratio,
+            benchmark_count: if p.benchmark_self {
+                BenchmarkCount::WithSelf
+            } else {
+                BenchmarkCount::WithoutSelf
+            },
+            integrator,
+            action_sign,
+        }
+    }
+
     /// `C_i`: agents colliding with `i`, self included when `with_self`.
     fn collisions(&self, world: &World, i: usize, with_self: bool) -> usize {
         (0..self.n_agents)

@@ -30,6 +30,39 @@ pub enum FoodSign {
     Fixed,
 }
 
+/// The scenario's parameters, exactly as `[env.simple_world_comm]` in a config (MPE's
+/// defaults; the paper's variant sets `num_forests = 1`, `catch_reward = 10`).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WorldCommParams {
+    pub num_good: usize,
+    pub num_adversaries: usize,
+    pub num_obstacles: usize,
+    pub num_food: usize,
+    pub num_forests: usize,
+    /// Team reward per caught prey (MPE: 5, paper: 10).
+    pub catch_reward: f64,
+    /// Reward per food item touched.
+    pub food_reward: f64,
+    /// Use the original MPE's `+0.05·distance` food term (a sign bug) instead of `−`.
+    pub original_food_sign: bool,
+}
+
+impl Default for WorldCommParams {
+    fn default() -> Self {
+        Self {
+            num_good: 2,
+            num_adversaries: 4,
+            num_obstacles: 1,
+            num_food: 2,
+            num_forests: 2,
+            catch_reward: 5.0,
+            food_reward: 2.0,
+            original_food_sign: false,
+        }
+    }
+}
+
 #[derive(Clone, Debug)]
 pub struct SimpleWorldComm {
     pub num_good: usize,
@@ -47,6 +80,25 @@ pub struct SimpleWorldComm {
 }
 
 impl SimpleWorldComm {
+    pub fn new(p: &WorldCommParams, integrator: Integrator, action_sign: ActionSign) -> Self {
+        Self {
+            num_good: p.num_good,
+            num_adversaries: p.num_adversaries,
+            num_obstacles: p.num_obstacles,
+            num_food: p.num_food,
+            num_forests: p.num_forests,
+            catch_reward: p.catch_reward,
+            food_reward: p.food_reward,
+            food_sign: if p.original_food_sign {
+                FoodSign::Original
+            } else {
+                FoodSign::Fixed
+            },
+            integrator,
+            action_sign,
+        }
+    }
+
     fn n_agents(&self) -> usize {
         self.num_good + self.num_adversaries
     }
