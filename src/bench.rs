@@ -27,11 +27,10 @@ pub struct BenchReport {
     /// Microseconds to sample and gather one minibatch from a full 10^6-slot buffer.
     pub sample_uniform_us: Stat,
     pub sample_per_us: Stat,
-    /// Checkpoint cost per buffer size (`--checkpoint`).
-    pub checkpoint: Vec<CheckpointCost>,
 }
 
-/// Writing (and resuming from) one checkpoint whose new buffer segment holds `transitions`.
+/// Writing (and resuming from) one checkpoint whose new buffer segment holds `transitions`
+/// (`eamarl bench --checkpoint`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CheckpointCost {
     pub transitions: usize,
@@ -63,6 +62,18 @@ impl Stat {
     }
 }
 
+impl CheckpointCost {
+    pub fn line(&self) -> String {
+        format!(
+            "checkpoint with {:>8} new transitions: {:>9.1} ms to write, {:>9.1} ms to verify and resume, {:.1} MB\n",
+            self.transitions,
+            self.save_ms.median,
+            self.restore_ms.median,
+            self.bytes as f64 / 1e6
+        )
+    }
+}
+
 impl BenchReport {
     pub fn table(&self) -> String {
         format!(
@@ -86,19 +97,7 @@ impl BenchReport {
             self.sample_uniform_us.median,
             self.sample_per_us.median,
             self.sample_per_us.median / self.sample_uniform_us.median,
-        ) + &self
-            .checkpoint
-            .iter()
-            .map(|c| {
-                format!(
-                    "checkpoint, {:>8} new transitions  {:>11.1} ms save, {:.1} ms resume, {:.1} MB\n",
-                    c.transitions,
-                    c.save_ms.median,
-                    c.restore_ms.median,
-                    c.bytes as f64 / 1e6
-                )
-            })
-            .collect::<String>()
+        )
     }
 }
 
@@ -112,8 +111,6 @@ pub struct BenchSizes {
     pub train_episodes: usize,
     pub sample_slots: usize,
     pub sample_draws: usize,
-    /// Buffer sizes at which to measure a checkpoint (empty: none).
-    pub checkpoint_transitions: Vec<usize>,
 }
 
 impl Default for BenchSizes {
@@ -126,7 +123,6 @@ impl Default for BenchSizes {
             train_episodes: 200,
             sample_slots: 1_000_000,
             sample_draws: 200,
-            checkpoint_transitions: Vec::new(),
         }
     }
 }
@@ -217,11 +213,6 @@ pub fn bench(cfg: &RunConfig, label: &str, sizes: &BenchSizes) -> Result<BenchRe
     let ea_per_1000 = training_speed(&mut ea, sizes)?;
     drop(ea);
     let (uniform_us, per_us) = sampling_speed(cfg, sizes);
-    let checkpoint = sizes
-        .checkpoint_transitions
-        .iter()
-        .map(|&n| checkpoint_cost(cfg, n, sizes.repeats))
-        .collect();
     Ok(BenchReport {
         config: label.to_string(),
         device: format!("{:?}", cfg.device).to_lowercase(),
@@ -233,7 +224,6 @@ pub fn bench(cfg: &RunConfig, label: &str, sizes: &BenchSizes) -> Result<BenchRe
         ea3_s_per_1000_episodes: ea_per_1000,
         sample_uniform_us: uniform_us,
         sample_per_us: per_us,
-        checkpoint,
     })
 }
 
@@ -253,7 +243,7 @@ fn training_speed(tr: &mut Trainer, sizes: &BenchSizes) -> Result<Stat, Diverged
 
 /// Cost of one checkpoint whose buffer segment holds `n` new transitions (and of resuming
 /// from it): `n` synthetic transitions are pushed into a trainer, then saved and restored.
-fn checkpoint_cost(cfg: &RunConfig, n: usize, repeats: usize) -> CheckpointCost {
+pub fn checkpoint_cost(cfg: &RunConfig, n: usize, repeats: usize) -> CheckpointCost {
     let mut c = cfg.clone();
     c.algo.buffer_capacity = c.algo.buffer_capacity.max(n);
     c.train.save_buffer = true;

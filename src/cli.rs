@@ -114,7 +114,8 @@ pub enum Command {
         /// Repeats per measurement (the median is reported).
         #[arg(long, default_value_t = 5)]
         repeats: usize,
-        /// Also measure a checkpoint (save and resume) at 10^5 and 10^6 new transitions.
+        /// Measure only a checkpoint (write, verify + resume, size) at 10^5 and 10^6 new
+        /// transitions.
         #[arg(long)]
         checkpoint: bool,
         /// Print JSON instead of a table.

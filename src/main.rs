@@ -190,13 +190,22 @@ fn run(cli: Cli) -> Result<(), Error> {
             if repeats == 0 {
                 return Err(Error::Usage("--repeats must be at least 1".into()));
             }
+            if checkpoint {
+                let costs = eamarl::on_worker(cfg.threads, || {
+                    [100_000, 1_000_000].map(|n| eamarl::bench::checkpoint_cost(&cfg, n, repeats))
+                })?;
+                if json {
+                    println!(
+                        "{}",
+                        serde_json::to_string_pretty(&costs).expect("costs serialise")
+                    );
+                } else {
+                    costs.iter().for_each(|c| print!("{}", c.line()));
+                }
+                return Ok(());
+            }
             let sizes = eamarl::bench::BenchSizes {
                 repeats,
-                checkpoint_transitions: if checkpoint {
-                    vec![100_000, 1_000_000]
-                } else {
-                    Vec::new()
-                },
                 ..Default::default()
             };
             let label = config.display().to_string();

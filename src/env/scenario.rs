@@ -1,6 +1,6 @@
 //! The scenario interface and the geometry helpers every scenario shares.
 
-use super::world::World;
+use super::world::{Entity, World};
 use crate::rng::Pcg64;
 
 /// How a per-step metric is folded into an episode value.
@@ -91,6 +91,32 @@ pub fn min_dist(world: &World, target: usize, among: impl IntoIterator<Item = us
         .into_iter()
         .map(|a| world.dist(a, target))
         .fold(f64::INFINITY, f64::min)
+}
+
+/// A movable, colliding agent body with its own size, sensitivity and top speed (the
+/// predator–prey scenarios' adversaries and good agents).
+pub fn body(name: &str, size: f64, accel: f64, max_speed: f64) -> Entity {
+    Entity {
+        accel: Some(accel),
+        max_speed: Some(max_speed),
+        ..Entity::agent(name, size)
+    }
+}
+
+/// Colliding (good, adversary) pairs in the world.
+pub fn colliding_pairs(
+    world: &World,
+    goods: std::ops::Range<usize>,
+    adversaries: std::ops::Range<usize>,
+) -> usize {
+    goods
+        .map(|g| {
+            adversaries
+                .clone()
+                .filter(|&a| world.is_collision(g, a))
+                .count()
+        })
+        .sum()
 }
 
 /// MPE's boundary penalty for one coordinate's magnitude.

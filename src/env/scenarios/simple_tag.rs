@@ -5,7 +5,9 @@
 //! adversary touching it and pays MPE's boundary penalty. Original MPE and MPE2 differ only in
 //! the integrator and the action sign.
 
-use crate::env::scenario::{Agg, Scenario, bound, place_uniform, put_rel, put2};
+use crate::env::scenario::{
+    Agg, Scenario, body, bound, colliding_pairs, place_uniform, put_rel, put2,
+};
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
 
@@ -75,13 +77,7 @@ impl SimpleTag {
     }
     /// Colliding (good, adversary) pairs in the world.
     fn caught(&self, world: &World) -> usize {
-        self.goods()
-            .map(|g| {
-                self.adversaries()
-                    .filter(|&a| world.is_collision(g, a))
-                    .count()
-            })
-            .sum()
+        colliding_pairs(world, self.goods(), self.adversaries())
     }
 }
 
@@ -93,18 +89,12 @@ impl Scenario for SimpleTag {
     fn make_world(&self) -> World {
         let agents = (0..self.n_agents())
             .map(|i| {
-                let adv = self.is_adversary(i);
-                let mut e = Entity::agent(
-                    &self.agent_names()[i],
-                    if adv { ADVERSARY_SIZE } else { GOOD_SIZE },
-                );
-                e.accel = Some(if adv { ADVERSARY_ACCEL } else { GOOD_ACCEL });
-                e.max_speed = Some(if adv {
-                    ADVERSARY_MAX_SPEED
+                let e = if self.is_adversary(i) {
+                    (ADVERSARY_SIZE, ADVERSARY_ACCEL, ADVERSARY_MAX_SPEED)
                 } else {
-                    GOOD_MAX_SPEED
-                });
-                (e, true)
+                    (GOOD_SIZE, GOOD_ACCEL, GOOD_MAX_SPEED)
+                };
+                (body(&self.agent_names()[i], e.0, e.1, e.2), true)
             })
             .collect();
         let landmarks = (0..self.num_obstacles)

@@ -4,7 +4,9 @@
 //! Agents: the leader (index 0, the only communicator), the other adversaries, then the good
 //! agents. Landmarks: obstacles (colliding), food, forests (not colliding).
 
-use crate::env::scenario::{Agg, Scenario, bound, min_dist, place_uniform, put_rel, put2};
+use crate::env::scenario::{
+    Agg, Scenario, body, bound, colliding_pairs, min_dist, place_uniform, put_rel, put2,
+};
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
 
@@ -126,15 +128,9 @@ impl SimpleWorldComm {
             .filter(|&(_, f)| world.is_collision(e, f))
             .fold(0, |m, (k, _)| m | (1 << k))
     }
-    /// Colliding (adversary, good) pairs in the world.
+    /// Colliding (good, adversary) pairs in the world.
     fn caught(&self, world: &World) -> usize {
-        self.goods()
-            .map(|g| {
-                self.adversaries()
-                    .filter(|&a| world.is_collision(g, a))
-                    .count()
-            })
-            .sum()
+        colliding_pairs(world, self.goods(), self.adversaries())
     }
 }
 
@@ -146,18 +142,12 @@ impl Scenario for SimpleWorldComm {
     fn make_world(&self) -> World {
         let agents = (0..self.n_agents())
             .map(|i| {
-                let adv = self.is_adversary(i);
-                let mut e = Entity::agent(
-                    &self.agent_names()[i],
-                    if adv { ADVERSARY_SIZE } else { GOOD_SIZE },
-                );
-                e.accel = Some(if adv { ADVERSARY_ACCEL } else { GOOD_ACCEL });
-                e.max_speed = Some(if adv {
-                    ADVERSARY_MAX_SPEED
+                let e = if self.is_adversary(i) {
+                    (ADVERSARY_SIZE, ADVERSARY_ACCEL, ADVERSARY_MAX_SPEED)
                 } else {
-                    GOOD_MAX_SPEED
-                });
-                (e, i > 0)
+                    (GOOD_SIZE, GOOD_ACCEL, GOOD_MAX_SPEED)
+                };
+                (body(&self.agent_names()[i], e.0, e.1, e.2), i > 0)
             })
             .collect();
         let mut landmarks = Vec::new();
