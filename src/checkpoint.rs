@@ -235,6 +235,12 @@ pub fn save(
     let latest_tmp = root.join(".latest.tmp");
     fs::write(&latest_tmp, &name).map_err(|e| io(&latest_tmp, e))?;
     fs::rename(&latest_tmp, root.join("latest")).map_err(|e| io(root, e))?;
+    // the renames themselves reach the disk only with their folders
+    for dir in [root.to_path_buf(), root.join(BUFFER_DIR)] {
+        if let Ok(d) = fs::File::open(&dir) {
+            d.sync_all().map_err(|e| io(&dir, e))?;
+        }
+    }
     Ok(fin)
 }
 

@@ -77,6 +77,12 @@ impl MetricsWriter {
         })
     }
 
+    /// Flush the file to disk (before a checkpoint records its length, so that a power cut
+    /// cannot leave it shorter than a checkpoint says it is).
+    pub fn sync(&self) -> Result<(), Error> {
+        self.file.sync_data().map_err(|e| io_err(&self.path, e))
+    }
+
     /// Bytes written so far (header included).
     pub fn bytes(&self) -> u64 {
         self.bytes

@@ -582,6 +582,7 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<Summary, Error> {
             {
                 ckpt_root.join(checkpoint::name_of(trainer.episode))
             } else {
+                metrics.sync()?;
                 trainer.checkpoint(&ckpt_root, wall, metrics.bytes(), window.state())?
             };
             write_summary(&clock.summary(cfg, &names, &trainer, &mut window, "interrupted", None))?;
@@ -629,6 +630,7 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<Summary, Error> {
             metrics.row(ep, trainer.step, wall, &means, losses)?;
         }
         if ep % cfg.train.save_every == 0 || ep == total {
+            metrics.sync()?;
             trainer.checkpoint(&ckpt_root, wall, metrics.bytes(), window.state())?;
             run.prune(cfg.train.keep_checkpoints, &cfg.setup())?;
             last_saved = ep;
