@@ -504,10 +504,22 @@ fn resume_latest(
             }
         }
     }
+    // starting over is only safe when nothing would be lost: a run killed before its first
+    // checkpoint. A run with a summary, or whose checkpoints are all corrupt, is left alone.
+    if skipped > 0 || run.file("summary.json").exists() {
+        return Err(Error::Usage(format!(
+            "{}: no valid checkpoint to resume from{}; nothing was changed (train it again with --config … --force)",
+            run.path.display(),
+            if skipped > 0 {
+                format!(" ({skipped} corrupt, see above)")
+            } else {
+                String::new()
+            }
+        )));
+    }
     eprintln!(
-        "{}: no valid checkpoint{}; starting from episode 0",
-        run.path.display(),
-        if skipped > 0 { " left" } else { " yet" }
+        "{}: no checkpoint yet (stopped before the first); starting from episode 0",
+        run.path.display()
     );
     Ok((Trainer::new(cfg), MetricsWriter::create(&csv, names)?, 0.0))
 }
