@@ -4,12 +4,14 @@
 //! independently, pulled in only by polyak averaging), and two Adam optimisers with per-tensor
 //! gradient clipping. One update of agent i on a minibatch (o, a, r_i, o', d_i):
 //!
+//! ```text
 //! 1. target:  a'_j = softmax(μ'_j(o'_j) + g_j) for every agent j,
 //!             y = r_i + γ·(1 − d_i)·Q'_i(o', a')
 //! 2. critic:  L_Q = mean (Q_i(o, a) − y)²                       → Adam step on Q_i
 //! 3. actor:   â_i = softmax(μ_i(o_i) + g),
 //!             L_π = −mean Q_i(o, a_0..â_i..a_{N−1}) + p_reg·mean(μ_i(o_i)²) → Adam step on μ_i
 //! 4. targets: μ'_i ← (1−τ)μ'_i + τμ_i, then Q'_i likewise.
+//! ```
 //!
 //! DDPG is the same with a local critic Q_i(o_i, a_i): which columns of the joint
 //! `[o_0..o_{N−1} | a_0..a_{N−1}]` layout a critic reads is data ([`CriticInput`]), fixed per
@@ -48,6 +50,7 @@ pub struct CriticInput {
 }
 
 impl CriticInput {
+    #[allow(clippy::single_range_in_vec_init)] // a list of column ranges that has one here
     pub fn of(kind: AlgoKind, layout: &Layout, i: usize) -> Self {
         match kind {
             AlgoKind::Maddpg => Self {

@@ -511,7 +511,8 @@ fn teams_get_their_own_learners() {
         updates += t.run_episode().unwrap().updates.len();
     }
     assert!(t.rounds > 0);
-    assert_eq!(updates, t.rounds * (4 * 4 + 2 * 1));
+    // predators 1 + 3 updates each, prey 1 each
+    assert_eq!(updates, t.rounds * (4 * 4 + 2));
 
     // own_team: the predators' shuffles leave the prey in place (3! = 6)
     let own = world("[teams.predators.ea]\ntimes = 3\nown_team = true\n").unwrap();
