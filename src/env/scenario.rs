@@ -119,6 +119,36 @@ pub fn colliding_pairs(
         .sum()
 }
 
+/// The predator–prey benchmark of `agent`: the good agents it touches if it is an adversary,
+/// else 0.
+pub fn hits_benchmark(
+    world: &World,
+    agent: usize,
+    adversary: bool,
+    goods: std::ops::Range<usize>,
+) -> Vec<f64> {
+    let hits = if adversary {
+        goods.filter(|&g| world.is_collision(g, agent)).count()
+    } else {
+        0
+    };
+    vec![hits as f64]
+}
+
+/// The predator–prey per-step metrics: caught pairs, the good agents' mean reward, the
+/// adversaries' mean reward (adversaries are the first `n_adversaries` agents).
+pub fn predator_prey_metrics(
+    caught: usize,
+    rewards: &[f64],
+    n_adversaries: usize,
+    out: &mut [f64],
+) {
+    let (adv, good) = rewards.split_at(n_adversaries);
+    out[0] = caught as f64;
+    out[1] = good.iter().sum::<f64>() / good.len() as f64;
+    out[2] = adv.iter().sum::<f64>() / adv.len() as f64;
+}
+
 /// MPE's boundary penalty for one coordinate's magnitude.
 #[inline]
 pub fn bound(x: f64) -> f64 {

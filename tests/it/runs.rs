@@ -567,15 +567,32 @@ fn resume_never_discards_a_run_it_cannot_resume() {
     for (_, p) in checkpoint::list(&run.join("checkpoints")) {
         std::fs::write(p.join("state.json"), "{}").unwrap();
     }
-    let o = eamarl(&["train", "--resume", run.to_str().unwrap(), "--episodes", "30", "--quiet"]);
+    let o = eamarl(&[
+        "train",
+        "--resume",
+        run.to_str().unwrap(),
+        "--episodes",
+        "30",
+        "--quiet",
+    ]);
     let e = stderr(&o);
     assert_eq!(o.status.code(), Some(2), "{e}");
-    assert!(e.contains("skipping checkpoint") && e.contains("nothing was changed"), "{e}");
+    assert!(
+        e.contains("skipping checkpoint") && e.contains("nothing was changed"),
+        "{e}"
+    );
     assert!(!e.contains("panicked"));
     assert_eq!(std::fs::read(run.join("metrics.csv")).unwrap(), before);
     // a finished run whose checkpoints were deleted (like the committed reference runs)
     std::fs::remove_dir_all(run.join("checkpoints")).unwrap();
-    let o = eamarl(&["train", "--resume", run.to_str().unwrap(), "--episodes", "30", "--quiet"]);
+    let o = eamarl(&[
+        "train",
+        "--resume",
+        run.to_str().unwrap(),
+        "--episodes",
+        "30",
+        "--quiet",
+    ]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("no valid checkpoint"), "{}", stderr(&o));
     assert_eq!(std::fs::read(run.join("metrics.csv")).unwrap(), before);

@@ -6,7 +6,8 @@
 //! the integrator and the action sign.
 
 use crate::env::scenario::{
-    Agg, Scenario, body, bound, colliding_pairs, place_uniform, put_rel, put2,
+    Agg, Scenario, body, bound, colliding_pairs, hits_benchmark, place_uniform,
+    predator_prey_metrics, put_rel, put2,
 };
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
@@ -181,14 +182,7 @@ impl Scenario for SimpleTag {
     }
 
     fn benchmark(&self, world: &World, agent: usize) -> Vec<f64> {
-        let hits = if self.is_adversary(agent) {
-            self.goods()
-                .filter(|&g| world.is_collision(g, agent))
-                .count()
-        } else {
-            0
-        };
-        vec![hits as f64]
+        hits_benchmark(world, agent, self.is_adversary(agent), self.goods())
     }
 
     fn metric_defs(&self) -> &'static [(&'static str, Agg)] {
@@ -201,9 +195,6 @@ impl Scenario for SimpleTag {
 
     /// caught: colliding (good, adversary) pairs; each team's mean reward per agent and step.
     fn step_metrics(&self, world: &World, rewards: &[f64], out: &mut [f64]) {
-        let na = self.num_adversaries;
-        out[0] = self.caught(world) as f64;
-        out[1] = rewards[na..].iter().sum::<f64>() / self.num_good as f64;
-        out[2] = rewards[..na].iter().sum::<f64>() / na as f64;
+        predator_prey_metrics(self.caught(world), rewards, self.num_adversaries, out);
     }
 }
