@@ -87,22 +87,9 @@ fn baseline_action(policy: Policy, layout: &Layout, rng: &mut Pcg64, out: &mut [
     }
 }
 
-/// Evaluate the checkpoint `which` (`latest` or an episode number) of the run in `run_dir`,
-/// or a baseline policy on the run's config.
+/// Evaluate `policy` on `cfg`: the checkpoint `which` (`latest` or an episode number) of the
+/// run in `run_dir` for [`Policy::Trained`] (the only policy that needs a run), or a baseline.
 pub fn eval(
-    run_dir: &Path,
-    which: &str,
-    episodes: usize,
-    seed: u64,
-    greedy: bool,
-    policy: Policy,
-) -> Result<EvalReport, Error> {
-    let cfg = RunConfig::load(&run_dir.join("config.toml"))?;
-    eval_config(&cfg, Some(run_dir), which, episodes, seed, greedy, policy)
-}
-
-/// [`eval`] on a loaded config; `run_dir` is needed for [`Policy::Trained`] only.
-pub fn eval_config(
     cfg: &RunConfig,
     run_dir: Option<&Path>,
     which: &str,

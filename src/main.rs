@@ -114,7 +114,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                 (None, None) => return Err(Error::Usage("eval needs --run or --config".into())),
             };
             let report = eamarl::on_worker(threads, || {
-                eamarl::eval::eval_config(
+                eamarl::eval::eval(
                     &cfg,
                     run.as_deref(),
                     &checkpoint,

@@ -397,6 +397,19 @@ pub struct TrainOptions {
     pub stop: Option<Arc<AtomicBool>>,
 }
 
+impl TrainOptions {
+    /// A new run under `runs_root`: no resume, no replacement, no progress bar, no stop flag.
+    pub fn new(runs_root: impl Into<PathBuf>) -> Self {
+        Self {
+            runs_root: runs_root.into(),
+            resume: false,
+            force: false,
+            progress: false,
+            stop: None,
+        }
+    }
+}
+
 /// What a finished run reports in `summary.json`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Summary {

@@ -41,72 +41,63 @@ pub enum Piece {
     Action(usize),
 }
 
-/// The columns agent i's critic reads, in order: MADDPG all observations then all actions,
-/// DDPG its own observation and action.
+/// The columns agent i's critic reads, in order (MADDPG: all observations then all actions;
+/// DDPG: its own observation and action), as the pieces each of the update's three critic
+/// inputs is assembled from. Fixed per agent at start-up.
 #[derive(Clone, Debug, PartialEq)]
 pub struct CriticInput {
-    pub obs: Vec<Range<usize>>,
-    pub actions: Vec<usize>,
+    /// Columns the critic reads.
+    pub width: usize,
+    /// The target critic's input: next observations, every action a fresh target action.
+    target: Vec<Piece>,
+    /// The online critic's input: replay columns only.
+    replay: Vec<Piece>,
+    /// The actor step's input: agent i's action fresh, everything else from the replay.
+    actor: Vec<Piece>,
 }
 
 impl CriticInput {
-    #[allow(clippy::single_range_in_vec_init)] // a list of column ranges that has one here
     pub fn of(kind: AlgoKind, layout: &Layout, i: usize) -> Self {
-        match kind {
-            AlgoKind::Maddpg => Self {
-                obs: vec![0..layout.total_obs],
-                actions: (0..layout.n_agents()).collect(),
-            },
+        let (obs, actions): (Range<usize>, Vec<usize>) = match kind {
+            AlgoKind::Maddpg => (0..layout.total_obs, (0..layout.n_agents()).collect()),
             AlgoKind::Ddpg => {
                 let o = layout.obs_offsets[i];
-                Self {
-                    obs: vec![o..o + layout.obs_dims[i]],
-                    actions: vec![i],
-                }
+                (o..o + layout.obs_dims[i], vec![i])
             }
+        };
+        let pieces = |fresh: &dyn Fn(usize) -> bool| pieces(&obs, &actions, layout, fresh);
+        Self {
+            width: obs.len() + actions.iter().map(|&j| layout.act_dims[j]).sum::<usize>(),
+            target: pieces(&|_| true),
+            replay: pieces(&|_| false),
+            actor: pieces(&|j| j == i),
         }
     }
+}
 
-    pub fn width(&self, layout: &Layout) -> usize {
-        self.obs.iter().map(|r| r.len()).sum::<usize>()
-            + self
-                .actions
-                .iter()
-                .map(|&j| layout.act_dims[j])
-                .sum::<usize>()
-    }
-
-    /// Columns of agent j's action in the replay row.
-    fn action_cols(layout: &Layout, j: usize) -> Range<usize> {
+/// The pieces of a critic row reading columns `obs` and the `actions` of those agents: the
+/// actions of agents `fresh(j)` are left to the caller, the other columns are replay slices,
+/// neighbours merged into one.
+fn pieces(
+    obs: &Range<usize>,
+    actions: &[usize],
+    layout: &Layout,
+    fresh: &dyn Fn(usize) -> bool,
+) -> Vec<Piece> {
+    let mut out = vec![Piece::Replay(obs.clone())];
+    for &j in actions {
+        if fresh(j) {
+            out.push(Piece::Action(j));
+            continue;
+        }
         let o = layout.total_obs + layout.act_offsets[j];
-        o..o + layout.act_dims[j]
-    }
-
-    /// The pieces of the row: the actions of agents `fresh(j)` are left to the caller, the
-    /// other columns are replay slices, neighbours merged into one.
-    fn pieces(&self, layout: &Layout, fresh: impl Fn(usize) -> bool) -> Vec<Piece> {
-        let mut out: Vec<Piece> = Vec::new();
-        let cols = self
-            .obs
-            .iter()
-            .cloned()
-            .map(Ok)
-            .chain(self.actions.iter().map(|&j| {
-                if fresh(j) {
-                    Err(j)
-                } else {
-                    Ok(Self::action_cols(layout, j))
-                }
-            }));
-        for c in cols {
-            match (c, out.last_mut()) {
-                (Ok(r), Some(Piece::Replay(last))) if last.end == r.start => last.end = r.end,
-                (Ok(r), _) => out.push(Piece::Replay(r)),
-                (Err(j), _) => out.push(Piece::Action(j)),
-            }
+        let cols = o..o + layout.act_dims[j];
+        match out.last_mut() {
+            Some(Piece::Replay(last)) if last.end == cols.start => last.end = cols.end,
+            _ => out.push(Piece::Replay(cols)),
         }
-        out
     }
+    out
 }
 
 /// Concatenate the pieces of a critic input: replay columns sliced from `x`, actions from
@@ -148,8 +139,6 @@ pub struct AgentNets {
     pub critic_optim: ModuleOptimizer,
     /// Adam learning rate of this agent's learner.
     pub lr: f64,
-    /// The columns its critic reads.
-    pub critic_input: CriticInput,
 }
 
 impl AgentNets {
@@ -229,6 +218,8 @@ pub struct Maddpg {
     /// Autodiff device (online networks).
     pub train_device: Device,
     pub agents: Vec<AgentNets>,
+    /// Per agent: the columns its critic reads (from its learner's kind).
+    pub critic_inputs: Vec<CriticInput>,
     /// Scratch for Gumbel noise.
     noise: Vec<f32>,
 }
@@ -254,11 +245,13 @@ impl Maddpg {
         let device = device.clone().inner();
         let train_device = device.clone().autodiff();
         let h = cfg.hidden;
+        let critic_inputs: Vec<CriticInput> = (0..layout.n_agents())
+            .map(|i| CriticInput::of(learners[i].kind, &layout, i))
+            .collect();
         let agents = (0..layout.n_agents())
             .map(|i| {
                 let (od, ad) = (layout.obs_dims[i], layout.act_dims[i]);
-                let critic_input = CriticInput::of(learners[i].kind, &layout, i);
-                let cin = critic_input.width(&layout);
+                let cin = critic_inputs[i].width;
                 let actor = Mlp::new(&[od, h, h, ad], rng, &train_device);
                 let critic = Mlp::new(&[cin, h, h, 1], rng, &train_device);
                 let target_actor = Mlp::new(&[od, h, h, ad], rng, &device);
@@ -272,7 +265,6 @@ impl Maddpg {
                     actor_optim: adam(cfg),
                     critic_optim: adam(cfg),
                     lr: learners[i].lr,
-                    critic_input,
                 }
             })
             .collect();
@@ -282,6 +274,7 @@ impl Maddpg {
             device,
             train_device,
             agents,
+            critic_inputs,
             noise: Vec::new(),
         }
     }
@@ -334,7 +327,7 @@ impl Maddpg {
         let (to, ta) = (l.total_obs, l.total_act);
         let (oo, od, ad) = (l.obs_offsets[i], l.obs_dims[i], l.act_dims[i]);
         let width = l.critic_width();
-        let input = self.agents[i].critic_input.clone();
+        let input = &self.critic_inputs[i];
 
         // --- 1. target y = r + γ(1 − d)·Q'_i(o', a'), all on the plain device; noise is drawn
         // for every agent's action even where the critic reads only some (the same stream
@@ -356,7 +349,7 @@ impl Maddpg {
                 &l.act_segments[j],
             )
         };
-        let q_next_in = assemble(&input.pieces(l, |_| true), &next, target_act);
+        let q_next_in = assemble(&input.target, &next, target_act);
         let q_next = self.agents[i].target_critic.forward(q_next_in);
         let rew = upload(mb.rew.clone(), b, 1, &self.device);
         let not_done = upload(
@@ -369,9 +362,7 @@ impl Maddpg {
 
         // --- 2. critic step: L_Q = mean w·(Q_i(o, a) − y)²  (w = 1 without PER)
         let x = upload(mb.critic_in.clone(), b, width, &self.train_device);
-        let critic_x = assemble(&input.pieces(l, |_| false), &x, |_| {
-            unreachable!("replay pieces only")
-        });
+        let critic_x = assemble(&input.replay, &x, |_| unreachable!("replay pieces only"));
         let agent = &mut self.agents[i];
         let q = agent.critic.forward(critic_x);
         let td = q.sub(Tensor::from_inner(y));
@@ -408,7 +399,7 @@ impl Maddpg {
         gumbel_noise(rng, &mut self.noise);
         let g = upload(self.noise.clone(), b, ad, &self.train_device);
         let a_hat = gumbel_softmax_segments(logits.clone(), g, cfg.temperature, &l.act_segments[i]);
-        let q_in = assemble(&input.pieces(l, |j| j == i), &x, |_| a_hat.clone());
+        let q_in = assemble(&input.actor, &x, |_| a_hat.clone());
         let frozen_critic = agent.critic.clone().no_grad();
         let q = frozen_critic.forward(q_in);
         let p_reg = logits.square().mean().mul_scalar(cfg.p_reg);

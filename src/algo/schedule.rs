@@ -31,6 +31,12 @@ pub struct Schedule {
     /// Per agent: EA settings, the groups its σ permute, and whether it samples with PER.
     pub agents: Vec<(EaConfig, Groups, bool)>,
     pub batch: usize,
+    scratch: Scratch,
+}
+
+/// Minibatch indices, σ slots and the gathered minibatch, reused across updates.
+#[derive(Default)]
+struct Scratch {
     idx: Vec<usize>,
     slots: Vec<usize>,
     mb: Minibatch,
@@ -48,42 +54,13 @@ impl Schedule {
             repeat_minibatch,
             agents,
             batch,
-            idx: Vec::new(),
-            slots: Vec::new(),
-            mb: Minibatch::default(),
+            scratch: Scratch::default(),
         }
     }
 
     /// Updates of agent `i` per interval.
     pub fn updates_per_agent(&self, i: usize) -> usize {
         self.updates_per_interval + self.agents[i].0.times
-    }
-
-    /// Draw minibatch indices (uniform, or proportional with IS weights under PER). The weights
-    /// go straight into the minibatch: [`ReplayBuffer::gather`] leaves them alone.
-    fn sample(
-        &mut self,
-        agent: usize,
-        buffer: &ReplayBuffer,
-        per: Option<&Prioritized>,
-        beta: f64,
-        rng: &mut Pcg64,
-    ) {
-        match per {
-            Some(p) => p.sample(
-                agent,
-                self.batch,
-                buffer.len(),
-                beta,
-                rng,
-                &mut self.idx,
-                &mut self.mb.weights,
-            ),
-            None => {
-                buffer.sample_indices(self.batch, rng, &mut self.idx);
-                self.mb.weights.clear();
-            }
-        }
     }
 
     /// One interval for every agent, in index order. `betas[i]` is agent i's PER exponent
@@ -100,42 +77,73 @@ impl Schedule {
         let n = buffer.layout().n_agents();
         let mut stats = Vec::with_capacity((0..n).map(|i| self.updates_per_agent(i)).sum());
         for i in 0..n {
-            let (ea, groups, uses_per) = self.agents[i].clone();
+            let (ea, groups, uses_per) = &self.agents[i];
+            let sc = &mut self.scratch;
             for u in 0..self.updates_per_interval {
                 if u == 0 || !self.repeat_minibatch {
-                    let prio = if uses_per { per.as_deref() } else { None };
-                    self.sample(i, buffer, prio, betas[i], rng);
+                    let prio = if *uses_per { per.as_deref() } else { None };
+                    sc.sample(self.batch, i, buffer, prio, betas[i], rng);
                 }
-                buffer.gather(i, &self.idx, None, &mut self.mb);
+                buffer.gather(i, &sc.idx, None, &mut sc.mb);
                 let s = algo
-                    .update(i, &self.mb, uses_per, rng)
+                    .update(i, &sc.mb, *uses_per, rng)
                     .map_err(|e| (stats.len(), e))?;
-                if let (true, Some(p)) = (uses_per, per.as_deref_mut()) {
-                    p.update(i, &self.idx, &s.td_abs);
+                if let (true, Some(p)) = (*uses_per, per.as_deref_mut()) {
+                    p.update(i, &sc.idx, &s.td_abs);
                 }
                 stats.push(s);
             }
             for _ in 0..ea.times {
                 if ea.minibatch == EaMinibatch::Fresh || self.updates_per_interval == 0 {
-                    let prio = if uses_per { per.as_deref() } else { None };
-                    self.sample(i, buffer, prio, betas[i], rng);
+                    let prio = if *uses_per { per.as_deref() } else { None };
+                    sc.sample(self.batch, i, buffer, prio, betas[i], rng);
                 }
                 sample_slots(
-                    &groups,
+                    groups,
                     ea.permutation,
                     ea.include_identity,
-                    self.idx.len(),
+                    sc.idx.len(),
                     rng,
-                    &mut self.slots,
+                    &mut sc.slots,
                 );
-                buffer.gather(i, &self.idx, Some(&self.slots), &mut self.mb);
+                buffer.gather(i, &sc.idx, Some(&sc.slots), &mut sc.mb);
                 // shuffled samples are other transitions than slot k's: they leave priorities alone
                 let s = algo
-                    .update(i, &self.mb, false, rng)
+                    .update(i, &sc.mb, false, rng)
                     .map_err(|e| (stats.len(), e))?;
                 stats.push(s);
             }
         }
         Ok(stats)
+    }
+}
+
+impl Scratch {
+    /// Draw minibatch indices (uniform, or proportional with IS weights under PER). The weights
+    /// go straight into the minibatch: [`ReplayBuffer::gather`] leaves them alone.
+    fn sample(
+        &mut self,
+        batch: usize,
+        agent: usize,
+        buffer: &ReplayBuffer,
+        per: Option<&Prioritized>,
+        beta: f64,
+        rng: &mut Pcg64,
+    ) {
+        match per {
+            Some(p) => p.sample(
+                agent,
+                batch,
+                buffer.len(),
+                beta,
+                rng,
+                &mut self.idx,
+                &mut self.mb.weights,
+            ),
+            None => {
+                buffer.sample_indices(batch, rng, &mut self.idx);
+                self.mb.weights.clear();
+            }
+        }
     }
 }

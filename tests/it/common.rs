@@ -54,6 +54,13 @@ pub fn eamarl(args: &[&str]) -> Output {
         .expect("the binary runs")
 }
 
+/// Run the binary; it must succeed.
+pub fn eamarl_ok(args: &[&str]) -> Output {
+    let o = eamarl(args);
+    assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+    o
+}
+
 pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).to_string()
 }

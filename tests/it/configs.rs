@@ -38,13 +38,7 @@ fn every_shipped_config_trains() {
         cfg.train.episodes = 4;
         cfg.train.save_every = 2;
         cfg.device = eamarl::config::DeviceKind::Ndarray;
-        let opts = TrainOptions {
-            runs_root: runs.path().to_path_buf(),
-            resume: false,
-            force: false,
-            progress: false,
-            stop: None,
-        };
+        let opts = TrainOptions::new(runs.path());
         let s = train(&cfg, &opts).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
         assert_eq!(s.episodes, 4);
         assert!(s.update_rounds > 0, "{}: no update ran", f.display());

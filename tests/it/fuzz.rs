@@ -161,13 +161,7 @@ fn thousands_of_mutated_configs_never_panic() {
                     // it runs: two episodes through the real training loop
                     cfg.train.episodes = 2;
                     cfg.name = format!("c{case}");
-                    let opts = TrainOptions {
-                        runs_root: runs.path().to_path_buf(),
-                        resume: false,
-                        force: false,
-                        progress: false,
-                        stop: None,
-                    };
+                    let opts = TrainOptions::new(runs.path());
                     let r = catch_unwind(AssertUnwindSafe(|| {
                         eamarl::on_worker(cfg.threads, || eamarl::train::train(&cfg, &opts))
                     }));
@@ -189,6 +183,18 @@ fn thousands_of_mutated_configs_never_panic() {
         rejected > 1000 && accepted > 100 && trained >= 20,
         "{rejected} {accepted} {trained}"
     );
+}
+
+/// `good` truncated at a random length (`truncate`), else with one random bit flipped.
+fn corrupt(good: &[u8], truncate: bool, rng: &mut Pcg64) -> Vec<u8> {
+    let mut bad = good.to_vec();
+    if truncate {
+        bad.truncate(rng.below(good.len() as u64) as usize);
+    } else {
+        let i = rng.below(good.len() as u64) as usize;
+        bad[i] ^= 1 << rng.below(8);
+    }
+    bad
 }
 
 /// Every file of a checkpoint folder and the segments it lists.
@@ -225,13 +231,7 @@ fn every_truncation_or_bit_flip_of_a_checkpoint_is_reported() {
     cfg.algo.per.enabled = true;
     cfg.train.episodes = 20;
     cfg.train.save_every = 10;
-    let opts = TrainOptions {
-        runs_root: runs.path().to_path_buf(),
-        resume: false,
-        force: false,
-        progress: false,
-        stop: None,
-    };
+    let opts = TrainOptions::new(runs.path());
     eamarl::train::train(&cfg, &opts).unwrap();
     let cfg = RunConfig::load(&runs.path().join("smoke/config.toml")).unwrap();
     let run = runs.path().join("smoke");
@@ -244,14 +244,7 @@ fn every_truncation_or_bit_flip_of_a_checkpoint_is_reported() {
         let good = std::fs::read(f).unwrap();
         let name = f.file_name().unwrap().to_string_lossy().to_string();
         for k in 0..24 {
-            let mut bad = good.clone();
-            if k % 3 == 0 {
-                bad.truncate(rng.below(good.len() as u64) as usize);
-            } else {
-                let i = rng.below(good.len() as u64) as usize;
-                bad[i] ^= 1 << rng.below(8);
-            }
-            std::fs::write(f, &bad).unwrap();
+            std::fs::write(f, corrupt(&good, k % 3 == 0, &mut rng)).unwrap();
             let r = catch_unwind(AssertUnwindSafe(|| load(&cfg, &run)))
                 .unwrap_or_else(|_| panic!("{name} mutation {k} panicked"));
             let e = r.expect_err(&format!("{name} mutation {k} loaded"));
@@ -282,14 +275,7 @@ fn every_truncation_or_bit_flip_of_a_golden_trace_is_reported() {
     assert!(eamarl::conformance::check_file(&f).unwrap().passed());
     let mut rng = Pcg64::from_seed_u64(5);
     for k in 0..300 {
-        let mut bad = good.clone();
-        if k % 4 == 0 {
-            bad.truncate(rng.below(good.len() as u64) as usize);
-        } else {
-            let i = rng.below(good.len() as u64) as usize;
-            bad[i] ^= 1 << rng.below(8);
-        }
-        std::fs::write(&f, &bad).unwrap();
+        std::fs::write(&f, corrupt(&good, k % 4 == 0, &mut rng)).unwrap();
         let r = catch_unwind(|| eamarl::conformance::check_file(&f))
             .unwrap_or_else(|_| panic!("mutation {k} panicked"));
         assert!(!r.is_ok_and(|rep| rep.passed()), "mutation {k} passed");

@@ -10,7 +10,7 @@ use eamarl::checkpoint;
 use eamarl::rng::Pcg64;
 use eamarl::rundir::RunDir;
 
-use crate::common::{TempDir, assert_clean_error, eamarl, root, stderr, train_smoke};
+use crate::common::{TempDir, assert_clean_error, eamarl, eamarl_ok, root, stderr, train_smoke};
 
 /// The smoke config with `extra` appended to its `[algo]` table and `train` replaced: small
 /// checkpoints every 3 episodes and a buffer that wraps (25 pushes per episode into 400 slots).
@@ -72,10 +72,9 @@ fn killed_and_resumed_equals_uninterrupted(cfg: &Path, seed: u64) -> usize {
     let runs = TempDir::new("kill");
     let r = runs.path().to_str().unwrap();
     let c = cfg.to_str().unwrap();
-    let o = eamarl(&[
+    eamarl_ok(&[
         "train", "--config", c, "--runs", r, "--name", "full", "--quiet",
     ]);
-    assert!(o.status.success(), "{}", stderr(&o));
     let t0 = Instant::now();
     let cut = runs.path().join("cut");
     let cut_s = cut.to_str().unwrap().to_string();
@@ -158,10 +157,9 @@ fn ctrl_c_checkpoints_and_says_how_to_resume() {
     let cfg = resume_config(dir.path(), "c.toml", "", 120);
     let c = cfg.to_str().unwrap();
     let r = dir.path().to_str().unwrap();
-    let o = eamarl(&[
+    eamarl_ok(&[
         "train", "--config", c, "--runs", r, "--name", "full", "--quiet",
     ]);
-    assert!(o.status.success(), "{}", stderr(&o));
     let run = dir.path().join("int");
     let mut child = spawn(&[
         "train", "--config", c, "--runs", r, "--name", "int", "--quiet",
@@ -194,8 +192,7 @@ fn ctrl_c_checkpoints_and_says_how_to_resume() {
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["status"], "interrupted");
-    let o = eamarl(&["train", "--resume", run.to_str().unwrap(), "--quiet"]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    eamarl_ok(&["train", "--resume", run.to_str().unwrap(), "--quiet"]);
     assert_eq!(
         metrics_without_wall(&dir.path().join("full")),
         metrics_without_wall(&run)
@@ -316,7 +313,7 @@ fn nothing_eamarl_did_not_make_is_ever_deleted() {
     let run = runs.path().join("smoke");
     std::fs::write(run.join("notes.txt"), "keep me").unwrap();
     std::fs::write(run.join("checkpoints/ep0000020/mine.txt"), "mine").unwrap();
-    let o = eamarl(&[
+    eamarl_ok(&[
         "train",
         "--config",
         "configs/smoke.toml",
@@ -327,7 +324,6 @@ fn nothing_eamarl_did_not_make_is_ever_deleted() {
         "--force",
         "--quiet",
     ]);
-    assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(
         std::fs::read_to_string(run.join("notes.txt")).unwrap(),
         "keep me"
@@ -350,7 +346,7 @@ fn keep_checkpoints_prunes_old_ones_but_never_the_newest_valid() {
     let text = std::fs::read_to_string(&cfg).unwrap() + "keep_checkpoints = 2\n";
     std::fs::write(&cfg, text).unwrap();
     let r = dir.path().to_str().unwrap();
-    let o = eamarl(&[
+    eamarl_ok(&[
         "train",
         "--config",
         cfg.to_str().unwrap(),
@@ -360,7 +356,6 @@ fn keep_checkpoints_prunes_old_ones_but_never_the_newest_valid() {
         "k",
         "--quiet",
     ]);
-    assert!(o.status.success(), "{}", stderr(&o));
     let root = dir.path().join("k/checkpoints");
     let eps: Vec<usize> = checkpoint::list(&root)
         .into_iter()
@@ -405,7 +400,7 @@ fn keep_checkpoints_prunes_old_ones_but_never_the_newest_valid() {
     assert_eq!(eps, vec![12, 9]);
     drop(run);
     // resume falls back to the valid one, saying so, and extends the run
-    let o = eamarl(&[
+    let o = eamarl_ok(&[
         "train",
         "--resume",
         dir.path().join("k").to_str().unwrap(),
@@ -413,7 +408,6 @@ fn keep_checkpoints_prunes_old_ones_but_never_the_newest_valid() {
         "15",
         "--quiet",
     ]);
-    assert!(o.status.success(), "{}", stderr(&o));
     let e = stderr(&o);
     assert!(
         e.contains("skipping checkpoint") && e.contains("ep0000012") && e.contains("ep0000009"),
@@ -428,7 +422,7 @@ fn extending_a_run_keeps_per_beta_schedule_and_a_corrupt_segment_falls_back() {
     let c = cfg.to_str().unwrap();
     let r = dir.path().to_str().unwrap();
     // trained to 9 episodes: β anneals over those 9, fixed in the run's config
-    let o = eamarl(&[
+    eamarl_ok(&[
         "train",
         "--config",
         c,
@@ -440,7 +434,6 @@ fn extending_a_run_keeps_per_beta_schedule_and_a_corrupt_segment_falls_back() {
         "9",
         "--quiet",
     ]);
-    assert!(o.status.success(), "{}", stderr(&o));
     let cut = dir.path().join("cut");
     let cut_cfg = std::fs::read_to_string(cut.join("config.toml")).unwrap();
     assert!(cut_cfg.contains("anneal_episodes = 9"), "{cut_cfg}");
@@ -456,7 +449,7 @@ fn extending_a_run_keeps_per_beta_schedule_and_a_corrupt_segment_falls_back() {
     bytes.truncate(bytes.len() - 7);
     std::fs::write(newest, bytes).unwrap();
     // extended to 12: resumes from ep0000006, saying why, keeps β annealed over 9 (then 1)
-    let o = eamarl(&[
+    let o = eamarl_ok(&[
         "train",
         "--resume",
         cut.to_str().unwrap(),
@@ -464,7 +457,6 @@ fn extending_a_run_keeps_per_beta_schedule_and_a_corrupt_segment_falls_back() {
         "12",
         "--quiet",
     ]);
-    assert!(o.status.success(), "{}", stderr(&o));
     let e = stderr(&o);
     assert!(
         e.contains("checksum mismatch") && e.contains("ep0000006"),
@@ -475,10 +467,9 @@ fn extending_a_run_keeps_per_beta_schedule_and_a_corrupt_segment_falls_back() {
         .unwrap()
         .replace("enabled = true", "enabled = true\nanneal_episodes = 9");
     std::fs::write(&cfg, text).unwrap();
-    let o = eamarl(&[
+    eamarl_ok(&[
         "train", "--config", c, "--runs", r, "--name", "one_go", "--quiet",
     ]);
-    assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(
         metrics_without_wall(&dir.path().join("one_go")),
         metrics_without_wall(&cut)

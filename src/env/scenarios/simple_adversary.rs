@@ -90,9 +90,10 @@ impl Scenario for SimpleAdversary {
     }
 
     fn make_world(&self) -> World {
+        let names = self.agent_names();
         let agents = (0..self.n_agents())
             .map(|i| {
-                let mut e = Entity::agent(&self.agent_names()[i], AGENT_SIZE);
+                let mut e = Entity::agent(&names[i], AGENT_SIZE);
                 // accel unset: MPE's default sensitivity 5
                 e.collide = false;
                 (e, true)

@@ -88,6 +88,7 @@ impl Scenario for SimpleTag {
     }
 
     fn make_world(&self) -> World {
+        let names = self.agent_names();
         let agents = (0..self.n_agents())
             .map(|i| {
                 let e = if self.is_adversary(i) {
@@ -95,7 +96,7 @@ impl Scenario for SimpleTag {
                 } else {
                     (GOOD_SIZE, GOOD_ACCEL, GOOD_MAX_SPEED)
                 };
-                (body(&self.agent_names()[i], e.0, e.1, e.2), true)
+                (body(&names[i], e.0, e.1, e.2), true)
             })
             .collect();
         let landmarks = (0..self.num_obstacles)

@@ -141,6 +141,7 @@ impl Scenario for SimpleWorldComm {
     }
 
     fn make_world(&self) -> World {
+        let names = self.agent_names();
         let agents = (0..self.n_agents())
             .map(|i| {
                 let e = if self.is_adversary(i) {
@@ -148,7 +149,7 @@ impl Scenario for SimpleWorldComm {
                 } else {
                     (GOOD_SIZE, GOOD_ACCEL, GOOD_MAX_SPEED)
                 };
-                (body(&self.agent_names()[i], e.0, e.1, e.2), i > 0)
+                (body(&names[i], e.0, e.1, e.2), i > 0)
             })
             .collect();
         let mut landmarks = Vec::new();
