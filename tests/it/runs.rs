@@ -588,3 +588,50 @@ fn resume_never_discards_a_run_it_cannot_resume() {
     assert!(stderr(&o).contains("no valid checkpoint"), "{}", stderr(&o));
     assert_eq!(std::fs::read(run.join("metrics.csv")).unwrap(), before);
 }
+
+#[test]
+fn pruning_and_segment_cleanup_leave_files_eamarl_did_not_write() {
+    let runs = TempDir::new("prune-user");
+    let r = runs.path().to_str().unwrap();
+    eamarl_ok(&[
+        "train",
+        "--config",
+        "configs/smoke.toml",
+        "--runs",
+        r,
+        "--episodes",
+        "40",
+        "--quiet",
+    ]);
+    let root = runs.path().join("smoke/checkpoints");
+    let mine = [
+        root.join("ep0000020/mine.txt"),
+        root.join("mine.txt"),
+        root.join("buffer/mine.txt"),
+    ];
+    for f in &mine {
+        std::fs::write(f, "mine").unwrap();
+    }
+    // an orphan segment eamarl wrote (listed by no checkpoint) is cleaned up
+    let orphan = root.join("buffer/seg-000000099999-000000100000.bin");
+    std::fs::write(&orphan, "x").unwrap();
+    let setup = eamarl::config::RunConfig::load(&runs.path().join("smoke/config.toml"))
+        .unwrap()
+        .setup();
+    let run = RunDir::open(&runs.path().join("smoke")).unwrap();
+    let removed = run.prune(Some(1), &setup).unwrap();
+    assert!(removed.contains(&root.join("ep0000020")), "{removed:?}");
+    assert!(!orphan.exists());
+    // the pruned checkpoint's files are gone, its folder stays because of the user's file
+    assert!(!root.join("ep0000020/state.json").exists());
+    assert!(!root.join("ep0000020/SHA256SUMS").exists());
+    for f in &mine {
+        assert_eq!(
+            std::fs::read_to_string(f).unwrap(),
+            "mine",
+            "{}",
+            f.display()
+        );
+    }
+    checkpoint::verify(&root.join("ep0000040"), &setup).unwrap();
+}
