@@ -51,6 +51,10 @@ pub enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Override one config value (dotted key, TOML value), e.g. `--set algo.ea.times=3`;
+        /// repeatable.
+        #[arg(long = "set", value_name = "KEY=VALUE", conflicts_with = "resume")]
+        set: Vec<String>,
     },
     /// Evaluate a run's checkpoint without training and print its metrics.
     Eval {
@@ -100,6 +104,57 @@ pub enum Command {
         #[arg(long)]
         at: Option<usize>,
     },
+    /// Train an experiment file's grid (configs × overrides × seeds), `--jobs` runs at a time;
+    /// finished runs are skipped, interrupted ones resumed. Or emit it for Slurm / GNU parallel.
+    Sweep {
+        /// Experiment file (TOML; see configs/experiments/).
+        file: PathBuf,
+        /// Put the runs in this folder instead of the file's `runs`.
+        #[arg(long)]
+        runs: Option<PathBuf>,
+        /// Train this many episodes per run instead of the file's.
+        #[arg(long)]
+        episodes: Option<usize>,
+        /// Keep only the first N seeds of the file.
+        #[arg(long)]
+        seeds: Option<usize>,
+        /// Runs trained at once (default: cores / threads per run).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Train only the runs whose name contains this text (repeatable).
+        #[arg(long)]
+        only: Vec<String>,
+        /// Run only cell K of the grid in this process (what each job of --emit runs).
+        #[arg(long, conflicts_with_all = ["emit", "list"])]
+        cell: Option<usize>,
+        /// Print the grid's cells and where each stands, and train nothing.
+        #[arg(long, conflicts_with = "emit")]
+        list: bool,
+        /// Write a Slurm job-array script or a GNU parallel job list instead of training.
+        #[arg(long, value_enum)]
+        emit: Option<Emit>,
+        /// Write the emitted script to this file instead of stdout.
+        #[arg(long, requires = "emit")]
+        out: Option<PathBuf>,
+        /// Slurm: CPUs per array task (default: threads per run).
+        #[arg(long)]
+        cpus_per_task: Option<usize>,
+        /// Slurm: memory per array task.
+        #[arg(long, default_value = "4G")]
+        mem: String,
+        /// Slurm: time limit per array task.
+        #[arg(long, default_value = "24:00:00")]
+        time: String,
+        /// Slurm: partition.
+        #[arg(long)]
+        partition: Option<String>,
+        /// Slurm: at most this many array tasks at once.
+        #[arg(long)]
+        max_parallel: Option<usize>,
+        /// No progress bars (one line per started / finished run instead).
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Measure simulator, acting, update and training speed.
     Bench {
         /// Config to measure.
@@ -122,4 +177,13 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+}
+
+/// What `eamarl sweep --emit` writes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Emit {
+    /// An `sbatch` job-array script (one array task per run).
+    Slurm,
+    /// A GNU parallel job list (one command per run).
+    Parallel,
 }

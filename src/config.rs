@@ -443,6 +443,39 @@ impl RunConfig {
         Self::from_toml(&text, &path.display().to_string())
     }
 
+    /// Read a config file and apply `overrides` (dotted key, TOML value) on top of it, as if
+    /// the file had said so; errors name the file and the key (`file with --set k=v: k: …`).
+    pub fn load_with(
+        path: &Path,
+        overrides: &[(String, toml::Value)],
+    ) -> Result<Self, ConfigError> {
+        if overrides.is_empty() {
+            return Self::load(path);
+        }
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
+            file: file.clone(),
+            key: "(file)".into(),
+            message: format!("cannot read: {e}"),
+        })?;
+        let mut table: toml::Table = toml::from_str(&text).map_err(|e| ConfigError {
+            file: file.clone(),
+            key: "(file)".into(),
+            message: e.message().replace('\n', " "),
+        })?;
+        let mut source = file.clone();
+        for (key, value) in overrides {
+            set_dotted(&mut table, key, value.clone()).map_err(|message| ConfigError {
+                file: file.clone(),
+                key: key.clone(),
+                message,
+            })?;
+            source += &format!(" with {key} = {value}");
+        }
+        let text = toml::to_string(&table).expect("a TOML table always serialises");
+        Self::from_toml(&text, &source)
+    }
+
     pub fn to_toml(&self) -> String {
         toml::to_string_pretty(self).expect("a RunConfig always serialises")
     }
@@ -895,6 +928,43 @@ fn memory_bytes() -> u64 {
                 .and_then(|kb| kb.parse::<u64>().ok())
         })
         .map_or(1 << 40, |kb| kb * 1024)
+}
+
+/// Set `key` (dotted: `algo.ea.times`) in `table`, creating the tables on its way.
+fn set_dotted(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<(), String> {
+    let parts: Vec<&str> = key.split('.').collect();
+    if parts.iter().any(|p| p.trim().is_empty()) {
+        return Err("not a dotted key (like algo.ea.times)".into());
+    }
+    let (last, path) = parts.split_last().expect("split gives at least one part");
+    let mut t = table;
+    for (i, p) in path.iter().enumerate() {
+        let entry = t
+            .entry(p.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        t = entry
+            .as_table_mut()
+            .ok_or_else(|| format!("{} is a value, not a table", parts[..=i].join(".")))?;
+    }
+    t.insert(last.to_string(), value);
+    Ok(())
+}
+
+/// A `KEY=VALUE` of the command line: the value is TOML (`3`, `0.01`, `true`, `"fresh"`),
+/// and a bare word that is not TOML is taken as a string (`minibatch=fresh`).
+pub fn parse_override(s: &str) -> Result<(String, toml::Value), String> {
+    let (k, v) = s
+        .split_once('=')
+        .ok_or_else(|| format!("{s:?}: expected KEY=VALUE (like algo.ea.times=3)"))?;
+    let (k, v) = (k.trim(), v.trim());
+    if k.is_empty() {
+        return Err(format!("{s:?}: empty key"));
+    }
+    let value = toml::from_str::<toml::Table>(&format!("v = {v}"))
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| toml::Value::String(v.to_string()));
+    Ok((k.to_string(), value))
 }
 
 /// Where a run's outputs live.

@@ -16,6 +16,7 @@ pub mod nets;
 pub mod report;
 pub mod rng;
 pub mod rundir;
+pub mod sweep;
 pub mod train;
 
 /// Every error the library reports: each names the file or run it concerns.
@@ -34,17 +35,21 @@ pub enum Error {
     /// Training met a non-finite loss, gradient norm or parameter.
     #[error("{0}")]
     Diverged(String),
+    /// Some runs of a sweep failed (each is reported with its error line).
+    #[error("{0}")]
+    Failed(String),
     /// Training was stopped by SIGINT/SIGTERM after writing a checkpoint.
     #[error("{0}")]
     Interrupted(String),
 }
 
 impl Error {
-    /// Process exit code: 2 for bad input (config, checkpoint, trace, usage), 1 for I/O,
+    /// Process exit code: 2 for bad input (config, checkpoint, trace, usage), 1 for I/O or
+    /// failed sweep runs,
     /// 3 for a diverged run, 130 for an interrupted one.
     pub fn exit_code(&self) -> i32 {
         match self {
-            Error::Io { .. } => 1,
+            Error::Io { .. } | Error::Failed(_) => 1,
             Error::Diverged(_) => 3,
             Error::Interrupted(_) => 130,
             _ => 2,

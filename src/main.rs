@@ -1,9 +1,5 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::Arc;
-use std::sync::atomic::AtomicBool;
-
-use signal_hook::consts::{SIGINT, SIGTERM};
 
 use clap::Parser;
 
@@ -24,6 +20,7 @@ fn run(cli: Cli) -> Result<(), Error> {
             resume,
             force,
             quiet,
+            set,
         } => {
             let (mut cfg, runs_root, resuming) = match &resume {
                 Some(run_dir) => {
@@ -46,7 +43,12 @@ fn run(cli: Cli) -> Result<(), Error> {
                 }
                 None => {
                     let path = config.expect("clap requires --config without --resume");
-                    (RunConfig::load(&path)?, runs, false)
+                    let overrides = set
+                        .iter()
+                        .map(|s| eamarl::config::parse_override(s))
+                        .collect::<Result<Vec<_>, _>>()
+                        .map_err(|m| Error::Usage(format!("--set {m}")))?;
+                    (RunConfig::load_with(&path, &overrides)?, runs, false)
                 }
             };
             if let Some(s) = seed {
@@ -65,29 +67,15 @@ fn run(cli: Cli) -> Result<(), Error> {
                 cfg.threads = t;
             }
             cfg.validate("command line")?;
-            // Ctrl-C / SIGTERM: stop at the next episode boundary with a checkpoint; a second
-            // one ends the process at once
-            let stop = Arc::new(AtomicBool::new(false));
-            for sig in [SIGINT, SIGTERM] {
-                signal_hook::flag::register_conditional_shutdown(sig, 130, stop.clone())
-                    .and_then(|_| signal_hook::flag::register(sig, stop.clone()))
-                    .map_err(|e| Error::Usage(format!("cannot install signal handlers: {e}")))?;
-            }
-            let opts = eamarl::train::TrainOptions {
-                runs_root,
-                resume: resuming,
-                force,
-                progress: !quiet,
-                stop: Some(stop),
-            };
-            let summary = eamarl::on_worker(cfg.threads, || eamarl::train::train(&cfg, &opts))??;
+            let summary =
+                eamarl::train::train_command(&cfg, runs_root.clone(), resuming, force, !quiet)?;
             println!(
                 "trained {} episodes ({} steps, {} update rounds) in {:.1} s -> {}",
                 summary.episodes,
                 summary.steps,
                 summary.update_rounds,
                 summary.wall_s,
-                opts.runs_root.join(&cfg.name).display()
+                runs_root.join(&cfg.name).display()
             );
             for m in &summary.final_metrics {
                 println!(
@@ -171,6 +159,109 @@ fn run(cli: Cli) -> Result<(), Error> {
             print!("{}", eamarl::report::table(&results, window));
             Ok(())
         }
+        Command::Sweep {
+            file,
+            runs,
+            episodes,
+            seeds,
+            jobs,
+            only,
+            cell,
+            list,
+            emit,
+            out,
+            cpus_per_task,
+            mem,
+            time,
+            partition,
+            max_parallel,
+            quiet,
+        } => {
+            use eamarl::sweep;
+            let scale = sweep::Scale {
+                runs,
+                episodes,
+                seeds,
+            };
+            let grid = sweep::Grid::load(&file, scale)?;
+            let exe = std::env::current_exe().map_err(|e| Error::Io {
+                path: "eamarl".into(),
+                message: format!("cannot find this executable: {e}"),
+            })?;
+            if let Some(k) = cell {
+                println!("{}", sweep::run_cell(&grid, k, !quiet)?);
+                return Ok(());
+            }
+            if list {
+                for (k, c) in grid.cells.iter().enumerate() {
+                    let state = sweep::cell_state(&grid.dir(c), c)?;
+                    println!("{k:>4}  {:<40} {state:?}", grid.dir(c).display());
+                }
+                return Ok(());
+            }
+            if let Some(kind) = emit {
+                let text = match kind {
+                    eamarl::cli::Emit::Slurm => {
+                        let threads = grid.cells.iter().filter_map(|c| c.threads).max();
+                        let o = sweep::SlurmOptions {
+                            cpus_per_task: cpus_per_task.or(threads).unwrap_or(1),
+                            mem,
+                            time,
+                            partition,
+                            max_parallel,
+                        };
+                        sweep::emit_slurm(&grid, &exe, &o)
+                    }
+                    eamarl::cli::Emit::Parallel => sweep::emit_parallel(&grid, &exe),
+                };
+                match out {
+                    Some(path) => {
+                        std::fs::write(&path, text).map_err(|e| Error::Io {
+                            path: path.display().to_string(),
+                            message: e.to_string(),
+                        })?;
+                        println!("wrote {} ({} runs)", path.display(), grid.cells.len());
+                    }
+                    None => print!("{text}"),
+                }
+                return Ok(());
+            }
+            let jobs = jobs.unwrap_or_else(|| sweep::default_jobs(&grid));
+            if jobs == 0 {
+                return Err(Error::Usage("--jobs must be at least 1".into()));
+            }
+            let opts = sweep::SweepOptions {
+                jobs,
+                progress: !quiet,
+                exe,
+                only,
+            };
+            let outcome = sweep::sweep(&grid, &opts)?;
+            println!(
+                "{}: {} -> {}",
+                file.display(),
+                outcome.line(),
+                grid.runs.display()
+            );
+            for (name, err) in &outcome.failed {
+                println!("  failed {name}: {err}");
+            }
+            if !outcome.interrupted.is_empty() {
+                return Err(Error::Interrupted(format!(
+                    "sweep stopped with {} runs left; the same command resumes them",
+                    outcome.interrupted.len()
+                )));
+            }
+            if !outcome.failed.is_empty() {
+                return Err(Error::Failed(format!(
+                    "{} of {} runs failed (their logs: {})",
+                    outcome.failed.len(),
+                    grid.cells.len(),
+                    grid.runs.join(".sweep-logs").display()
+                )));
+            }
+            Ok(())
+        }
         Command::Bench {
             config,
             device,
@@ -226,6 +317,12 @@ fn run(cli: Cli) -> Result<(), Error> {
 }
 
 fn main() -> ExitCode {
+    // `eamarl report … | head`: end quietly when the reader goes, like any Unix tool, rather
+    // than panic on a write to a closed pipe
+    // SAFETY: restores the default disposition of one signal before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,

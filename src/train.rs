@@ -410,6 +410,33 @@ impl TrainOptions {
     }
 }
 
+/// `eamarl train` once its flags are read: Ctrl-C / SIGTERM stop the run at the next episode
+/// boundary with a checkpoint (a second one ends the process at once), and the run trains on
+/// a worker of a pool of `cfg.threads` threads.
+pub fn train_command(
+    cfg: &RunConfig,
+    runs_root: PathBuf,
+    resume: bool,
+    force: bool,
+    progress: bool,
+) -> Result<Summary, Error> {
+    use signal_hook::consts::{SIGINT, SIGTERM};
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [SIGINT, SIGTERM] {
+        signal_hook::flag::register_conditional_shutdown(sig, 130, stop.clone())
+            .and_then(|_| signal_hook::flag::register(sig, stop.clone()))
+            .map_err(|e| Error::Usage(format!("cannot install signal handlers: {e}")))?;
+    }
+    let opts = TrainOptions {
+        runs_root,
+        resume,
+        force,
+        progress,
+        stop: Some(stop),
+    };
+    crate::on_worker(cfg.threads, || train(cfg, &opts))?
+}
+
 /// What a finished run reports in `summary.json`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
