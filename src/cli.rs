@@ -92,17 +92,46 @@ pub enum Command {
         #[arg(required = true)]
         files: Vec<PathBuf>,
     },
-    /// Results table of finished runs (runs named <group>-s<seed> are grouped over seeds).
+    /// Results tables: runs grouped by config, each metric's mean ± std and 95% CI over seeds
+    /// in the final window, wall time, and time to a baseline's final reward.
     Report {
-        /// Run folders.
-        #[arg(required = true)]
+        /// Run folders (what is not a run is skipped, saying so).
+        #[arg(required_unless_present = "sweep")]
         runs: Vec<PathBuf>,
-        /// Episodes at the end of each run that make its final value.
-        #[arg(long, default_value_t = 2000)]
-        window: usize,
+        /// Take the runs of this experiment file's grid (with --runs/--episodes/--seeds as for
+        /// sweep) instead.
+        #[arg(long)]
+        sweep: Option<PathBuf>,
+        #[command(flatten)]
+        grid: GridArgs,
+        /// The final window: the last N episodes of each run (default: the last 25%).
+        #[arg(long)]
+        window: Option<usize>,
+        /// The final window as a fraction of each run's episodes.
+        #[arg(long, default_value_t = 0.25, conflicts_with = "window")]
+        window_frac: f64,
         /// End the window at this episode instead of each run's last row.
         #[arg(long)]
         at: Option<usize>,
+        /// Confidence interval over seeds.
+        #[arg(long, value_enum, default_value = "t")]
+        ci: crate::report::CiMethod,
+        /// Baseline group of the time-to-target table (a group's name, or the one ending in
+        /// `-<it>`; default maddpg when there is one).
+        #[arg(long)]
+        baseline: Option<String>,
+        /// Metric of the time-to-target table.
+        #[arg(long, default_value = "reward")]
+        metric: String,
+        /// The target metric is better when lower (distance, collisions).
+        #[arg(long)]
+        minimize: bool,
+        /// Trailing moving average, in episodes, of the mean curve for time-to-target.
+        #[arg(long, default_value_t = 1000)]
+        smooth: usize,
+        /// Also write the table as CSV (one line per group and metric) to this file.
+        #[arg(long)]
+        csv: Option<PathBuf>,
     },
     /// Train an experiment file's grid (configs × overrides × seeds), `--jobs` runs at a time;
     /// finished runs are skipped, interrupted ones resumed. Or emit it for Slurm / GNU parallel.
@@ -186,4 +215,54 @@ pub enum Emit {
     Slurm,
     /// A GNU parallel job list (one command per run).
     Parallel,
+}
+
+/// `--runs/--episodes/--seeds` of an experiment file read by `report --sweep` / `plot --sweep`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct GridArgs {
+    /// With --sweep: the runs are in this folder instead of the file's `runs`.
+    #[arg(long = "runs-dir", requires = "sweep")]
+    pub runs_dir: Option<PathBuf>,
+    /// With --sweep: the sweep was scaled to this many episodes.
+    #[arg(long, requires = "sweep")]
+    pub episodes: Option<usize>,
+    /// With --sweep: the sweep was scaled to its first N seeds.
+    #[arg(long, requires = "sweep")]
+    pub seeds: Option<usize>,
+}
+
+impl GridArgs {
+    /// The run folders to read: `runs`, or the existing ones of `sweep`'s grid.
+    pub fn run_dirs(
+        &self,
+        sweep: &Option<PathBuf>,
+        runs: &[PathBuf],
+    ) -> Result<Vec<PathBuf>, crate::Error> {
+        let Some(file) = sweep else {
+            return Ok(runs.to_vec());
+        };
+        let grid = crate::sweep::Grid::load(
+            file,
+            crate::sweep::Scale {
+                runs: self.runs_dir.clone(),
+                episodes: self.episodes,
+                seeds: self.seeds,
+            },
+        )?;
+        let dirs: Vec<PathBuf> = grid
+            .cells
+            .iter()
+            .map(|c| grid.dir(c))
+            .filter(|d| crate::rundir::is_run(d))
+            .collect();
+        if dirs.is_empty() {
+            return Err(crate::Error::Usage(format!(
+                "{}: none of its {} runs exists yet under {}",
+                file.display(),
+                grid.cells.len(),
+                grid.runs.display()
+            )));
+        }
+        Ok(dirs)
+    }
 }

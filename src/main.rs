@@ -1,4 +1,3 @@
-use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
@@ -137,26 +136,49 @@ fn run(cli: Cli) -> Result<(), Error> {
             }
             Ok(())
         }
-        Command::Report { runs, window, at } => {
-            if window == 0 {
-                return Err(Error::Usage("--window must be at least 1".into()));
+        Command::Report {
+            runs,
+            sweep,
+            grid,
+            window,
+            window_frac,
+            at,
+            ci,
+            baseline,
+            metric,
+            minimize,
+            smooth,
+            csv,
+        } => {
+            use eamarl::report;
+            let window = match window {
+                Some(0) => return Err(Error::Usage("--window must be at least 1".into())),
+                Some(n) => report::Window::Episodes(n),
+                None if window_frac > 0.0 && window_frac <= 1.0 => {
+                    report::Window::Fraction(window_frac)
+                }
+                None => return Err(Error::Usage("--window-frac must be in (0, 1]".into())),
+            };
+            let dirs = grid.run_dirs(&sweep, &runs)?;
+            let groups = report::group(report::read_runs(&dirs)?);
+            let opts = report::ReportOptions {
+                window,
+                at,
+                ci,
+                baseline,
+                metric,
+                minimize,
+                smooth,
+            };
+            let r = report::report(&groups, &opts)?;
+            print!("{}", r.markdown());
+            if let Some(path) = csv {
+                std::fs::write(&path, r.csv()).map_err(|e| Error::Io {
+                    path: path.display().to_string(),
+                    message: e.to_string(),
+                })?;
+                eprintln!("wrote {}", path.display());
             }
-            let (dirs, skipped): (Vec<&PathBuf>, Vec<&PathBuf>) =
-                runs.iter().partition(|r| eamarl::rundir::is_run(r));
-            if dirs.is_empty() {
-                return Err(Error::Usage(format!(
-                    "no run folders among the arguments ({} is not a run)",
-                    skipped[0].display()
-                )));
-            }
-            for r in &skipped {
-                eprintln!("skipping {}: not a run folder", r.display());
-            }
-            let results = dirs
-                .iter()
-                .map(|r| eamarl::report::read_run(r, window, at))
-                .collect::<Result<Vec<_>, _>>()?;
-            print!("{}", eamarl::report::table(&results, window));
             Ok(())
         }
         Command::Sweep {
