@@ -58,33 +58,40 @@ pub enum Command {
     },
     /// Evaluate a run's checkpoint without training and print its metrics.
     Eval {
-        /// The run folder (runs/<name>).
-        #[arg(long, required_unless_present = "config")]
-        run: Option<PathBuf>,
-        /// A config to evaluate a baseline policy on, instead of a run.
-        #[arg(long, conflicts_with = "run")]
-        config: Option<PathBuf>,
-        /// `trained` (the run's checkpoint), or a baseline: `random` actions or `still`.
-        #[arg(long, value_enum, default_value = "trained")]
-        policy: crate::eval::Policy,
-        /// `latest` or an episode number.
-        #[arg(long, default_value = "latest")]
-        checkpoint: String,
+        #[command(flatten)]
+        who: PolicyArgs,
         /// Evaluation episodes.
         #[arg(long, default_value_t = 100)]
         episodes: usize,
-        /// Seed of the evaluation episodes and action noise.
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
         /// Compute threads.
         #[arg(long, default_value_t = 1)]
         threads: usize,
-        /// Act with the softmax mode instead of Gumbel-softmax samples.
-        #[arg(long)]
-        greedy: bool,
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,
+    },
+    /// Draw evaluation episodes as an animated GIF and/or PNG frames.
+    Render {
+        #[command(flatten)]
+        who: PolicyArgs,
+        /// Episodes to draw.
+        #[arg(long, default_value_t = 1)]
+        episodes: usize,
+        /// The animated GIF to write.
+        #[arg(long, required_unless_present = "frames")]
+        out: Option<PathBuf>,
+        /// Also (or instead) write one PNG per state into this folder (new or empty).
+        #[arg(long)]
+        frames: Option<PathBuf>,
+        /// Replace the GIF, and frame files of the same names, if they exist.
+        #[arg(long)]
+        force: bool,
+        /// Side of the square image in pixels.
+        #[arg(long, default_value_t = 480)]
+        size: u32,
+        /// GIF delay between frames, in milliseconds.
+        #[arg(long, default_value_t = 100)]
+        delay_ms: u32,
     },
     /// Replay golden MPE traces and compare every number.
     Conformance {
@@ -132,6 +139,42 @@ pub enum Command {
         /// Also write the table as CSV (one line per group and metric) to this file.
         #[arg(long)]
         csv: Option<PathBuf>,
+    },
+    /// Learning curves of run groups (mean over seeds and a quantile band) against episodes
+    /// and wall-clock seconds, one row per metric, as PNG or SVG.
+    Plot {
+        /// Run folders (what is not a run is skipped, saying so).
+        #[arg(required_unless_present = "sweep")]
+        runs: Vec<PathBuf>,
+        /// Take the runs of this experiment file's grid instead.
+        #[arg(long)]
+        sweep: Option<PathBuf>,
+        #[command(flatten)]
+        grid: GridArgs,
+        /// The figure: a .png or .svg file.
+        #[arg(long)]
+        out: PathBuf,
+        /// Replace the figure if the file exists.
+        #[arg(long)]
+        force: bool,
+        /// Metric to draw (repeatable; default: every metric of the scenario).
+        #[arg(long)]
+        metric: Vec<String>,
+        /// X axis: episodes, wall-clock seconds, or both side by side.
+        #[arg(long, value_enum, default_value = "both")]
+        x: crate::plot::XAxis,
+        /// Band over seeds: 25–75% quantiles, min–max, or none.
+        #[arg(long, value_enum, default_value = "iqr")]
+        band: crate::plot::Band,
+        /// Figure title (default: the scenario, seeds and band).
+        #[arg(long)]
+        title: Option<String>,
+        /// Width of one panel in pixels.
+        #[arg(long, default_value_t = 640)]
+        panel_width: u32,
+        /// Height of one panel in pixels.
+        #[arg(long, default_value_t = 380)]
+        panel_height: u32,
     },
     /// Train an experiment file's grid (configs × overrides × seeds), `--jobs` runs at a time;
     /// finished runs are skipped, interrupted ones resumed. Or emit it for Slurm / GNU parallel.
@@ -264,5 +307,39 @@ impl GridArgs {
             )));
         }
         Ok(dirs)
+    }
+}
+
+/// Who acts in `eval` and `render`: a run's checkpoint, or a baseline policy on a config.
+#[derive(clap::Args, Debug, Clone)]
+pub struct PolicyArgs {
+    /// The run folder (runs/<name>).
+    #[arg(long, required_unless_present = "config")]
+    pub run: Option<PathBuf>,
+    /// A config to run a baseline policy on, instead of a run.
+    #[arg(long, conflicts_with = "run")]
+    pub config: Option<PathBuf>,
+    /// `trained` (the run's checkpoint), or a baseline: `random` actions or `still`.
+    #[arg(long, value_enum, default_value = "trained")]
+    pub policy: crate::eval::Policy,
+    /// `latest` or an episode number.
+    #[arg(long, default_value = "latest")]
+    pub checkpoint: String,
+    /// Seed of the episodes and action noise.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Act with the softmax mode instead of Gumbel-softmax samples.
+    #[arg(long)]
+    pub greedy: bool,
+}
+
+impl PolicyArgs {
+    /// The config of the run, or the given one.
+    pub fn config(&self) -> Result<crate::config::RunConfig, crate::Error> {
+        Ok(match (&self.run, &self.config) {
+            (Some(r), _) => crate::config::RunConfig::load(&r.join("config.toml"))?,
+            (None, Some(c)) => crate::config::RunConfig::load(c)?,
+            (None, None) => return Err(crate::Error::Usage("needs --run or --config".into())),
+        })
     }
 }

@@ -10,7 +10,7 @@ use crate::algo::maddpg::Maddpg;
 use crate::buffer::Layout;
 use crate::checkpoint;
 use crate::config::RunConfig;
-use crate::env::EpisodeMetrics;
+use crate::env::{Env, EpisodeMetrics};
 use crate::rng::Pcg64;
 use crate::train::{MetricValue, mean_std};
 
@@ -98,6 +98,31 @@ pub fn eval(
     greedy: bool,
     policy: Policy,
 ) -> Result<EvalReport, Error> {
+    rollout(
+        cfg,
+        run_dir,
+        which,
+        episodes,
+        seed,
+        greedy,
+        policy,
+        &mut |_, _| Ok(()),
+    )
+}
+
+/// [`eval`], calling `on_state(env, episode)` on every state of every episode: after each
+/// reset and after each step (`eamarl render` draws them).
+#[allow(clippy::too_many_arguments)]
+pub fn rollout(
+    cfg: &RunConfig,
+    run_dir: Option<&Path>,
+    which: &str,
+    episodes: usize,
+    seed: u64,
+    greedy: bool,
+    policy: Policy,
+    on_state: &mut dyn FnMut(&Env, usize) -> Result<(), Error>,
+) -> Result<EvalReport, Error> {
     if episodes == 0 {
         return Err(Error::Usage("--episodes must be at least 1".into()));
     }
@@ -131,7 +156,8 @@ pub fn eval(
     let mut obs = env.observations().to_vec();
     let mut acc = EpisodeMetrics::new(env.spec());
     let mut rows = Vec::with_capacity(episodes);
-    for _ in 0..episodes {
+    for episode in 0..episodes {
+        on_state(&env, episode)?;
         loop {
             match trained.as_mut() {
                 Some(algo) => algo.act(&obs, greedy, &mut rng, &mut actions),
@@ -140,6 +166,7 @@ pub fn eval(
             let truncated = env.step(&actions).truncated;
             obs.copy_from_slice(env.observations());
             acc.add_step(env.step_metrics());
+            on_state(&env, episode)?;
             if truncated {
                 break;
             }

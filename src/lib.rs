@@ -13,6 +13,8 @@ pub mod env;
 pub mod eval;
 pub mod metrics;
 pub mod nets;
+pub mod plot;
+pub mod render;
 pub mod report;
 pub mod rng;
 pub mod rundir;

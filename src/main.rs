@@ -85,30 +85,21 @@ fn run(cli: Cli) -> Result<(), Error> {
             Ok(())
         }
         Command::Eval {
-            run,
-            config,
-            policy,
-            checkpoint,
+            who,
             episodes,
-            seed,
             threads,
-            greedy,
             json,
         } => {
-            let cfg = match (&run, &config) {
-                (Some(r), _) => RunConfig::load(&r.join("config.toml"))?,
-                (None, Some(c)) => RunConfig::load(c)?,
-                (None, None) => return Err(Error::Usage("eval needs --run or --config".into())),
-            };
+            let cfg = who.config()?;
             let report = eamarl::on_worker(threads, || {
                 eamarl::eval::eval(
                     &cfg,
-                    run.as_deref(),
-                    &checkpoint,
+                    who.run.as_deref(),
+                    &who.checkpoint,
                     episodes,
-                    seed,
-                    greedy,
-                    policy,
+                    who.seed,
+                    who.greedy,
+                    who.policy,
                 )
             })??;
             if json {
@@ -119,6 +110,75 @@ fn run(cli: Cli) -> Result<(), Error> {
             } else {
                 print!("{}", report.table());
             }
+            Ok(())
+        }
+        Command::Render {
+            who,
+            episodes,
+            out,
+            frames,
+            force,
+            size,
+            delay_ms,
+        } => {
+            let cfg = who.config()?;
+            if !(64..=4096).contains(&size) {
+                return Err(Error::Usage("--size must be in 64..=4096 pixels".into()));
+            }
+            if episodes == 0 || episodes > 1000 {
+                return Err(Error::Usage("--episodes must be in 1..=1000".into()));
+            }
+            if let Some(gif) = &out {
+                refuse_existing(gif, force)?;
+                if gif
+                    .extension()
+                    .is_none_or(|e| !e.eq_ignore_ascii_case("gif"))
+                {
+                    return Err(Error::Usage(format!(
+                        "{}: the animation's name must end in .gif",
+                        gif.display()
+                    )));
+                }
+            }
+            if let Some(dir) = &frames {
+                let used = std::fs::read_dir(dir)
+                    .map(|mut d| d.next().is_some())
+                    .unwrap_or(false);
+                if used && !force {
+                    return Err(Error::Usage(format!(
+                        "{}: not empty; pass --force to write frames into it (files of other names are left alone)",
+                        dir.display()
+                    )));
+                }
+                std::fs::create_dir_all(dir).map_err(|e| Error::Io {
+                    path: dir.display().to_string(),
+                    message: e.to_string(),
+                })?;
+            }
+            let opts = eamarl::render::RenderOptions {
+                policy: who.policy,
+                checkpoint: who.checkpoint.clone(),
+                episodes,
+                seed: who.seed,
+                greedy: who.greedy,
+                gif: out.clone(),
+                frames: frames.clone(),
+                size,
+                delay_ms,
+            };
+            let r = eamarl::on_worker(1, || {
+                eamarl::render::render(&cfg, who.run.as_deref(), &opts)
+            })??;
+            for (what, p) in [("animation", &out), ("frames", &frames)] {
+                if let Some(p) = p {
+                    println!(
+                        "wrote {what} {} ({} frames, {size}x{size})",
+                        p.display(),
+                        r.frames
+                    );
+                }
+            }
+            print!("{}", r.report.table());
             Ok(())
         }
         Command::Conformance { files } => {
@@ -181,6 +241,43 @@ fn run(cli: Cli) -> Result<(), Error> {
             }
             Ok(())
         }
+        Command::Plot {
+            runs,
+            sweep,
+            grid,
+            out,
+            force,
+            metric,
+            x,
+            band,
+            title,
+            panel_width,
+            panel_height,
+        } => {
+            refuse_existing(&out, force)?;
+            if !(100..=4000).contains(&panel_width) || !(100..=4000).contains(&panel_height) {
+                return Err(Error::Usage(
+                    "--panel-width/--panel-height must be in 100..=4000 pixels".into(),
+                ));
+            }
+            let dirs = grid.run_dirs(&sweep, &runs)?;
+            let groups = eamarl::report::group(eamarl::report::read_runs(&dirs)?);
+            let opts = eamarl::plot::PlotOptions {
+                metrics: metric,
+                x,
+                band,
+                title,
+                panel: (panel_width, panel_height),
+            };
+            let (w, h) = eamarl::plot::plot(&groups, &opts, &out)?;
+            println!(
+                "wrote {} ({w}x{h}, {} groups, {} runs)",
+                out.display(),
+                groups.len(),
+                dirs.len()
+            );
+            Ok(())
+        }
         Command::Sweep {
             file,
             runs,
@@ -232,6 +329,13 @@ fn run(cli: Cli) -> Result<(), Error> {
                             partition,
                             max_parallel,
                         };
+                        // Slurm opens each task's output file before the task runs: its
+                        // folder (eamarl's own) must exist already
+                        let logs = grid.runs.join(".sweep-logs");
+                        std::fs::create_dir_all(&logs).map_err(|e| Error::Io {
+                            path: logs.display().to_string(),
+                            message: e.to_string(),
+                        })?;
                         sweep::emit_slurm(&grid, &exe, &o)
                     }
                     eamarl::cli::Emit::Parallel => sweep::emit_parallel(&grid, &exe),
@@ -336,6 +440,17 @@ fn run(cli: Cli) -> Result<(), Error> {
             Ok(())
         }
     }
+}
+
+/// An output file that exists is replaced only with `--force` (it may be the user's).
+fn refuse_existing(path: &std::path::Path, force: bool) -> Result<(), Error> {
+    if path.exists() && !force {
+        return Err(Error::Usage(format!(
+            "{}: exists; pass --force to replace it",
+            path.display()
+        )));
+    }
+    Ok(())
 }
 
 fn main() -> ExitCode {

@@ -709,5 +709,17 @@ pub fn read_runs(args: &[PathBuf]) -> Result<Vec<RunData>, Error> {
     for r in &skipped {
         eprintln!("skipping {}: not a run folder", r.display());
     }
+    // a run that has just started (a sweep in progress) has no row yet: not an error
+    let (dirs, fresh): (Vec<&PathBuf>, Vec<&PathBuf>) = dirs.into_iter().partition(|d| {
+        std::fs::read_to_string(d.join("metrics.csv")).map_or(true, |t| t.lines().nth(1).is_some())
+    });
+    for r in &fresh {
+        eprintln!("skipping {}: no metrics row yet", r.display());
+    }
+    if dirs.is_empty() {
+        return Err(Error::Usage(
+            "no run among the arguments has a metrics row yet".into(),
+        ));
+    }
     dirs.iter().map(|d| read_run(d)).collect()
 }

@@ -30,3 +30,6 @@ mod uav;
 
 #[path = "it/configs.rs"]
 mod configs;
+
+#[path = "it/sweep.rs"]
+mod sweep;

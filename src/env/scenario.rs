@@ -51,6 +51,18 @@ pub trait Scenario: Send + Sync {
     fn as_any_mut(&mut self) -> Option<&mut dyn std::any::Any> {
         None
     }
+    /// What a drawing of the state shows beyond the world's bodies (`eamarl render`).
+    fn overlay(&self) -> Overlay {
+        Overlay::default()
+    }
+}
+
+/// Scenario state that is not a body of the world: points of interest (UAV-MBS's PoIs, with
+/// whether each is covered now) and the radius each agent covers.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Overlay {
+    pub points: Vec<([f64; 2], bool)>,
+    pub agent_radius: Option<f64>,
 }
 
 /// Write `pos_b − pos_a` (two values) at `out[..2]`, returning the rest of `out`.

@@ -11,7 +11,7 @@ use crate::common::{TempDir, root};
 fn configs(dir: &Path, out: &mut Vec<PathBuf>) {
     for e in std::fs::read_dir(dir).unwrap() {
         let p = e.unwrap().path();
-        if p.is_dir() {
+        if p.is_dir() && p.file_name().is_some_and(|n| n != "experiments") {
             configs(&p, out);
         } else if p.extension().is_some_and(|x| x == "toml") {
             out.push(p);
@@ -50,4 +50,30 @@ fn every_shipped_config_trains() {
         );
     }
     assert_eq!(scenarios.len(), 5, "{scenarios:?}");
+}
+
+/// The paper's experiment files: every cell's config (with its overrides) is valid, 10 seeds
+/// and 80,000 episodes each, as the paper ran them.
+#[test]
+fn every_experiment_file_expands() {
+    use eamarl::sweep::{Grid, Scale};
+    let cells = [
+        ("table1", 4 * 10),
+        ("table2", 4 * 10),
+        ("table3", 5 * 10),
+        ("table4", 7 * 10),
+        ("ablation", 5 * 10),
+        ("smoke", 2 * 2),
+    ];
+    for (name, n) in cells {
+        let f = root().join(format!("configs/experiments/{name}.toml"));
+        let g = Grid::load(&f, Scale::default()).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(g.cells.len(), n, "{name}");
+        if name != "smoke" {
+            assert!(g.cells.iter().all(|c| c.episodes == 80_000), "{name}");
+            assert_eq!(g.cells.iter().map(|c| c.seed).max(), Some(10), "{name}");
+        }
+    }
+    let dir = std::fs::read_dir(root().join("configs/experiments")).unwrap().count();
+    assert_eq!(dir, cells.len(), "an experiment file without a test");
 }

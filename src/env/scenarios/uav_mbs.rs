@@ -11,7 +11,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::env::scenario::{Agg, Scenario, place_uniform, put_rel, put2};
+use crate::env::scenario::{Agg, Overlay, Scenario, place_uniform, put_rel, put2};
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
 
@@ -150,6 +150,18 @@ fn normal(rng: &mut Pcg64) -> f64 {
 impl Scenario for UavMbs {
     fn name(&self) -> &'static str {
         "uav_mbs"
+    }
+
+    fn overlay(&self) -> Overlay {
+        Overlay {
+            points: self
+                .pois
+                .iter()
+                .copied()
+                .zip(self.covered_now.iter().copied())
+                .collect(),
+            agent_radius: Some(self.params.r_cov),
+        }
     }
 
     fn make_world(&self) -> World {
