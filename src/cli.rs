@@ -102,15 +102,8 @@ pub enum Command {
     /// Results tables: runs grouped by config, each metric's mean ± std and 95% CI over seeds
     /// in the final window, wall time, and time to a baseline's final reward.
     Report {
-        /// Run folders (what is not a run is skipped, saying so).
-        #[arg(required_unless_present = "sweep")]
-        runs: Vec<PathBuf>,
-        /// Take the runs of this experiment file's grid (with --runs/--episodes/--seeds as for
-        /// sweep) instead.
-        #[arg(long)]
-        sweep: Option<PathBuf>,
         #[command(flatten)]
-        grid: GridArgs,
+        runs: RunsArgs,
         /// The final window: the last N episodes of each run (default: the last 25%).
         #[arg(long)]
         window: Option<usize>,
@@ -143,14 +136,8 @@ pub enum Command {
     /// Learning curves of run groups (mean over seeds and a quantile band) against episodes
     /// and wall-clock seconds, one row per metric, as PNG or SVG.
     Plot {
-        /// Run folders (what is not a run is skipped, saying so).
-        #[arg(required_unless_present = "sweep")]
-        runs: Vec<PathBuf>,
-        /// Take the runs of this experiment file's grid instead.
-        #[arg(long)]
-        sweep: Option<PathBuf>,
         #[command(flatten)]
-        grid: GridArgs,
+        runs: RunsArgs,
         /// The figure: a .png or .svg file.
         #[arg(long)]
         out: PathBuf,
@@ -260,9 +247,15 @@ pub enum Emit {
     Parallel,
 }
 
-/// `--runs/--episodes/--seeds` of an experiment file read by `report --sweep` / `plot --sweep`.
+/// The runs `report` and `plot` read: run folders, or the runs of an experiment file's grid.
 #[derive(clap::Args, Debug, Clone)]
-pub struct GridArgs {
+pub struct RunsArgs {
+    /// Run folders (what is not a run is skipped, saying so).
+    #[arg(required_unless_present = "sweep")]
+    pub runs: Vec<PathBuf>,
+    /// Take the runs of this experiment file's grid instead.
+    #[arg(long)]
+    pub sweep: Option<PathBuf>,
     /// With --sweep: the runs are in this folder instead of the file's `runs`.
     #[arg(long = "runs-dir", requires = "sweep")]
     pub runs_dir: Option<PathBuf>,
@@ -274,15 +267,11 @@ pub struct GridArgs {
     pub seeds: Option<usize>,
 }
 
-impl GridArgs {
-    /// The run folders to read: `runs`, or the existing ones of `sweep`'s grid.
-    pub fn run_dirs(
-        &self,
-        sweep: &Option<PathBuf>,
-        runs: &[PathBuf],
-    ) -> Result<Vec<PathBuf>, crate::Error> {
-        let Some(file) = sweep else {
-            return Ok(runs.to_vec());
+impl RunsArgs {
+    /// The run folders to read: the arguments, or the existing runs of the sweep's grid.
+    pub fn dirs(&self) -> Result<Vec<PathBuf>, crate::Error> {
+        let Some(file) = &self.sweep else {
+            return Ok(self.runs.clone());
         };
         let grid = crate::sweep::Grid::load(
             file,

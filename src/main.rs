@@ -198,8 +198,6 @@ fn run(cli: Cli) -> Result<(), Error> {
         }
         Command::Report {
             runs,
-            sweep,
-            grid,
             window,
             window_frac,
             at,
@@ -219,7 +217,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                 }
                 None => return Err(Error::Usage("--window-frac must be in (0, 1]".into())),
             };
-            let dirs = grid.run_dirs(&sweep, &runs)?;
+            let dirs = runs.dirs()?;
             let groups = report::group(report::read_runs(&dirs)?);
             let opts = report::ReportOptions {
                 window,
@@ -243,8 +241,6 @@ fn run(cli: Cli) -> Result<(), Error> {
         }
         Command::Plot {
             runs,
-            sweep,
-            grid,
             out,
             force,
             metric,
@@ -260,7 +256,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                     "--panel-width/--panel-height must be in 100..=4000 pixels".into(),
                 ));
             }
-            let dirs = grid.run_dirs(&sweep, &runs)?;
+            let dirs = runs.dirs()?;
             let groups = eamarl::report::group(eamarl::report::read_runs(&dirs)?);
             let opts = eamarl::plot::PlotOptions {
                 metrics: metric,

@@ -192,8 +192,13 @@ fn draw_frame<DB: DrawingBackend>(
             }
         }
     }
+    // agents see-through, so a landmark an agent sits on still shows
     for b in s.bodies.iter().filter(|b| b.agent.is_some()) {
-        area.draw(&Circle::new(px(b.pos), r(b.size), b.colour.filled()))?;
+        area.draw(&Circle::new(
+            px(b.pos),
+            r(b.size),
+            b.colour.mix(0.7).filled(),
+        ))?;
         area.draw(&Circle::new(px(b.pos), r(b.size), BLACK.mix(0.6)))?;
     }
     let covered = if s.overlay.points.is_empty() {

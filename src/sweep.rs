@@ -464,7 +464,7 @@ pub fn sweep(grid: &Grid, opts: &SweepOptions) -> Result<SweepOutcome, Error> {
         .progress_chars("=> "),
     );
     total.set_prefix(grid.name.clone());
-    let style = ProgressStyle::with_template("{prefix:>28} [{bar:30}] {pos}/{len} {per_sec}")
+    let style = ProgressStyle::with_template("{prefix:>28} [{bar:30}] {pos}/{len}  ETA {eta}")
         .expect("valid template")
         .progress_chars("=> ");
 
