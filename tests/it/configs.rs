@@ -74,6 +74,8 @@ fn every_experiment_file_expands() {
             assert_eq!(g.cells.iter().map(|c| c.seed).max(), Some(10), "{name}");
         }
     }
-    let dir = std::fs::read_dir(root().join("configs/experiments")).unwrap().count();
+    let dir = std::fs::read_dir(root().join("configs/experiments"))
+        .unwrap()
+        .count();
     assert_eq!(dir, cells.len(), "an experiment file without a test");
 }
