@@ -323,6 +323,17 @@ pub struct PolicyArgs {
 }
 
 impl PolicyArgs {
+    /// The episodes to play.
+    pub fn episodes(&self, episodes: usize) -> crate::eval::Episodes {
+        crate::eval::Episodes {
+            policy: self.policy,
+            checkpoint: self.checkpoint.clone(),
+            episodes,
+            seed: self.seed,
+            greedy: self.greedy,
+        }
+    }
+
     /// The config of the run, or the given one.
     pub fn config(&self) -> Result<crate::config::RunConfig, crate::Error> {
         Ok(match (&self.run, &self.config) {

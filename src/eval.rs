@@ -87,42 +87,41 @@ fn baseline_action(policy: Policy, layout: &Layout, rng: &mut Pcg64, out: &mut [
     }
 }
 
-/// Evaluate `policy` on `cfg`: the checkpoint `which` (`latest` or an episode number) of the
-/// run in `run_dir` for [`Policy::Trained`] (the only policy that needs a run), or a baseline.
-pub fn eval(
-    cfg: &RunConfig,
-    run_dir: Option<&Path>,
-    which: &str,
-    episodes: usize,
-    seed: u64,
-    greedy: bool,
-    policy: Policy,
-) -> Result<EvalReport, Error> {
-    rollout(
-        cfg,
-        run_dir,
-        which,
-        episodes,
-        seed,
-        greedy,
-        policy,
-        &mut |_, _| Ok(()),
-    )
+/// Which episodes to play, and who acts in them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Episodes {
+    pub policy: Policy,
+    /// `latest` or an episode number (for [`Policy::Trained`]).
+    pub checkpoint: String,
+    pub episodes: usize,
+    /// Seed of the episodes and of the action noise.
+    pub seed: u64,
+    /// Act with the softmax mode instead of Gumbel-softmax samples.
+    pub greedy: bool,
+}
+
+/// Evaluate `e.policy` on `cfg`: the checkpoint `e.checkpoint` of the run in `run_dir` for
+/// [`Policy::Trained`] (the only policy that needs a run), or a baseline.
+pub fn eval(cfg: &RunConfig, run_dir: Option<&Path>, e: &Episodes) -> Result<EvalReport, Error> {
+    rollout(cfg, run_dir, e, &mut |_, _| Ok(()))
 }
 
 /// [`eval`], calling `on_state(env, episode)` on every state of every episode: after each
 /// reset and after each step (`eamarl render` draws them).
-#[allow(clippy::too_many_arguments)]
 pub fn rollout(
     cfg: &RunConfig,
     run_dir: Option<&Path>,
-    which: &str,
-    episodes: usize,
-    seed: u64,
-    greedy: bool,
-    policy: Policy,
+    e: &Episodes,
     on_state: &mut dyn FnMut(&Env, usize) -> Result<(), Error>,
 ) -> Result<EvalReport, Error> {
+    let Episodes {
+        policy,
+        ref checkpoint,
+        episodes,
+        seed,
+        greedy,
+    } = *e;
+    let which = checkpoint.as_str();
     if episodes == 0 {
         return Err(Error::Usage("--episodes must be at least 1".into()));
     }

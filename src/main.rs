@@ -92,15 +92,7 @@ fn run(cli: Cli) -> Result<(), Error> {
         } => {
             let cfg = who.config()?;
             let report = eamarl::on_worker(threads, || {
-                eamarl::eval::eval(
-                    &cfg,
-                    who.run.as_deref(),
-                    &who.checkpoint,
-                    episodes,
-                    who.seed,
-                    who.greedy,
-                    who.policy,
-                )
+                eamarl::eval::eval(&cfg, who.run.as_deref(), &who.episodes(episodes))
             })??;
             if json {
                 println!(
@@ -156,11 +148,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                 })?;
             }
             let opts = eamarl::render::RenderOptions {
-                policy: who.policy,
-                checkpoint: who.checkpoint.clone(),
-                episodes,
-                seed: who.seed,
-                greedy: who.greedy,
+                episodes: who.episodes(episodes),
                 gif: out.clone(),
                 frames: frames.clone(),
                 size,

@@ -12,7 +12,7 @@ use crate::Error;
 use crate::config::RunConfig;
 use crate::env::Env;
 use crate::env::scenario::Overlay;
-use crate::eval::{EvalReport, Policy, rollout};
+use crate::eval::{Episodes, EvalReport, Policy, rollout};
 
 /// One body as drawn.
 #[derive(Clone, Debug, PartialEq)]
@@ -100,11 +100,7 @@ fn snapshot(env: &Env, episode: usize) -> Snapshot {
 /// Options of a rendering.
 #[derive(Clone, Debug)]
 pub struct RenderOptions {
-    pub policy: Policy,
-    pub checkpoint: String,
-    pub episodes: usize,
-    pub seed: u64,
-    pub greedy: bool,
+    pub episodes: Episodes,
     /// The animated GIF.
     pub gif: Option<PathBuf>,
     /// A folder for PNG frames (`frame_EEE_TTT.png`).
@@ -228,24 +224,15 @@ pub fn render(
     crate::plot::register_font();
     let mut snaps: Vec<Snapshot> = vec![];
     let mut scenario = String::new();
-    let report = rollout(
-        cfg,
-        run_dir,
-        &o.checkpoint,
-        o.episodes,
-        o.seed,
-        o.greedy,
-        o.policy,
-        &mut |env, ep| {
-            if scenario.is_empty() {
-                scenario = env.spec().scenario.clone();
-            }
-            snaps.push(snapshot(env, ep));
-            Ok(())
-        },
-    )?;
+    let report = rollout(cfg, run_dir, &o.episodes, &mut |env, ep| {
+        if scenario.is_empty() {
+            scenario = env.spec().scenario.clone();
+        }
+        snaps.push(snapshot(env, ep));
+        Ok(())
+    })?;
     // one view per episode, fitting all of its states
-    let mut half = vec![1.0f64; o.episodes];
+    let mut half = vec![1.0f64; o.episodes.episodes];
     for s in &snaps {
         let m = s
             .bodies
@@ -267,7 +254,7 @@ pub fn render(
             .fold(0.0, f64::max);
         half[s.episode] = half[s.episode].max(m * 1.08);
     }
-    let header = match o.policy {
+    let header = match o.episodes.policy {
         Policy::Trained => format!("{scenario}  {}", cfg.name),
         p => format!("{scenario}  {} policy", format!("{p:?}").to_lowercase()),
     };
