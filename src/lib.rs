@@ -59,6 +59,24 @@ impl Error {
     }
 }
 
+/// Give ndarray's matrix products (the matrixmultiply crate, which keeps a thread pool of its
+/// own, sized to the physical cores) `threads` threads, unless `MATMUL_NUM_THREADS` is set
+/// already. Its pool otherwise runs beside ours: with `threads = 1` an ndarray run used more
+/// than one core, and with the other core busy a 300-episode run took 31 s instead of 7 s
+/// (same metrics: the pool splits output blocks, not sums). No effect on flex.
+///
+/// Call it while the process has a single thread (before [`on_worker`]): it sets an
+/// environment variable.
+pub fn limit_matmul_threads(threads: usize) {
+    if std::env::var_os("MATMUL_NUM_THREADS").is_none() {
+        // SAFETY: called from the binary's main thread before any other thread is started,
+        // so nothing reads the environment concurrently.
+        unsafe {
+            std::env::set_var("MATMUL_NUM_THREADS", threads.max(1).to_string());
+        }
+    }
+}
+
 /// Run `f` on a worker of a rayon pool of `threads` threads. burn's CPU backends hand their ops
 /// to the current rayon pool; an op issued from a worker runs there directly instead of waiting
 /// for a hand-off, and at these matrix sizes one thread is faster than two on 2 cores

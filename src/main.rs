@@ -91,6 +91,7 @@ fn run(cli: Cli) -> Result<(), Error> {
             json,
         } => {
             let cfg = who.config()?;
+            eamarl::limit_matmul_threads(threads);
             let report = eamarl::on_worker(threads, || {
                 eamarl::eval::eval(&cfg, who.run.as_deref(), &who.episodes(episodes))
             })??;
@@ -154,6 +155,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                 size,
                 delay_ms,
             };
+            eamarl::limit_matmul_threads(1);
             let r = eamarl::on_worker(1, || {
                 eamarl::render::render(&cfg, who.run.as_deref(), &opts)
             })??;
@@ -391,6 +393,7 @@ fn run(cli: Cli) -> Result<(), Error> {
             if repeats == 0 {
                 return Err(Error::Usage("--repeats must be at least 1".into()));
             }
+            eamarl::limit_matmul_threads(cfg.threads);
             if checkpoint {
                 let costs = eamarl::on_worker(cfg.threads, || {
                     [100_000, 1_000_000].map(|n| eamarl::bench::checkpoint_cost(&cfg, n, repeats))

@@ -412,7 +412,8 @@ impl TrainOptions {
 
 /// `eamarl train` once its flags are read: Ctrl-C / SIGTERM stop the run at the next episode
 /// boundary with a checkpoint (a second one ends the process at once), and the run trains on
-/// a worker of a pool of `cfg.threads` threads.
+/// a worker of a pool of `cfg.threads` threads. Call it from the main thread of a process that
+/// has started no other thread (see [`crate::limit_matmul_threads`]).
 pub fn train_command(
     cfg: &RunConfig,
     runs_root: PathBuf,
@@ -421,6 +422,7 @@ pub fn train_command(
     progress: bool,
 ) -> Result<Summary, Error> {
     use signal_hook::consts::{SIGINT, SIGTERM};
+    crate::limit_matmul_threads(cfg.threads);
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [SIGINT, SIGTERM] {
         signal_hook::flag::register_conditional_shutdown(sig, 130, stop.clone())
