@@ -152,6 +152,15 @@ pub struct RunDir {
     _lock: File,
 }
 
+/// Whether a process is training the run in `dir` now (it holds the run's lock). Only
+/// opens an existing lock file; creates nothing.
+pub fn is_busy(dir: &Path) -> bool {
+    let Ok(f) = File::open(dir.join(LOCK)) else {
+        return false;
+    };
+    matches!(f.try_lock_shared(), Err(fs::TryLockError::WouldBlock))
+}
+
 impl RunDir {
     /// Take the run's lock: a second process training the same run is refused. The lock is an
     /// OS file lock, so a crashed or killed process never leaves it held.

@@ -254,6 +254,8 @@ pub enum CellState {
     Resume { episodes_done: usize },
     /// Finished with at least the sweep's episodes.
     Done { episodes: usize },
+    /// Being trained by another process now (its lock is held): left to it.
+    Busy,
     /// Diverged (or otherwise failed) earlier: reported, not retried (its error is in the
     /// run's summary.json; `eamarl train --force` starts it again).
     Failed { error: String },
@@ -281,6 +283,9 @@ pub fn cell_state(dir: &Path, cell: &Cell) -> Result<CellState, Error> {
         // a folder a run left while being created has run.json but no config.toml yet:
         // train refuses only what is not eamarl's, and says so
         return Ok(CellState::New);
+    }
+    if crate::rundir::is_busy(dir) {
+        return Ok(CellState::Busy);
     }
     let summary: Option<Summary> = fs::read_to_string(dir.join("summary.json"))
         .ok()
@@ -324,6 +329,12 @@ pub fn run_cell(grid: &Grid, k: usize, progress: bool) -> Result<String, Error> 
                 "{}: failed earlier: {error}",
                 cell.name
             )));
+        }
+        CellState::Busy => {
+            return Ok(format!(
+                "{}: being trained by another process, skipped",
+                cell.name
+            ));
         }
         CellState::New => (RunConfig::load_with(&cell.config, &cell.overrides)?, false),
         CellState::Resume { .. } => (RunConfig::load(&dir.join("config.toml"))?, true),
@@ -372,12 +383,19 @@ pub struct SweepOutcome {
     pub trained: Vec<String>,
     pub failed: Vec<(String, String)>,
     pub interrupted: Vec<String>,
+    /// Being trained by another process (another sweep, a Slurm task) when this one looked.
+    pub busy: Vec<String>,
 }
 
 impl SweepOutcome {
     pub fn line(&self) -> String {
+        let busy = if self.busy.is_empty() {
+            String::new()
+        } else {
+            format!(", {} left to the process training them", self.busy.len())
+        };
         format!(
-            "{} trained, {} already finished, {} failed, {} interrupted",
+            "{} trained, {} already finished, {} failed, {} interrupted{busy}",
             self.trained.len(),
             self.skipped.len(),
             self.failed.len(),
@@ -488,6 +506,17 @@ pub fn sweep(grid: &Grid, opts: &SweepOptions) -> Result<SweepOutcome, Error> {
         match cell_state(&grid.dir(cell), cell)? {
             CellState::Done { .. } => {
                 out.skipped.push(cell.name.clone());
+                done_eps += cell.episodes as u64;
+            }
+            CellState::Busy => {
+                say(
+                    &mp,
+                    format!(
+                        "busy     {} (another process trains it; left to it)",
+                        cell.name
+                    ),
+                );
+                out.busy.push(cell.name.clone());
                 done_eps += cell.episodes as u64;
             }
             CellState::Failed { error } => {

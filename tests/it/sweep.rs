@@ -164,6 +164,13 @@ fn sweep_skips_finished_resumes_interrupted_and_reports_failures() {
         .spawn()
         .unwrap();
     wait_for("a checkpoint", || has_checkpoint(&runs));
+    // a second look while they train: those cells are another process's, left alone
+    let o = eamarl_ok(&["sweep", fs, "--list"]);
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("Busy"),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
     unsafe {
         libc::kill(child.id() as i32, libc::SIGINT);
     }
