@@ -307,9 +307,8 @@ fn run(cli: Cli) -> Result<(), Error> {
             if let Some(kind) = emit {
                 let text = match kind {
                     eamarl::cli::Emit::Slurm => {
-                        let threads = grid.cells.iter().filter_map(|c| c.threads).max();
                         let o = sweep::SlurmOptions {
-                            cpus_per_task: cpus_per_task.or(threads).unwrap_or(1),
+                            cpus_per_task: cpus_per_task.unwrap_or(grid.threads_per_run),
                             mem,
                             time,
                             partition,

@@ -95,8 +95,9 @@ fn group_key(cfg: &RunConfig) -> String {
     c.to_toml()
 }
 
-/// Read one run folder (config.toml, metrics.csv and, if there, summary.json).
-pub fn read_run(dir: &Path) -> Result<RunData, Error> {
+/// Read one run folder (config.toml, metrics.csv and, if there, summary.json); None for a
+/// run that has no metrics row yet (just started).
+pub fn read_run(dir: &Path) -> Result<Option<RunData>, Error> {
     let cfg = RunConfig::load(&dir.join("config.toml"))?;
     let csv_path = dir.join("metrics.csv");
     let text = std::fs::read_to_string(&csv_path).map_err(|e| io(&csv_path, e))?;
@@ -136,7 +137,7 @@ pub fn read_run(dir: &Path) -> Result<RunData, Error> {
         }
     }
     if episode.is_empty() {
-        return Err(bad(&csv_path, "rows", "no rows yet"));
+        return Ok(None);
     }
     let sp = dir.join("summary.json");
     let (status, s_per_1000) = match std::fs::read_to_string(&sp) {
@@ -154,16 +155,13 @@ pub fn read_run(dir: &Path) -> Result<RunData, Error> {
             ("running".to_string(), 1000.0 * w / e.max(1.0))
         }
     };
-    Ok(RunData {
+    Ok(Some(RunData {
         dir: dir.to_path_buf(),
         name: dir
             .file_name()
             .map(|s| s.to_string_lossy().to_string())
             .unwrap_or_default(),
-        scenario: toml::Value::try_from(cfg.env.scenario)
-            .ok()
-            .and_then(|v| v.as_str().map(str::to_string))
-            .unwrap_or_default(),
+        scenario: cfg.env.scenario().name().to_string(),
         key: group_key(&cfg),
         columns: metric_cols.iter().map(|&k| header[k].to_string()).collect(),
         episode,
@@ -171,7 +169,7 @@ pub fn read_run(dir: &Path) -> Result<RunData, Error> {
         values,
         s_per_1000,
         status,
-    })
+    }))
 }
 
 /// Runs of one config over seeds.
@@ -710,16 +708,17 @@ pub fn read_runs(args: &[PathBuf]) -> Result<Vec<RunData>, Error> {
         eprintln!("skipping {}: not a run folder", r.display());
     }
     // a run that has just started (a sweep in progress) has no row yet: not an error
-    let (dirs, fresh): (Vec<&PathBuf>, Vec<&PathBuf>) = dirs.into_iter().partition(|d| {
-        std::fs::read_to_string(d.join("metrics.csv")).map_or(true, |t| t.lines().nth(1).is_some())
-    });
-    for r in &fresh {
-        eprintln!("skipping {}: no metrics row yet", r.display());
+    let mut runs = vec![];
+    for d in dirs {
+        match read_run(d)? {
+            Some(r) => runs.push(r),
+            None => eprintln!("skipping {}: no metrics row yet", d.display()),
+        }
     }
-    if dirs.is_empty() {
+    if runs.is_empty() {
         return Err(Error::Usage(
             "no run among the arguments has a metrics row yet".into(),
         ));
     }
-    dirs.iter().map(|d| read_run(d)).collect()
+    Ok(runs)
 }

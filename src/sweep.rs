@@ -88,6 +88,8 @@ pub struct Grid {
     pub runs: PathBuf,
     pub cells: Vec<Cell>,
     pub scale: Scale,
+    /// The most compute threads any new run of the grid uses (its config's, or the file's).
+    pub threads_per_run: usize,
 }
 
 fn bad(file: &Path, key: &str, msg: impl std::fmt::Display) -> Error {
@@ -178,12 +180,14 @@ impl Grid {
             .collect();
         let mut cells = Vec::new();
         let mut names = BTreeMap::new();
+        let mut threads_per_run = 1;
         for &seed in &seeds {
             for config in &exp.configs {
                 for combo in &combos {
                     let overrides: Vec<_> = fixed.iter().chain(combo).cloned().collect();
                     let cfg = RunConfig::load_with(config, &overrides)
                         .map_err(|e| Error::Usage(format!("{}: configs: {e}", file.display())))?;
+                    threads_per_run = threads_per_run.max(exp.threads.unwrap_or(cfg.threads));
                     let mut name = cfg.name.clone();
                     for (k, v) in combo {
                         let last = k.rsplit('.').next().unwrap_or(k);
@@ -220,6 +224,7 @@ impl Grid {
             runs: scale.runs.clone().unwrap_or(exp.runs),
             cells,
             scale,
+            threads_per_run,
         })
     }
 
@@ -428,7 +433,8 @@ struct Running {
     k: usize,
     child: Child,
     bar: ProgressBar,
-    base: u64,
+    /// SIGTERM sent (once: a second one would end the run without its checkpoint).
+    stopping: bool,
 }
 
 /// Send SIGTERM to a cell's process (it checkpoints at the next episode boundary and exits).
@@ -584,7 +590,7 @@ pub fn sweep(grid: &Grid, opts: &SweepOptions) -> Result<SweepOutcome, Error> {
                 k,
                 child,
                 bar,
-                base,
+                stopping: false,
             });
         }
         if running.is_empty() {
@@ -592,9 +598,9 @@ pub fn sweep(grid: &Grid, opts: &SweepOptions) -> Result<SweepOutcome, Error> {
         }
         if stopping {
             for r in &mut running {
-                if r.base != u64::MAX {
+                if !r.stopping {
                     terminate(&r.child);
-                    r.base = u64::MAX; // asked once
+                    r.stopping = true;
                 }
             }
             total.set_message("stopping: each run checkpoints, then exits");
@@ -725,7 +731,6 @@ pub fn emit_slurm(grid: &Grid, exe: &Path, o: &SlurmOptions) -> String {
     // SIGTERM 120 s before the time limit: the run checkpoints and exits, a resubmit resumes
     s += "#SBATCH --signal=TERM@120\n";
     s += "set -euo pipefail\n";
-    s += &format!("mkdir -p {}\n", shell_quote(&logs.display().to_string()));
     s += &format!("cd {}\n", shell_quote(&cwd.display().to_string()));
     s += &format!(
         "exec {}\n",
@@ -751,16 +756,5 @@ pub fn emit_parallel(grid: &Grid, exe: &Path) -> String {
 /// Default `--jobs`: the cores divided by the threads each run uses.
 pub fn default_jobs(grid: &Grid) -> usize {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let threads = grid
-        .cells
-        .iter()
-        .map(|c| {
-            c.threads.unwrap_or_else(|| {
-                RunConfig::load_with(&c.config, &c.overrides).map_or(1, |cfg| cfg.threads)
-            })
-        })
-        .max()
-        .unwrap_or(1)
-        .max(1);
-    (cores / threads).max(1)
+    (cores / grid.threads_per_run).max(1)
 }
