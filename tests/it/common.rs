@@ -86,6 +86,12 @@ pub fn csv_rows(p: &Path) -> Vec<String> {
 
 /// Train the smoke config for 20 episodes into `runs`, with extra flags; it must succeed.
 pub fn train_smoke(runs: &str, extra: &[&str]) {
+    train_smoke_for(runs, "20", extra);
+}
+
+/// Train the smoke config for `episodes` episodes into `runs`, with extra flags; it must
+/// succeed.
+pub fn train_smoke_for(runs: &str, episodes: &str, extra: &[&str]) {
     let mut args = vec![
         "train",
         "--config",
@@ -93,10 +99,9 @@ pub fn train_smoke(runs: &str, extra: &[&str]) {
         "--runs",
         runs,
         "--episodes",
-        "20",
+        episodes,
         "--quiet",
     ];
     args.extend_from_slice(extra);
-    let o = eamarl(&args);
-    assert!(o.status.success(), "{}", stderr(&o));
+    eamarl_ok(&args);
 }

@@ -10,7 +10,9 @@ use eamarl::checkpoint;
 use eamarl::rng::Pcg64;
 use eamarl::rundir::RunDir;
 
-use crate::common::{TempDir, assert_clean_error, eamarl, eamarl_ok, root, stderr, train_smoke};
+use crate::common::{
+    TempDir, assert_clean_error, eamarl, eamarl_ok, root, stderr, train_smoke, train_smoke_for,
+};
 
 /// The smoke config with `extra` appended to its `[algo]` table and `train` replaced: small
 /// checkpoints every 3 episodes and a buffer that wraps (25 pushes per episode into 400 slots).
@@ -313,17 +315,7 @@ fn nothing_eamarl_did_not_make_is_ever_deleted() {
     let run = runs.path().join("smoke");
     std::fs::write(run.join("notes.txt"), "keep me").unwrap();
     std::fs::write(run.join("checkpoints/ep0000020/mine.txt"), "mine").unwrap();
-    eamarl_ok(&[
-        "train",
-        "--config",
-        "configs/smoke.toml",
-        "--runs",
-        r,
-        "--episodes",
-        "10",
-        "--force",
-        "--quiet",
-    ]);
+    train_smoke_for(r, "10", &["--force"]);
     assert_eq!(
         std::fs::read_to_string(run.join("notes.txt")).unwrap(),
         "keep me"
@@ -593,16 +585,7 @@ fn resume_never_discards_a_run_it_cannot_resume() {
 fn pruning_and_segment_cleanup_leave_files_eamarl_did_not_write() {
     let runs = TempDir::new("prune-user");
     let r = runs.path().to_str().unwrap();
-    eamarl_ok(&[
-        "train",
-        "--config",
-        "configs/smoke.toml",
-        "--runs",
-        r,
-        "--episodes",
-        "40",
-        "--quiet",
-    ]);
+    train_smoke_for(r, "40", &[]);
     let root = runs.path().join("smoke/checkpoints");
     let mine = [
         root.join("ep0000020/mine.txt"),

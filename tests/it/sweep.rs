@@ -519,22 +519,18 @@ fn plot_and_render_write_nontrivial_images() {
     let r = t.path().to_str().unwrap();
     for seed in ["1", "2", "3"] {
         for (group, times) in [("sm", "0"), ("ea", "1")] {
-            eamarl_ok(&[
-                "train",
-                "--config",
-                "configs/smoke.toml",
-                "--runs",
+            train_smoke_for(
                 r,
-                "--episodes",
                 "60",
-                "--quiet",
-                "--name",
-                &format!("{group}-s{seed}"),
-                "--seed",
-                seed,
-                "--set",
-                &format!("algo.ea.times={times}"),
-            ]);
+                &[
+                    "--name",
+                    &format!("{group}-s{seed}"),
+                    "--seed",
+                    seed,
+                    "--set",
+                    &format!("algo.ea.times={times}"),
+                ],
+            );
         }
     }
     let tp = t.path();
