@@ -623,6 +623,36 @@ fn plot_and_render_write_nontrivial_images() {
         ]),
         &["not empty", "--force"],
     );
+    // with --force it writes its frames there and leaves a file of the user's alone; an
+    // existing GIF without --force is refused untouched
+    std::fs::write(frames.join("notes.txt"), "mine").unwrap();
+    eamarl_ok(&[
+        "render",
+        "--run",
+        sm1.to_str().unwrap(),
+        "--frames",
+        frames.to_str().unwrap(),
+        "--force",
+        "--size",
+        "240",
+    ]);
+    assert_eq!(
+        std::fs::read_to_string(frames.join("notes.txt")).unwrap(),
+        "mine"
+    );
+    assert_eq!(std::fs::read_dir(&frames).unwrap().count(), 53);
+    let gif_before = std::fs::read(&gif).unwrap();
+    assert_clean_error(
+        &eamarl(&[
+            "render",
+            "--run",
+            sm1.to_str().unwrap(),
+            "--out",
+            gif.to_str().unwrap(),
+        ]),
+        &["ep.gif", "--force"],
+    );
+    assert_eq!(std::fs::read(&gif).unwrap(), gif_before);
     // the same drawing for a baseline on UAV-MBS (PoIs and coverage radii), no run needed
     let ugif = t.path().join("uav.gif");
     let o = eamarl_ok(&[
