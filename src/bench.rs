@@ -215,7 +215,7 @@ pub fn bench(cfg: &RunConfig, label: &str, sizes: &BenchSizes) -> Result<BenchRe
     let (uniform_us, per_us) = sampling_speed(cfg, sizes);
     Ok(BenchReport {
         config: label.to_string(),
-        device: format!("{:?}", cfg.device).to_lowercase(),
+        device: cfg.device.to_string(),
         repeats: sizes.repeats,
         env_steps_per_s: Stat::of(env_rates),
         acting_steps_per_s: Stat::of(act_rates),

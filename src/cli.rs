@@ -30,8 +30,9 @@ pub enum Command {
         /// Override the number of training episodes.
         #[arg(long)]
         episodes: Option<usize>,
-        /// Override the device.
-        #[arg(long, value_enum)]
+        /// Override the device: ndarray, flex, wgpu, cuda or cuda:N (GPUs need a build with
+        /// the cargo feature of that name).
+        #[arg(long)]
         device: Option<DeviceKind>,
         /// Override the run name.
         #[arg(long)]
@@ -177,6 +178,9 @@ pub enum Command {
         /// Keep only the first N seeds of the file.
         #[arg(long)]
         seeds: Option<usize>,
+        /// Train every run on this device instead of the file's or the configs'.
+        #[arg(long)]
+        device: Option<DeviceKind>,
         /// Runs trained at once (default: cores / threads per run).
         #[arg(long)]
         jobs: Option<usize>,
@@ -219,8 +223,9 @@ pub enum Command {
         /// Config to measure.
         #[arg(long, default_value = "configs/spread/maddpg.toml")]
         config: PathBuf,
-        /// Override the device.
-        #[arg(long, value_enum)]
+        /// Override the device: ndarray, flex, wgpu, cuda or cuda:N (GPUs need a build with
+        /// the cargo feature of that name).
+        #[arg(long)]
         device: Option<DeviceKind>,
         /// Override the number of compute threads.
         #[arg(long)]
@@ -279,6 +284,7 @@ impl RunsArgs {
                 runs: self.runs_dir.clone(),
                 episodes: self.episodes,
                 seeds: self.seeds,
+                device: None,
             },
         )?;
         let dirs: Vec<PathBuf> = grid
@@ -320,6 +326,9 @@ pub struct PolicyArgs {
     /// Act with the softmax mode instead of Gumbel-softmax samples.
     #[arg(long)]
     pub greedy: bool,
+    /// Compute on this device instead of the run's or config's (checkpoints load on any).
+    #[arg(long)]
+    pub device: Option<DeviceKind>,
 }
 
 impl PolicyArgs {
@@ -336,10 +345,14 @@ impl PolicyArgs {
 
     /// The config of the run, or the given one.
     pub fn config(&self) -> Result<crate::config::RunConfig, crate::Error> {
-        Ok(match (&self.run, &self.config) {
+        let mut cfg = match (&self.run, &self.config) {
             (Some(r), _) => crate::config::RunConfig::load(&r.join("config.toml"))?,
             (None, Some(c)) => crate::config::RunConfig::load(c)?,
             (None, None) => return Err(crate::Error::Usage("needs --run or --config".into())),
-        })
+        };
+        if let Some(d) = self.device {
+            cfg.device = d;
+        }
+        Ok(cfg)
     }
 }

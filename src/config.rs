@@ -26,25 +26,7 @@ pub struct ConfigError {
     pub message: String,
 }
 
-/// The compute device for networks.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
-pub enum DeviceKind {
-    /// burn's ndarray CPU backend (default).
-    Ndarray,
-    /// burn's flex CPU backend.
-    Flex,
-}
-
-impl DeviceKind {
-    #[allow(deprecated)] // ndarray is deprecated upstream but is the product's default device
-    pub fn device(self) -> burn::tensor::Device {
-        match self {
-            DeviceKind::Ndarray => burn::tensor::Device::ndarray(),
-            DeviceKind::Flex => burn::tensor::Device::flex(),
-        }
-    }
-}
+pub use crate::device::DeviceKind;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

@@ -139,7 +139,7 @@ pub fn rollout(
             &cfg.algo,
             &cfg.learners(env.spec()),
             layout.clone(),
-            &cfg.device.device(),
+            &cfg.device.open().map_err(Error::Usage)?,
             &mut Pcg64::from_seed_u64(seed),
         );
         checkpoint::load_nets(&ckpt, &mut algo)?;

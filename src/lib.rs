@@ -9,6 +9,7 @@ pub mod checkpoint;
 pub mod cli;
 pub mod config;
 pub mod conformance;
+pub mod device;
 pub mod env;
 pub mod eval;
 pub mod metrics;

@@ -269,6 +269,7 @@ fn run(cli: Cli) -> Result<(), Error> {
             runs,
             episodes,
             seeds,
+            device,
             jobs,
             only,
             cell,
@@ -287,6 +288,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                 runs,
                 episodes,
                 seeds,
+                device,
             };
             let grid = sweep::Grid::load(&file, scale)?;
             let exe = std::env::current_exe().map_err(|e| Error::Io {
@@ -336,6 +338,10 @@ fn run(cli: Cli) -> Result<(), Error> {
                     None => print!("{text}"),
                 }
                 return Ok(());
+            }
+            for d in &grid.devices {
+                d.open()
+                    .map_err(|e| Error::Usage(format!("{}: {e}", file.display())))?;
             }
             let jobs = jobs.unwrap_or_else(|| sweep::default_jobs(&grid));
             if jobs == 0 {
@@ -389,6 +395,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                 cfg.threads = t;
             }
             cfg.validate("command line")?;
+            cfg.device.open().map_err(Error::Usage)?;
             if repeats == 0 {
                 return Err(Error::Usage("--repeats must be at least 1".into()));
             }
@@ -445,6 +452,16 @@ fn main() -> ExitCode {
     // SAFETY: restores the default disposition of one signal before any thread starts.
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+    // burn puts reloaded optimiser state on its default device, moving it to the parameters'
+    // at the next step; with a GPU feature compiled in that default is the GPU, which may not
+    // exist here. A CPU device always does.
+    #[cfg(any(feature = "wgpu", feature = "cuda"))]
+    if std::env::var_os("BURN_DEVICE").is_none() {
+        // SAFETY: the first thing main does; no other thread exists yet.
+        unsafe {
+            std::env::set_var("BURN_DEVICE", "flex");
+        }
     }
     let cli = Cli::parse();
     match run(cli) {

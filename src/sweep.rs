@@ -64,6 +64,8 @@ pub struct Scale {
     pub episodes: Option<usize>,
     /// Keep the first N seeds.
     pub seeds: Option<usize>,
+    /// Train every run on this device instead of the file's (or each config's).
+    pub device: Option<DeviceKind>,
 }
 
 /// One run of the grid.
@@ -90,6 +92,8 @@ pub struct Grid {
     pub scale: Scale,
     /// The most compute threads any new run of the grid uses (its config's, or the file's).
     pub threads_per_run: usize,
+    /// The devices new runs of the grid train on (each opened before a sweep starts).
+    pub devices: Vec<DeviceKind>,
 }
 
 fn bad(file: &Path, key: &str, msg: impl std::fmt::Display) -> Error {
@@ -181,6 +185,8 @@ impl Grid {
         let mut cells = Vec::new();
         let mut names = BTreeMap::new();
         let mut threads_per_run = 1;
+        let mut devices = Vec::new();
+        let device = scale.device.or(exp.device);
         for &seed in &seeds {
             for config in &exp.configs {
                 for combo in &combos {
@@ -188,6 +194,10 @@ impl Grid {
                     let cfg = RunConfig::load_with(config, &overrides)
                         .map_err(|e| Error::Usage(format!("{}: configs: {e}", file.display())))?;
                     threads_per_run = threads_per_run.max(exp.threads.unwrap_or(cfg.threads));
+                    let d = device.unwrap_or(cfg.device);
+                    if !devices.contains(&d) {
+                        devices.push(d);
+                    }
                     let mut name = cfg.name.clone();
                     for (k, v) in combo {
                         let last = k.rsplit('.').next().unwrap_or(k);
@@ -212,7 +222,7 @@ impl Grid {
                         seed,
                         overrides,
                         episodes,
-                        device: exp.device,
+                        device,
                         threads: exp.threads,
                     });
                 }
@@ -225,6 +235,7 @@ impl Grid {
             cells,
             scale,
             threads_per_run,
+            devices,
         })
     }
 
@@ -244,6 +255,9 @@ impl Grid {
         }
         if let Some(s) = self.scale.seeds {
             a.extend(["--seeds".to_string(), s.to_string()]);
+        }
+        if let Some(d) = self.scale.device {
+            a.extend(["--device".to_string(), d.to_string()]);
         }
         a
     }

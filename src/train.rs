@@ -572,6 +572,7 @@ fn resume_latest(
 /// good checkpoint is kept and `summary.json` says what happened), [`Error::Interrupted`] when
 /// `opts.stop` was set (exit 130, after writing a checkpoint).
 pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<Summary, Error> {
+    cfg.device.open().map_err(Error::Usage)?;
     let mut cfg = cfg.clone();
     let run = if opts.resume {
         RunDir::open(&opts.runs_root.join(&cfg.name))?
@@ -771,7 +772,7 @@ impl Clock {
             status: status.to_string(),
             error,
             seed: cfg.seed,
-            device: format!("{:?}", cfg.device).to_lowercase(),
+            device: cfg.device.to_string(),
             episodes: trainer.episode,
             steps: trainer.step,
             update_rounds: trainer.rounds,

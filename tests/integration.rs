@@ -33,3 +33,6 @@ mod configs;
 
 #[path = "it/sweep.rs"]
 mod sweep;
+
+#[path = "it/device.rs"]
+mod device;

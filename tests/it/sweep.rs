@@ -60,6 +60,7 @@ fn grid_expands_configs_overrides_and_seeds_in_order() {
             runs: Some(t.path().join("elsewhere")),
             episodes: Some(7),
             seeds: Some(1),
+            device: None,
         },
     )
     .unwrap();

@@ -1,0 +1,188 @@
+//! The compute device of the networks, chosen at run time: `ndarray` (default), `flex`, `wgpu`,
+//! `cuda` or `cuda:N`. The GPU devices exist where the binary was built with the cargo feature
+//! of the same name; asking for one that was not compiled in, or one whose adapter or driver is
+//! missing, is a one-line error ([`DeviceKind::open`]), never a panic.
+
+use std::fmt;
+use std::str::FromStr;
+
+use burn::tensor::Device;
+use serde::{Deserialize, Serialize};
+
+/// The compute device for networks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub enum DeviceKind {
+    /// burn's ndarray CPU backend (default).
+    Ndarray,
+    /// burn's flex CPU backend.
+    Flex,
+    /// burn's wgpu backend (Vulkan, Metal, DX12; cargo feature `wgpu`), default adapter.
+    Wgpu,
+    /// burn's CUDA backend (cargo feature `cuda`), GPU number N.
+    Cuda(usize),
+}
+
+/// The names `--device` and a config's `device` accept.
+pub const DEVICE_NAMES: &str = "ndarray, flex, wgpu, cuda, cuda:N";
+
+impl FromStr for DeviceKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Ok(match s {
+            "ndarray" => DeviceKind::Ndarray,
+            "flex" => DeviceKind::Flex,
+            "wgpu" => DeviceKind::Wgpu,
+            "cuda" => DeviceKind::Cuda(0),
+            _ => match s.strip_prefix("cuda:").map(str::parse::<usize>) {
+                Some(Ok(n)) => DeviceKind::Cuda(n),
+                _ => {
+                    return Err(format!(
+                        "unknown device '{s}' (expected one of {DEVICE_NAMES})"
+                    ));
+                }
+            },
+        })
+    }
+}
+
+impl TryFrom<String> for DeviceKind {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        s.parse()
+    }
+}
+
+impl From<DeviceKind> for String {
+    fn from(d: DeviceKind) -> String {
+        d.to_string()
+    }
+}
+
+impl fmt::Display for DeviceKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            DeviceKind::Ndarray => f.write_str("ndarray"),
+            DeviceKind::Flex => f.write_str("flex"),
+            DeviceKind::Wgpu => f.write_str("wgpu"),
+            DeviceKind::Cuda(0) => f.write_str("cuda"),
+            DeviceKind::Cuda(n) => write!(f, "cuda:{n}"),
+        }
+    }
+}
+
+impl DeviceKind {
+    /// Whether this is a GPU device (tensors live apart from the host).
+    pub fn is_gpu(self) -> bool {
+        matches!(self, DeviceKind::Wgpu | DeviceKind::Cuda(_))
+    }
+
+    /// The device, or why it cannot be used here, in one line: not compiled in (naming the
+    /// cargo feature to build with), or no adapter / driver / GPU of that number (the
+    /// backend's reason). Every command that computes calls this before it starts.
+    pub fn open(self) -> Result<Device, String> {
+        match self {
+            #[allow(deprecated)] // ndarray is deprecated upstream but is the product's default
+            DeviceKind::Ndarray => Ok(Device::ndarray()),
+            DeviceKind::Flex => Ok(Device::flex()),
+            DeviceKind::Wgpu => open_wgpu(),
+            DeviceKind::Cuda(n) => open_cuda(n),
+        }
+    }
+
+    /// The device of a config that [`DeviceKind::open`] accepted (CPU devices always are).
+    ///
+    /// # Panics
+    /// When the device cannot be opened: commands call `open` first, so this is a bug.
+    pub fn device(self) -> Device {
+        self.open()
+            .unwrap_or_else(|e| panic!("device {self} used without DeviceKind::open: {e}"))
+    }
+}
+
+/// The message for a GPU device this binary was built without.
+#[allow(dead_code)] // unused when both GPU features are compiled in
+fn not_compiled(name: &str, feature: &str) -> String {
+    format!(
+        "--device {name}: this eamarl was built without it; rebuild with `cargo build --release --features {feature}`"
+    )
+}
+
+#[cfg(not(feature = "wgpu"))]
+fn open_wgpu() -> Result<Device, String> {
+    Err(not_compiled("wgpu", "wgpu"))
+}
+
+/// wgpu's runtime is initialised once per process (a second `init` is refused), so the device
+/// — or the reason there is none — is kept.
+#[cfg(feature = "wgpu")]
+fn open_wgpu() -> Result<Device, String> {
+    static WGPU: std::sync::OnceLock<Result<Device, String>> = std::sync::OnceLock::new();
+    WGPU.get_or_init(|| {
+        Device::wgpu_options()
+            .init()
+            .map_err(|e| one_line(&format!("--device wgpu: {e}")))
+    })
+    .clone()
+}
+
+#[cfg(not(feature = "cuda"))]
+fn open_cuda(n: usize) -> Result<Device, String> {
+    let name = DeviceKind::Cuda(n).to_string();
+    Err(not_compiled(&name, "cuda"))
+}
+
+/// Ask the CUDA driver first (burn's CUDA runtime unwraps its errors): the driver library, its
+/// initialisation, and the number of GPUs.
+#[cfg(feature = "cuda")]
+fn open_cuda(n: usize) -> Result<Device, String> {
+    let name = DeviceKind::Cuda(n).to_string();
+    // SAFETY: only tries to dlopen the driver library by its usual names.
+    if !unsafe { cudarc::driver::sys::is_culib_present() } {
+        return Err(format!(
+            "--device {name}: no CUDA driver on this machine (libcuda.so not found)"
+        ));
+    }
+    cudarc::driver::result::init().map_err(|e| {
+        one_line(&format!(
+            "--device {name}: the CUDA driver failed to start: {e}"
+        ))
+    })?;
+    let count = cudarc::driver::result::device::get_count()
+        .map_err(|e| one_line(&format!("--device {name}: cannot count CUDA GPUs: {e}")))?;
+    if n >= count.max(0) as usize {
+        return Err(format!(
+            "--device {name}: this machine has {count} CUDA GPU(s) (numbered from 0)"
+        ));
+    }
+    Ok(Device::cuda(n))
+}
+
+/// Backend messages can span lines; errors here are one line.
+#[allow(dead_code)] // unused without GPU features
+fn one_line(s: &str) -> String {
+    s.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip() {
+        for d in [
+            DeviceKind::Ndarray,
+            DeviceKind::Flex,
+            DeviceKind::Wgpu,
+            DeviceKind::Cuda(0),
+            DeviceKind::Cuda(3),
+        ] {
+            assert_eq!(d.to_string().parse::<DeviceKind>(), Ok(d));
+        }
+        assert_eq!("cuda:0".parse::<DeviceKind>(), Ok(DeviceKind::Cuda(0)));
+        for bad in ["gpu", "cuda:", "cuda:x", "CUDA", ""] {
+            let e = bad.parse::<DeviceKind>().unwrap_err();
+            assert!(e.contains(DEVICE_NAMES), "{e}");
+        }
+    }
+}
