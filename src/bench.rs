@@ -227,6 +227,72 @@ pub fn bench(cfg: &RunConfig, label: &str, sizes: &BenchSizes) -> Result<BenchRe
     })
 }
 
+/// Where an update round's time goes (`eamarl bench --profile`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ProfileReport {
+    pub config: String,
+    pub device: String,
+    pub rounds: usize,
+    /// Median ms per round without profiling (the device is not synchronised per phase).
+    pub round_ms: f64,
+    /// Phase name and ms per round, in the order of the update.
+    pub phases: Vec<(String, f64)>,
+}
+
+impl ProfileReport {
+    pub fn table(&self) -> String {
+        let total: f64 = self.phases.iter().map(|p| p.1).sum();
+        let mut s = format!(
+            "profile {} on {} ({} update rounds; {:.2} ms per round unprofiled, {:.2} profiled)\n\
+             {:<28} {:>10} {:>7}\n",
+            self.config,
+            self.device,
+            self.rounds,
+            self.round_ms,
+            total,
+            "phase",
+            "ms/round",
+            "share"
+        );
+        for (name, ms) in &self.phases {
+            s += &format!("{name:<28} {ms:>10.3} {:>6.1}%\n", 100.0 * ms / total);
+        }
+        s
+    }
+}
+
+/// Time every phase of `rounds` update rounds of a warm trainer, after timing the same number
+/// unprofiled.
+pub fn profile(cfg: &RunConfig, label: &str, rounds: usize) -> Result<ProfileReport, Diverged> {
+    let mut tr = Trainer::new(cfg);
+    while !tr.warm() {
+        tr.run_episode()?;
+    }
+    tr.update_round()?; // first round allocates optimiser state
+    let mut plain = Vec::new();
+    for _ in 0..rounds {
+        let t = Instant::now();
+        tr.update_round()?;
+        plain.push(1000.0 * t.elapsed().as_secs_f64());
+    }
+    tr.algo.profile = Some(Default::default());
+    for _ in 0..rounds {
+        tr.update_round()?;
+    }
+    let prof = tr.algo.profile.take().unwrap_or_default();
+    Ok(ProfileReport {
+        config: label.to_string(),
+        device: cfg.device.to_string(),
+        rounds,
+        round_ms: Stat::of(plain).median,
+        phases: prof
+            .phases
+            .into_iter()
+            .map(|(n, t)| (n.to_string(), 1000.0 * t / rounds as f64))
+            .collect(),
+    })
+}
+
 /// Wall seconds per 1000 training episodes of a warm trainer.
 fn training_speed(tr: &mut Trainer, sizes: &BenchSizes) -> Result<Stat, Diverged> {
     tr.run_episode()?; // the first update allocates optimiser state

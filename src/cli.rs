@@ -237,6 +237,11 @@ pub enum Command {
         /// transitions.
         #[arg(long)]
         checkpoint: bool,
+        /// Measure only where an update round's time goes: time per phase (sample + gather,
+        /// upload, target actions, target Q, critic and actor forward / backward / step,
+        /// read-back, polyak) over this many rounds.
+        #[arg(long, value_name = "ROUNDS", num_args = 0..=1, default_missing_value = "50", conflicts_with = "checkpoint")]
+        profile: Option<usize>,
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,

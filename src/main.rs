@@ -385,6 +385,7 @@ fn run(cli: Cli) -> Result<(), Error> {
             threads,
             repeats,
             checkpoint,
+            profile,
             json,
         } => {
             let mut cfg = RunConfig::load(&config)?;
@@ -414,11 +415,29 @@ fn run(cli: Cli) -> Result<(), Error> {
                 }
                 return Ok(());
             }
+            let label = config.display().to_string();
+            if let Some(rounds) = profile {
+                if rounds == 0 {
+                    return Err(Error::Usage("--profile needs at least 1 round".into()));
+                }
+                let report = eamarl::on_worker(cfg.threads, || {
+                    eamarl::bench::profile(&cfg, &label, rounds)
+                })?
+                .map_err(|d| Error::Diverged(format!("{}: {d}", config.display())))?;
+                if json {
+                    println!(
+                        "{}",
+                        serde_json::to_string_pretty(&report).expect("report serialises")
+                    );
+                } else {
+                    print!("{}", report.table());
+                }
+                return Ok(());
+            }
             let sizes = eamarl::bench::BenchSizes {
                 repeats,
                 ..Default::default()
             };
-            let label = config.display().to_string();
             let report =
                 eamarl::on_worker(cfg.threads, || eamarl::bench::bench(&cfg, &label, &sizes))?
                     .map_err(|d| Error::Diverged(format!("{}: {d}", config.display())))?;

@@ -25,7 +25,7 @@ use std::path::Path;
 use burn::grad_clipping::GradientClippingConfig;
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
-use burn::tensor::{Device, Tensor};
+use burn::tensor::{Device, Tensor, TensorData};
 
 use crate::buffer::{Layout, Minibatch};
 use crate::config::{AlgoConfig, AlgoKind, Learner};
@@ -193,22 +193,6 @@ fn finite(agent: usize, quantity: &'static str, value: f32) -> Result<f32, NonFi
     }
 }
 
-/// The squared gradient norm (before clipping) and the parameter sum (after the step) of one
-/// network, read back together: either is non-finite exactly when some gradient or some
-/// parameter is (barring overflow of the sum itself, which only a diverged network reaches).
-fn check_step(
-    agent: usize,
-    [grad_name, param_name]: [&'static str; 2],
-    grad_sq: Tensor<1>,
-    params: &Mlp,
-) -> Result<(), NonFinite> {
-    let both = Tensor::cat(vec![grad_sq, params.param_sum()], 0).into_data();
-    let v = both.as_slice::<f32>().expect("f32 checks");
-    finite(agent, grad_name, v[0].sqrt())?;
-    finite(agent, param_name, v[1])?;
-    Ok(())
-}
-
 /// All agents' learners.
 pub struct Maddpg {
     pub cfg: AlgoConfig,
@@ -222,6 +206,43 @@ pub struct Maddpg {
     pub critic_inputs: Vec<CriticInput>,
     /// Scratch for Gumbel noise.
     noise: Vec<f32>,
+    /// Scratch for the one upload of an update.
+    upload: Vec<f32>,
+    /// Time per phase of the updates, when measuring (`eamarl bench --profile`).
+    pub profile: Option<Profile>,
+}
+
+/// Wall time per phase of the updates (`eamarl bench --profile`): the device is synchronised at
+/// every phase boundary, so a GPU's queued work is charged to the phase that queued it (which
+/// makes a profiled update slower than an unprofiled one there; not on the CPU devices).
+#[derive(Clone, Debug, Default)]
+pub struct Profile {
+    /// Phase name and total seconds, in the order phases first ran.
+    pub phases: Vec<(&'static str, f64)>,
+    last: Option<std::time::Instant>,
+}
+
+impl Profile {
+    /// Charge the time since the last mark to `phase` (`None`: start the clock).
+    pub fn mark(&mut self, phase: Option<&'static str>, device: &Device) {
+        let _ = device.sync();
+        let now = std::time::Instant::now();
+        if let (Some(p), Some(last)) = (phase, self.last) {
+            let dt = (now - last).as_secs_f64();
+            match self.phases.iter_mut().find(|(n, _)| *n == p) {
+                Some((_, t)) => *t += dt,
+                None => self.phases.push((p, dt)),
+            }
+        }
+        self.last = Some(now);
+    }
+}
+
+/// [`Profile::mark`] when profiling.
+fn mark(prof: &mut Option<Profile>, phase: Option<&'static str>, device: &Device) {
+    if let Some(p) = prof {
+        p.mark(phase, device);
+    }
 }
 
 /// Adam with TensorFlow's epsilon and per-tensor gradient-norm clipping, as openai/maddpg.
@@ -276,7 +297,14 @@ impl Maddpg {
             agents,
             critic_inputs,
             noise: Vec::new(),
+            upload: Vec::new(),
+            profile: None,
         }
+    }
+
+    /// When profiling, charge the time since the last mark to `phase` (`None`: start the clock).
+    pub fn profile_mark(&mut self, phase: Option<&'static str>) {
+        mark(&mut self.profile, phase, &self.device);
     }
 
     /// Soft actions for every agent from the flat observation `obs`: a fresh Gumbel-softmax
@@ -311,9 +339,11 @@ impl Maddpg {
     /// Gumbel noise is drawn from `rng`: first the targets' (all agents), then the actor's.
     /// Non-empty `mb.weights` weight the critic loss (PER); `want_td` returns |δ| per sample.
     ///
-    /// A non-finite loss, gradient norm or parameter is an `Err`: a non-finite loss stops the
-    /// update before its step; the target networks are touched only after both steps checked
-    /// out (polyak averaging of finite values stays finite).
+    /// Host↔device traffic is one upload (the minibatch and its noise, as one buffer) and one
+    /// read-back (losses, checks and |δ|), so a GPU syncs once per update. A non-finite loss,
+    /// gradient norm or parameter is an `Err`, found in that read-back before the target
+    /// networks are touched (polyak averaging of finite values stays finite); the online
+    /// networks of an update that failed are not to be trained on (training stops).
     pub fn update(
         &mut self,
         i: usize,
@@ -321,6 +351,8 @@ impl Maddpg {
         want_td: bool,
         rng: &mut Pcg64,
     ) -> Result<UpdateStats, NonFinite> {
+        let mut prof = self.profile.take();
+        mark(&mut prof, None, &self.device);
         let l = &self.layout;
         let cfg = &self.cfg;
         let b = mb.batch;
@@ -329,13 +361,40 @@ impl Maddpg {
         let width = l.critic_width();
         let input = &self.critic_inputs[i];
 
-        // --- 1. target y = r + γ(1 − d)·Q'_i(o', a'), all on the plain device; noise is drawn
-        // for every agent's action even where the critic reads only some (the same stream
-        // whatever the critic)
-        let next = upload(mb.next_obs.clone(), b, to, &self.device);
-        self.noise.resize(b * ta, 0.0);
-        gumbel_noise(rng, &mut self.noise);
-        let noise = upload(self.noise.clone(), b, ta, &self.device);
+        // --- 0. one upload: next observations, replay rows, rewards, 1 − done, the targets'
+        // Gumbel noise (every agent's, even where the critic reads only some: the same stream
+        // whatever the critic), the actor's noise, and the PER weights, as blocks of one buffer
+        let widths = [to, width, 1, 1, ta, ad, 1];
+        let host = &mut self.upload;
+        host.clear();
+        host.extend_from_slice(&mb.next_obs);
+        host.extend_from_slice(&mb.critic_in);
+        host.extend_from_slice(&mb.rew);
+        host.extend(mb.done.iter().map(|d| 1.0 - d));
+        let noise_at = host.len();
+        host.resize(noise_at + b * (ta + ad), 0.0);
+        gumbel_noise(rng, &mut host[noise_at..]);
+        host.extend_from_slice(&mb.weights);
+        let all = Tensor::<1>::from_data(TensorData::new(host.clone(), [host.len()]), &self.device);
+        let mut at = 0;
+        let [next, x, rew, not_done, noise, g, w] = widths.map(|k| {
+            let block = (at + b * k <= all.dims()[0])
+                .then(|| all.clone().slice(at..at + b * k).reshape([b, k]));
+            at += b * k;
+            block
+        });
+        let present = "every block but the weights is uploaded";
+        let (next, x, rew, not_done) = (
+            next.expect(present),
+            x.expect(present),
+            rew.expect(present),
+            not_done.expect(present),
+        );
+        let (noise, g) = (noise.expect(present), g.expect(present));
+        let x = Tensor::from_inner(x);
+        mark(&mut prof, Some("upload"), &self.device);
+
+        // --- 1. target y = r + γ(1 − d)·Q'_i(o', a'), all on the plain device
         let target_act = |j: usize| {
             let (o, d) = (l.obs_offsets[j], l.obs_dims[j]);
             let (a, k) = (l.act_offsets[j], l.act_dims[j]);
@@ -350,71 +409,73 @@ impl Maddpg {
             )
         };
         let q_next_in = assemble(&input.target, &next, target_act);
+        mark(&mut prof, Some("target actions"), &self.device);
         let q_next = self.agents[i].target_critic.forward(q_next_in);
-        let rew = upload(mb.rew.clone(), b, 1, &self.device);
-        let not_done = upload(
-            mb.done.iter().map(|d| 1.0 - d).collect(),
-            b,
-            1,
-            &self.device,
-        );
         let y = rew.add(not_done.mul(q_next).mul_scalar(cfg.gamma));
+        mark(&mut prof, Some("target Q"), &self.device);
 
         // --- 2. critic step: L_Q = mean w·(Q_i(o, a) − y)²  (w = 1 without PER)
-        let x = upload(mb.critic_in.clone(), b, width, &self.train_device);
         let critic_x = assemble(&input.replay, &x, |_| unreachable!("replay pieces only"));
         let agent = &mut self.agents[i];
         let q = agent.critic.forward(critic_x);
         let td = q.sub(Tensor::from_inner(y));
-        let td_abs = if want_td {
-            let d = td.clone().inner().abs().into_data();
-            d.as_slice::<f32>().expect("f32 td errors").to_vec()
-        } else {
-            Vec::new()
-        };
+        let td_abs = want_td.then(|| td.clone().inner().abs().reshape([b]));
         let sq = td.square();
-        let critic_loss = if mb.weights.is_empty() {
-            sq.mean()
-        } else {
-            sq.mul(upload(mb.weights.clone(), b, 1, &self.train_device))
-                .mean()
+        let critic_loss = match w {
+            Some(w) => sq.mul(Tensor::from_inner(w)).mean(),
+            None => sq.mean(),
         };
-        let critic_loss_value = finite(i, "critic loss", critic_loss.clone().into_scalar())?;
+        let critic_loss_value = critic_loss.clone().inner();
+        mark(&mut prof, Some("critic forward"), &self.device);
         let grads = GradientsParams::from_grads(critic_loss.backward(), &agent.critic);
-        let grad_sq = agent.critic.grad_sq_norm(&grads);
+        let critic_grad_sq = agent.critic.grad_sq_norm(&grads);
+        mark(&mut prof, Some("critic backward"), &self.device);
         agent.critic = agent
             .critic_optim
             .step(agent.lr, agent.critic.clone(), grads);
-        check_step(
-            i,
-            ["critic gradient norm", "critic parameters"],
-            grad_sq,
-            &agent.critic,
-        )?;
+        let critic_sum = agent.critic.param_sum();
+        mark(&mut prof, Some("critic step"), &self.device);
 
         // --- 3. actor step through the updated critic (its parameters take no gradient), with
         // â_i in agent i's action slot and the replay actions elsewhere
         let logits = agent.actor.forward(x.clone().slice([0..b, oo..oo + od]));
-        self.noise.resize(b * ad, 0.0);
-        gumbel_noise(rng, &mut self.noise);
-        let g = upload(self.noise.clone(), b, ad, &self.train_device);
+        let g = Tensor::from_inner(g);
         let a_hat = gumbel_softmax_segments(logits.clone(), g, cfg.temperature, &l.act_segments[i]);
         let q_in = assemble(&input.actor, &x, |_| a_hat.clone());
         let frozen_critic = agent.critic.clone().no_grad();
         let q = frozen_critic.forward(q_in);
         let p_reg = logits.square().mean().mul_scalar(cfg.p_reg);
         let actor_loss = q.mean().neg().add(p_reg);
-        let actor_loss_value = finite(i, "actor loss", actor_loss.clone().into_scalar())?;
+        let actor_loss_value = actor_loss.clone().inner();
+        mark(&mut prof, Some("actor forward"), &self.device);
         let grads = GradientsParams::from_grads(actor_loss.backward(), &agent.actor);
-        let grad_sq = agent.actor.grad_sq_norm(&grads);
+        let actor_grad_sq = agent.actor.grad_sq_norm(&grads);
+        mark(&mut prof, Some("actor backward"), &self.device);
         agent.actor = agent.actor_optim.step(agent.lr, agent.actor.clone(), grads);
-        check_step(
-            i,
-            ["actor gradient norm", "actor parameters"],
-            grad_sq,
-            &agent.actor,
-        )?;
         agent.acting = agent.actor.valid();
+        let actor_sum = agent.actor.param_sum();
+        mark(&mut prof, Some("actor step"), &self.device);
+
+        // --- one read-back: losses, checks (in the order the values arose) and |δ|
+        let mut parts = vec![
+            critic_loss_value,
+            critic_grad_sq,
+            critic_sum,
+            actor_loss_value,
+            actor_grad_sq,
+            actor_sum,
+        ];
+        parts.extend(td_abs);
+        let back = Tensor::cat(parts, 0).into_data();
+        let v = back.as_slice::<f32>().expect("f32 read-back");
+        mark(&mut prof, Some("read-back"), &self.device);
+        let critic_loss = finite(i, "critic loss", v[0])?;
+        finite(i, "critic gradient norm", v[1].sqrt())?;
+        finite(i, "critic parameters", v[2])?;
+        let actor_loss = finite(i, "actor loss", v[3])?;
+        finite(i, "actor gradient norm", v[4].sqrt())?;
+        finite(i, "actor parameters", v[5])?;
+        let td_abs = v[6..].to_vec();
 
         // --- 4. soft target updates: actor first, then critic
         agent.target_actor = agent
@@ -425,10 +486,12 @@ impl Maddpg {
             .target_critic
             .clone()
             .polyak_from(&agent.critic, cfg.tau);
+        mark(&mut prof, Some("polyak"), &self.device);
+        self.profile = prof;
 
         Ok(UpdateStats {
-            critic_loss: critic_loss_value,
-            actor_loss: actor_loss_value,
+            critic_loss,
+            actor_loss,
             td_abs,
         })
     }

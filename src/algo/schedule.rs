@@ -80,11 +80,13 @@ impl Schedule {
             let (ea, groups, uses_per) = &self.agents[i];
             let sc = &mut self.scratch;
             for u in 0..self.updates_per_interval {
+                algo.profile_mark(None);
                 if u == 0 || !self.repeat_minibatch {
                     let prio = if *uses_per { per.as_deref() } else { None };
                     sc.sample(self.batch, i, buffer, prio, betas[i], rng);
                 }
                 buffer.gather(i, &sc.idx, None, &mut sc.mb);
+                algo.profile_mark(Some("sample + gather"));
                 let s = algo
                     .update(i, &sc.mb, *uses_per, rng)
                     .map_err(|e| (stats.len(), e))?;
@@ -94,6 +96,7 @@ impl Schedule {
                 stats.push(s);
             }
             for _ in 0..ea.times {
+                algo.profile_mark(None);
                 if ea.minibatch == EaMinibatch::Fresh || self.updates_per_interval == 0 {
                     let prio = if *uses_per { per.as_deref() } else { None };
                     sc.sample(self.batch, i, buffer, prio, betas[i], rng);
@@ -107,6 +110,7 @@ impl Schedule {
                     &mut sc.slots,
                 );
                 buffer.gather(i, &sc.idx, Some(&sc.slots), &mut sc.mb);
+                algo.profile_mark(Some("sample + shuffle + gather"));
                 // shuffled samples are other transitions than slot k's: they leave priorities alone
                 let s = algo
                     .update(i, &sc.mb, false, rng)
