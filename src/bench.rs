@@ -237,6 +237,10 @@ pub struct ProfileReport {
     pub round_ms: f64,
     /// Phase name and ms per round, in the order of the update.
     pub phases: Vec<(String, f64)>,
+    /// The round's matrix products alone (every forward and backward GEMM of every update,
+    /// same shapes, on the same device): the floor of the round without fusing or dropping work.
+    pub matmul_floor_ms: f64,
+    pub round_gflop: f64,
 }
 
 impl ProfileReport {
@@ -257,6 +261,14 @@ impl ProfileReport {
         for (name, ms) in &self.phases {
             s += &format!("{name:<28} {ms:>10.3} {:>6.1}%\n", 100.0 * ms / total);
         }
+        s += &format!(
+            "matrix products alone: {:.2} ms per round ({:.2} GFLOP, {:.0} GFLOP/s); the other {:.2} ms \
+             are elementwise ops, autodiff bookkeeping, copies and the optimiser\n",
+            self.matmul_floor_ms,
+            self.round_gflop,
+            self.round_gflop / self.matmul_floor_ms * 1000.0,
+            self.round_ms - self.matmul_floor_ms
+        );
         s
     }
 }
@@ -280,6 +292,13 @@ pub fn profile(cfg: &RunConfig, label: &str, rounds: usize) -> Result<ProfileRep
         tr.update_round()?;
     }
     let prof = tr.algo.profile.take().unwrap_or_default();
+    let shapes = round_gemms(&tr, cfg);
+    let round_gflop = shapes
+        .iter()
+        .map(|&(m, k, n)| 2.0 * (m * k * n) as f64)
+        .sum::<f64>()
+        / 1e9;
+    let matmul_floor_ms = gemm_ms(&shapes, &tr.algo.device, rounds.clamp(3, 11));
     Ok(ProfileReport {
         config: label.to_string(),
         device: cfg.device.to_string(),
@@ -290,7 +309,81 @@ pub fn profile(cfg: &RunConfig, label: &str, rounds: usize) -> Result<ProfileRep
             .into_iter()
             .map(|(n, t)| (n.to_string(), 1000.0 * t / rounds as f64))
             .collect(),
+        matmul_floor_ms,
+        round_gflop,
     })
+}
+
+/// Every matrix product `[m, k] x [k, n]` of one update round of `tr`: per update of agent i,
+/// the target actors its critic reads and its target critic (forward), its critic (forward,
+/// then weight and hidden-input gradients), its actor through the frozen critic (forward, the
+/// critic's input gradients all the way to the action, the actor's weight and hidden-input
+/// gradients).
+fn round_gemms(tr: &Trainer, cfg: &RunConfig) -> Vec<(usize, usize, usize)> {
+    let l = tr.buffer.layout();
+    let (b, h) = (cfg.algo.batch_size, cfg.algo.hidden);
+    let fwd = |sizes: &[usize]| -> Vec<(usize, usize, usize)> {
+        sizes.windows(2).map(|w| (b, w[0], w[1])).collect()
+    };
+    // weight gradients X^T·dY, and input gradients dY·W^T from layer `from` on
+    let bwd = |sizes: &[usize], weights: bool, from: usize| -> Vec<(usize, usize, usize)> {
+        let mut v = Vec::new();
+        for (k, w) in sizes.windows(2).enumerate() {
+            if weights {
+                v.push((w[0], b, w[1]));
+            }
+            if k >= from {
+                v.push((b, w[1], w[0]));
+            }
+        }
+        v
+    };
+    let mut out = Vec::new();
+    for i in 0..l.n_agents() {
+        let actor = |j: usize| [l.obs_dims[j], h, h, l.act_dims[j]];
+        let critic = [tr.algo.critic_inputs[i].width, h, h, 1];
+        let updates = tr.schedule.updates_per_agent(i);
+        let mut one = Vec::new();
+        for j in tr.algo.critic_inputs[i].target_agents() {
+            one.extend(fwd(&actor(j)));
+        }
+        one.extend(fwd(&critic));
+        one.extend(fwd(&critic));
+        one.extend(bwd(&critic, true, 1));
+        one.extend(fwd(&actor(i)));
+        one.extend(fwd(&critic));
+        one.extend(bwd(&critic, false, 0));
+        one.extend(bwd(&actor(i), true, 1));
+        for _ in 0..updates {
+            out.extend(one.iter().copied());
+        }
+    }
+    out
+}
+
+/// Median ms to compute every product of `shapes` once, on `device`, over `repeats` passes.
+fn gemm_ms(shapes: &[(usize, usize, usize)], device: &burn::tensor::Device, repeats: usize) -> f64 {
+    use burn::tensor::{Distribution, Tensor};
+    let pairs: Vec<(Tensor<2>, Tensor<2>)> = shapes
+        .iter()
+        .map(|&(m, k, n)| {
+            (
+                Tensor::random([m, k], Distribution::Default, device),
+                Tensor::random([k, n], Distribution::Default, device),
+            )
+        })
+        .collect();
+    let mut ms = Vec::new();
+    for _ in 0..repeats {
+        let _ = device.sync();
+        let t = Instant::now();
+        for (a, w) in &pairs {
+            std::hint::black_box(a.clone().matmul(w.clone()));
+        }
+        let _ = device.sync();
+        ms.push(1000.0 * t.elapsed().as_secs_f64());
+    }
+    Stat::of(ms).median
 }
 
 /// Wall seconds per 1000 training episodes of a warm trainer.

@@ -231,6 +231,19 @@ pub struct AlgoConfig {
     pub ea: EaConfig,
     /// Proportional prioritized replay.
     pub per: PerConfig,
+    /// `reference` (openai/maddpg: agent by agent, each with its soft target update) or
+    /// `simultaneous` (every agent's update k from the same target networks, then all soft
+    /// target updates, as BenchMARL and most PyTorch ports do).
+    pub update_order: UpdateOrder,
+}
+
+/// The order of the agents' updates within an interval (see [`crate::algo::schedule`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum UpdateOrder {
+    #[default]
+    Reference,
+    Simultaneous,
 }
 
 impl Default for AlgoConfig {
@@ -253,6 +266,7 @@ impl Default for AlgoConfig {
             repeat_minibatch: false,
             ea: EaConfig::default(),
             per: PerConfig::default(),
+            update_order: UpdateOrder::Reference,
         }
     }
 }

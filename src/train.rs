@@ -120,6 +120,7 @@ impl Trainer {
                 .map(|l| (l.ea.clone(), l.groups.clone(), l.per.enabled))
                 .collect(),
             a.batch_size,
+            a.update_order,
         );
         let per = learners.iter().any(|l| l.per.enabled).then(|| {
             Prioritized::new(

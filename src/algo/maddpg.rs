@@ -100,6 +100,19 @@ fn pieces(
     out
 }
 
+impl CriticInput {
+    /// The agents whose target actions the target critic reads.
+    pub fn target_agents(&self) -> Vec<usize> {
+        self.target
+            .iter()
+            .filter_map(|p| match p {
+                Piece::Action(j) => Some(*j),
+                Piece::Replay(_) => None,
+            })
+            .collect()
+    }
+}
+
 /// Concatenate the pieces of a critic input: replay columns sliced from `x`, actions from
 /// `action(j)`. One piece spanning all of `x` is `x` itself.
 fn assemble(
@@ -351,6 +364,30 @@ impl Maddpg {
         want_td: bool,
         rng: &mut Pcg64,
     ) -> Result<UpdateStats, NonFinite> {
+        let stats = self.update_online(i, mb, want_td, rng)?;
+        self.polyak(i);
+        Ok(stats)
+    }
+
+    /// Steps 4 of [`Maddpg::update`] alone: agent i's soft target updates, actor first.
+    pub fn polyak(&mut self, i: usize) {
+        mark(&mut self.profile, None, &self.device);
+        let tau = self.cfg.tau;
+        let agent = &mut self.agents[i];
+        agent.target_actor = agent.target_actor.clone().polyak_from(&agent.actor, tau);
+        agent.target_critic = agent.target_critic.clone().polyak_from(&agent.critic, tau);
+        mark(&mut self.profile, Some("polyak"), &self.device);
+    }
+
+    /// Steps 1–3 of [`Maddpg::update`]: the critic and actor steps, the target networks left
+    /// as they are (the simultaneous update order averages them after every agent's step).
+    pub fn update_online(
+        &mut self,
+        i: usize,
+        mb: &Minibatch,
+        want_td: bool,
+        rng: &mut Pcg64,
+    ) -> Result<UpdateStats, NonFinite> {
         let mut prof = self.profile.take();
         mark(&mut prof, None, &self.device);
         let l = &self.layout;
@@ -469,6 +506,7 @@ impl Maddpg {
         let back = Tensor::cat(parts, 0).into_data();
         let v = back.as_slice::<f32>().expect("f32 read-back");
         mark(&mut prof, Some("read-back"), &self.device);
+        self.profile = prof;
         let critic_loss = finite(i, "critic loss", v[0])?;
         finite(i, "critic gradient norm", v[1].sqrt())?;
         finite(i, "critic parameters", v[2])?;
@@ -476,18 +514,6 @@ impl Maddpg {
         finite(i, "actor gradient norm", v[4].sqrt())?;
         finite(i, "actor parameters", v[5])?;
         let td_abs = v[6..].to_vec();
-
-        // --- 4. soft target updates: actor first, then critic
-        agent.target_actor = agent
-            .target_actor
-            .clone()
-            .polyak_from(&agent.actor, cfg.tau);
-        agent.target_critic = agent
-            .target_critic
-            .clone()
-            .polyak_from(&agent.critic, cfg.tau);
-        mark(&mut prof, Some("polyak"), &self.device);
-        self.profile = prof;
 
         Ok(UpdateStats {
             critic_loss,

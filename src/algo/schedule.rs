@@ -20,7 +20,7 @@ use crate::algo::maddpg::{Maddpg, NonFinite, UpdateStats};
 use crate::algo::per::Prioritized;
 use crate::augment::{Groups, sample_slots};
 use crate::buffer::{Minibatch, ReplayBuffer};
-use crate::config::{EaConfig, EaMinibatch};
+use crate::config::{EaConfig, EaMinibatch, UpdateOrder};
 use crate::rng::Pcg64;
 
 /// The per-interval update plan, with its scratch buffers. Every agent has its own EA
@@ -31,7 +31,10 @@ pub struct Schedule {
     /// Per agent: EA settings, the groups its σ permute, and whether it samples with PER.
     pub agents: Vec<(EaConfig, Groups, bool)>,
     pub batch: usize,
-    scratch: Scratch,
+    pub order: UpdateOrder,
+    /// Per agent: its minibatch indices, σ slots and gathered minibatch, kept across its
+    /// updates of an interval (a repeated or reused minibatch is the agent's own).
+    scratch: Vec<Scratch>,
 }
 
 /// Minibatch indices, σ slots and the gathered minibatch, reused across updates.
@@ -48,13 +51,16 @@ impl Schedule {
         repeat_minibatch: bool,
         agents: Vec<(EaConfig, Groups, bool)>,
         batch: usize,
+        order: UpdateOrder,
     ) -> Self {
+        let scratch = agents.iter().map(|_| Scratch::default()).collect();
         Self {
             updates_per_interval,
             repeat_minibatch,
             agents,
             batch,
-            scratch: Scratch::default(),
+            order,
+            scratch,
         }
     }
 
@@ -63,9 +69,12 @@ impl Schedule {
         self.updates_per_interval + self.agents[i].0.times
     }
 
-    /// One interval for every agent, in index order. `betas[i]` is agent i's PER exponent
-    /// now. A non-finite update stops the interval at once: `Err` carries how many updates
-    /// of it had succeeded.
+    /// One interval for every agent. `betas[i]` is agent i's PER exponent now. A non-finite
+    /// update stops the interval at once: `Err` carries how many updates of it had succeeded.
+    ///
+    /// `reference`: agent 0 does all its updates (each with its soft target update), then
+    /// agent 1, …. `simultaneous`: update k of every agent, then every agent's soft target
+    /// update, then update k + 1: every agent's targets come from the same target networks.
     pub fn interval(
         &mut self,
         algo: &mut Maddpg,
@@ -76,49 +85,88 @@ impl Schedule {
     ) -> Result<Vec<UpdateStats>, (usize, NonFinite)> {
         let n = buffer.layout().n_agents();
         let mut stats = Vec::with_capacity((0..n).map(|i| self.updates_per_agent(i)).sum());
-        for i in 0..n {
-            let (ea, groups, uses_per) = &self.agents[i];
-            let sc = &mut self.scratch;
-            for u in 0..self.updates_per_interval {
-                algo.profile_mark(None);
-                if u == 0 || !self.repeat_minibatch {
-                    let prio = if *uses_per { per.as_deref() } else { None };
-                    sc.sample(self.batch, i, buffer, prio, betas[i], rng);
-                }
-                buffer.gather(i, &sc.idx, None, &mut sc.mb);
-                algo.profile_mark(Some("sample + gather"));
-                let s = algo
-                    .update(i, &sc.mb, *uses_per, rng)
-                    .map_err(|e| (stats.len(), e))?;
-                if let (true, Some(p)) = (*uses_per, per.as_deref_mut()) {
-                    p.update(i, &sc.idx, &s.td_abs);
-                }
-                stats.push(s);
+        let mut run = |s: &mut Self, k: usize, i: usize, polyak: bool, algo: &mut Maddpg| {
+            let u = s
+                .update(k, i, algo, buffer, per.as_deref_mut(), betas[i], rng)
+                .map_err(|e| (stats.len(), e))?;
+            if polyak {
+                algo.polyak(i);
             }
-            for _ in 0..ea.times {
-                algo.profile_mark(None);
-                if ea.minibatch == EaMinibatch::Fresh || self.updates_per_interval == 0 {
-                    let prio = if *uses_per { per.as_deref() } else { None };
-                    sc.sample(self.batch, i, buffer, prio, betas[i], rng);
+            stats.push(u);
+            Ok(())
+        };
+        match self.order {
+            UpdateOrder::Reference => {
+                for i in 0..n {
+                    for k in 0..self.updates_per_agent(i) {
+                        run(self, k, i, true, algo)?;
+                    }
                 }
-                sample_slots(
-                    groups,
-                    ea.permutation,
-                    ea.include_identity,
-                    sc.idx.len(),
-                    rng,
-                    &mut sc.slots,
-                );
-                buffer.gather(i, &sc.idx, Some(&sc.slots), &mut sc.mb);
-                algo.profile_mark(Some("sample + shuffle + gather"));
-                // shuffled samples are other transitions than slot k's: they leave priorities alone
-                let s = algo
-                    .update(i, &sc.mb, false, rng)
-                    .map_err(|e| (stats.len(), e))?;
-                stats.push(s);
+            }
+            UpdateOrder::Simultaneous => {
+                let slots = (0..n).map(|i| self.updates_per_agent(i)).max().unwrap_or(0);
+                for k in 0..slots {
+                    let now: Vec<usize> =
+                        (0..n).filter(|&i| k < self.updates_per_agent(i)).collect();
+                    for &i in &now {
+                        run(self, k, i, false, algo)?;
+                    }
+                    for &i in &now {
+                        algo.polyak(i);
+                    }
+                }
             }
         }
         Ok(stats)
+    }
+
+    /// Update `k` of agent `i` in an interval, without its soft target update: ordinary
+    /// updates first (a fresh minibatch each, or the first one again when
+    /// `repeat_minibatch`), then the E shuffled ones (fresh samples, or the agent's own
+    /// minibatch, each sample or the whole batch under a σ drawn from the feasible
+    /// permutations).
+    #[allow(clippy::too_many_arguments)]
+    fn update(
+        &mut self,
+        k: usize,
+        i: usize,
+        algo: &mut Maddpg,
+        buffer: &ReplayBuffer,
+        mut per: Option<&mut Prioritized>,
+        beta: f64,
+        rng: &mut Pcg64,
+    ) -> Result<UpdateStats, NonFinite> {
+        let (ea, groups, uses_per) = &self.agents[i];
+        let sc = &mut self.scratch[i];
+        let prio = if *uses_per { per.as_deref() } else { None };
+        algo.profile_mark(None);
+        if k < self.updates_per_interval {
+            if k == 0 || !self.repeat_minibatch {
+                sc.sample(self.batch, i, buffer, prio, beta, rng);
+            }
+            buffer.gather(i, &sc.idx, None, &mut sc.mb);
+            algo.profile_mark(Some("sample + gather"));
+            let s = algo.update_online(i, &sc.mb, *uses_per, rng)?;
+            if let (true, Some(p)) = (*uses_per, per.as_deref_mut()) {
+                p.update(i, &sc.idx, &s.td_abs);
+            }
+            return Ok(s);
+        }
+        if ea.minibatch == EaMinibatch::Fresh || self.updates_per_interval == 0 {
+            sc.sample(self.batch, i, buffer, prio, beta, rng);
+        }
+        sample_slots(
+            groups,
+            ea.permutation,
+            ea.include_identity,
+            sc.idx.len(),
+            rng,
+            &mut sc.slots,
+        );
+        buffer.gather(i, &sc.idx, Some(&sc.slots), &mut sc.mb);
+        algo.profile_mark(Some("sample + shuffle + gather"));
+        // shuffled samples are other transitions than slot k's: they leave priorities alone
+        algo.update_online(i, &sc.mb, false, rng)
     }
 }
 

@@ -567,3 +567,44 @@ fn bad_team_sections_name_the_key() {
     .unwrap_err();
     assert_eq!(e.key, "teams.good", "{e}");
 }
+
+/// Every agent's parameters after `episodes` episodes of `cfg`.
+fn trained_params(cfg: &RunConfig, episodes: usize) -> Vec<Vec<f32>> {
+    let mut t = Trainer::new(cfg);
+    for _ in 0..episodes {
+        t.run_episode().unwrap();
+    }
+    all_params(&t.algo)
+}
+
+#[test]
+fn the_simultaneous_order_differs_from_the_reference_only_by_its_target_snapshot() {
+    // one update per agent per interval: both orders do the same updates with the same random
+    // draws; only which target networks agent j > 0 reads differs (agent i < j's averaged ones
+    // in the reference order, the interval's starting ones in the simultaneous order). With
+    // tau = 0 the target networks never move, so the two must agree bit for bit; with tau > 0
+    // they must not.
+    // (tau = 0 is no valid config, so it is set on the loaded one)
+    let with = |extra: &str, tau: f64| {
+        let mut c = tiny(extra);
+        c.algo.tau = tau;
+        c
+    };
+    for (tau, same) in [(0.0, true), (0.01, false)] {
+        let reference = with("", tau);
+        let simultaneous = with("update_order = \"simultaneous\"", tau);
+        assert_eq!(
+            trained_params(&reference, 12) == trained_params(&simultaneous, 12),
+            same,
+            "tau = {tau}"
+        );
+    }
+    // and with E = 1 (two updates per agent) under tau = 0: the same updates, reordered
+    // (slot by slot instead of agent by agent), draw their minibatches in another order
+    let reference = with("[algo.ea]\ntimes = 1", 0.0);
+    let simultaneous = with("update_order = \"simultaneous\"\n[algo.ea]\ntimes = 1", 0.0);
+    assert_ne!(
+        trained_params(&reference, 12),
+        trained_params(&simultaneous, 12)
+    );
+}
