@@ -63,6 +63,7 @@ fn every_experiment_file_expands() {
         ("table3", 5 * 10),
         ("table4", 7 * 10),
         ("ablation", 5 * 10),
+        ("update_order", 2 * 2 * 10),
         ("smoke", 2 * 2),
     ];
     for (name, n) in cells {
