@@ -111,10 +111,12 @@ for trained_on in "$dev" flex; do
     fi
 done
 
-# the whole bench on the small smoke config (every measurement's code path), then the update
+# wgpu asks the Wayland client library, which complains without one (harmless)
+export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-$work}"
+# the whole bench (quick sizes) on the small smoke config (every measurement's code path), then the update
 # round at the paper's sizes (spread, batch 1024, hidden 128) phase by phase
-echo "--- eamarl bench --config configs/smoke.toml --device $dev --repeats 1"
-"$EAMARL" bench --config configs/smoke.toml --device "$dev" --repeats 1 || fail "bench on $dev"
+echo "--- eamarl bench --config configs/smoke.toml --device $dev --repeats 1 --quick"
+"$EAMARL" bench --config configs/smoke.toml --device "$dev" --repeats 1 --quick || fail "bench on $dev"
 echo "--- eamarl bench --device $dev --profile 10 (spread MADDPG, batch 1024, hidden 128)"
 "$EAMARL" bench --device "$dev" --profile 10 || fail "bench --profile on $dev"
 

@@ -113,6 +113,21 @@ pub struct BenchSizes {
     pub sample_draws: usize,
 }
 
+impl BenchSizes {
+    /// A pass in seconds even where every op is slow (`bench --quick`: a software GPU).
+    pub fn quick(repeats: usize) -> Self {
+        Self {
+            repeats,
+            env_steps: 100_000,
+            acting_steps: 100,
+            update_rounds: 3,
+            train_episodes: 8,
+            sample_slots: 100_000,
+            sample_draws: 20,
+        }
+    }
+}
+
 impl Default for BenchSizes {
     fn default() -> Self {
         Self {
@@ -189,10 +204,8 @@ pub fn bench(cfg: &RunConfig, label: &str, sizes: &BenchSizes) -> Result<BenchRe
         act_rates.push(sizes.acting_steps as f64 / t.elapsed().as_secs_f64());
     }
 
-    // warm the buffer the way training does, then time update rounds
-    while !tr.warm() {
-        tr.run_episode()?;
-    }
+    // warm the buffer, then time update rounds
+    warm_up(&mut tr, &mut rng);
     tr.update_round()?; // first round allocates optimiser state
     let mut round_ms = Vec::new();
     for _ in 0..sizes.repeats {
@@ -207,9 +220,7 @@ pub fn bench(cfg: &RunConfig, label: &str, sizes: &BenchSizes) -> Result<BenchRe
     let mut ea_cfg = cfg.clone();
     ea_cfg.algo.ea.times = 3;
     let mut ea = Trainer::new(&ea_cfg);
-    while !ea.warm() {
-        ea.run_episode()?;
-    }
+    warm_up(&mut ea, &mut rng);
     let ea_per_1000 = training_speed(&mut ea, sizes)?;
     drop(ea);
     let (uniform_us, per_us) = sampling_speed(cfg, sizes);
@@ -277,9 +288,7 @@ impl ProfileReport {
 /// unprofiled.
 pub fn profile(cfg: &RunConfig, label: &str, rounds: usize) -> Result<ProfileReport, Diverged> {
     let mut tr = Trainer::new(cfg);
-    while !tr.warm() {
-        tr.run_episode()?;
-    }
+    warm_up(&mut tr, &mut Pcg64::from_seed_u64(cfg.seed));
     tr.update_round()?; // first round allocates optimiser state
     let mut plain = Vec::new();
     for _ in 0..rounds {
@@ -384,6 +393,34 @@ fn gemm_ms(shapes: &[(usize, usize, usize)], device: &burn::tensor::Device, repe
         ms.push(1000.0 * t.elapsed().as_secs_f64());
     }
     Stat::of(ms).median
+}
+
+/// Fill `tr`'s buffer to its warm-up size with random soft actions: the update's cost does not
+/// depend on what the transitions hold, and acting with the policy would make the warm-up, not
+/// the measurement, the slow part on a device with a high cost per op (a software GPU).
+fn warm_up(tr: &mut Trainer, rng: &mut Pcg64) {
+    let dims = tr.env.spec().act_dims.clone();
+    let mut actions = vec![0.0f32; dims.iter().sum()];
+    let mut obs = tr.env.observations().to_vec();
+    while !tr.warm() {
+        random_actions(rng, &dims, &mut actions);
+        let out = tr.env.step(&actions);
+        let truncated = out.truncated;
+        let slot = tr.buffer.push(
+            &obs,
+            &actions,
+            out.rewards,
+            out.observations,
+            out.terminated,
+        );
+        if let Some(p) = tr.per.as_mut() {
+            p.on_push(slot);
+        }
+        obs.copy_from_slice(out.observations);
+        if truncated {
+            obs.copy_from_slice(tr.env.reset(None));
+        }
+    }
 }
 
 /// Wall seconds per 1000 training episodes of a warm trainer.

@@ -242,6 +242,10 @@ pub enum Command {
         /// read-back, polyak) over this many rounds.
         #[arg(long, value_name = "ROUNDS", num_args = 0..=1, default_missing_value = "50", conflicts_with = "checkpoint")]
         profile: Option<usize>,
+        /// Small measurements (10^5 env steps, 100 acting steps, 3 update rounds, 8 training
+        /// episodes): seconds, where every op is slow (a software GPU).
+        #[arg(long)]
+        quick: bool,
         /// Print JSON instead of a table.
         #[arg(long)]
         json: bool,

@@ -386,6 +386,7 @@ fn run(cli: Cli) -> Result<(), Error> {
             repeats,
             checkpoint,
             profile,
+            quick,
             json,
         } => {
             let mut cfg = RunConfig::load(&config)?;
@@ -434,9 +435,13 @@ fn run(cli: Cli) -> Result<(), Error> {
                 }
                 return Ok(());
             }
-            let sizes = eamarl::bench::BenchSizes {
-                repeats,
-                ..Default::default()
+            let sizes = if quick {
+                eamarl::bench::BenchSizes::quick(repeats)
+            } else {
+                eamarl::bench::BenchSizes {
+                    repeats,
+                    ..Default::default()
+                }
             };
             let report =
                 eamarl::on_worker(cfg.threads, || eamarl::bench::bench(&cfg, &label, &sizes))?

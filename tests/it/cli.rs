@@ -328,3 +328,65 @@ fn report_groups_runs_over_seeds() {
     let o = eamarl(&["report", r]);
     assert_clean_error(&o, &["no run folders"]);
 }
+
+#[test]
+fn bench_quick_and_profile_measure_the_smoke_config() {
+    let o = crate::common::eamarl_ok(&[
+        "bench",
+        "--config",
+        "configs/smoke.toml",
+        "--quick",
+        "--repeats",
+        "1",
+        "--json",
+    ]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    for key in [
+        "env_steps_per_s",
+        "update_round_ms",
+        "s_per_1000_episodes",
+        "ea3_s_per_1000_episodes",
+    ] {
+        let m = v[key]["median"].as_f64().unwrap();
+        assert!(m.is_finite() && m > 0.0, "{key}: {m}");
+    }
+    let o = crate::common::eamarl_ok(&[
+        "bench",
+        "--config",
+        "configs/smoke.toml",
+        "--profile",
+        "4",
+        "--json",
+    ]);
+    let p: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let phases: Vec<(String, f64)> = p["phases"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| (x[0].as_str().unwrap().to_string(), x[1].as_f64().unwrap()))
+        .collect();
+    let names: Vec<&str> = phases.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(
+        names,
+        [
+            "sample + gather",
+            "upload",
+            "target actions",
+            "target Q",
+            "critic forward",
+            "critic backward",
+            "critic step",
+            "actor forward",
+            "actor backward",
+            "actor step",
+            "read-back",
+            "polyak"
+        ]
+    );
+    assert!(phases.iter().all(|(_, ms)| *ms > 0.0), "{phases:?}");
+    // the matrix products of a round are part of it, and the smoke round is 3 agents x 1
+    // update x (3 target actors + ...) GEMMs of batch 32
+    let floor = p["matmul_floor_ms"].as_f64().unwrap();
+    assert!(floor > 0.0, "{p}");
+    assert!(p["round_gflop"].as_f64().unwrap() > 0.0, "{p}");
+}
