@@ -95,14 +95,7 @@ fn run(cli: Cli) -> Result<(), Error> {
             let report = eamarl::on_worker(threads, || {
                 eamarl::eval::eval(&cfg, who.run.as_deref(), &who.episodes(episodes))
             })??;
-            if json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&report).expect("report serialises")
-                );
-            } else {
-                print!("{}", report.table());
-            }
+            print_report(json, &report, || report.table());
             Ok(())
         }
         Command::Render {
@@ -406,14 +399,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                 let costs = eamarl::on_worker(cfg.threads, || {
                     [100_000, 1_000_000].map(|n| eamarl::bench::checkpoint_cost(&cfg, n, repeats))
                 })?;
-                if json {
-                    println!(
-                        "{}",
-                        serde_json::to_string_pretty(&costs).expect("costs serialise")
-                    );
-                } else {
-                    costs.iter().for_each(|c| print!("{}", c.line()));
-                }
+                print_report(json, &costs, || costs.iter().map(|c| c.line()).collect());
                 return Ok(());
             }
             let label = config.display().to_string();
@@ -425,14 +411,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                     eamarl::bench::profile(&cfg, &label, rounds)
                 })?
                 .map_err(|d| Error::Diverged(format!("{}: {d}", config.display())))?;
-                if json {
-                    println!(
-                        "{}",
-                        serde_json::to_string_pretty(&report).expect("report serialises")
-                    );
-                } else {
-                    print!("{}", report.table());
-                }
+                print_report(json, &report, || report.table());
                 return Ok(());
             }
             let sizes = if quick {
@@ -446,16 +425,21 @@ fn run(cli: Cli) -> Result<(), Error> {
             let report =
                 eamarl::on_worker(cfg.threads, || eamarl::bench::bench(&cfg, &label, &sizes))?
                     .map_err(|d| Error::Diverged(format!("{}: {d}", config.display())))?;
-            if json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&report).expect("report serialises")
-                );
-            } else {
-                print!("{}", report.table());
-            }
+            print_report(json, &report, || report.table());
             Ok(())
         }
+    }
+}
+
+/// Print `report` as pretty JSON (`--json`) or as its `table`.
+fn print_report(json: bool, report: &impl serde::Serialize, table: impl FnOnce() -> String) {
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(report).expect("reports serialise")
+        );
+    } else {
+        print!("{}", table());
     }
 }
 

@@ -401,7 +401,6 @@ impl Maddpg {
         // --- 0. one upload: next observations, replay rows, rewards, 1 − done, the targets'
         // Gumbel noise (every agent's, even where the critic reads only some: the same stream
         // whatever the critic), the actor's noise, and the PER weights, as blocks of one buffer
-        let widths = [to, width, 1, 1, ta, ad, 1];
         let host = &mut self.upload;
         host.clear();
         host.extend_from_slice(&mb.next_obs);
@@ -413,22 +412,20 @@ impl Maddpg {
         gumbel_noise(rng, &mut host[noise_at..]);
         host.extend_from_slice(&mb.weights);
         let all = Tensor::<1>::from_data(TensorData::new(host.clone(), [host.len()]), &self.device);
+        // the next k columns' block, in the order they were written
         let mut at = 0;
-        let [next, x, rew, not_done, noise, g, w] = widths.map(|k| {
-            let block = (at + b * k <= all.dims()[0])
-                .then(|| all.clone().slice(at..at + b * k).reshape([b, k]));
+        let mut block = |k: usize| {
+            let t = all.clone().slice(at..at + b * k).reshape([b, k]);
             at += b * k;
-            block
-        });
-        let present = "every block but the weights is uploaded";
-        let (next, x, rew, not_done) = (
-            next.expect(present),
-            x.expect(present),
-            rew.expect(present),
-            not_done.expect(present),
-        );
-        let (noise, g) = (noise.expect(present), g.expect(present));
-        let x = Tensor::from_inner(x);
+            t
+        };
+        let next = block(to);
+        let x = Tensor::from_inner(block(width));
+        let rew = block(1);
+        let not_done = block(1);
+        let noise = block(ta);
+        let g = block(ad);
+        let w = (!mb.weights.is_empty()).then(|| block(1));
         mark(&mut prof, Some("upload"), &self.device);
 
         // --- 1. target y = r + γ(1 − d)·Q'_i(o', a'), all on the plain device
