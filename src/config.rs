@@ -235,6 +235,10 @@ pub struct AlgoConfig {
     /// `simultaneous` (every agent's update k from the same target networks, then all soft
     /// target updates, as BenchMARL and most PyTorch ports do).
     pub update_order: UpdateOrder,
+    /// Under the simultaneous order, run each slot's updates of all agents as one update with
+    /// each role's networks stacked (batched matmuls; the same results bit for bit on the CPU
+    /// devices). Needs agents of one shape.
+    pub stacked: bool,
 }
 
 /// The order of the agents' updates within an interval (see [`crate::algo::schedule`]).
@@ -267,6 +271,7 @@ impl Default for AlgoConfig {
             ea: EaConfig::default(),
             per: PerConfig::default(),
             update_order: UpdateOrder::Reference,
+            stacked: false,
         }
     }
 }
@@ -707,7 +712,44 @@ impl RunConfig {
             );
         }
         // every agent's learner ([algo], or its team's section): EA, PER, lr
-        self.learners_of(&spec, file)?;
+        let learners = self.learners_of(&spec, file)?;
+        if a.stacked {
+            if a.update_order != UpdateOrder::Simultaneous {
+                return err(
+                    "algo.stacked",
+                    "needs algo.update_order = \"simultaneous\" (the reference order updates \
+                     the agents one after another)"
+                        .into(),
+                );
+            }
+            let same = |v: &[String]| v.iter().all(|x| *x == v[0]);
+            let shapes: [(&str, Vec<String>); 3] = [
+                (
+                    "observation sizes",
+                    spec.obs_dims.iter().map(|d| d.to_string()).collect(),
+                ),
+                (
+                    "action segments",
+                    spec.act_segments.iter().map(|s| format!("{s:?}")).collect(),
+                ),
+                (
+                    "critic kinds",
+                    learners.iter().map(|l| format!("{:?}", l.kind)).collect(),
+                ),
+            ];
+            for (what, v) in shapes {
+                if !same(&v) {
+                    return err(
+                        "algo.stacked",
+                        format!(
+                            "the agents of {} differ in {what} ({}): their networks do not stack",
+                            spec.scenario,
+                            v.join(", ")
+                        ),
+                    );
+                }
+            }
+        }
         if t.episodes == 0 {
             return err("train.episodes", "must be at least 1".into());
         }

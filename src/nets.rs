@@ -127,6 +127,52 @@ impl Mlp {
     }
 }
 
+/// Several MLPs of one shape run as one: each layer's weights stacked along a leading
+/// network dimension, so one batched matmul per layer computes every network on its own rows
+/// (the simultaneous update's stacked actors and critics). Built from the networks' current
+/// values each time: stacking autodiff parameters keeps them in the graph, so a backward pass
+/// gives every network its own gradients, as if it had run alone.
+pub struct Stacked {
+    /// Per layer: weights `[nets, in, out]` and biases `[nets, 1, out]`.
+    layers: Vec<(Tensor<3>, Tensor<3>)>,
+}
+
+impl Stacked {
+    /// Stack `nets` (same layer sizes, all with biases). `frozen`: detached copies, through
+    /// which gradients reach the input but no parameter.
+    pub fn of(nets: &[&Mlp], frozen: bool) -> Self {
+        let val = |p: &Param<Tensor<2>>| {
+            let v = p.val();
+            if frozen { v.detach() } else { v }
+        };
+        let layers = (0..nets[0].layers.len())
+            .map(|k| {
+                let w = nets.iter().map(|n| val(&n.layers[k].weight)).collect();
+                let b = nets
+                    .iter()
+                    .map(|n| {
+                        let b = n.layers[k].bias.as_ref().expect("layers have biases").val();
+                        let b = if frozen { b.detach() } else { b };
+                        b.unsqueeze_dim::<2>(0)
+                    })
+                    .collect();
+                (Tensor::stack(w, 0), Tensor::stack(b, 0))
+            })
+            .collect();
+        Self { layers }
+    }
+
+    /// # Shapes
+    /// `x: [nets, batch, input]` → `[nets, batch, output]`: network k on rows `x[k]`.
+    pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
+        let last = self.layers.len() - 1;
+        self.layers.iter().enumerate().fold(x, |x, (k, (w, b))| {
+            let y = x.matmul(w.clone()).add(b.clone());
+            if k < last { relu(y) } else { y }
+        })
+    }
+}
+
 /// Fill `out` with standard Gumbel noise `g = −ln(−ln u)`, `u ~ U(0, 1)`.
 ///
 /// `u = (k + 1/2)·2⁻⁵²` for a random 52-bit `k` is transformed in f64: every such value is
@@ -149,15 +195,19 @@ fn gumbel_of(k: u64) -> f32 {
 /// Gumbel-softmax sample `softmax((logits + g) / temperature)` over the last dimension.
 ///
 /// # Shapes
-/// `logits, noise: [batch, actions]` → `[batch, actions]`.
-pub fn gumbel_softmax(logits: Tensor<2>, noise: Tensor<2>, temperature: f64) -> Tensor<2> {
+/// `logits, noise: [.., actions]` → `[.., actions]`.
+pub fn gumbel_softmax<const D: usize>(
+    logits: Tensor<D>,
+    noise: Tensor<D>,
+    temperature: f64,
+) -> Tensor<D> {
     let z = logits.add(noise);
     let z = if temperature == 1.0 {
         z
     } else {
         z.div_scalar(temperature)
     };
-    softmax(z, 1)
+    softmax(z, D - 1)
 }
 
 /// [`gumbel_softmax`] applied to each segment of the action separately (`segments` sums to
@@ -165,31 +215,30 @@ pub fn gumbel_softmax(logits: Tensor<2>, noise: Tensor<2>, temperature: f64) -> 
 /// §7.3). A single segment is exactly [`gumbel_softmax`].
 ///
 /// # Shapes
-/// `logits, noise: [batch, actions]` → `[batch, actions]`.
-pub fn gumbel_softmax_segments(
-    logits: Tensor<2>,
-    noise: Tensor<2>,
+/// `logits, noise: [.., actions]` → `[.., actions]`.
+pub fn gumbel_softmax_segments<const D: usize>(
+    logits: Tensor<D>,
+    noise: Tensor<D>,
     temperature: f64,
     segments: &[usize],
-) -> Tensor<2> {
+) -> Tensor<D> {
     if segments.len() <= 1 {
         return gumbel_softmax(logits, noise, temperature);
     }
-    let rows = logits.dims()[0];
     let mut start = 0;
     let parts = segments
         .iter()
         .map(|&d| {
-            let cols = start..start + d;
+            let at = start;
             start += d;
             gumbel_softmax(
-                logits.clone().slice([0..rows, cols.clone()]),
-                noise.clone().slice([0..rows, cols]),
+                logits.clone().narrow(D - 1, at, d),
+                noise.clone().narrow(D - 1, at, d),
                 temperature,
             )
         })
         .collect();
-    Tensor::cat(parts, 1)
+    Tensor::cat(parts, D - 1)
 }
 
 /// Upload a host buffer as a `[rows, cols]` tensor.

@@ -112,7 +112,7 @@ impl Trainer {
         let n_act = layout.total_act;
         let ep_metrics = EpisodeMetrics::new(env.spec());
         let a = &cfg.algo;
-        let schedule = Schedule::new(
+        let mut schedule = Schedule::new(
             a.updates_per_interval,
             a.repeat_minibatch,
             learners
@@ -122,6 +122,7 @@ impl Trainer {
             a.batch_size,
             a.update_order,
         );
+        schedule.stack = a.stacked;
         let per = learners.iter().any(|l| l.per.enabled).then(|| {
             Prioritized::new(
                 learners.iter().map(|l| l.per.clone()).collect(),

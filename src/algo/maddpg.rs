@@ -49,11 +49,11 @@ pub struct CriticInput {
     /// Columns the critic reads.
     pub width: usize,
     /// The target critic's input: next observations, every action a fresh target action.
-    target: Vec<Piece>,
+    pub(crate) target: Vec<Piece>,
     /// The online critic's input: replay columns only.
-    replay: Vec<Piece>,
+    pub(crate) replay: Vec<Piece>,
     /// The actor step's input: agent i's action fresh, everything else from the replay.
-    actor: Vec<Piece>,
+    pub(crate) actor: Vec<Piece>,
 }
 
 impl CriticInput {
@@ -113,14 +113,14 @@ impl CriticInput {
     }
 }
 
-/// Concatenate the pieces of a critic input: replay columns sliced from `x`, actions from
-/// `action(j)`. One piece spanning all of `x` is `x` itself.
-fn assemble(
+/// Concatenate the pieces of a critic input along the last dimension: replay columns sliced
+/// from `x`, actions from `action(j)`. One piece spanning all of `x` is `x` itself.
+pub(crate) fn assemble<const D: usize>(
     pieces: &[Piece],
-    x: &Tensor<2>,
-    mut action: impl FnMut(usize) -> Tensor<2>,
-) -> Tensor<2> {
-    let [b, w] = x.dims();
+    x: &Tensor<D>,
+    mut action: impl FnMut(usize) -> Tensor<D>,
+) -> Tensor<D> {
+    let w = x.dims()[D - 1];
     if let [Piece::Replay(r)] = pieces
         && *r == (0..w)
     {
@@ -129,11 +129,11 @@ fn assemble(
     let parts = pieces
         .iter()
         .map(|p| match p {
-            Piece::Replay(r) => x.clone().slice([0..b, r.clone()]),
+            Piece::Replay(r) => x.clone().narrow(D - 1, r.start, r.len()),
             Piece::Action(j) => action(*j),
         })
         .collect();
-    Tensor::cat(parts, 1)
+    Tensor::cat(parts, D - 1)
 }
 
 /// One agent's networks and optimisers.
@@ -194,7 +194,7 @@ pub struct NonFinite {
 }
 
 /// `Err` naming `quantity` when `value` is NaN or infinite.
-fn finite(agent: usize, quantity: &'static str, value: f32) -> Result<f32, NonFinite> {
+pub(crate) fn finite(agent: usize, quantity: &'static str, value: f32) -> Result<f32, NonFinite> {
     if value.is_finite() {
         Ok(value)
     } else {
@@ -220,7 +220,7 @@ pub struct Maddpg {
     /// Scratch for Gumbel noise.
     noise: Vec<f32>,
     /// Scratch for the one upload of an update.
-    upload: Vec<f32>,
+    pub(crate) upload: Vec<f32>,
     /// Time per phase of the updates, when measuring (`eamarl bench --profile`).
     pub profile: Option<Profile>,
 }
@@ -252,7 +252,7 @@ impl Profile {
 }
 
 /// [`Profile::mark`] when profiling.
-fn mark(prof: &mut Option<Profile>, phase: Option<&'static str>, device: &Device) {
+pub(crate) fn mark(prof: &mut Option<Profile>, phase: Option<&'static str>, device: &Device) {
     if let Some(p) = prof {
         p.mark(phase, device);
     }

@@ -18,6 +18,7 @@
 
 use crate::algo::maddpg::{Maddpg, NonFinite, UpdateStats};
 use crate::algo::per::Prioritized;
+use crate::algo::stacked::Stage;
 use crate::augment::{Groups, sample_slots};
 use crate::buffer::{Minibatch, ReplayBuffer};
 use crate::config::{EaConfig, EaMinibatch, UpdateOrder};
@@ -32,6 +33,11 @@ pub struct Schedule {
     pub agents: Vec<(EaConfig, Groups, bool)>,
     pub batch: usize,
     pub order: UpdateOrder,
+    /// Under the simultaneous order, run each slot's updates as one stacked update (when the
+    /// agents' networks stack; `algo.stacked`): the same math as agent by agent.
+    pub stack: bool,
+    /// The stacked update's staged minibatches.
+    stage: Stage,
     /// Per agent: its minibatch indices, σ slots and gathered minibatch, kept across its
     /// updates of an interval (a repeated or reused minibatch is the agent's own).
     scratch: Vec<Scratch>,
@@ -60,6 +66,8 @@ impl Schedule {
             agents,
             batch,
             order,
+            stack: false,
+            stage: Stage::default(),
             scratch,
         }
     }
@@ -74,7 +82,9 @@ impl Schedule {
     ///
     /// `reference`: agent 0 does all its updates (each with its soft target update), then
     /// agent 1, …. `simultaneous`: update k of every agent, then every agent's soft target
-    /// update, then update k + 1: every agent's targets come from the same target networks.
+    /// update, then update k + 1: every agent's targets come from the same target networks;
+    /// with [`Schedule::stack`] (and networks that stack) the agents' update k runs as one
+    /// stacked update.
     pub fn interval(
         &mut self,
         algo: &mut Maddpg,
@@ -85,31 +95,46 @@ impl Schedule {
     ) -> Result<Vec<UpdateStats>, (usize, NonFinite)> {
         let n = buffer.layout().n_agents();
         let mut stats = Vec::with_capacity((0..n).map(|i| self.updates_per_agent(i)).sum());
-        let mut run = |s: &mut Self, k: usize, i: usize, polyak: bool, algo: &mut Maddpg| {
-            let u = s
-                .update(k, i, algo, buffer, per.as_deref_mut(), betas[i], rng)
-                .map_err(|e| (stats.len(), e))?;
-            if polyak {
-                algo.polyak(i);
-            }
-            stats.push(u);
-            Ok(())
-        };
         match self.order {
             UpdateOrder::Reference => {
-                for i in 0..n {
+                for (i, &beta) in betas.iter().enumerate().take(n) {
                     for k in 0..self.updates_per_agent(i) {
-                        run(self, k, i, true, algo)?;
+                        let u = self
+                            .update(k, i, algo, buffer, per.as_deref_mut(), beta, rng)
+                            .map_err(|e| (stats.len(), e))?;
+                        algo.polyak(i);
+                        stats.push(u);
                     }
                 }
             }
             UpdateOrder::Simultaneous => {
+                let stack = self.stack && algo.stackable();
                 let slots = (0..n).map(|i| self.updates_per_agent(i)).max().unwrap_or(0);
                 for k in 0..slots {
                     let now: Vec<usize> =
                         (0..n).filter(|&i| k < self.updates_per_agent(i)).collect();
-                    for &i in &now {
-                        run(self, k, i, false, algo)?;
+                    if stack {
+                        for &i in &now {
+                            let want_td =
+                                self.prepare(k, i, algo, buffer, per.as_deref(), betas[i], rng);
+                            algo.stage(&mut self.stage, i, &self.scratch[i].mb, want_td, rng);
+                        }
+                        let done = algo
+                            .update_stacked(&mut self.stage)
+                            .map_err(|(s, e)| (stats.len() + s, e))?;
+                        for (&i, u) in now.iter().zip(done) {
+                            if let (true, Some(p)) = (!u.td_abs.is_empty(), per.as_deref_mut()) {
+                                p.update(i, &self.scratch[i].idx, &u.td_abs);
+                            }
+                            stats.push(u);
+                        }
+                    } else {
+                        for &i in &now {
+                            let u = self
+                                .update(k, i, algo, buffer, per.as_deref_mut(), betas[i], rng)
+                                .map_err(|e| (stats.len(), e))?;
+                            stats.push(u);
+                        }
                     }
                     for &i in &now {
                         algo.polyak(i);
@@ -120,11 +145,8 @@ impl Schedule {
         Ok(stats)
     }
 
-    /// Update `k` of agent `i` in an interval, without its soft target update: ordinary
-    /// updates first (a fresh minibatch each, or the first one again when
-    /// `repeat_minibatch`), then the E shuffled ones (fresh samples, or the agent's own
-    /// minibatch, each sample or the whole batch under a σ drawn from the feasible
-    /// permutations).
+    /// Update `k` of agent `i` in an interval, without its soft target update: its minibatch
+    /// ([`Schedule::prepare`]), the update, and its PER priorities.
     #[allow(clippy::too_many_arguments)]
     fn update(
         &mut self,
@@ -132,13 +154,39 @@ impl Schedule {
         i: usize,
         algo: &mut Maddpg,
         buffer: &ReplayBuffer,
-        mut per: Option<&mut Prioritized>,
+        per: Option<&mut Prioritized>,
         beta: f64,
         rng: &mut Pcg64,
     ) -> Result<UpdateStats, NonFinite> {
+        let want_td = self.prepare(k, i, algo, buffer, per.as_deref(), beta, rng);
+        let sc = &self.scratch[i];
+        let s = algo.update_online(i, &sc.mb, want_td, rng)?;
+        if let (true, Some(p)) = (want_td, per) {
+            p.update(i, &sc.idx, &s.td_abs);
+        }
+        Ok(s)
+    }
+
+    /// Gather the minibatch of update `k` of agent `i` into its scratch: ordinary updates first
+    /// (a fresh minibatch each, or the first one again when `repeat_minibatch`), then the E
+    /// shuffled ones (fresh samples, or the agent's own minibatch, each sample or the whole
+    /// batch under a σ drawn from the feasible permutations). Returns whether the update's
+    /// |δ| are the samples' new priorities (ordinary updates of a PER agent: shuffled samples
+    /// are other transitions than the ones drawn, they leave priorities alone).
+    #[allow(clippy::too_many_arguments)]
+    fn prepare(
+        &mut self,
+        k: usize,
+        i: usize,
+        algo: &mut Maddpg,
+        buffer: &ReplayBuffer,
+        per: Option<&Prioritized>,
+        beta: f64,
+        rng: &mut Pcg64,
+    ) -> bool {
         let (ea, groups, uses_per) = &self.agents[i];
         let sc = &mut self.scratch[i];
-        let prio = if *uses_per { per.as_deref() } else { None };
+        let prio = if *uses_per { per } else { None };
         algo.profile_mark(None);
         if k < self.updates_per_interval {
             if k == 0 || !self.repeat_minibatch {
@@ -146,11 +194,7 @@ impl Schedule {
             }
             buffer.gather(i, &sc.idx, None, &mut sc.mb);
             algo.profile_mark(Some("sample + gather"));
-            let s = algo.update_online(i, &sc.mb, *uses_per, rng)?;
-            if let (true, Some(p)) = (*uses_per, per.as_deref_mut()) {
-                p.update(i, &sc.idx, &s.td_abs);
-            }
-            return Ok(s);
+            return *uses_per;
         }
         if ea.minibatch == EaMinibatch::Fresh || self.updates_per_interval == 0 {
             sc.sample(self.batch, i, buffer, prio, beta, rng);
@@ -165,8 +209,7 @@ impl Schedule {
         );
         buffer.gather(i, &sc.idx, Some(&sc.slots), &mut sc.mb);
         algo.profile_mark(Some("sample + shuffle + gather"));
-        // shuffled samples are other transitions than slot k's: they leave priorities alone
-        algo.update_online(i, &sc.mb, false, rng)
+        false
     }
 }
 

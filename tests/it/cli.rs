@@ -174,7 +174,7 @@ fn corrupt_and_foreign_checkpoints_are_clear_errors() {
 fn bad_configs_name_the_file_and_the_key() {
     let dir = TempDir::new("cfg");
     let base = std::fs::read_to_string(root().join("configs/smoke.toml")).unwrap();
-    let cases: [(&str, &str, &[&str]); 9] = [
+    let cases: [(&str, &str, &[&str]); 10] = [
         (
             "unknown.toml",
             "batch_size = 32\nbogus = 1\n",
@@ -216,6 +216,15 @@ fn bad_configs_name_the_file_and_the_key() {
             &["ea.toml", "algo.ea.groups"],
         ),
         ("syntax.toml", "batch_size = = 3\n", &["syntax.toml"]),
+        (
+            "stacked.toml",
+            "batch_size = 32\nstacked = true\n",
+            &[
+                "stacked.toml",
+                "algo.stacked",
+                "update_order = \"simultaneous\"",
+            ],
+        ),
     ];
     for (name, algo_tail, needles) in cases {
         let text = base.replace("batch_size = 32\n", algo_tail);

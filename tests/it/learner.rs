@@ -4,7 +4,7 @@ use burn::tensor::activation::softmax;
 use eamarl::algo::maddpg::Maddpg;
 use eamarl::buffer::Minibatch;
 use eamarl::checkpoint;
-use eamarl::config::RunConfig;
+use eamarl::config::{DeviceKind, RunConfig};
 use eamarl::nets::{Mlp, gumbel_noise, gumbel_softmax, upload};
 use eamarl::rng::Pcg64;
 use eamarl::train::Trainer;
@@ -606,5 +606,63 @@ fn the_simultaneous_order_differs_from_the_reference_only_by_its_target_snapshot
     assert_ne!(
         trained_params(&reference, 12),
         trained_params(&simultaneous, 12)
+    );
+}
+
+#[test]
+fn the_stacked_simultaneous_update_is_the_agent_by_agent_one() {
+    // under the simultaneous order the agents' updates of a slot run as one stacked update;
+    // it must train what the agent-by-agent update trains (the same draws, the same math),
+    // for MADDPG, E = 1 (shuffled minibatches), PER (weights and priorities) and DDPG (local
+    // critics, whose inputs differ per agent)
+    let variants = [
+        "",
+        "[algo.ea]\ntimes = 1",
+        "[algo.per]\nenabled = true",
+        "kind = \"ddpg\"",
+    ];
+    for (extra, device) in variants
+        .iter()
+        .map(|v| (v, DeviceKind::Ndarray))
+        .chain([(&variants[1], DeviceKind::Flex)])
+    {
+        let mut cfg = tiny(&format!("update_order = \"simultaneous\"\n{extra}"));
+        cfg.device = device;
+        let run = |stacked: bool| {
+            let mut cfg = cfg.clone();
+            cfg.algo.stacked = stacked;
+            let mut t = Trainer::new(&cfg);
+            assert!(t.algo.stackable() && t.schedule.stack == stacked);
+            for _ in 0..12 {
+                t.run_episode().unwrap();
+            }
+            all_params(&t.algo)
+        };
+        // bit for bit: the batched kernels sum in the per-agent order on the CPU devices (a
+        // 0.1% change of p_reg in the stacked update alone moves parameters by ~4e-6)
+        assert!(run(true) == run(false), "{extra:?} on {device}");
+    }
+}
+
+#[test]
+fn stacking_agents_of_different_shapes_is_refused() {
+    // world_comm's leader has a move + say action, its prey other observations
+    let text = "name = \"w\"\n[env]\nscenario = \"simple_world_comm\"\n[algo]\n\
+                update_order = \"simultaneous\"\nstacked = true\n";
+    let e = RunConfig::from_toml(text, "w.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("w.toml") && e.contains("algo.stacked") && e.contains("do not stack"),
+        "{e}"
+    );
+    // the same agents under the reference order: the option needs the simultaneous one
+    let spread = "name = \"s\"\n[env]\nscenario = \"simple_spread\"\n[algo]\nstacked = true\n";
+    let e = RunConfig::from_toml(spread, "s.toml")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("algo.stacked") && e.contains("simultaneous"),
+        "{e}"
     );
 }
