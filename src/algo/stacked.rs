@@ -92,7 +92,15 @@ impl Maddpg {
     /// Stage agent `i`'s minibatch for the next [`Maddpg::update_stacked`], drawing its Gumbel
     /// noise from `rng` now (the targets' for every agent, then the actor's), where
     /// [`Maddpg::update_online`] would draw it.
-    pub fn stage(&self, st: &mut Stage, i: usize, mb: &Minibatch, want_td: bool, rng: &mut Pcg64) {
+    pub fn stage(
+        &mut self,
+        st: &mut Stage,
+        i: usize,
+        mb: &Minibatch,
+        want_td: bool,
+        rng: &mut Pcg64,
+    ) {
+        mark(&mut self.profile, None, &self.device);
         let b = mb.batch;
         assert!(
             st.agents.is_empty() || st.batch == b,
@@ -119,6 +127,8 @@ impl Maddpg {
             st.weights.extend_from_slice(&mb.weights);
             st.any_weights = true;
         }
+        // the host side of the upload, as in the agent-by-agent update
+        mark(&mut self.profile, Some("upload"), &self.device);
     }
 
     /// Steps 1–3 of [`Maddpg::update`] for every staged agent at once (their soft target
