@@ -119,6 +119,15 @@ echo "--- eamarl bench --config configs/smoke.toml --device $dev --repeats 1 --q
 "$EAMARL" bench --config configs/smoke.toml --device "$dev" --repeats 1 --quick || fail "bench on $dev"
 echo "--- eamarl bench --device $dev --profile 10 (spread MADDPG, batch 1024, hidden 128)"
 "$EAMARL" bench --device "$dev" --profile 10 || fail "bench --profile on $dev"
+# the same round under the simultaneous order, agent by agent and stacked (algo.stacked: one
+# batched network per role; slower on CPUs, meant for devices where every op is a launch)
+for stacked in false true; do
+    cfg="$work/spread-simultaneous-stacked-$stacked.toml"
+    printf 'name = "spread-sim"\nseed = 1\n[env]\nscenario = "simple_spread"\n[algo]\nupdate_order = "simultaneous"\nstacked = %s\n' \
+        "$stacked" >"$cfg"
+    echo "--- eamarl bench --device $dev --profile 10, update_order = simultaneous, stacked = $stacked"
+    "$EAMARL" bench --config "$cfg" --device "$dev" --profile 10 || fail "bench --profile stacked=$stacked on $dev"
+done
 
 if [ $fails -eq 0 ]; then
     echo "gpu-check $dev: all checks passed"
