@@ -241,6 +241,32 @@ pub fn gumbel_softmax_segments<const D: usize>(
     Tensor::cat(parts, D - 1)
 }
 
+/// A host buffer uploaded as one tensor and cut back into its blocks in the order they were
+/// written: one host→device transfer for all of an update's inputs.
+pub struct Blocks {
+    all: Tensor<1>,
+    at: usize,
+}
+
+impl Blocks {
+    pub fn upload(values: &[f32], device: &Device) -> Self {
+        let all = Tensor::from_data(TensorData::new(values.to_vec(), [values.len()]), device);
+        Self { all, at: 0 }
+    }
+
+    /// The next block: as many values as `shape` holds, in that shape.
+    pub fn take<const D: usize>(&mut self, shape: [usize; D]) -> Tensor<D> {
+        let len = shape.iter().product::<usize>();
+        let t = self
+            .all
+            .clone()
+            .slice(self.at..self.at + len)
+            .reshape(shape);
+        self.at += len;
+        t
+    }
+}
+
 /// Upload a host buffer as a `[rows, cols]` tensor.
 pub fn upload(values: Vec<f32>, rows: usize, cols: usize, device: &Device) -> Tensor<2> {
     Tensor::from_data(TensorData::new(values, [rows, cols]), device)

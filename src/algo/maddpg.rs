@@ -25,11 +25,11 @@ use std::path::Path;
 use burn::grad_clipping::GradientClippingConfig;
 use burn::module::Module;
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::tensor::{Device, Tensor};
 
 use crate::buffer::{Layout, Minibatch};
 use crate::config::{AlgoConfig, AlgoKind, Learner};
-use crate::nets::{Mlp, gumbel_noise, gumbel_softmax_segments, upload};
+use crate::nets::{Blocks, Mlp, gumbel_noise, gumbel_softmax_segments, upload};
 use crate::rng::Pcg64;
 
 /// A piece of a critic's input row.
@@ -411,14 +411,9 @@ impl Maddpg {
         host.resize(noise_at + b * (ta + ad), 0.0);
         gumbel_noise(rng, &mut host[noise_at..]);
         host.extend_from_slice(&mb.weights);
-        let all = Tensor::<1>::from_data(TensorData::new(host.clone(), [host.len()]), &self.device);
+        let mut up = Blocks::upload(host, &self.device);
         // the next k columns' block, in the order they were written
-        let mut at = 0;
-        let mut block = |k: usize| {
-            let t = all.clone().slice(at..at + b * k).reshape([b, k]);
-            at += b * k;
-            t
-        };
+        let mut block = |k: usize| up.take([b, k]);
         let next = block(to);
         let x = Tensor::from_inner(block(width));
         let rew = block(1);

@@ -14,12 +14,14 @@
 //! minibatch by every target actor (`n` actors on `m·b` rows, as one batched product).
 
 use burn::module::Module;
-use burn::optim::GradientsParams;
-use burn::tensor::{Tensor, TensorData};
+use burn::optim::{GradientsParams, ModuleOptimizer};
+use burn::tensor::{Device, Tensor};
 
-use crate::algo::maddpg::{Maddpg, NonFinite, Piece, UpdateStats, assemble, finite, mark};
+use crate::algo::maddpg::{
+    AgentNets, Maddpg, NonFinite, Piece, Profile, UpdateStats, assemble, finite, mark,
+};
 use crate::buffer::Minibatch;
-use crate::nets::{Stacked, gumbel_noise, gumbel_softmax_segments};
+use crate::nets::{Blocks, Mlp, Stacked, gumbel_noise, gumbel_softmax_segments};
 use crate::rng::Pcg64;
 
 /// The staged minibatches of one stacked update: per block, every agent's rows in the order
@@ -75,6 +77,40 @@ fn assemble_each(
         .map(|(s, p)| assemble(p, &x.clone().narrow(0, s, 1), |j| action(j).narrow(0, s, 1)))
         .collect();
     Tensor::cat(rows, 0)
+}
+
+/// One backward pass of `loss` (the sum of the staged agents' losses of one role), then per
+/// staged agent: its gradients of that role's network (`role` picks network and optimiser),
+/// their squared norm, its Adam step and its parameter sum, the two halves charged to
+/// `phases`. Returns the squared norms and the sums, in stage order.
+fn steps(
+    agents: &mut [AgentNets],
+    device: &Device,
+    ags: &[usize],
+    loss: Tensor<1>,
+    role: fn(&mut AgentNets) -> (&mut Mlp, &mut ModuleOptimizer),
+    prof: &mut Option<Profile>,
+    phases: [&'static str; 2],
+) -> (Vec<Tensor<1>>, Vec<Tensor<1>>) {
+    let mut grads = loss.backward();
+    let mut grad_sq = Vec::with_capacity(ags.len());
+    let mut per_agent = Vec::with_capacity(ags.len());
+    for &i in ags {
+        let (net, _) = role(&mut agents[i]);
+        let g = GradientsParams::from_module(&mut grads, &*net);
+        grad_sq.push(net.grad_sq_norm(&g));
+        per_agent.push(g);
+    }
+    mark(prof, Some(phases[0]), device);
+    let mut sums = Vec::with_capacity(ags.len());
+    for (&i, g) in ags.iter().zip(per_agent) {
+        let lr = agents[i].lr;
+        let (net, optim) = role(&mut agents[i]);
+        *net = optim.step(lr, net.clone(), g);
+        sums.push(net.param_sum());
+    }
+    mark(prof, Some(phases[1]), device);
+    (grad_sq, sums)
 }
 
 impl Maddpg {
@@ -160,13 +196,8 @@ impl Maddpg {
         if st.any_weights {
             host.extend_from_slice(&st.weights);
         }
-        let all = Tensor::<1>::from_data(TensorData::new(host.clone(), [host.len()]), &self.device);
-        let mut at = 0;
-        let mut block = |k: usize| {
-            let t = all.clone().slice(at..at + m * b * k).reshape([m, b, k]);
-            at += m * b * k;
-            t
-        };
+        let mut up = Blocks::upload(host, &self.device);
+        let mut block = |k: usize| up.take([m, b, k]);
         let next = block(to);
         let x = Tensor::from_inner(block(width));
         let rew = block(1);
@@ -227,24 +258,15 @@ impl Maddpg {
         .reshape([m]);
         let critic_loss_values = critic_losses.clone().inner();
         mark(&mut prof, Some("critic forward"), &self.device);
-        let mut grads = critic_losses.sum().backward();
-        let critic_grads: Vec<_> = ags
-            .iter()
-            .map(|&i| GradientsParams::from_module(&mut grads, &self.agents[i].critic))
-            .collect();
-        let critic_grad_sq: Vec<_> = ags
-            .iter()
-            .zip(&critic_grads)
-            .map(|(&i, gr)| self.agents[i].critic.grad_sq_norm(gr))
-            .collect();
-        mark(&mut prof, Some("critic backward"), &self.device);
-        let mut critic_sum = Vec::with_capacity(m);
-        for (&i, gr) in ags.iter().zip(critic_grads) {
-            let agent = &mut self.agents[i];
-            agent.critic = agent.critic_optim.step(agent.lr, agent.critic.clone(), gr);
-            critic_sum.push(agent.critic.param_sum());
-        }
-        mark(&mut prof, Some("critic step"), &self.device);
+        let (critic_grad_sq, critic_sum) = steps(
+            &mut self.agents,
+            &self.device,
+            ags,
+            critic_losses.sum(),
+            |a| (&mut a.critic, &mut a.critic_optim),
+            &mut prof,
+            ["critic backward", "critic step"],
+        );
 
         // --- 3. actor steps through the updated critics (their parameters take no gradient)
         let obs = Tensor::cat(
@@ -274,25 +296,18 @@ impl Maddpg {
         let actor_losses = q.reshape([m, b]).mean_dim(1).neg().add(p_reg).reshape([m]);
         let actor_loss_values = actor_losses.clone().inner();
         mark(&mut prof, Some("actor forward"), &self.device);
-        let mut grads = actor_losses.sum().backward();
-        let actor_grads: Vec<_> = ags
-            .iter()
-            .map(|&i| GradientsParams::from_module(&mut grads, &self.agents[i].actor))
-            .collect();
-        let actor_grad_sq: Vec<_> = ags
-            .iter()
-            .zip(&actor_grads)
-            .map(|(&i, gr)| self.agents[i].actor.grad_sq_norm(gr))
-            .collect();
-        mark(&mut prof, Some("actor backward"), &self.device);
-        let mut actor_sum = Vec::with_capacity(m);
-        for (&i, gr) in ags.iter().zip(actor_grads) {
-            let agent = &mut self.agents[i];
-            agent.actor = agent.actor_optim.step(agent.lr, agent.actor.clone(), gr);
-            agent.acting = agent.actor.valid();
-            actor_sum.push(agent.actor.param_sum());
+        let (actor_grad_sq, actor_sum) = steps(
+            &mut self.agents,
+            &self.device,
+            ags,
+            actor_losses.sum(),
+            |a| (&mut a.actor, &mut a.actor_optim),
+            &mut prof,
+            ["actor backward", "actor step"],
+        );
+        for &i in ags {
+            self.agents[i].acting = self.agents[i].actor.valid();
         }
-        mark(&mut prof, Some("actor step"), &self.device);
 
         // --- one read-back: [losses; grad norms; sums] per role, then |δ| of who wants it
         let mut parts = vec![critic_loss_values];
