@@ -5,7 +5,8 @@
 #   scripts/gpu-check.sh wgpu     # Vulkan/Metal/DX12; on a CPU-only Debian machine this
 #                                 # installs Mesa's lavapipe (a real, slow, software Vulkan)
 #   scripts/gpu-check.sh cuda     # NVIDIA; without a driver only the build and the clean
-#                                 # error of --device cuda are checked
+#                                 # error of --device cuda are checked; without github.com
+#                                 # (see below) only a type-check of the feature
 #
 # Environment: FEATURES (default: the device's feature) and CARGO_TARGET_DIR (default:
 # target/<device>, so the default build's binary is left alone); EAMARL=path skips the build.
@@ -36,6 +37,38 @@ if [ "$dev" = wgpu ] && command -v apt-get >/dev/null &&
     apt-get install -y -qq mesa-vulkan-drivers libvulkan1 >/dev/null 2>&1 ||
         { apt-get update -qq >/dev/null 2>&1 && apt-get install -y -qq mesa-vulkan-drivers libvulkan1 >/dev/null 2>&1; } ||
         echo "note: could not install mesa-vulkan-drivers libvulkan1; using what is there"
+fi
+
+# burn 0.22's CUDA backend links LLVM 23.1, which tracel-llvm-bundler downloads from github.com
+# at build time into $XDG_DATA_HOME/tracel. Where GitHub cannot be reached and no bundle is
+# installed, the build cannot link: type-check the feature instead (`cargo check`, which needs
+# LLVM's headers and llvm-config only), with Debian's newest LLVM standing in for the bundle
+# inside $CARGO_TARGET_DIR, and report the build as not done.
+bundle="${XDG_DATA_HOME:-$HOME/.local/share}/tracel/tracel-llvm-23.1.0-4"
+if [ "$dev" = cuda ] && [ -z "${EAMARL:-}" ] && [ ! -e "$bundle/.tracel-llvm-installed" ] &&
+    command -v curl >/dev/null && ! curl -sSfI --max-time 15 https://github.com >/dev/null 2>&1; then
+    echo "github.com is unreachable and no LLVM bundle is installed in $bundle:"
+    echo "--features cuda cannot link here; type-checking it against Debian's LLVM instead"
+    llvm=$(apt-cache search --names-only '^llvm-[0-9]+-dev$' 2>/dev/null | cut -d' ' -f1 | sort -V | tail -1)
+    [ -n "$llvm" ] && ! dpkg -s "$llvm" >/dev/null 2>&1 &&
+        DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "$llvm" >/dev/null 2>&1
+    config=$(ls -d /usr/lib/llvm-*/bin/llvm-config 2>/dev/null | sort -V | tail -1)
+    if [ -z "$config" ]; then
+        fail "no llvm-config found (apt-get install llvm-N-dev), so not even a type-check"
+        exit 1
+    fi
+    standin="$CARGO_TARGET_DIR/llvm-standin"
+    mkdir -p "$standin/tracel/tracel-llvm-23.1.0-4/bin"
+    ln -sf "$config" "$standin/tracel/tracel-llvm-23.1.0-4/bin/llvm-config"
+    touch "$standin/tracel/tracel-llvm-23.1.0-4/.tracel-llvm-installed"
+    start=$(date +%s)
+    if XDG_DATA_HOME="$(realpath "$standin")" cargo check --release --features "$features"; then
+        pass "cargo check --release --features $features, LLVM $("$config" --version) for the bundle ($(($(date +%s) - start)) s)"
+    else
+        fail "cargo check --release --features $features"
+    fi
+    fail "cargo build --release --features $features: not possible without the LLVM 23.1 bundle from github.com"
+    exit 1
 fi
 
 if [ -z "${EAMARL:-}" ]; then
