@@ -164,9 +164,59 @@ fn one_line(s: &str) -> String {
     s.split_whitespace().collect::<Vec<_>>().join(" ")
 }
 
+/// Keep the CPU devices' freed tensor buffers on the heap for reuse. burn's CPU backends
+/// allocate every op's output afresh (flex also copies each one once to align it); above glibc's
+/// mmap threshold (128 KiB at first, a `[1024, 32]` f32 tensor) every such buffer is a new
+/// mapping whose pages fault in on first touch and are unmapped again on free, and freed heap
+/// above 128 KiB is returned to the kernel. Buffers up to 32 MiB now come from the heap, and up
+/// to 64 MiB of freed heap is kept: a `[1024, 18] x [18, 128]` product on flex 450 -> 97 µs.
+/// Allocation only: no result changes. Call it first thing, before any thread starts.
+pub fn keep_freed_buffers() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only changes glibc's allocation thresholds.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 64 << 20);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Minor page faults of this thread so far.
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    fn minor_faults() -> i64 {
+        // SAFETY: getrusage writes the struct it is given.
+        unsafe {
+            let mut u: libc::rusage = std::mem::zeroed();
+            libc::getrusage(libc::RUSAGE_THREAD, &mut u);
+            u.ru_minflt
+        }
+    }
+
+    /// 100 times four fresh 512 KiB buffers written and freed, as a few ops' outputs: with
+    /// glibc's own thresholds the freed 2 MiB is returned to the kernel each time and faulted in
+    /// again (512 page faults per cycle); with the tuning the heap keeps it.
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    #[test]
+    fn freed_buffers_are_reused_not_faulted_in_again() {
+        keep_freed_buffers();
+        let cycle = || {
+            let mut bufs: Vec<Vec<u8>> = (0..4).map(|_| vec![0u8; 512 << 10]).collect();
+            for v in &mut bufs {
+                v.iter_mut().step_by(4096).for_each(|b| *b = 1);
+            }
+            std::hint::black_box(&bufs);
+        };
+        cycle();
+        let before = minor_faults();
+        for _ in 0..100 {
+            cycle();
+        }
+        let faults = minor_faults() - before;
+        assert!(faults < 200, "{faults} page faults in 100 buffer cycles");
+    }
 
     #[test]
     fn names_round_trip() {

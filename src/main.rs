@@ -461,6 +461,7 @@ fn main() -> ExitCode {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
+    eamarl::device::keep_freed_buffers();
     // burn puts reloaded optimiser state on its default device, moving it to the parameters'
     // at the next step; with a GPU feature compiled in that default is the GPU, which may not
     // exist here. A CPU device always does.
