@@ -251,6 +251,39 @@ impl Profile {
     }
 }
 
+/// An update's inputs, cut from its one upload in the order both updates write them: next
+/// observations, critic input rows (on the autodiff device), rewards, 1 − done, the target
+/// actors' Gumbel noise, the actor's, and the PER weights where there are any. `block(k)` takes
+/// the next block of k columns (`[b, k]` agent by agent, `[m, b, k]` stacked).
+pub(crate) struct UpdateInputs<const D: usize> {
+    pub next: Tensor<D>,
+    pub x: Tensor<D>,
+    pub rew: Tensor<D>,
+    pub not_done: Tensor<D>,
+    pub noise: Tensor<D>,
+    pub g: Tensor<D>,
+    pub w: Option<Tensor<D>>,
+}
+
+impl<const D: usize> UpdateInputs<D> {
+    /// The column counts: all observations, the critic input, all actions, this agent's action.
+    pub fn cut(
+        mut block: impl FnMut(usize) -> Tensor<D>,
+        [to, width, ta, ad]: [usize; 4],
+        weighted: bool,
+    ) -> Self {
+        Self {
+            next: block(to),
+            x: Tensor::from_inner(block(width)),
+            rew: block(1),
+            not_done: block(1),
+            noise: block(ta),
+            g: block(ad),
+            w: weighted.then(|| block(1)),
+        }
+    }
+}
+
 /// [`Profile::mark`] when profiling.
 pub(crate) fn mark(prof: &mut Option<Profile>, phase: Option<&'static str>, device: &Device) {
     if let Some(p) = prof {
@@ -412,15 +445,19 @@ impl Maddpg {
         gumbel_noise(rng, &mut host[noise_at..]);
         host.extend_from_slice(&mb.weights);
         let mut up = Blocks::upload(host, &self.device);
-        // the next k columns' block, in the order they were written
-        let mut block = |k: usize| up.take([b, k]);
-        let next = block(to);
-        let x = Tensor::from_inner(block(width));
-        let rew = block(1);
-        let not_done = block(1);
-        let noise = block(ta);
-        let g = block(ad);
-        let w = (!mb.weights.is_empty()).then(|| block(1));
+        let UpdateInputs {
+            next,
+            x,
+            rew,
+            not_done,
+            noise,
+            g,
+            w,
+        } = UpdateInputs::cut(
+            |k| up.take([b, k]),
+            [to, width, ta, ad],
+            !mb.weights.is_empty(),
+        );
         mark(&mut prof, Some("upload"), &self.device);
 
         // --- 1. target y = r + γ(1 − d)·Q'_i(o', a'), all on the plain device

@@ -18,7 +18,7 @@ use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
 
 use crate::algo::maddpg::{
-    AgentNets, Maddpg, NonFinite, Piece, Profile, UpdateStats, assemble, finite, mark,
+    AgentNets, Maddpg, NonFinite, Piece, Profile, UpdateInputs, UpdateStats, assemble, finite, mark,
 };
 use crate::buffer::Minibatch;
 use crate::nets::{Blocks, Mlp, Stacked, gumbel_noise, gumbel_softmax_segments};
@@ -197,14 +197,15 @@ impl Maddpg {
             host.extend_from_slice(&st.weights);
         }
         let mut up = Blocks::upload(host, &self.device);
-        let mut block = |k: usize| up.take([m, b, k]);
-        let next = block(to);
-        let x = Tensor::from_inner(block(width));
-        let rew = block(1);
-        let not_done = block(1);
-        let noise = block(ta);
-        let g = block(ad);
-        let w = st.any_weights.then(|| block(1));
+        let UpdateInputs {
+            next,
+            x,
+            rew,
+            not_done,
+            noise,
+            g,
+            w,
+        } = UpdateInputs::cut(|k| up.take([m, b, k]), [to, width, ta, ad], st.any_weights);
         mark(&mut prof, Some("upload"), &self.device);
 
         // --- 1. target actions: target actor j on o'_j of every minibatch, [n, m·b, ad]
