@@ -6,7 +6,7 @@
 #                                 # installs Mesa's lavapipe (a real, slow, software Vulkan)
 #   scripts/gpu-check.sh cuda     # NVIDIA; without a driver only the build and the clean
 #                                 # error of --device cuda are checked; without github.com
-#                                 # (see below) only a type-check of the feature
+#                                 # (see below) the build runs in a Debian sid root
 #
 # Environment: FEATURES (default: the device's feature) and CARGO_TARGET_DIR (default:
 # target/<device>, so the default build's binary is left alone); EAMARL=path skips the build.
@@ -39,36 +39,98 @@ if [ "$dev" = wgpu ] && command -v apt-get >/dev/null &&
         echo "note: could not install mesa-vulkan-drivers libvulkan1; using what is there"
 fi
 
-# burn 0.22's CUDA backend links LLVM 23.1, which tracel-llvm-bundler downloads from github.com
-# at build time into $XDG_DATA_HOME/tracel. Where GitHub cannot be reached and no bundle is
-# installed, the build cannot link: type-check the feature instead (`cargo check`, which needs
-# LLVM's headers and llvm-config only), with Debian's newest LLVM standing in for the bundle
-# inside $CARGO_TARGET_DIR, and report the build as not done.
-bundle="${XDG_DATA_HOME:-$HOME/.local/share}/tracel/tracel-llvm-23.1.0-4"
+# burn 0.22's CUDA backend links LLVM 23.1 (static archives), which tracel-llvm-bundler
+# downloads from github.com at build time into $XDG_DATA_HOME/tracel. Where GitHub cannot be
+# reached and no bundle is installed, Debian's own LLVM 23.1 (llvm-23-dev, in sid) stands in
+# for the bundle. It is built against a newer C library than a stable Debian's, so the build
+# and every check after it run inside a Debian sid root made here with debootstrap
+# ($CARGO_TARGET_DIR/sid-root, ~3 GB; needs root and deb.debian.org), with the repository and
+# rustup's toolchains mounted into it (below).
+llvm_version=23.1.0-4
+bundle="${XDG_DATA_HOME:-$HOME/.local/share}/tracel/tracel-llvm-$llvm_version"
 if [ "$dev" = cuda ] && [ -z "${EAMARL:-}" ] && [ ! -e "$bundle/.tracel-llvm-installed" ] &&
     command -v curl >/dev/null && ! curl -sSfI --max-time 15 https://github.com >/dev/null 2>&1; then
     echo "github.com is unreachable and no LLVM bundle is installed in $bundle:"
-    echo "--features cuda cannot link here; type-checking it against Debian's LLVM instead"
-    llvm=$(apt-cache search --names-only '^llvm-[0-9]+-dev$' 2>/dev/null | cut -d' ' -f1 | sort -V | tail -1)
-    [ -n "$llvm" ] && ! dpkg -s "$llvm" >/dev/null 2>&1 &&
-        DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "$llvm" >/dev/null 2>&1
-    config=$(ls -d /usr/lib/llvm-*/bin/llvm-config 2>/dev/null | sort -V | tail -1)
-    if [ -z "$config" ]; then
-        fail "no llvm-config found (apt-get install llvm-N-dev), so not even a type-check"
+    echo "building --features $features in a Debian sid root with Debian's LLVM ${llvm_version%%.*} for the bundle"
+    target=$(realpath -m "$CARGO_TARGET_DIR")
+    case "$target/" in
+    "$PWD"/*) rel=${target#"$PWD"/} ;;
+    *)
+        fail "CARGO_TARGET_DIR ($CARGO_TARGET_DIR) must lie inside the repository for the sid-root build"
+        exit 1
+        ;;
+    esac
+    cargo_home=$(realpath "${CARGO_HOME:-$HOME/.cargo}")
+    rustup_home=$(realpath "${RUSTUP_HOME:-$HOME/.rustup}")
+    if [ "$(id -u)" -ne 0 ] || [ ! -d "$rustup_home/toolchains" ]; then
+        fail "the sid-root build needs root (debootstrap, chroot) and a rustup toolchain in $rustup_home"
         exit 1
     fi
-    standin="$CARGO_TARGET_DIR/llvm-standin"
-    mkdir -p "$standin/tracel/tracel-llvm-23.1.0-4/bin"
-    ln -sf "$config" "$standin/tracel/tracel-llvm-23.1.0-4/bin/llvm-config"
-    touch "$standin/tracel/tracel-llvm-23.1.0-4/.tracel-llvm-installed"
-    start=$(date +%s)
-    if XDG_DATA_HOME="$(realpath "$standin")" cargo check --release --features "$features"; then
-        pass "cargo check --release --features $features, LLVM $("$config" --version) for the bundle ($(($(date +%s) - start)) s)"
-    else
-        fail "cargo check --release --features $features"
+    root="$target/sid-root"
+    if [ ! -x "$root/usr/lib/llvm-${llvm_version%%.*}/bin/llvm-config" ]; then
+        command -v debootstrap >/dev/null ||
+            DEBIAN_FRONTEND=noninteractive apt-get install -y -qq debootstrap >/dev/null 2>&1 ||
+            { fail "apt-get install debootstrap"; exit 1; }
+        echo "debootstrap sid into $root"
+        debootstrap --variant=minbase sid "$root" http://deb.debian.org/debian >"$target/debootstrap.log" 2>&1 ||
+            { fail "debootstrap sid (log: $target/debootstrap.log)"; exit 1; }
+        # a mirror snapshot older than its Release file's Valid-Until is still what we want
+        echo 'Acquire::Check-Valid-Until "false";' >"$root/etc/apt/apt.conf.d/99eamarl-no-valid-until"
     fi
-    fail "cargo build --release --features $features: not possible without the LLVM 23.1 bundle from github.com"
-    exit 1
+    # Mounted into the root: /proc; the repository read-only at /src with the target directory
+    # writable over it; rustup's toolchains read-only. Nothing of the user's is writable in
+    # there but the target directory, so a mount left behind by a killed run cannot let a later
+    # `rm -rf target` reach the repository or the toolchains. Cargo's registry is copied in.
+    under_root() { findmnt -rn -o TARGET | grep "^$root/" | sort -r; }
+    for m in $(under_root); do umount -l "$m"; done # left by a killed run
+    trap 'for m in $(under_root); do umount -l "$m"; done' EXIT
+    bind() { # bind SOURCE DIR-IN-ROOT [ro]
+        mkdir -p "$root$2" && mount --bind "$1" "$root$2" &&
+            { [ "${3:-}" != ro ] || mount -o remount,bind,ro "$root$2"; }
+    }
+    mount -t proc proc "$root/proc" && bind "$PWD" /src ro && bind "$target" "/src/$rel" &&
+        bind "$rustup_home" /root/.rustup ro || { fail "mount into $root"; exit 1; }
+    if [ ! -d "$root/root/.cargo/registry" ]; then
+        echo "copying cargo's registry and proxies into the sid root"
+        mkdir -p "$root/root/.cargo" &&
+            cp -a "$cargo_home/bin" "$cargo_home/registry" "$root/root/.cargo/" ||
+            { fail "copy $cargo_home into $root"; exit 1; }
+    fi
+    cp /etc/resolv.conf "$root/etc/resolv.conf"
+    in_root() { chroot "$root" env -i HOME=/root PATH=/root/.cargo/bin:/usr/bin:/bin TERM=dumb "$@"; }
+    # llvm-config --libs names Polly too, which Debian packages apart
+    pkgs="llvm-${llvm_version%%.*}-dev libpolly-${llvm_version%%.*}-dev gcc g++ libc6-dev make"
+    if ! in_root dpkg -s $pkgs >/dev/null 2>&1; then
+        echo "apt-get install $pkgs (in the sid root)"
+        in_root bash -c "apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
+            --no-install-recommends $pkgs" >"$target/sid-apt.log" 2>&1 ||
+            { fail "apt-get install $pkgs in the sid root (log: $target/sid-apt.log)"; exit 1; }
+    fi
+    # the bundle's layout as the bundler reads it: bin/llvm-config and a sentinel. Debian's
+    # llvm-config names z3 by its path (/usr/lib/x86_64-linux-gnu/libz3.so), which the bundler
+    # turns into `-llibz3`: the stand-in hands such paths on as `-lz3`. Written once: the
+    # bundler's build script reruns when the sentinel changes, and every LLVM user after it.
+    standin="$root/opt/xdg/tracel/tracel-llvm-$llvm_version"
+    if [ ! -e "$standin/.tracel-llvm-installed" ] || [ -L "$standin" ]; then
+        [ -L "$standin" ] && rm -f "$standin" # an older run's symlink to the LLVM prefix
+        mkdir -p "$standin/bin"
+        printf '#!/bin/bash\nset -o pipefail\n/usr/lib/llvm-%s/bin/llvm-config "$@" | sed "s#[^ ]*/lib\\([^ /]*\\)\\.so\\b#-l\\1#g"\n' \
+            "${llvm_version%%.*}" >"$standin/bin/llvm-config"
+        chmod +x "$standin/bin/llvm-config"
+        touch "$standin/.tracel-llvm-installed"
+    fi
+    start=$(date +%s)
+    if in_root bash -c "cd /src && XDG_DATA_HOME=/opt/xdg CARGO_TARGET_DIR=/src/$rel/build \
+        cargo build --release --features $features"; then
+        pass "cargo build --release --features $features in the sid root, Debian's LLVM $(in_root "/usr/lib/llvm-${llvm_version%%.*}/bin/llvm-config" --version) ($(($(date +%s) - start)) s)"
+    else
+        fail "cargo build --release --features $features in the sid root"
+        exit 1
+    fi
+    echo "--- the checks, in the sid root (the binary needs its C library)"
+    in_root bash -c "cd /src && EAMARL=/src/$rel/build/release/eamarl CARGO_TARGET_DIR=/src/$rel/build \
+        bash scripts/gpu-check.sh $dev"
+    exit $?
 fi
 
 if [ -z "${EAMARL:-}" ]; then
