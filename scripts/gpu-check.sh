@@ -71,7 +71,7 @@ if [ "$dev" = cuda ] && [ -z "${EAMARL:-}" ] && [ ! -e "$bundle/.tracel-llvm-ins
         command -v debootstrap >/dev/null ||
             DEBIAN_FRONTEND=noninteractive apt-get install -y -qq debootstrap >/dev/null 2>&1 ||
             { fail "apt-get install debootstrap"; exit 1; }
-        echo "debootstrap sid into $root"
+        mkdir -p "$target" && echo "debootstrap sid into $root"
         debootstrap --variant=minbase sid "$root" http://deb.debian.org/debian >"$target/debootstrap.log" 2>&1 ||
             { fail "debootstrap sid (log: $target/debootstrap.log)"; exit 1; }
         # a mirror snapshot older than its Release file's Valid-Until is still what we want
