@@ -98,8 +98,9 @@ if [ "$dev" = cuda ] && [ -z "${EAMARL:-}" ] && [ ! -e "$bundle/.tracel-llvm-ins
     fi
     cp /etc/resolv.conf "$root/etc/resolv.conf"
     in_root() { chroot "$root" env -i HOME=/root PATH=/root/.cargo/bin:/usr/bin:/bin TERM=dumb "$@"; }
-    # llvm-config --libs names Polly too, which Debian packages apart
-    pkgs="llvm-${llvm_version%%.*}-dev libpolly-${llvm_version%%.*}-dev gcc g++ libc6-dev make"
+    # llvm-config --libs names Polly too, which Debian packages apart; --system-libs names
+    # z3, xml2 (llvm-23-dev brings their -dev packages), z and zstd (it does not)
+    pkgs="llvm-${llvm_version%%.*}-dev libpolly-${llvm_version%%.*}-dev zlib1g-dev libzstd-dev gcc g++ libc6-dev make"
     if ! in_root dpkg -s $pkgs >/dev/null 2>&1; then
         echo "apt-get install $pkgs (in the sid root)"
         in_root bash -c "apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
