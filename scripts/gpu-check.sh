@@ -47,11 +47,13 @@ fi
 # ($CARGO_TARGET_DIR/sid-root, ~3 GB; needs root and deb.debian.org), with the repository and
 # rustup's toolchains mounted into it (below).
 llvm_version=23.1.0-4
+llvm_major=${llvm_version%%.*}
+llvm_prefix=/usr/lib/llvm-$llvm_major # where Debian installs that major version
 bundle="${XDG_DATA_HOME:-$HOME/.local/share}/tracel/tracel-llvm-$llvm_version"
 if [ "$dev" = cuda ] && [ -z "${EAMARL:-}" ] && [ ! -e "$bundle/.tracel-llvm-installed" ] &&
     command -v curl >/dev/null && ! curl -sSfI --max-time 15 https://github.com >/dev/null 2>&1; then
     echo "github.com is unreachable and no LLVM bundle is installed in $bundle:"
-    echo "building --features $features in a Debian sid root with Debian's LLVM ${llvm_version%%.*} for the bundle"
+    echo "building --features $features in a Debian sid root with Debian's LLVM in $llvm_prefix for the bundle"
     target=$(realpath -m "$CARGO_TARGET_DIR")
     case "$target/" in
     "$PWD"/*) rel=${target#"$PWD"/} ;;
@@ -67,7 +69,7 @@ if [ "$dev" = cuda ] && [ -z "${EAMARL:-}" ] && [ ! -e "$bundle/.tracel-llvm-ins
         exit 1
     fi
     root="$target/sid-root"
-    if [ ! -x "$root/usr/lib/llvm-${llvm_version%%.*}/bin/llvm-config" ]; then
+    if [ ! -x "$root$llvm_prefix/bin/llvm-config" ]; then
         command -v debootstrap >/dev/null ||
             DEBIAN_FRONTEND=noninteractive apt-get install -y -qq debootstrap >/dev/null 2>&1 ||
             { fail "apt-get install debootstrap"; exit 1; }
@@ -100,7 +102,7 @@ if [ "$dev" = cuda ] && [ -z "${EAMARL:-}" ] && [ ! -e "$bundle/.tracel-llvm-ins
     in_root() { chroot "$root" env -i HOME=/root PATH=/root/.cargo/bin:/usr/bin:/bin TERM=dumb "$@"; }
     # llvm-config --libs names Polly too, which Debian packages apart; --system-libs names
     # z3, xml2 (llvm-23-dev brings their -dev packages), z and zstd (it does not)
-    pkgs="llvm-${llvm_version%%.*}-dev libpolly-${llvm_version%%.*}-dev zlib1g-dev libzstd-dev gcc g++ libc6-dev make"
+    pkgs="llvm-$llvm_major-dev libpolly-$llvm_major-dev zlib1g-dev libzstd-dev gcc g++ libc6-dev make"
     if ! in_root dpkg -s $pkgs >/dev/null 2>&1; then
         echo "apt-get install $pkgs (in the sid root)"
         in_root bash -c "apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
@@ -112,18 +114,17 @@ if [ "$dev" = cuda ] && [ -z "${EAMARL:-}" ] && [ ! -e "$bundle/.tracel-llvm-ins
     # turns into `-llibz3`: the stand-in hands such paths on as `-lz3`. Written once: the
     # bundler's build script reruns when the sentinel changes, and every LLVM user after it.
     standin="$root/opt/xdg/tracel/tracel-llvm-$llvm_version"
-    if [ ! -e "$standin/.tracel-llvm-installed" ] || [ -L "$standin" ]; then
-        [ -L "$standin" ] && rm -f "$standin" # an older run's symlink to the LLVM prefix
+    if [ ! -e "$standin/.tracel-llvm-installed" ]; then
         mkdir -p "$standin/bin"
-        printf '#!/bin/bash\nset -o pipefail\n/usr/lib/llvm-%s/bin/llvm-config "$@" | sed "s#[^ ]*/lib\\([^ /]*\\)\\.so\\b#-l\\1#g"\n' \
-            "${llvm_version%%.*}" >"$standin/bin/llvm-config"
+        printf '#!/bin/bash\nset -o pipefail\n%s/bin/llvm-config "$@" | sed "s#[^ ]*/lib\\([^ /]*\\)\\.so\\b#-l\\1#g"\n' \
+            "$llvm_prefix" >"$standin/bin/llvm-config"
         chmod +x "$standin/bin/llvm-config"
         touch "$standin/.tracel-llvm-installed"
     fi
     start=$(date +%s)
     if in_root bash -c "cd /src && XDG_DATA_HOME=/opt/xdg CARGO_TARGET_DIR=/src/$rel/build \
         cargo build --release --features $features"; then
-        pass "cargo build --release --features $features in the sid root, Debian's LLVM $(in_root "/usr/lib/llvm-${llvm_version%%.*}/bin/llvm-config" --version) ($(($(date +%s) - start)) s)"
+        pass "cargo build --release --features $features in the sid root, Debian's LLVM $(in_root "$llvm_prefix/bin/llvm-config" --version) ($(($(date +%s) - start)) s)"
     else
         fail "cargo build --release --features $features in the sid root"
         exit 1
