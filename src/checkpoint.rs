@@ -22,7 +22,8 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use crate::algo::maddpg::Maddpg;
+use crate::algo::Learners;
+use crate::metrics::WindowState;
 use crate::rng::Pcg64;
 
 /// Format version of `state.json`.
@@ -53,18 +54,6 @@ pub struct BufferState {
     pub segments: Vec<SegmentRef>,
 }
 
-/// The metrics window in progress (episodes since the last `metrics.csv` row) and the recent
-/// episodes that make the summary's final window.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct WindowState {
-    pub rows: Vec<Vec<f64>>,
-    pub critic_loss_sum: f64,
-    pub actor_loss_sum: f64,
-    pub updates: usize,
-    pub recent: Vec<Vec<f64>>,
-}
-
 /// Counters and RNG states of a run at a checkpoint.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -89,6 +78,10 @@ pub struct TrainState {
     /// Length of `metrics.csv` when this checkpoint was taken.
     pub metrics_bytes: u64,
     pub window: WindowState,
+    /// Updates each agent's learner has done (MATD3's policy delay counts them); empty in
+    /// checkpoints of an older eamarl, where they follow from `rounds`.
+    #[serde(default)]
+    pub learner_steps: Vec<u64>,
     /// `None` when the run does not persist its buffer (resume refills it by warm-up).
     pub buffer: Option<BufferState>,
     /// Whether `per.bin` holds PER priorities.
@@ -182,7 +175,7 @@ pub struct Extras<'a> {
 /// segment that is not on disk.
 pub fn save(
     root: &Path,
-    algo: &Maddpg,
+    algo: &Learners,
     state: &TrainState,
     extras: Extras<'_>,
 ) -> Result<PathBuf, CheckpointError> {
@@ -407,7 +400,7 @@ pub fn list(root: &Path) -> Vec<(usize, PathBuf)> {
 }
 
 /// Load the networks and optimisers of a verified checkpoint into `algo`.
-pub fn load_nets(ckpt: &Verified, algo: &mut Maddpg) -> Result<(), CheckpointError> {
+pub fn load_nets(ckpt: &Verified, algo: &mut Learners) -> Result<(), CheckpointError> {
     for name in algo.file_names() {
         ckpt.file(&name)?;
     }

@@ -24,7 +24,7 @@ pub enum Command {
         /// Experiment config (TOML). Not needed with --resume.
         #[arg(long, required_unless_present = "resume")]
         config: Option<PathBuf>,
-        /// Override the config's seed.
+        /// Override the config's seed (not with --resume: a resumed run keeps its seed).
         #[arg(long)]
         seed: Option<u64>,
         /// Override the number of training episodes.
@@ -133,6 +133,9 @@ pub enum Command {
         /// Also write the table as CSV (one line per group and metric) to this file.
         #[arg(long)]
         csv: Option<PathBuf>,
+        /// Replace the --csv file if it exists.
+        #[arg(long, requires = "csv")]
+        force: bool,
     },
     /// Learning curves of run groups (mean over seeds and a quantile band) against episodes
     /// and wall-clock seconds, one row per metric, as PNG or SVG.
@@ -199,6 +202,9 @@ pub enum Command {
         /// Write the emitted script to this file instead of stdout.
         #[arg(long, requires = "emit")]
         out: Option<PathBuf>,
+        /// Replace the --out file if it exists.
+        #[arg(long, requires = "out")]
+        force: bool,
         /// Slurm: CPUs per array task (default: threads per run).
         #[arg(long)]
         cpus_per_task: Option<usize>,

@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::algo::matd3::Matd3Config;
 use crate::augment::{Groups, PermutationMode};
 use crate::env::scenarios::simple_adversary::{AdversaryParams, SimpleAdversary};
 use crate::env::scenarios::simple_spread::{SimpleSpread, SpreadParams};
@@ -38,14 +39,16 @@ pub enum ScenarioKind {
     SimpleAdversary,
 }
 
-/// Critic input of each agent.
+/// An agent's learner (the registry that builds each is [`AlgoKind::learner`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum AlgoKind {
-    /// Centralised critic Q_i(o_0..o_{N−1}, a_0..a_{N−1}).
+    /// MADDPG: centralised critic Q_i(o_0..o_{N−1}, a_0..a_{N−1}).
     Maddpg,
-    /// Local critic Q_i(o_i, a_i).
+    /// DDPG: MADDPG with a local critic Q_i(o_i, a_i).
     Ddpg,
+    /// MATD3: twin centralised critics, target smoothing, delayed actor and targets.
+    Matd3,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -197,7 +200,8 @@ impl Default for PerConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AlgoConfig {
-    /// `maddpg` (centralised critic) or `ddpg` (local critic).
+    /// `maddpg` (centralised critic), `ddpg` (local critic) or `matd3` (twin centralised
+    /// critics).
     pub kind: AlgoKind,
     /// Width of both hidden layers of every actor and critic.
     pub hidden: usize,
@@ -237,8 +241,10 @@ pub struct AlgoConfig {
     pub update_order: UpdateOrder,
     /// Under the simultaneous order, run each slot's updates of all agents as one update with
     /// each role's networks stacked (batched matmuls; the same results bit for bit on the CPU
-    /// devices). Needs agents of one shape.
+    /// devices). Needs MADDPG or DDPG agents of one shape.
     pub stacked: bool,
+    /// MATD3's settings (used by agents whose learner is `matd3`).
+    pub matd3: Matd3Config,
 }
 
 /// The order of the agents' updates within an interval (see [`crate::algo::schedule`]).
@@ -272,6 +278,7 @@ impl Default for AlgoConfig {
             per: PerConfig::default(),
             update_order: UpdateOrder::Reference,
             stacked: false,
+            matd3: Matd3Config::default(),
         }
     }
 }
@@ -282,7 +289,7 @@ impl Default for AlgoConfig {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TeamConfig {
-    /// `maddpg` or `ddpg`.
+    /// `maddpg`, `ddpg` or `matd3`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub kind: Option<AlgoKind>,
     /// Adam learning rate.
@@ -711,8 +718,17 @@ impl RunConfig {
                 format!("{} is more than 1000", a.updates_per_interval),
             );
         }
+        if let Err((key, m)) = a.matd3.check() {
+            return err(&format!("algo.matd3.{key}"), m);
+        }
         // every agent's learner ([algo], or its team's section): EA, PER, lr
         let learners = self.learners_of(&spec, file)?;
+        if a.stacked && learners.iter().any(|l| l.kind == AlgoKind::Matd3) {
+            return err(
+                "algo.stacked",
+                "MATD3 agents do not stack (the stacked update is MADDPG's and DDPG's)".into(),
+            );
+        }
         if a.stacked {
             if a.update_order != UpdateOrder::Simultaneous {
                 return err(

@@ -6,13 +6,13 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::Error;
-use crate::algo::maddpg::Maddpg;
+use crate::algo::Learners;
 use crate::buffer::Layout;
 use crate::checkpoint;
 use crate::config::RunConfig;
 use crate::env::{Env, EpisodeMetrics};
+use crate::metrics::{MetricValue, mean_std};
 use crate::rng::Pcg64;
-use crate::train::{MetricValue, mean_std};
 
 /// Result of `eamarl eval`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -135,7 +135,7 @@ pub fn rollout(
         })?;
         let dir = checkpoint::resolve(&run_dir.join("checkpoints"), which)?;
         let ckpt = checkpoint::verify(&dir, &cfg.setup())?;
-        let mut algo = Maddpg::new(
+        let mut algo = Learners::new(
             &cfg.algo,
             &cfg.learners(env.spec()),
             layout.clone(),

@@ -22,6 +22,12 @@ fn run(cli: Cli) -> Result<(), Error> {
             set,
         } => {
             let (mut cfg, runs_root, resuming) = match &resume {
+                Some(run_dir) if seed.is_some() => {
+                    return Err(Error::Usage(format!(
+                        "--seed: {} keeps its own seed when resumed (its random streams are the seed's); train another seed as a new run (--config … --seed S --name …)",
+                        run_dir.display()
+                    )));
+                }
                 Some(run_dir) => {
                     if !eamarl::rundir::is_run(run_dir) {
                         return Err(Error::Usage(format!(
@@ -190,6 +196,7 @@ fn run(cli: Cli) -> Result<(), Error> {
             minimize,
             smooth,
             csv,
+            force,
         } => {
             use eamarl::report;
             let window = match window {
@@ -211,6 +218,9 @@ fn run(cli: Cli) -> Result<(), Error> {
                 minimize,
                 smooth,
             };
+            if let Some(path) = &csv {
+                refuse_existing(path, force)?;
+            }
             let r = report::report(&groups, &opts)?;
             print!("{}", r.markdown());
             if let Some(path) = csv {
@@ -269,6 +279,7 @@ fn run(cli: Cli) -> Result<(), Error> {
             list,
             emit,
             out,
+            force,
             cpus_per_task,
             mem,
             time,
@@ -300,6 +311,9 @@ fn run(cli: Cli) -> Result<(), Error> {
                 return Ok(());
             }
             if let Some(kind) = emit {
+                if let Some(path) = &out {
+                    refuse_existing(path, force)?;
+                }
                 let text = match kind {
                     eamarl::cli::Emit::Slurm => {
                         let o = sweep::SlurmOptions {

@@ -1,14 +1,15 @@
 //! `metrics.csv`: the header, one row per `log_every` episodes, and the cut back to a
-//! checkpoint's length on resume; [`LogWindow`]: the episodes since the last row.
+//! checkpoint's length on resume; [`LogWindow`]: the episodes since the last row, with the
+//! learners' losses as named columns; [`Summary`]: what a finished run reports.
 
 use std::collections::VecDeque;
 use std::fs::{self, File, OpenOptions};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+use serde::{Deserialize, Serialize};
+
 use crate::Error;
-use crate::checkpoint::WindowState;
-use crate::train::mean_std;
 
 fn io_err(path: &Path, e: impl std::fmt::Display) -> Error {
     Error::Io {
@@ -25,25 +26,26 @@ pub struct MetricsWriter {
 }
 
 impl MetricsWriter {
-    /// The header line of a scenario with metric columns `names`.
-    pub fn header(names: &[&str]) -> String {
+    /// The header line of a scenario with metric columns `names` and loss columns `losses`.
+    pub fn header(names: &[&str], losses: &[&str]) -> String {
         format!(
-            "episode,step,wall_s,{},critic_loss,actor_loss\n",
-            names.join(",")
+            "episode,step,wall_s,{},{}\n",
+            names.join(","),
+            losses.join(",")
         )
     }
 
     /// A new file holding only the header.
-    pub fn create(path: &Path, names: &[&str]) -> Result<Self, Error> {
-        let header = Self::header(names);
+    pub fn create(path: &Path, names: &[&str], losses: &[&str]) -> Result<Self, Error> {
+        let header = Self::header(names, losses);
         fs::write(path, &header).map_err(|e| io_err(path, e))?;
         Self::open(path, header.len() as u64)
     }
 
     /// Continue a file from a checkpoint: rows written after it (a crash between a row and
     /// the next checkpoint) are cut off, so none appears twice.
-    pub fn resume(path: &Path, names: &[&str], bytes: u64) -> Result<Self, Error> {
-        let header = Self::header(names);
+    pub fn resume(path: &Path, names: &[&str], losses: &[&str], bytes: u64) -> Result<Self, Error> {
+        let header = Self::header(names, losses);
         let text = fs::read(path).map_err(|e| io_err(path, e))?;
         if (text.len() as u64) < bytes || !text.starts_with(header.as_bytes()) {
             return Err(Error::Usage(format!(
@@ -88,23 +90,25 @@ impl MetricsWriter {
         self.bytes
     }
 
-    /// One row: `episode, step, wall_s`, the metric means, the mean losses (empty before
-    /// training starts). Flushed at once.
+    /// One row: `episode, step, wall_s`, the metric means, the mean of each loss column (empty
+    /// where no update of the window reported it, as before training starts). Flushed at once.
     pub fn row(
         &mut self,
         episode: usize,
         step: usize,
         wall_s: f64,
         means: &[f64],
-        losses: Option<(f64, f64)>,
+        losses: &[Option<f64>],
     ) -> Result<(), Error> {
         let cols: Vec<String> = means.iter().map(|m| format!("{m:.6}")).collect();
-        let (cl, al) = losses.map_or((String::new(), String::new()), |(c, a)| {
-            (format!("{c:.6}"), format!("{a:.6}"))
-        });
+        let losses: Vec<String> = losses
+            .iter()
+            .map(|l| l.map_or(String::new(), |v| format!("{v:.6}")))
+            .collect();
         let line = format!(
-            "{episode},{step},{wall_s:.3},{},{cl},{al}\n",
-            cols.join(",")
+            "{episode},{step},{wall_s:.3},{},{}\n",
+            cols.join(","),
+            losses.join(",")
         );
         self.file
             .write_all(line.as_bytes())
@@ -115,31 +119,74 @@ impl MetricsWriter {
     }
 }
 
+/// One loss column of the window in progress: the sum of its values and how many updates
+/// reported it (a delayed actor step reports no actor loss).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LossSum {
+    pub name: String,
+    pub sum: f64,
+    pub count: usize,
+}
+
+/// The metrics window in progress (episodes since the last `metrics.csv` row) and the recent
+/// episodes that make the summary's final window, as a checkpoint saves them.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WindowState {
+    pub rows: Vec<Vec<f64>>,
+    #[serde(default)]
+    pub losses: Vec<LossSum>,
+    /// Checkpoints of eamarl before named losses: the two MADDPG sums over `updates`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub critic_loss_sum: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub actor_loss_sum: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub updates: Option<usize>,
+    pub recent: Vec<Vec<f64>>,
+}
+
 /// The episodes since the last `metrics.csv` row, and the last `final_window` episodes.
 #[derive(Clone, Debug, Default)]
 pub struct LogWindow {
     rows: Vec<Vec<f64>>,
-    critic_loss_sum: f64,
-    actor_loss_sum: f64,
-    updates: usize,
+    /// One per loss column, in column order.
+    losses: Vec<LossSum>,
     recent: VecDeque<Vec<f64>>,
     final_window: usize,
 }
 
 impl LogWindow {
-    pub fn new(final_window: usize) -> Self {
+    /// A window over the last `final_window` episodes with the loss columns `losses`.
+    pub fn new(final_window: usize, losses: &[&str]) -> Self {
         Self {
             final_window,
+            losses: losses
+                .iter()
+                .map(|n| LossSum {
+                    name: n.to_string(),
+                    ..Default::default()
+                })
+                .collect(),
             ..Default::default()
         }
     }
 
-    /// Add one episode's metrics and the losses of its updates.
-    pub fn add(&mut self, metrics: Vec<f64>, losses: impl Iterator<Item = (f32, f32)>) {
-        for (c, a) in losses {
-            self.critic_loss_sum += c as f64;
-            self.actor_loss_sum += a as f64;
-            self.updates += 1;
+    /// Add one episode's metrics and the named losses of its updates.
+    pub fn add<'a>(
+        &mut self,
+        metrics: Vec<f64>,
+        losses: impl Iterator<Item = &'a (&'static str, f32)>,
+    ) {
+        for (name, v) in losses {
+            let col = self
+                .losses
+                .iter_mut()
+                .find(|l| l.name == *name)
+                .expect("a learner reports only its own loss columns");
+            col.sum += *v as f64;
+            col.count += 1;
         }
         self.recent.push_back(metrics.clone());
         while self.recent.len() > self.final_window {
@@ -148,17 +195,23 @@ impl LogWindow {
         self.rows.push(metrics);
     }
 
-    /// The row's metric means and mean losses, and a fresh window.
-    pub fn take_row(&mut self, names: &[&str]) -> (Vec<f64>, Option<(f64, f64)>) {
+    /// The row's metric means and mean losses (`None`: no update reported it), and a fresh
+    /// window.
+    pub fn take_row(&mut self, names: &[&str]) -> (Vec<f64>, Vec<Option<f64>>) {
         let means = mean_std(names, &self.rows)
             .into_iter()
             .map(|m| m.mean)
             .collect();
-        let k = self.updates as f64;
-        let losses =
-            (self.updates > 0).then(|| (self.critic_loss_sum / k, self.actor_loss_sum / k));
+        let losses = self
+            .losses
+            .iter_mut()
+            .map(|l| {
+                let mean = (l.count > 0).then(|| l.sum / l.count as f64);
+                (l.sum, l.count) = (0.0, 0);
+                mean
+            })
+            .collect();
         self.rows.clear();
-        (self.critic_loss_sum, self.actor_loss_sum, self.updates) = (0.0, 0.0, 0);
         (means, losses)
     }
 
@@ -175,21 +228,86 @@ impl LogWindow {
     pub fn state(&self) -> WindowState {
         WindowState {
             rows: self.rows.clone(),
-            critic_loss_sum: self.critic_loss_sum,
-            actor_loss_sum: self.actor_loss_sum,
-            updates: self.updates,
+            losses: self.losses.clone(),
             recent: self.recent.iter().cloned().collect(),
+            ..Default::default()
         }
     }
 
+    /// Continue the window a checkpoint saved (one of an older eamarl: its two MADDPG sums).
     pub fn restore(&mut self, s: &WindowState) {
         self.rows = s.rows.clone();
-        self.critic_loss_sum = s.critic_loss_sum;
-        self.actor_loss_sum = s.actor_loss_sum;
-        self.updates = s.updates;
+        for l in &mut self.losses {
+            let saved = s.losses.iter().find(|x| x.name == l.name);
+            let legacy = match l.name.as_str() {
+                "critic_loss" => s.critic_loss_sum,
+                "actor_loss" => s.actor_loss_sum,
+                _ => None,
+            };
+            (l.sum, l.count) = match (saved, legacy) {
+                (Some(x), _) => (x.sum, x.count),
+                (None, Some(sum)) => (sum, s.updates.unwrap_or(0)),
+                (None, None) => (0.0, 0),
+            };
+        }
         self.recent = s.recent.iter().cloned().collect();
         while self.recent.len() > self.final_window {
             self.recent.pop_front();
         }
     }
+}
+
+/// What a finished run reports in `summary.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    pub name: String,
+    /// `finished`, `interrupted` (Ctrl-C / SIGTERM) or `diverged` (non-finite values).
+    #[serde(default = "finished")]
+    pub status: String,
+    /// What stopped a diverged run.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    pub seed: u64,
+    pub device: String,
+    pub episodes: usize,
+    pub steps: usize,
+    pub update_rounds: usize,
+    pub wall_s: f64,
+    /// Wall seconds per 1000 episodes over the whole run.
+    pub s_per_1000_episodes: f64,
+    /// Wall seconds per 1000 episodes once training had started (after warm-up).
+    pub s_per_1000_episodes_training: Option<f64>,
+    /// Episodes averaged in `final`.
+    pub final_window: usize,
+    /// Scenario metrics averaged over the last `final_window` episodes (mean and std).
+    pub final_metrics: Vec<MetricValue>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MetricValue {
+    pub name: String,
+    pub mean: f64,
+    pub std: f64,
+}
+
+/// Mean and (population) standard deviation of each column of `rows`.
+pub fn mean_std(names: &[&str], rows: &[Vec<f64>]) -> Vec<MetricValue> {
+    let n = rows.len().max(1) as f64;
+    names
+        .iter()
+        .enumerate()
+        .map(|(k, name)| {
+            let mean = rows.iter().map(|r| r[k]).sum::<f64>() / n;
+            let var = rows.iter().map(|r| (r[k] - mean).powi(2)).sum::<f64>() / n;
+            MetricValue {
+                name: name.to_string(),
+                mean,
+                std: var.sqrt(),
+            }
+        })
+        .collect()
+}
+
+fn finished() -> String {
+    "finished".into()
 }

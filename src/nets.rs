@@ -192,6 +192,22 @@ fn gumbel_of(k: u64) -> f32 {
     (-(-u.ln()).ln()) as f32
 }
 
+/// Fill `out` with standard normal noise by the Box–Muller transform: each pair of values
+/// from two uniforms, `u₁` in (0, 1) as in [`gumbel_noise`] (so `ln u₁` is finite) and `u₂`
+/// in [0, 1): `√(−2 ln u₁)·(cos 2πu₂, sin 2πu₂)`.
+pub fn normal_noise(rng: &mut Pcg64, out: &mut [f32]) {
+    for pair in out.chunks_mut(2) {
+        let u1 = ((rng.next_u64() >> 12) as f64 + 0.5) * (1.0 / 4_503_599_627_370_496.0);
+        let u2 = rng.next_double();
+        let r = (-2.0 * u1.ln()).sqrt();
+        let (s, c) = (std::f64::consts::TAU * u2).sin_cos();
+        pair[0] = (r * c) as f32;
+        if let Some(second) = pair.get_mut(1) {
+            *second = (r * s) as f32;
+        }
+    }
+}
+
 /// Gumbel-softmax sample `softmax((logits + g) / temperature)` over the last dimension.
 ///
 /// # Shapes
@@ -290,5 +306,21 @@ mod tests {
         let mean = out.iter().map(|&g| g as f64).sum::<f64>() / out.len() as f64;
         // the standard Gumbel mean is the Euler–Mascheroni constant
         assert!((mean - 0.5772).abs() < 0.02, "{mean}");
+    }
+
+    #[test]
+    fn normal_noise_has_mean_zero_and_variance_one() {
+        let mut rng = Pcg64::from_seed_u64(1);
+        let mut out = vec![0.0f32; 100_001];
+        normal_noise(&mut rng, &mut out);
+        assert!(out.iter().all(|g| g.is_finite()));
+        let n = out.len() as f64;
+        let mean = out.iter().map(|&g| g as f64).sum::<f64>() / n;
+        let var = out.iter().map(|&g| (g as f64 - mean).powi(2)).sum::<f64>() / n;
+        assert!(mean.abs() < 0.01, "{mean}");
+        assert!((var - 1.0).abs() < 0.02, "{var}");
+        // the tails of a normal: about 4.55% beyond 2σ
+        let beyond = out.iter().filter(|g| g.abs() > 2.0).count() as f64 / n;
+        assert!((beyond - 0.0455).abs() < 0.004, "{beyond}");
     }
 }

@@ -17,7 +17,7 @@ use serde::Deserialize;
 
 use crate::Error;
 use crate::config::{DeviceKind, RunConfig};
-use crate::train::Summary;
+use crate::metrics::Summary;
 
 /// Seeds of an experiment: a list, or a count `n` meaning seeds 1..=n.
 #[derive(Clone, Debug, Deserialize, PartialEq)]

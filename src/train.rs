@@ -8,19 +8,17 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use serde::{Deserialize, Serialize};
-
 use crate::Error;
-use crate::algo::maddpg::{Maddpg, NonFinite, UpdateStats};
 use crate::algo::per::Prioritized;
 use crate::algo::schedule::Schedule;
+use crate::algo::{Learners, NonFinite, UpdateStats};
 use crate::buffer::{Layout, ReplayBuffer};
 use crate::checkpoint::{
-    self, BufferState, CheckpointError, Extras, SegmentRef, TrainState, Verified, WindowState,
+    self, BufferState, CheckpointError, Extras, SegmentRef, TrainState, Verified,
 };
 use crate::config::RunConfig;
 use crate::env::{Env, EpisodeMetrics};
-use crate::metrics::{LogWindow, MetricsWriter};
+use crate::metrics::{LogWindow, MetricsWriter, Summary, WindowState, mean_std};
 use crate::rng::Pcg64;
 use crate::rundir::RunDir;
 
@@ -33,7 +31,7 @@ const STREAM_LEARN: u64 = 3;
 pub struct Trainer {
     pub cfg: RunConfig,
     pub env: Env,
-    pub algo: Maddpg,
+    pub algo: Learners,
     pub buffer: ReplayBuffer,
     pub schedule: Schedule,
     /// Priorities, when PER is on.
@@ -102,7 +100,7 @@ impl Trainer {
         let mut init_rng = Pcg64::derived(cfg.seed, STREAM_INIT);
         // one learner per agent (its team's, or [algo]): the table everything is built from
         let learners = cfg.learners(env.spec());
-        let algo = Maddpg::new(
+        let algo = Learners::new(
             &cfg.algo,
             &learners,
             layout.clone(),
@@ -243,6 +241,7 @@ impl Trainer {
             learn_rng: self.learn_rng.clone(),
             metrics_bytes,
             window,
+            learner_steps: self.algo.steps.clone(),
             buffer: self
                 .cfg
                 .train
@@ -312,6 +311,14 @@ impl Trainer {
         self.obs.copy_from_slice(self.env.observations());
         self.act_rng = state.act_rng.clone();
         self.learn_rng = state.learn_rng.clone();
+        self.algo.steps = if state.learner_steps.is_empty() {
+            // an older checkpoint: every round, agent i did updates_per_agent(i) updates
+            (0..self.algo.steps.len())
+                .map(|i| (state.rounds * self.schedule.updates_per_agent(i)) as u64)
+                .collect()
+        } else {
+            state.learner_steps.clone()
+        };
         let Some(b) = state.buffer.as_ref().filter(|_| self.cfg.train.save_buffer) else {
             return Ok(());
         };
@@ -441,61 +448,6 @@ pub fn train_command(
     crate::on_worker(cfg.threads, || train(cfg, &opts))?
 }
 
-/// What a finished run reports in `summary.json`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Summary {
-    pub name: String,
-    /// `finished`, `interrupted` (Ctrl-C / SIGTERM) or `diverged` (non-finite values).
-    #[serde(default = "finished")]
-    pub status: String,
-    /// What stopped a diverged run.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub error: Option<String>,
-    pub seed: u64,
-    pub device: String,
-    pub episodes: usize,
-    pub steps: usize,
-    pub update_rounds: usize,
-    pub wall_s: f64,
-    /// Wall seconds per 1000 episodes over the whole run.
-    pub s_per_1000_episodes: f64,
-    /// Wall seconds per 1000 episodes once training had started (after warm-up).
-    pub s_per_1000_episodes_training: Option<f64>,
-    /// Episodes averaged in `final`.
-    pub final_window: usize,
-    /// Scenario metrics averaged over the last `final_window` episodes (mean and std).
-    pub final_metrics: Vec<MetricValue>,
-}
-
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct MetricValue {
-    pub name: String,
-    pub mean: f64,
-    pub std: f64,
-}
-
-/// Mean and (population) standard deviation of each column of `rows`.
-pub fn mean_std(names: &[&str], rows: &[Vec<f64>]) -> Vec<MetricValue> {
-    let n = rows.len().max(1) as f64;
-    names
-        .iter()
-        .enumerate()
-        .map(|(k, name)| {
-            let mean = rows.iter().map(|r| r[k]).sum::<f64>() / n;
-            let var = rows.iter().map(|r| (r[k] - mean).powi(2)).sum::<f64>() / n;
-            MetricValue {
-                name: name.to_string(),
-                mean,
-                std: var.sqrt(),
-            }
-        })
-        .collect()
-}
-
-fn finished() -> String {
-    "finished".into()
-}
-
 fn io_err(path: &Path, e: impl std::fmt::Display) -> Error {
     Error::Io {
         path: path.display().to_string(),
@@ -519,8 +471,8 @@ fn resume_latest(
     run: &RunDir,
     cfg: &RunConfig,
     names: &[&str],
-    window: &mut LogWindow,
-) -> Result<(Trainer, MetricsWriter, f64), Error> {
+    final_window: usize,
+) -> Result<Started, Error> {
     let root = run.checkpoints();
     let csv = run.file("metrics.csv");
     let mut skipped = 0;
@@ -537,9 +489,11 @@ fn resume_latest(
                         path.display()
                     );
                 }
+                let losses = t.algo.loss_names();
+                let mut window = LogWindow::new(final_window, &losses);
                 window.restore(&v.state.window);
-                let metrics = MetricsWriter::resume(&csv, names, v.state.metrics_bytes)?;
-                return Ok((t, metrics, v.state.wall_s));
+                let metrics = MetricsWriter::resume(&csv, names, &losses, v.state.metrics_bytes)?;
+                return Ok((t, metrics, window, v.state.wall_s));
             }
             Err(e @ CheckpointError::Foreign { .. }) => return Err(e.into()),
             Err(e) => {
@@ -565,7 +519,23 @@ fn resume_latest(
         "{}: no checkpoint yet (stopped before the first); starting from episode 0",
         run.path.display()
     );
-    Ok((Trainer::new(cfg), MetricsWriter::create(&csv, names)?, 0.0))
+    start_fresh(run, cfg, names, final_window)
+}
+
+/// A run at its start: the trainer, `metrics.csv`, the log window, wall seconds before now.
+type Started = (Trainer, MetricsWriter, LogWindow, f64);
+
+/// A fresh trainer with a new `metrics.csv` (header only) and an empty log window.
+fn start_fresh(
+    run: &RunDir,
+    cfg: &RunConfig,
+    names: &[&str],
+    final_window: usize,
+) -> Result<Started, Error> {
+    let t = Trainer::new(cfg);
+    let losses = t.algo.loss_names();
+    let metrics = MetricsWriter::create(&run.file("metrics.csv"), names, &losses)?;
+    Ok((t, metrics, LogWindow::new(final_window, &losses), 0.0))
 }
 
 /// Train `cfg` with outputs under `opts.runs_root/<name>/`.
@@ -592,12 +562,10 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<Summary, Error> {
     let names: Vec<&str> = spec.metrics.iter().map(|m| m.0).collect();
     let total = cfg.train.episodes;
     let final_window = cfg.train.log_every.min(total);
-    let mut window = LogWindow::new(final_window);
-    let (mut trainer, mut metrics, wall_offset) = if opts.resume {
-        resume_latest(&run, cfg, &names, &mut window)?
+    let (mut trainer, mut metrics, mut window, wall_offset) = if opts.resume {
+        resume_latest(&run, cfg, &names, final_window)?
     } else {
-        let csv = run.file("metrics.csv");
-        (Trainer::new(cfg), MetricsWriter::create(&csv, &names)?, 0.0)
+        start_fresh(&run, cfg, &names, final_window)?
     };
     // a run killed after its last checkpoint but before its summary: only the summary is left
     let finished_before = std::fs::read_to_string(run.file("summary.json"))
@@ -676,15 +644,12 @@ pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<Summary, Error> {
         if !r.updates.is_empty() {
             clock.training_started(trainer.episode - 1);
         }
-        window.add(
-            r.metrics,
-            r.updates.iter().map(|u| (u.critic_loss, u.actor_loss)),
-        );
+        window.add(r.metrics, r.updates.iter().flat_map(|u| &u.losses));
         let ep = trainer.episode;
         let wall = clock.wall();
         if ep % cfg.train.log_every == 0 || ep == total {
             let (means, losses) = window.take_row(&names);
-            metrics.row(ep, trainer.step, wall, &means, losses)?;
+            metrics.row(ep, trainer.step, wall, &means, &losses)?;
         }
         if ep % cfg.train.save_every == 0 || ep == total {
             metrics.sync()?;

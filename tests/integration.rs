@@ -16,6 +16,9 @@ mod buffer_augment;
 #[path = "it/learner.rs"]
 mod learner;
 
+#[path = "it/matd3.rs"]
+mod matd3;
+
 #[path = "it/cli.rs"]
 mod cli;
 

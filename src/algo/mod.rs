@@ -1,6 +1,544 @@
-//! Learning algorithms: the MADDPG/DDPG update (agent by agent, or stacked over agents under
-//! the simultaneous order), its schedule, prioritized replay.
+//! Learning algorithms behind one seam.
+//!
+//! An agent's learner ([`AgentLearner`]) owns that agent's networks and optimisers and does
+//! one update on a minibatch, returning *named* losses. [`Learners`] holds every agent's
+//! learner and does what all of them share: acting, the update's one upload (minibatch and
+//! random noise), the other agents' target actors, soft target updates, checkpoints. Which
+//! learner an agent gets is its team's `kind`, looked up in [`AlgoKind::learner`] (the
+//! registry: one line per algorithm). The loop, the schedule, EA and PER never know which
+//! learner they feed: the shuffle lives in sampling, the extra updates in the schedule.
+//!
+//! ```text
+//! algo/mod.rs       the seam: AgentLearner, Update, UpdateStats, Learners, the registry
+//! algo/critic.rs    which columns a critic reads (centralised or local), assembled per update
+//! algo/maddpg.rs    MADDPG (DDPG: the same with a local critic)
+//! algo/matd3.rs     MATD3: twin centralised critics, target smoothing, delayed policy
+//! algo/stacked.rs   optional fast path: every MADDPG agent of a slot in one batched update
+//! algo/schedule.rs  intervals, EA-times, update orders
+//! algo/per.rs       prioritized replay
+//! ```
+
+pub mod critic;
 pub mod maddpg;
+pub mod matd3;
 pub mod per;
 pub mod schedule;
 pub mod stacked;
+
+use std::path::{Path, PathBuf};
+
+use burn::grad_clipping::GradientClippingConfig;
+use burn::module::Module;
+use burn::optim::{AdamConfig, ModuleOptimizer};
+use burn::tensor::{Device, Tensor};
+
+use crate::buffer::{Layout, Minibatch};
+use crate::config::{AlgoConfig, AlgoKind, Learner};
+use crate::nets::{Blocks, Mlp, gumbel_noise, gumbel_softmax_segments, upload};
+use crate::rng::Pcg64;
+use critic::CriticInput;
+
+impl AlgoKind {
+    /// The registry: a fresh learner of this kind for agent `i`, its networks drawn from `rng`.
+    /// Adding an algorithm is its file plus one line here (and its name in [`AlgoKind`]).
+    pub fn learner(self, a: &NewAgent<'_>, rng: &mut Pcg64) -> Box<dyn AgentLearner> {
+        match self {
+            AlgoKind::Maddpg | AlgoKind::Ddpg => Box::new(maddpg::MaddpgAgent::new(a, rng)),
+            AlgoKind::Matd3 => Box::new(matd3::Matd3Agent::new(a, rng)),
+        }
+    }
+
+    /// Whether this kind's critics read every agent's observation and action (centralised) or
+    /// only the agent's own (local: DDPG).
+    pub fn centralised(self) -> bool {
+        !matches!(self, AlgoKind::Ddpg)
+    }
+}
+
+/// What a learner's constructor gets: agent `i`'s shapes and its learner settings.
+pub struct NewAgent<'a> {
+    pub cfg: &'a AlgoConfig,
+    pub obs_dim: usize,
+    pub act_dim: usize,
+    /// The columns its critic reads.
+    pub critic_width: usize,
+    /// Adam learning rate of its learner.
+    pub lr: f64,
+    /// Plain device (targets, acting).
+    pub device: &'a Device,
+    /// Autodiff device (online networks).
+    pub train_device: &'a Device,
+}
+
+/// One agent's learning rule: its networks, optimisers and update.
+pub trait AgentLearner: Send {
+    /// The losses [`AgentLearner::update`] reports, in column order (`metrics.csv`).
+    fn loss_names(&self) -> &'static [&'static str];
+
+    /// Noise columns per sample its update needs besides the Gumbel noise that every update
+    /// draws (MATD3: its target smoothing noise); drawn by [`AgentLearner::draw_noise`].
+    fn extra_noise(&self, _act_dim: usize) -> usize {
+        0
+    }
+
+    /// Fill `out` with the extra noise, from `rng`, after the Gumbel noise.
+    fn draw_noise(&self, _rng: &mut Pcg64, _out: &mut [f32]) {}
+
+    /// The plain-device actor it acts with.
+    fn acting(&self) -> &Mlp;
+
+    /// Its target actor (the other agents' updates read it for their target actions).
+    fn target_actor(&self) -> &Mlp;
+
+    /// The online steps of one update (its target networks stay as they are).
+    fn update(
+        &mut self,
+        u: Update<'_>,
+        prof: &mut Option<Profile>,
+    ) -> Result<UpdateStats, NonFinite>;
+
+    /// The soft target update that follows an update (a learner with delayed targets applies
+    /// it only after the updates that earned it).
+    fn soft_update(&mut self, tau: f64);
+
+    /// Its networks by checkpoint name (online first, then targets).
+    fn nets(&self) -> Vec<(&'static str, &Mlp)>;
+    fn nets_mut(&mut self) -> Vec<(&'static str, &mut Mlp)>;
+    /// Its optimisers by checkpoint name.
+    fn optims(&self) -> Vec<(&'static str, &ModuleOptimizer)>;
+    fn optims_mut(&mut self) -> Vec<(&'static str, &mut ModuleOptimizer)>;
+
+    /// After its networks were loaded: refresh what is derived from them (the acting copy).
+    fn loaded(&mut self);
+
+    /// Its Adam learning rate.
+    fn lr(&self) -> f64;
+
+    /// The MADDPG learner behind this one, for the stacked fast path (`None`: not stackable).
+    fn as_maddpg(&self) -> Option<&maddpg::MaddpgAgent> {
+        None
+    }
+    fn as_maddpg_mut(&mut self) -> Option<&mut maddpg::MaddpgAgent> {
+        None
+    }
+}
+
+/// One update of agent `agent`, as [`Learners`] hands it to the agent's learner.
+pub struct Update<'a> {
+    pub agent: usize,
+    pub cfg: &'a AlgoConfig,
+    pub layout: &'a Layout,
+    /// The columns the agent's critic reads.
+    pub input: &'a CriticInput,
+    pub device: &'a Device,
+    pub batch: usize,
+    /// Updates this agent did before this one (MATD3's policy delay counts them).
+    pub step: u64,
+    /// Return |δ| per sample (PER priorities).
+    pub want_td: bool,
+    pub inputs: UpdateInputs<2>,
+    /// Every other agent's target actor (`None` at `agent`: the learner has its own).
+    pub targets: Vec<Option<&'a Mlp>>,
+}
+
+impl Update<'_> {
+    /// Agent j's target action `a'_j = softmax(μ'_j(o'_j) + g'_j)` per action segment, from
+    /// the update's Gumbel noise; `own` is the updated agent's target actor, `smooth` extra
+    /// noise on its logits (MATD3).
+    pub fn target_action(&self, j: usize, own: &Mlp, smooth: Option<Tensor<2>>) -> Tensor<2> {
+        let (l, b) = (self.layout, self.batch);
+        let (o, d) = (l.obs_offsets[j], l.obs_dims[j]);
+        let (a, k) = (l.act_offsets[j], l.act_dims[j]);
+        let net = self.targets[j].unwrap_or(own);
+        let logits = net.forward(self.inputs.next.clone().slice([0..b, o..o + d]));
+        let logits = match smooth {
+            Some(s) => logits.add(s),
+            None => logits,
+        };
+        gumbel_softmax_segments(
+            logits,
+            self.inputs.noise.clone().slice([0..b, a..a + k]),
+            self.cfg.temperature,
+            &l.act_segments[j],
+        )
+    }
+}
+
+/// Losses of one update, by name, and |δ| when asked for.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct UpdateStats {
+    /// The losses this update computed (a delayed step leaves some out), in column order.
+    pub losses: Vec<(&'static str, f32)>,
+    /// |Q_i(o, a) − y| per sample, when asked for (PER priorities).
+    pub td_abs: Vec<f32>,
+}
+
+impl UpdateStats {
+    /// The loss called `name`, if this update computed it.
+    pub fn loss(&self, name: &str) -> Option<f32> {
+        self.losses.iter().find(|(n, _)| *n == name).map(|l| l.1)
+    }
+}
+
+/// A non-finite value met during an update: training must stop before it spreads.
+#[derive(Clone, Debug, PartialEq)]
+pub struct NonFinite {
+    pub agent: usize,
+    /// `critic loss`, `critic gradient norm`, `critic parameters`, or the actor's.
+    pub quantity: &'static str,
+    pub value: f32,
+}
+
+/// `Err` naming `quantity` when `value` is NaN or infinite.
+pub(crate) fn finite(agent: usize, quantity: &'static str, value: f32) -> Result<f32, NonFinite> {
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(NonFinite {
+            agent,
+            quantity,
+            value,
+        })
+    }
+}
+
+/// Wall time per phase of the updates (`eamarl bench --profile`): the device is synchronised at
+/// every phase boundary, so a GPU's queued work is charged to the phase that queued it (which
+/// makes a profiled update slower than an unprofiled one there; not on the CPU devices).
+#[derive(Clone, Debug, Default)]
+pub struct Profile {
+    /// Phase name and total seconds, in the order phases first ran.
+    pub phases: Vec<(&'static str, f64)>,
+    last: Option<std::time::Instant>,
+}
+
+impl Profile {
+    /// Charge the time since the last mark to `phase` (`None`: start the clock).
+    pub fn mark(&mut self, phase: Option<&'static str>, device: &Device) {
+        let _ = device.sync();
+        let now = std::time::Instant::now();
+        if let (Some(p), Some(last)) = (phase, self.last) {
+            let dt = (now - last).as_secs_f64();
+            match self.phases.iter_mut().find(|(n, _)| *n == p) {
+                Some((_, t)) => *t += dt,
+                None => self.phases.push((p, dt)),
+            }
+        }
+        self.last = Some(now);
+    }
+}
+
+/// [`Profile::mark`] when profiling.
+pub(crate) fn mark(prof: &mut Option<Profile>, phase: Option<&'static str>, device: &Device) {
+    if let Some(p) = prof {
+        p.mark(phase, device);
+    }
+}
+
+/// An update's inputs, cut from its one upload in the order both updates write them: next
+/// observations, critic input rows (on the autodiff device), rewards, 1 − done, the target
+/// actors' Gumbel noise, the actor's, the learner's extra noise where it draws any, and the PER
+/// weights where there are any. `block(k)` takes the next block of k columns (`[b, k]` agent by
+/// agent, `[m, b, k]` stacked).
+pub struct UpdateInputs<const D: usize> {
+    pub next: Tensor<D>,
+    pub x: Tensor<D>,
+    pub rew: Tensor<D>,
+    pub not_done: Tensor<D>,
+    pub noise: Tensor<D>,
+    pub g: Tensor<D>,
+    pub extra: Option<Tensor<D>>,
+    pub w: Option<Tensor<D>>,
+}
+
+impl<const D: usize> UpdateInputs<D> {
+    /// The column counts: all observations, the critic input, all actions, this agent's
+    /// action, the extra noise (0: none).
+    pub fn cut(
+        mut block: impl FnMut(usize) -> Tensor<D>,
+        [to, width, ta, ad, extra]: [usize; 5],
+        weighted: bool,
+    ) -> Self {
+        Self {
+            next: block(to),
+            x: Tensor::from_inner(block(width)),
+            rew: block(1),
+            not_done: block(1),
+            noise: block(ta),
+            g: block(ad),
+            extra: (extra > 0).then(|| block(extra)),
+            w: weighted.then(|| block(1)),
+        }
+    }
+}
+
+/// Adam with TensorFlow's epsilon and per-tensor gradient-norm clipping, as openai/maddpg.
+pub fn adam(cfg: &AlgoConfig) -> ModuleOptimizer {
+    AdamConfig::new()
+        .with_epsilon(cfg.adam_eps as f32)
+        .with_grad_clipping(Some(GradientClippingConfig::Norm(cfg.grad_clip as f32)))
+        .init()
+}
+
+/// Every agent's learner, and what they share.
+pub struct Learners {
+    pub cfg: AlgoConfig,
+    pub layout: Layout,
+    /// Plain device (targets, acting).
+    pub device: Device,
+    /// Autodiff device (online networks).
+    pub train_device: Device,
+    /// One learner per agent, in agent order (its team's kind).
+    pub agents: Vec<Box<dyn AgentLearner>>,
+    /// Per agent: the columns its critic reads (from its learner's kind).
+    pub critic_inputs: Vec<CriticInput>,
+    /// Per agent: updates done (checkpointed: MATD3's policy delay counts them).
+    pub steps: Vec<u64>,
+    /// Scratch for Gumbel noise.
+    noise: Vec<f32>,
+    /// Scratch for the one upload of an update.
+    pub(crate) upload: Vec<f32>,
+    /// Time per phase of the updates, when measuring (`eamarl bench --profile`).
+    pub profile: Option<Profile>,
+}
+
+impl Learners {
+    /// Fresh learners for every agent, each drawing its networks from `rng` in agent order.
+    pub fn new(
+        cfg: &AlgoConfig,
+        learners: &[Learner],
+        layout: Layout,
+        device: &Device,
+        rng: &mut Pcg64,
+    ) -> Self {
+        let device = device.clone().inner();
+        let train_device = device.clone().autodiff();
+        let n = layout.n_agents();
+        let critic_inputs: Vec<CriticInput> = (0..n)
+            .map(|i| CriticInput::of(learners[i].kind.centralised(), &layout, i))
+            .collect();
+        let agents = (0..n)
+            .map(|i| {
+                let new = NewAgent {
+                    cfg,
+                    obs_dim: layout.obs_dims[i],
+                    act_dim: layout.act_dims[i],
+                    critic_width: critic_inputs[i].width,
+                    lr: learners[i].lr,
+                    device: &device,
+                    train_device: &train_device,
+                };
+                learners[i].kind.learner(&new, rng)
+            })
+            .collect();
+        Self {
+            cfg: cfg.clone(),
+            layout,
+            device,
+            train_device,
+            agents,
+            critic_inputs,
+            steps: vec![0; n],
+            noise: Vec::new(),
+            upload: Vec::new(),
+            profile: None,
+        }
+    }
+
+    /// The loss columns of every agent's learner, each name once, in first-seen order.
+    pub fn loss_names(&self) -> Vec<&'static str> {
+        let mut out: Vec<&'static str> = Vec::new();
+        for a in &self.agents {
+            for n in a.loss_names() {
+                if !out.contains(n) {
+                    out.push(n);
+                }
+            }
+        }
+        out
+    }
+
+    /// When profiling, charge the time since the last mark to `phase` (`None`: start the clock).
+    pub fn profile_mark(&mut self, phase: Option<&'static str>) {
+        mark(&mut self.profile, phase, &self.device);
+    }
+
+    /// Soft actions for every agent from the flat observation `obs`: a fresh Gumbel-softmax
+    /// sample (as the reference acts), or the softmax mode when `greedy`. Writes the flat
+    /// action vector into `out`.
+    pub fn act(&mut self, obs: &[f64], greedy: bool, rng: &mut Pcg64, out: &mut [f32]) {
+        let l = &self.layout;
+        let mut parts = Vec::with_capacity(l.n_agents());
+        for (i, agent) in self.agents.iter().enumerate() {
+            let (oo, od, ad) = (l.obs_offsets[i], l.obs_dims[i], l.act_dims[i]);
+            let o: Vec<f32> = obs[oo..oo + od].iter().map(|&x| x as f32).collect();
+            let logits = agent.acting().forward(upload(o, 1, od, &self.device));
+            self.noise.resize(ad, 0.0);
+            if greedy {
+                self.noise.iter_mut().for_each(|g| *g = 0.0);
+            } else {
+                gumbel_noise(rng, &mut self.noise);
+            }
+            let g = upload(self.noise.clone(), 1, ad, &self.device);
+            parts.push(gumbel_softmax_segments(
+                logits,
+                g,
+                self.cfg.temperature,
+                &l.act_segments[i],
+            ));
+        }
+        let all = Tensor::cat(parts, 1).into_data();
+        out.copy_from_slice(all.as_slice::<f32>().expect("f32 actions"));
+    }
+
+    /// One full update of agent `i` on `mb`: [`Learners::update_online`], then its soft target
+    /// update.
+    pub fn update(
+        &mut self,
+        i: usize,
+        mb: &Minibatch,
+        want_td: bool,
+        rng: &mut Pcg64,
+    ) -> Result<UpdateStats, NonFinite> {
+        let stats = self.update_online(i, mb, want_td, rng)?;
+        self.polyak(i);
+        Ok(stats)
+    }
+
+    /// Agent i's soft target update (its learner decides whether it is due).
+    pub fn polyak(&mut self, i: usize) {
+        mark(&mut self.profile, None, &self.device);
+        self.agents[i].soft_update(self.cfg.tau);
+        mark(&mut self.profile, Some("polyak"), &self.device);
+    }
+
+    /// The online steps of one update of agent `i` on `mb`, its target networks left as they
+    /// are (the simultaneous update order averages them after every agent's step). Noise is
+    /// drawn from `rng`: first the target actions' Gumbel noise (every agent's, even where the
+    /// critic reads only some: the same stream whatever the critic), then the actor's, then
+    /// the learner's extra noise. Non-empty `mb.weights` weight the critic loss (PER);
+    /// `want_td` returns |δ| per sample.
+    ///
+    /// Host↔device traffic is one upload (the minibatch and its noise, as one buffer) and one
+    /// read-back in the learner (losses, checks and |δ|), so a GPU syncs once per update. A
+    /// non-finite loss, gradient norm or parameter is an `Err`, found before the target
+    /// networks are touched; the online networks of an update that failed are not to be
+    /// trained on (training stops).
+    pub fn update_online(
+        &mut self,
+        i: usize,
+        mb: &Minibatch,
+        want_td: bool,
+        rng: &mut Pcg64,
+    ) -> Result<UpdateStats, NonFinite> {
+        let mut prof = self.profile.take();
+        mark(&mut prof, None, &self.device);
+        let l = &self.layout;
+        let b = mb.batch;
+        let (to, ta, ad) = (l.total_obs, l.total_act, l.act_dims[i]);
+        let extra = self.agents[i].extra_noise(ad);
+
+        // --- one upload: next observations, replay rows, rewards, 1 − done, the noise, the
+        // PER weights, as blocks of one buffer
+        let host = &mut self.upload;
+        host.clear();
+        host.extend_from_slice(&mb.next_obs);
+        host.extend_from_slice(&mb.critic_in);
+        host.extend_from_slice(&mb.rew);
+        host.extend(mb.done.iter().map(|d| 1.0 - d));
+        let noise_at = host.len();
+        host.resize(noise_at + b * (ta + ad), 0.0);
+        gumbel_noise(rng, &mut host[noise_at..]);
+        if extra > 0 {
+            let at = host.len();
+            host.resize(at + b * extra, 0.0);
+            self.agents[i].draw_noise(rng, &mut host[at..]);
+        }
+        host.extend_from_slice(&mb.weights);
+        let mut up = Blocks::upload(host, &self.device);
+        let inputs = UpdateInputs::cut(
+            |k| up.take([b, k]),
+            [to, l.critic_width(), ta, ad, extra],
+            !mb.weights.is_empty(),
+        );
+        mark(&mut prof, Some("upload"), &self.device);
+
+        let (head, rest) = self.agents.split_at_mut(i);
+        let (me, tail) = rest.split_first_mut().expect("agent i exists");
+        let targets = head
+            .iter()
+            .map(|a| Some(a.target_actor()))
+            .chain([None])
+            .chain(tail.iter().map(|a| Some(a.target_actor())))
+            .collect();
+        let u = Update {
+            agent: i,
+            cfg: &self.cfg,
+            layout: l,
+            input: &self.critic_inputs[i],
+            device: &self.device,
+            batch: b,
+            step: self.steps[i],
+            want_td,
+            inputs,
+            targets,
+        };
+        let out = me.update(u, &mut prof);
+        self.profile = prof;
+        self.steps[i] += 1;
+        out
+    }
+
+    /// The files [`Learners::save`] writes, in order.
+    pub fn file_names(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        for (i, a) in self.agents.iter().enumerate() {
+            let nets = a.nets().into_iter().map(|(n, _)| n);
+            let optims = a.optims().into_iter().map(|(n, _)| n);
+            out.extend(nets.chain(optims).map(|n| file_name(i, n)));
+        }
+        out
+    }
+
+    /// Write every network and optimiser of every agent as burnpack files into `dir`
+    /// (`agent{i}_{actor,critic,…}.bpk`, `agent{i}_*_optim.bpk`).
+    pub fn save(&self, dir: &Path) -> Result<(), burn::store::RecordError> {
+        for (i, a) in self.agents.iter().enumerate() {
+            let file = |name: &str| dir.join(file_name(i, name));
+            for (name, net) in a.nets() {
+                net.clone().save_file(file(name))?;
+            }
+            for (name, optim) in a.optims() {
+                optim.save(file(name))?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Load what [`Learners::save`] wrote, into networks of the same shapes. The error names
+    /// the file that failed.
+    pub fn load(&mut self, dir: &Path) -> Result<(), (String, burn::store::RecordError)> {
+        for (i, a) in self.agents.iter_mut().enumerate() {
+            let file = |name: &str| -> PathBuf { dir.join(file_name(i, name)) };
+            let named = |p: &PathBuf| {
+                let p = p.display().to_string();
+                move |e| (p, e)
+            };
+            for (name, net) in a.nets_mut() {
+                let p = file(name);
+                *net = net.clone().try_load_file(p.clone()).map_err(named(&p))?;
+            }
+            for (name, optim) in a.optims_mut() {
+                let p = file(name);
+                *optim = adam(&self.cfg).load(p.clone()).map_err(named(&p))?;
+            }
+            a.loaded();
+        }
+        Ok(())
+    }
+}
+
+/// The checkpoint file of agent `i`'s network or optimiser `name`.
+fn file_name(i: usize, name: &str) -> String {
+    format!("agent{i}_{name}.bpk")
+}

@@ -6,7 +6,7 @@
 //! on one when `repeat_minibatch`), then `ea.times` (E) extra updates on shuffled minibatches:
 //! fresh samples (or the agent's own minibatch) in which each sample (or the whole batch) gets a
 //! σ drawn from the feasible permutations without the identity. Every update is a full
-//! MADDPG update with its soft target update.
+//! update of the agent's learner with its soft target update.
 //!
 //! | config       | train_every | updates | repeat | E  |
 //! |--------------|-------------|---------|--------|----|
@@ -16,9 +16,9 @@
 //! | repeat4      | 100         | 4       | yes    | 0  |
 //! | eaE          | 100         | 1       | no     | E  |
 
-use crate::algo::maddpg::{Maddpg, NonFinite, UpdateStats};
 use crate::algo::per::Prioritized;
 use crate::algo::stacked::Stage;
+use crate::algo::{Learners, NonFinite, UpdateStats};
 use crate::augment::{Groups, sample_slots};
 use crate::buffer::{Minibatch, ReplayBuffer};
 use crate::config::{EaConfig, EaMinibatch, UpdateOrder};
@@ -87,7 +87,7 @@ impl Schedule {
     /// stacked update.
     pub fn interval(
         &mut self,
-        algo: &mut Maddpg,
+        algo: &mut Learners,
         buffer: &ReplayBuffer,
         mut per: Option<&mut Prioritized>,
         betas: &[f64],
@@ -152,7 +152,7 @@ impl Schedule {
         &mut self,
         k: usize,
         i: usize,
-        algo: &mut Maddpg,
+        algo: &mut Learners,
         buffer: &ReplayBuffer,
         per: Option<&mut Prioritized>,
         beta: f64,
@@ -178,7 +178,7 @@ impl Schedule {
         &mut self,
         k: usize,
         i: usize,
-        algo: &mut Maddpg,
+        algo: &mut Learners,
         buffer: &ReplayBuffer,
         per: Option<&Prioritized>,
         beta: f64,

@@ -2,23 +2,28 @@
 //! once, each role's networks stacked ([`Stacked`]) so that one batched matmul per layer does
 //! what one matmul per agent did.
 //!
-//! The math is [`Maddpg::update_online`]'s, agent by agent: the same minibatches, the same
+//! The math is [`MaddpgAgent`]'s update, agent by agent: the same minibatches, the same
 //! Gumbel noise drawn from the RNG in the same order (agent by agent, as each minibatch is
 //! staged), every agent's losses and gradients its own (one backward pass of the sum of the
 //! agents' losses: each loss depends on its own agent's parameters only), every agent's Adam
-//! step and per-tensor clipping its own. What differs is the order of floating-point sums
-//! inside the batched kernels, so results agree with the agent-by-agent update to rounding.
+//! step and per-tensor clipping its own. On the CPU devices the batched kernels sum in the
+//! same order as the agent-by-agent ones, so the results are the agent-by-agent update's bit
+//! for bit (tested on ndarray and flex); a GPU kernel may sum in another order.
 //!
-//! It needs agents of one shape (observation and action sizes, action segments, critic
-//! input width): [`Maddpg::stackable`]. The target actions are computed for every agent's
+//! It needs MADDPG (or DDPG) agents of one shape (observation and action sizes, action
+//! segments, critic input width): [`Learners::stackable`]. It is an optional faster
+//! implementation of the same updates: the schedule takes it under the simultaneous order
+//! when `algo.stacked` is set and the agents stack, and the agent-by-agent updates otherwise. The target actions are computed for every agent's
 //! minibatch by every target actor (`n` actors on `m·b` rows, as one batched product).
 
 use burn::module::Module;
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
 
-use crate::algo::maddpg::{
-    AgentNets, Maddpg, NonFinite, Piece, Profile, UpdateInputs, UpdateStats, assemble, finite, mark,
+use crate::algo::critic::{Piece, assemble};
+use crate::algo::maddpg::{ACTOR, CRITIC, MaddpgAgent};
+use crate::algo::{
+    AgentLearner, Learners, NonFinite, Profile, UpdateInputs, UpdateStats, finite, mark,
 };
 use crate::buffer::Minibatch;
 use crate::nets::{Blocks, Mlp, Stacked, gumbel_noise, gumbel_softmax_segments};
@@ -84,11 +89,11 @@ fn assemble_each(
 /// their squared norm, its Adam step and its parameter sum, the two halves charged to
 /// `phases`. Returns the squared norms and the sums, in stage order.
 fn steps(
-    agents: &mut [AgentNets],
+    agents: &mut [Box<dyn AgentLearner>],
     device: &Device,
     ags: &[usize],
     loss: Tensor<1>,
-    role: fn(&mut AgentNets) -> (&mut Mlp, &mut ModuleOptimizer),
+    role: fn(&mut MaddpgAgent) -> (&mut Mlp, &mut ModuleOptimizer),
     prof: &mut Option<Profile>,
     phases: [&'static str; 2],
 ) -> (Vec<Tensor<1>>, Vec<Tensor<1>>) {
@@ -96,7 +101,7 @@ fn steps(
     let mut grad_sq = Vec::with_capacity(ags.len());
     let mut per_agent = Vec::with_capacity(ags.len());
     for &i in ags {
-        let (net, _) = role(&mut agents[i]);
+        let (net, _) = role(maddpg(&mut agents[i]));
         let g = GradientsParams::from_module(&mut grads, &*net);
         grad_sq.push(net.grad_sq_norm(&g));
         per_agent.push(g);
@@ -104,8 +109,9 @@ fn steps(
     mark(prof, Some(phases[0]), device);
     let mut sums = Vec::with_capacity(ags.len());
     for (&i, g) in ags.iter().zip(per_agent) {
-        let lr = agents[i].lr;
-        let (net, optim) = role(&mut agents[i]);
+        let a = maddpg(&mut agents[i]);
+        let lr = a.lr;
+        let (net, optim) = role(a);
         *net = optim.step(lr, net.clone(), g);
         sums.push(net.param_sum());
     }
@@ -113,21 +119,27 @@ fn steps(
     (grad_sq, sums)
 }
 
-impl Maddpg {
-    /// Whether every agent has the same shapes, so that their networks stack.
+/// The MADDPG learner of a stackable agent.
+fn maddpg(a: &mut Box<dyn AgentLearner>) -> &mut MaddpgAgent {
+    a.as_maddpg_mut().expect("stacked agents are MADDPG agents")
+}
+
+impl Learners {
+    /// Whether every agent is a MADDPG agent of the same shapes, so that their networks stack.
     pub fn stackable(&self) -> bool {
         let l = &self.layout;
         (0..l.n_agents()).all(|j| {
-            l.obs_dims[j] == l.obs_dims[0]
+            self.agents[j].as_maddpg().is_some()
+                && l.obs_dims[j] == l.obs_dims[0]
                 && l.act_dims[j] == l.act_dims[0]
                 && l.act_segments[j] == l.act_segments[0]
                 && self.critic_inputs[j].width == self.critic_inputs[0].width
         })
     }
 
-    /// Stage agent `i`'s minibatch for the next [`Maddpg::update_stacked`], drawing its Gumbel
+    /// Stage agent `i`'s minibatch for the next [`Learners::update_stacked`], drawing its Gumbel
     /// noise from `rng` now (the targets' for every agent, then the actor's), where
-    /// [`Maddpg::update_online`] would draw it.
+    /// [`Learners::update_online`] would draw it.
     pub fn stage(
         &mut self,
         st: &mut Stage,
@@ -167,7 +179,7 @@ impl Maddpg {
         mark(&mut self.profile, Some("upload"), &self.device);
     }
 
-    /// Steps 1–3 of [`Maddpg::update`] for every staged agent at once (their soft target
+    /// The online steps of [`Learners::update`] for every staged agent at once (their soft target
     /// updates are left to the caller), with one upload and one read-back. The stage is emptied.
     /// `Err` carries how many of the staged agents' updates had succeeded (in stage order) and
     /// the first non-finite value met.
@@ -205,7 +217,12 @@ impl Maddpg {
             noise,
             g,
             w,
-        } = UpdateInputs::cut(|k| up.take([m, b, k]), [to, width, ta, ad], st.any_weights);
+            extra: _,
+        } = UpdateInputs::cut(
+            |k| up.take([m, b, k]),
+            [to, width, ta, ad, 0],
+            st.any_weights,
+        );
         mark(&mut prof, Some("upload"), &self.device);
 
         // --- 1. target actions: target actor j on o'_j of every minibatch, [n, m·b, ad]
@@ -219,7 +236,7 @@ impl Maddpg {
                 .collect(),
             0,
         );
-        let target_actors: Vec<_> = self.agents.iter().map(|a| &a.target_actor).collect();
+        let target_actors: Vec<_> = self.agents.iter().map(|a| a.target_actor()).collect();
         let logits = Stacked::of(&target_actors, false).forward(obs_next);
         // agent j's noise of every minibatch: noise[s, r, j·ad..] → [j, s·b + r, ·]
         let noise_j = noise
@@ -237,7 +254,7 @@ impl Maddpg {
             joint.clone().narrow(2, l.act_offsets[j], l.act_dims[j])
         });
         mark(&mut prof, Some("target actions"), &self.device);
-        let target_critics: Vec<_> = ags.iter().map(|&i| &self.agents[i].target_critic).collect();
+        let target_critics: Vec<_> = ags.iter().map(|&i| &self.mad(i).target_critic).collect();
         let q_next = Stacked::of(&target_critics, false).forward(q_next_in);
         let y = rew.add(not_done.mul(q_next).mul_scalar(cfg.gamma));
         mark(&mut prof, Some("target Q"), &self.device);
@@ -245,7 +262,7 @@ impl Maddpg {
         // --- 2. critic steps: the sum of L_Q over agents, one backward
         let replay_pieces: Vec<&[Piece]> = inputs.iter().map(|c| &c.replay[..]).collect();
         let critic_x = assemble_each(&replay_pieces, &x, |_| unreachable!("replay pieces only"));
-        let critics: Vec<_> = ags.iter().map(|&i| &self.agents[i].critic).collect();
+        let critics: Vec<_> = ags.iter().map(|&i| &self.mad(i).critic).collect();
         let q = Stacked::of(&critics, false).forward(critic_x);
         let td = q.sub(Tensor::from_inner(y));
         let td_abs = td.clone().inner().abs();
@@ -277,7 +294,7 @@ impl Maddpg {
                 .collect(),
             0,
         );
-        let actors: Vec<_> = ags.iter().map(|&i| &self.agents[i].actor).collect();
+        let actors: Vec<_> = ags.iter().map(|&i| &self.mad(i).actor).collect();
         let logits = Stacked::of(&actors, false).forward(obs);
         let a_hat = gumbel_softmax_segments(
             logits.clone(),
@@ -287,7 +304,7 @@ impl Maddpg {
         );
         let actor_pieces: Vec<&[Piece]> = inputs.iter().map(|c| &c.actor[..]).collect();
         let q_in = assemble_each(&actor_pieces, &x, |_| a_hat.clone());
-        let critics: Vec<_> = ags.iter().map(|&i| &self.agents[i].critic).collect();
+        let critics: Vec<_> = ags.iter().map(|&i| &self.mad(i).critic).collect();
         let q = Stacked::of(&critics, true).forward(q_in);
         let p_reg = logits
             .square()
@@ -307,7 +324,9 @@ impl Maddpg {
             ["actor backward", "actor step"],
         );
         for &i in ags {
-            self.agents[i].acting = self.agents[i].actor.valid();
+            let a = maddpg(&mut self.agents[i]);
+            a.acting = a.actor.valid();
+            self.steps[i] += 1;
         }
 
         // --- one read-back: [losses; grad norms; sums] per role, then |δ| of who wants it
@@ -344,8 +363,7 @@ impl Maddpg {
                     Vec::new()
                 };
                 Ok(UpdateStats {
-                    critic_loss,
-                    actor_loss,
+                    losses: vec![(CRITIC.column, critic_loss), (ACTOR.column, actor_loss)],
                     td_abs,
                 })
             })();
@@ -359,5 +377,12 @@ impl Maddpg {
         }
         st.clear();
         Ok(out)
+    }
+
+    /// Agent i's MADDPG learner (stackable agents only).
+    fn mad(&self, i: usize) -> &MaddpgAgent {
+        self.agents[i]
+            .as_maddpg()
+            .expect("stacked agents are MADDPG agents")
     }
 }

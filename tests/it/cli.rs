@@ -1,6 +1,8 @@
 //! The binary end to end: train → eval, resume, conformance, and every bad-input error.
 
-use crate::common::{TempDir, assert_clean_error, csv_rows, eamarl, root, stderr, train_smoke};
+use crate::common::{
+    TempDir, assert_clean_error, csv_rows, eamarl, root, stderr, train_smoke, train_smoke_for,
+};
 
 #[test]
 fn smoke_config_trains_evaluates_and_resumes() {
@@ -336,6 +338,45 @@ fn report_groups_runs_over_seeds() {
     );
     let o = eamarl(&["report", r]);
     assert_clean_error(&o, &["no run folders"]);
+    // --csv: an existing file (it may be the user's) is replaced only with --force
+    let precious = runs.path().join("precious.csv");
+    std::fs::write(&precious, "mine\n").unwrap();
+    let (d, p) = (d1.to_str().unwrap(), precious.to_str().unwrap());
+    let o = eamarl(&["report", d, "--window", "10", "--csv", p]);
+    assert_clean_error(&o, &["precious.csv", "exists", "--force"]);
+    assert_eq!(std::fs::read_to_string(&precious).unwrap(), "mine\n");
+    let o = eamarl(&["report", d, "--window", "10", "--csv", p, "--force"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        std::fs::read_to_string(&precious)
+            .unwrap()
+            .starts_with("group,")
+    );
+}
+
+#[test]
+fn a_resumed_run_keeps_its_seed() {
+    let runs = TempDir::new("reseed");
+    let r = runs.path().to_str().unwrap();
+    train_smoke_for(r, "4", &[]);
+    let dir = runs.path().join("smoke");
+    let before = std::fs::read_to_string(dir.join("config.toml")).unwrap();
+    let d = dir.to_str().unwrap();
+    let o = eamarl(&[
+        "train",
+        "--resume",
+        d,
+        "--episodes",
+        "8",
+        "--seed",
+        "99",
+        "--quiet",
+    ]);
+    assert_clean_error(&o, &["--seed", "keeps its own seed", "--name"]);
+    assert_eq!(
+        std::fs::read_to_string(dir.join("config.toml")).unwrap(),
+        before
+    );
 }
 
 #[test]

@@ -64,6 +64,7 @@ fn every_experiment_file_expands() {
         ("table4", 7 * 10),
         ("ablation", 5 * 10),
         ("update_order", 2 * 2 * 10),
+        ("matd3", 4 * 10),
         ("smoke", 2 * 2),
     ];
     for (name, n) in cells {

@@ -1,7 +1,7 @@
 //! The MADDPG learner: Gumbel-softmax, one update, determinism, checkpoints, E = 0.
 
 use burn::tensor::activation::softmax;
-use eamarl::algo::maddpg::Maddpg;
+use eamarl::algo::Learners;
 use eamarl::buffer::Minibatch;
 use eamarl::checkpoint;
 use eamarl::config::{DeviceKind, RunConfig};
@@ -11,13 +11,21 @@ use eamarl::train::Trainer;
 
 use crate::common::{TempDir, tiny};
 
-fn all_params(algo: &Maddpg) -> Vec<Vec<f32>> {
+pub fn all_params(algo: &Learners) -> Vec<Vec<f32>> {
     algo.agents
         .iter()
-        .flat_map(|a| {
-            [&a.actor, &a.critic, &a.target_actor, &a.target_critic].map(Mlp::flat_params)
-        })
+        .flat_map(|a| a.nets().into_iter().map(|(_, n)| n.flat_params()))
         .collect()
+}
+
+/// Agent i's network `name` (its checkpoint name).
+pub fn net<'a>(algo: &'a Learners, i: usize, name: &str) -> &'a Mlp {
+    algo.agents[i]
+        .nets()
+        .into_iter()
+        .find(|(n, _)| *n == name)
+        .unwrap_or_else(|| panic!("agent {i} has no network {name}"))
+        .1
 }
 
 #[test]
@@ -73,7 +81,7 @@ fn gumbel_softmax_gives_probability_vectors_with_the_right_mean() {
 }
 
 /// A trainer with a warm buffer.
-fn warm_trainer(cfg: &RunConfig) -> Trainer {
+pub fn warm_trainer(cfg: &RunConfig) -> Trainer {
     let mut t = Trainer::new(cfg);
     while !t.warm() {
         t.run_episode().unwrap();
@@ -96,14 +104,16 @@ fn one_update_on_a_fixed_batch_lowers_the_critic_loss() {
         .algo
         .update(0, &mb, false, &mut noise.clone())
         .unwrap()
-        .critic_loss;
+        .loss("critic_loss")
+        .unwrap();
     let mut last = first;
     for _ in 0..5 {
         last = t
             .algo
             .update(0, &mb, false, &mut noise.clone())
             .unwrap()
-            .critic_loss;
+            .loss("critic_loss")
+            .unwrap();
     }
     assert!(last < first, "critic loss {first} -> {last}");
 }
@@ -196,7 +206,7 @@ fn ea_zero_is_plain_maddpg_bit_for_bit() {
 
 /// `sizes = [in, h, h, out]`, `params` as [`Mlp::flat_params`] lays them out (per layer W row-major
 /// `[in, out]`, then b): the network's output in f64.
-fn host_mlp(params: &[f32], sizes: &[usize], x: &[f64]) -> Vec<f64> {
+pub fn host_mlp(params: &[f32], sizes: &[usize], x: &[f64]) -> Vec<f64> {
     let mut h = x.to_vec();
     let mut o = 0;
     for (k, w) in sizes.windows(2).enumerate() {
@@ -217,7 +227,7 @@ fn host_mlp(params: &[f32], sizes: &[usize], x: &[f64]) -> Vec<f64> {
     h
 }
 
-fn host_softmax(z: &[f64]) -> Vec<f64> {
+pub fn host_softmax(z: &[f64]) -> Vec<f64> {
     let m = z.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
     let e: Vec<f64> = z.iter().map(|v| (v - m).exp()).collect();
     let s: f64 = e.iter().sum();
@@ -246,14 +256,14 @@ fn the_update_reports_the_losses_of_its_equations() {
         .algo
         .agents
         .iter()
-        .map(|a| a.target_actor.flat_params())
+        .map(|a| a.target_actor().flat_params())
         .collect();
-    let target_critic = t.algo.agents[i].target_critic.flat_params();
-    let critic_before = t.algo.agents[i].critic.flat_params();
-    let actor_before = t.algo.agents[i].actor.flat_params();
+    let target_critic = net(&t.algo, i, "target_critic").flat_params();
+    let critic_before = net(&t.algo, i, "critic").flat_params();
+    let actor_before = net(&t.algo, i, "actor").flat_params();
     let rng = Pcg64::from_seed_u64(11);
     let stats = t.algo.update(i, &mb, true, &mut rng.clone()).unwrap();
-    let critic_after = t.algo.agents[i].critic.flat_params();
+    let critic_after = net(&t.algo, i, "critic").flat_params();
     assert_ne!(critic_before, critic_after, "the critic stepped");
 
     let mut host_rng = rng.clone();
@@ -309,18 +319,17 @@ fn the_update_reports_the_losses_of_its_equations() {
     }
     let actor_loss = -actor_q + cfg.algo.p_reg * p_reg;
     let close = |a: f64, b: f32| (a - b as f64).abs() <= 1e-4 * (1.0 + a.abs());
-    assert!(
-        close(critic_loss, stats.critic_loss),
-        "{critic_loss} vs {}",
-        stats.critic_loss
+    let (got_critic, got_actor) = (
+        stats.loss("critic_loss").unwrap(),
+        stats.loss("actor_loss").unwrap(),
     );
     assert!(
-        close(actor_loss, stats.actor_loss),
-        "{actor_loss} vs {}",
-        stats.actor_loss
+        close(critic_loss, got_critic),
+        "{critic_loss} vs {got_critic}"
     );
+    assert!(close(actor_loss, got_actor), "{actor_loss} vs {got_actor}");
     // and the recomputation is sensitive: without the p-regulariser it no longer matches
-    assert!(!close(-actor_q, stats.actor_loss) || p_reg * cfg.algo.p_reg < 1e-7);
+    assert!(!close(-actor_q, got_actor) || p_reg * cfg.algo.p_reg < 1e-7);
 }
 
 #[test]
@@ -342,7 +351,7 @@ fn every_schedule_row_trains() {
             assert!(
                 r.updates
                     .iter()
-                    .all(|u| u.critic_loss.is_finite() && u.actor_loss.is_finite()),
+                    .all(|u| u.losses.len() == 2 && u.losses.iter().all(|l| l.1.is_finite())),
                 "{extra}"
             );
             updates += r.updates.len();
@@ -373,7 +382,7 @@ fn a_reloaded_checkpoint_acts_and_trains_identically() {
     assert_eq!(checkpoint::resolve(dir.path(), "latest").unwrap(), saved);
     let saved = checkpoint::verify(&saved, &cfg.setup()).unwrap();
     // fresh networks from another seed, then the checkpoint
-    let mut other = Maddpg::new(
+    let mut other = Learners::new(
         &cfg.algo,
         &cfg.learners(t.env.spec()),
         t.algo.layout.clone(),
@@ -402,7 +411,7 @@ fn a_reloaded_checkpoint_acts_and_trains_identically() {
     }
     assert_eq!(all_params(&other), all_params(&t.algo));
     // a fresh optimiser would not give the same step
-    let mut fresh = Maddpg::new(
+    let mut fresh = Learners::new(
         &cfg.algo,
         &cfg.learners(t.env.spec()),
         t.algo.layout.clone(),
@@ -410,9 +419,9 @@ fn a_reloaded_checkpoint_acts_and_trains_identically() {
         &mut Pcg64::from_seed_u64(999),
     );
     checkpoint::load_nets(&saved, &mut fresh).unwrap();
-    fresh.agents[0].actor_optim = eamarl::algo::maddpg::adam(&cfg.algo);
+    *fresh.agents[0].optims_mut()[0].1 = eamarl::algo::adam(&cfg.algo);
     t.buffer.gather(0, &idx, None, &mut mb);
-    let mut reference = Maddpg::new(
+    let mut reference = Learners::new(
         &cfg.algo,
         &cfg.learners(t.env.spec()),
         t.algo.layout.clone(),
@@ -423,8 +432,8 @@ fn a_reloaded_checkpoint_acts_and_trains_identically() {
     fresh.update(0, &mb, false, &mut rng.clone()).unwrap();
     reference.update(0, &mb, false, &mut rng.clone()).unwrap();
     assert_ne!(
-        fresh.agents[0].actor.flat_params(),
-        reference.agents[0].actor.flat_params()
+        net(&fresh, 0, "actor").flat_params(),
+        net(&reference, 0, "actor").flat_params()
     );
 }
 
@@ -458,7 +467,7 @@ fn world_comm_leader_acts_with_one_soft_categorical_per_segment() {
         assert!(
             r.updates
                 .iter()
-                .all(|u| u.critic_loss.is_finite() && u.actor_loss.is_finite())
+                .all(|u| u.losses.len() == 2 && u.losses.iter().all(|l| l.1.is_finite()))
         );
         updates += r.updates.len();
     }
@@ -524,18 +533,17 @@ fn teams_get_their_own_learners() {
     let cfg = world("[teams.prey]\nkind = \"ddpg\"\nlr = 0.01\n").unwrap();
     let mut t = Trainer::new(&cfg);
     let width = t.algo.layout.critic_width();
-    let first_layer =
-        |a: &eamarl::algo::maddpg::AgentNets| a.critic.layers[0].weight.val().dims()[0];
-    assert_eq!(first_layer(&t.algo.agents[0]), width);
-    assert_eq!(first_layer(&t.algo.agents[4]), 25 + 5);
-    assert_eq!(t.algo.agents[4].lr, 0.01);
-    assert_eq!(t.algo.agents[0].lr, cfg.algo.lr);
+    let first_layer = |i: usize| net(&t.algo, i, "critic").layers[0].weight.val().dims()[0];
+    assert_eq!(first_layer(0), width);
+    assert_eq!(first_layer(4), 25 + 5);
+    assert_eq!(t.algo.agents[4].lr(), 0.01);
+    assert_eq!(t.algo.agents[0].lr(), cfg.algo.lr);
     for _ in 0..8 {
         let r = t.run_episode().unwrap();
         assert!(
             r.updates
                 .iter()
-                .all(|u| u.critic_loss.is_finite() && u.actor_loss.is_finite())
+                .all(|u| u.losses.len() == 2 && u.losses.iter().all(|l| l.1.is_finite()))
         );
     }
     // a checkpoint of the DDPG-prey run is refused by an all-MADDPG config, naming the key

@@ -328,6 +328,19 @@ fn emitted_slurm_array_and_parallel_job_list_run_the_cells() {
     ]);
     let lines = std::fs::read_to_string(&jobs).unwrap();
     assert_eq!(lines.lines().count(), 4, "{lines}");
+    // an existing --out file (it may be the user's) is replaced only with --force
+    let precious = t.path().join("precious.txt");
+    std::fs::write(&precious, "mine\n").unwrap();
+    let pr = precious.to_str().unwrap();
+    let o = eamarl(&["sweep", fs, "--emit", "slurm", "--out", pr]);
+    assert_clean_error(&o, &["precious.txt", "exists", "--force"]);
+    assert_eq!(std::fs::read_to_string(&precious).unwrap(), "mine\n");
+    eamarl_ok(&["sweep", fs, "--emit", "slurm", "--out", pr, "--force"]);
+    assert!(
+        std::fs::read_to_string(&precious)
+            .unwrap()
+            .contains("#SBATCH")
+    );
     let has_parallel = Command::new("parallel")
         .arg("--version")
         .output()
