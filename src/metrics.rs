@@ -290,24 +290,79 @@ pub struct MetricValue {
     pub std: f64,
 }
 
-/// Mean and (population) standard deviation of each column of `rows`.
+/// Mean and sample (n − 1) standard deviation of each column of `rows` (0 and 0 without
+/// rows): the same statistics `eamarl report` takes over seeds.
 pub fn mean_std(names: &[&str], rows: &[Vec<f64>]) -> Vec<MetricValue> {
-    let n = rows.len().max(1) as f64;
     names
         .iter()
         .enumerate()
         .map(|(k, name)| {
-            let mean = rows.iter().map(|r| r[k]).sum::<f64>() / n;
-            let var = rows.iter().map(|r| (r[k] - mean).powi(2)).sum::<f64>() / n;
+            let column: Vec<f64> = rows.iter().map(|r| r[k]).collect();
+            let (mean, std) = if column.is_empty() {
+                (0.0, 0.0)
+            } else {
+                mean_sample_std(&column)
+            };
             MetricValue {
                 name: name.to_string(),
                 mean,
-                std: var.sqrt(),
+                std,
             }
         })
         .collect()
 }
 
+/// Mean and sample (n − 1) standard deviation.
+pub fn mean_sample_std(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    let s = if v.len() > 1 {
+        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+    } else {
+        0.0
+    };
+    (m, s)
+}
+
 fn finished() -> String {
     "finished".into()
+}
+
+/// Quantile `q` of the finite values of `v`: linear between order statistics at position
+/// `q·(n − 1)` (numpy's default, R's type 7); NaN when there are none.
+pub fn quantile(v: &[f64], q: f64) -> f64 {
+    let mut s: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    if s.is_empty() {
+        return f64::NAN;
+    }
+    s.sort_by(f64::total_cmp);
+    let pos = q * (s.len() - 1) as f64;
+    let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+    s[lo] + (s[hi] - s[lo]) * (pos - lo as f64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quantiles_follow_numpys_default_rule() {
+        // numpy.percentile(range(10000), [2.5, 97.5]) = [249.975, 9749.025]
+        let v: Vec<f64> = (0..10_000).map(f64::from).collect();
+        assert!((quantile(&v, 0.025) - 249.975).abs() < 1e-9);
+        assert!((quantile(&v, 0.975) - 9749.025).abs() < 1e-9);
+        // numpy.percentile([4, 1, 3, 2], 25) = 1.75; non-finite values are left out
+        assert_eq!(quantile(&[4.0, 1.0, f64::NAN, 3.0, 2.0], 0.25), 1.75);
+        assert_eq!(quantile(&[5.0], 0.9), 5.0);
+    }
+
+    #[test]
+    fn mean_std_is_the_sample_std() {
+        let rows = vec![vec![1.0], vec![2.0], vec![4.0]];
+        let m = &mean_std(&["x"], &rows)[0];
+        assert!((m.mean - 7.0 / 3.0).abs() < 1e-12);
+        // Σ(x − m)² = 14/3, over n − 1 = 2
+        assert!((m.std - (7.0f64 / 3.0).sqrt()).abs() < 1e-12, "{}", m.std);
+        assert_eq!(mean_std(&["x"], &[])[0].std, 0.0);
+    }
 }

@@ -9,6 +9,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use crate::Error;
+use crate::metrics::quantile;
 use crate::report::{Group, display_name};
 
 /// The band drawn around each mean curve.
@@ -70,18 +71,6 @@ pub fn colour(i: usize) -> RGBColor {
     ];
     let (r, g, b) = P[i % P.len()];
     RGBColor(r, g, b)
-}
-
-/// Quantile `q` of `v` (linear between order statistics).
-pub fn quantile(v: &[f64], q: f64) -> f64 {
-    let mut s: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
-    if s.is_empty() {
-        return f64::NAN;
-    }
-    s.sort_by(f64::total_cmp);
-    let pos = q * (s.len() - 1) as f64;
-    let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
-    s[lo] + (s[hi] - s[lo]) * (pos - lo as f64)
 }
 
 /// One group's curve of one metric: x (episodes or mean wall s), mean, band low and high.

@@ -15,6 +15,7 @@ use statrs::distribution::{ContinuousCDF, StudentsT};
 
 use crate::Error;
 use crate::config::{RunConfig, TrainConfig};
+use crate::metrics::{mean_sample_std, quantile};
 use crate::rng::Pcg64;
 
 /// An input that cannot be read is bad input (exit 2), like a malformed one.
@@ -283,18 +284,6 @@ pub enum CiMethod {
     Bootstrap,
 }
 
-/// Mean and sample (n − 1) standard deviation.
-pub fn mean_sample_std(v: &[f64]) -> (f64, f64) {
-    let n = v.len() as f64;
-    let m = v.iter().sum::<f64>() / n;
-    let s = if v.len() > 1 {
-        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
-    } else {
-        0.0
-    };
-    (m, s)
-}
-
 /// The 95% confidence interval of the mean of `v` (None with fewer than 2 values).
 pub fn ci95(v: &[f64], method: CiMethod, rng: &mut Pcg64) -> Option<(f64, f64)> {
     if v.len() < 2 {
@@ -312,14 +301,11 @@ pub fn ci95(v: &[f64], method: CiMethod, rng: &mut Pcg64) -> Option<(f64, f64)> 
         CiMethod::Bootstrap => {
             const B: usize = 10_000;
             let n = v.len();
-            let mut means: Vec<f64> = (0..B)
+            let means: Vec<f64> = (0..B)
                 .map(|_| (0..n).map(|_| v[rng.below(n as u64) as usize]).sum::<f64>() / n as f64)
                 .collect();
-            means.sort_by(f64::total_cmp);
-            Some((
-                means[(0.025 * B as f64) as usize],
-                means[(0.975 * B as f64) as usize - 1],
-            ))
+            // numpy's default percentile rule at both ends (linear between order statistics)
+            Some((quantile(&means, 0.025), quantile(&means, 0.975)))
         }
     }
 }

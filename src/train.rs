@@ -483,12 +483,16 @@ fn resume_latest(
         });
         match outcome {
             Ok((t, v)) => {
-                if skipped > 0 {
-                    eprintln!(
-                        "resuming from {}, the newest valid checkpoint",
-                        path.display()
-                    );
-                }
+                eprintln!(
+                    "resuming from {} (episode {}){}",
+                    path.display(),
+                    v.state.episode,
+                    if skipped > 0 {
+                        ", the newest valid checkpoint"
+                    } else {
+                        ""
+                    }
+                );
                 let losses = t.algo.loss_names();
                 let mut window = LogWindow::new(final_window, &losses);
                 window.restore(&v.state.window);

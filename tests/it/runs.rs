@@ -13,11 +13,42 @@ use eamarl::rundir::RunDir;
 use crate::common::{
     TempDir, assert_clean_error, eamarl, eamarl_ok, root, stderr, train_smoke, train_smoke_for,
 };
+use crate::learner::all_params;
 
 /// The smoke config with `extra` appended to its `[algo]` table and `train` replaced: small
 /// checkpoints every 3 episodes and a buffer that wraps (25 pushes per episode into 400 slots).
 fn resume_config(dir: &Path, file: &str, algo_extra: &str, episodes: usize) -> PathBuf {
     let base = std::fs::read_to_string(root().join("configs/smoke.toml")).unwrap();
+    resume_config_of(&base, dir, file, algo_extra, episodes)
+}
+
+/// [`resume_config`] on the paper's world with communication (6 agents in two teams) instead
+/// of spread; `algo_extra` may add `[teams.…]` tables.
+fn world_resume_config(dir: &Path, file: &str, algo_extra: &str, episodes: usize) -> PathBuf {
+    let base = std::fs::read_to_string(root().join("configs/smoke.toml")).unwrap();
+    let spread =
+        "scenario = \"simple_spread\"\n\n[env.simple_spread]\nn_agents = 3\nreward = \"paper\"\n";
+    assert!(
+        base.contains(spread),
+        "the smoke config's env section changed"
+    );
+    let world = "scenario = \"simple_world_comm\"\n\n[env.simple_world_comm]\nnum_forests = 1\ncatch_reward = 10.0\n";
+    resume_config_of(
+        &base.replace(spread, world),
+        dir,
+        file,
+        algo_extra,
+        episodes,
+    )
+}
+
+fn resume_config_of(
+    base: &str,
+    dir: &Path,
+    file: &str,
+    algo_extra: &str,
+    episodes: usize,
+) -> PathBuf {
     let (head, _) = base.split_once("[train]").unwrap();
     // the smoke config's last table before [train] is [algo]: `algo_extra` lands there
     let text = head
@@ -67,9 +98,35 @@ fn wait_for(child: &mut Child, limit: Duration) -> Option<std::process::ExitStat
     }
 }
 
-/// Train `cfg` uninterrupted as `full`, and as `cut` killed with SIGKILL at random moments and
-/// resumed until done; the two metrics.csv must agree in every column but wall_s. Returns the
-/// number of kills.
+/// The final networks of a run (every parameter of its newest checkpoint), and the networks
+/// after one more update round from there, which depends on the optimisers' state (Adam's
+/// moments and step count), the learners' update counters and the RNG streams. (burnpack files
+/// hold parameter ids that differ from process to process, so the files' bytes cannot be
+/// compared.)
+fn final_state(run: &Path) -> (Vec<Vec<f32>>, Vec<Vec<f32>>) {
+    let cfg = eamarl::config::RunConfig::load(&run.join("config.toml")).unwrap();
+    let root = run.join("checkpoints");
+    let dir = checkpoint::resolve(&root, "latest").unwrap();
+    let v = checkpoint::verify(&dir, &cfg.setup()).unwrap();
+    let mut t = eamarl::train::Trainer::new(&cfg);
+    t.restore(&v, &root).unwrap();
+    let at_end = all_params(&t.algo);
+    t.update_round().unwrap();
+    (at_end, all_params(&t.algo))
+}
+
+/// The episode each `train --resume` said it resumed from (`resuming from … (episode N)`).
+fn resumed_from(stderr: &str) -> Option<usize> {
+    let (_, rest) = stderr.split_once("resuming from ")?;
+    let (_, rest) = rest.split_once("(episode ")?;
+    rest.split(')').next()?.parse().ok()
+}
+
+/// Train `cfg` uninterrupted as `full`, and as `cut`: first to half its episodes (a finished
+/// run that is then extended), then resumed with SIGKILL at random moments until done. The two
+/// metrics.csv must agree in every column but wall_s, and their final networks and optimiser
+/// states bit for bit; the resumes must have started from checkpoints (episode > 0), not over.
+/// Returns the number of kills.
 fn killed_and_resumed_equals_uninterrupted(cfg: &Path, seed: u64) -> usize {
     let runs = TempDir::new("kill");
     let r = runs.path().to_str().unwrap();
@@ -77,20 +134,36 @@ fn killed_and_resumed_equals_uninterrupted(cfg: &Path, seed: u64) -> usize {
     eamarl_ok(&[
         "train", "--config", c, "--runs", r, "--name", "full", "--quiet",
     ]);
+    let total = eamarl::config::RunConfig::load(cfg).unwrap().train.episodes;
+    let half = (total / 2).to_string();
     let t0 = Instant::now();
     let cut = runs.path().join("cut");
     let cut_s = cut.to_str().unwrap().to_string();
+    eamarl_ok(&[
+        "train",
+        "--config",
+        c,
+        "--runs",
+        r,
+        "--name",
+        "cut",
+        "--quiet",
+        "--episodes",
+        &half,
+    ]);
+    let total_s = total.to_string();
     let mut rng = Pcg64::from_seed_u64(seed);
     let mut kills = 0;
+    let mut resumes = Vec::new();
     loop {
-        let fresh = !cut.join("config.toml").exists();
-        let args: Vec<&str> = if fresh {
-            vec![
-                "train", "--config", c, "--runs", r, "--name", "cut", "--quiet",
-            ]
-        } else {
-            vec!["train", "--resume", &cut_s, "--quiet"]
-        };
+        let args = vec![
+            "train",
+            "--resume",
+            &cut_s,
+            "--quiet",
+            "--episodes",
+            &total_s,
+        ];
         let mut child = spawn(&args);
         // random points: anywhere in a run, checkpoint writes included
         let limit = Duration::from_millis(20 + rng.below(300));
@@ -112,11 +185,16 @@ fn killed_and_resumed_equals_uninterrupted(cfg: &Path, seed: u64) -> usize {
                     .read_to_string(&mut err)
                     .unwrap();
                 assert!(status.success(), "{args:?}: {err}");
+                resumes.extend(resumed_from(&err));
                 break;
             }
             None => {
                 child.kill().unwrap();
                 child.wait().unwrap();
+                let mut err = String::new();
+                use std::io::Read;
+                let _ = child.stderr.take().unwrap().read_to_string(&mut err);
+                resumes.extend(resumed_from(&err));
                 kills += 1;
             }
         }
@@ -128,6 +206,25 @@ fn killed_and_resumed_equals_uninterrupted(cfg: &Path, seed: u64) -> usize {
         cfg.display(),
         t0.elapsed().as_secs_f64()
     );
+    let (full, resumed) = (final_state(&runs.path().join("full")), final_state(&cut));
+    assert!(
+        full.0 == resumed.0,
+        "{}: final networks differ",
+        cfg.display()
+    );
+    assert!(
+        full.1 == resumed.1,
+        "{}: optimiser states differ",
+        cfg.display()
+    );
+    let half: usize = half.parse().unwrap();
+    assert_eq!(
+        resumes.first(),
+        Some(&half),
+        "{}: {resumes:?}",
+        cfg.display()
+    );
+    assert!(resumes.iter().all(|&e| e >= half), "{resumes:?}");
     eprintln!("{}: {kills} kills, resumed runs equal", cfg.display());
     kills
 }
@@ -139,12 +236,25 @@ fn sigkill_at_random_points_then_resume_reproduces_the_run() {
     for (k, (file, extra)) in [
         ("maddpg.toml", ""),
         ("ea.toml", "[algo.ea]\ntimes = 2\n"),
-        ("per.toml", "[algo.per]\nenabled = true\n"),
+        (
+            "per.toml",
+            "[algo.per]\nenabled = true\nanneal_episodes = 120\n",
+        ),
+        ("matd3.toml", "[algo.ea]\ntimes = 1\n"),
+        ("world.toml", "[teams.prey.ea]\ntimes = 2\n"),
     ]
     .into_iter()
     .enumerate()
     {
-        let cfg = resume_config(dir.path(), file, extra, 120);
+        let cfg = match file {
+            "world.toml" => world_resume_config(dir.path(), file, extra, 60),
+            "matd3.toml" => {
+                let base = std::fs::read_to_string(root().join("configs/smoke.toml")).unwrap();
+                let base = base.replace("kind = \"maddpg\"", "kind = \"matd3\"");
+                resume_config_of(&base, dir.path(), file, extra, 120)
+            }
+            _ => resume_config(dir.path(), file, extra, 120),
+        };
         total += killed_and_resumed_equals_uninterrupted(&cfg, 40 + k as u64);
     }
     assert!(
