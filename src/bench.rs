@@ -5,10 +5,11 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
+use crate::Error;
 use crate::algo::per::{PerConfig, Prioritized};
 use crate::buffer::{Layout, Minibatch, ReplayBuffer};
 use crate::checkpoint;
-use crate::config::RunConfig;
+use crate::config::{Resolved, RunConfig};
 use crate::rng::Pcg64;
 use crate::train::{Diverged, Trainer};
 
@@ -158,7 +159,9 @@ fn random_actions(rng: &mut Pcg64, dims: &[usize], out: &mut [f32]) {
 }
 
 /// Run every measurement for `cfg`.
-pub fn bench(cfg: &RunConfig, label: &str, sizes: &BenchSizes) -> Result<BenchReport, Diverged> {
+pub fn bench(run: &Resolved, label: &str, sizes: &BenchSizes) -> Result<BenchReport, Error> {
+    let diverged = |d: Diverged| Error::Diverged(format!("{label}: {d}"));
+    let cfg = &run.cfg;
     let mut rng = Pcg64::from_seed_u64(cfg.seed);
     let mut env = cfg.env.make(cfg.seed);
     let dims = env.spec().act_dims.clone();
@@ -185,7 +188,7 @@ pub fn bench(cfg: &RunConfig, label: &str, sizes: &BenchSizes) -> Result<BenchRe
         env_rates.push(sizes.env_steps as f64 / t.elapsed().as_secs_f64());
     }
 
-    let mut tr = Trainer::new(cfg);
+    let mut tr = Trainer::new(run);
     // acting: actors + env, no learning
     let mut act_rates = Vec::new();
     let mut actions = vec![0.0f32; width];
@@ -206,24 +209,25 @@ pub fn bench(cfg: &RunConfig, label: &str, sizes: &BenchSizes) -> Result<BenchRe
 
     // warm the buffer, then time update rounds
     warm_up(&mut tr, &mut rng);
-    tr.update_round()?; // first round allocates optimiser state
+    tr.update_round().map_err(diverged)?; // first round allocates optimiser state
     let mut round_ms = Vec::new();
     for _ in 0..sizes.repeats {
         let t = Instant::now();
         for _ in 0..sizes.update_rounds {
-            tr.update_round()?;
+            tr.update_round().map_err(diverged)?;
         }
         round_ms.push(1000.0 * t.elapsed().as_secs_f64() / sizes.update_rounds as f64);
     }
-    let per_1000 = training_speed(&mut tr, sizes)?;
+    let per_1000 = training_speed(&mut tr, sizes).map_err(diverged)?;
     drop(tr);
     let mut ea_cfg = cfg.clone();
     ea_cfg.algo.ea.times = 3;
-    let mut ea = Trainer::new(&ea_cfg);
+    let ea_run = ea_cfg.resolve(&format!("{label} with algo.ea.times = 3"))?;
+    let mut ea = Trainer::new(&ea_run);
     warm_up(&mut ea, &mut rng);
-    let ea_per_1000 = training_speed(&mut ea, sizes)?;
+    let ea_per_1000 = training_speed(&mut ea, sizes).map_err(diverged)?;
     drop(ea);
-    let (uniform_us, per_us) = sampling_speed(cfg, sizes);
+    let (uniform_us, per_us) = sampling_speed(run, sizes);
     Ok(BenchReport {
         config: label.to_string(),
         device: cfg.device.to_string(),
@@ -286,8 +290,9 @@ impl ProfileReport {
 
 /// Time every phase of `rounds` update rounds of a warm trainer, after timing the same number
 /// unprofiled.
-pub fn profile(cfg: &RunConfig, label: &str, rounds: usize) -> Result<ProfileReport, Diverged> {
-    let mut tr = Trainer::new(cfg);
+pub fn profile(run: &Resolved, label: &str, rounds: usize) -> Result<ProfileReport, Diverged> {
+    let cfg = &run.cfg;
+    let mut tr = Trainer::new(run);
     warm_up(&mut tr, &mut Pcg64::from_seed_u64(cfg.seed));
     tr.update_round()?; // first round allocates optimiser state
     let mut plain = Vec::new();
@@ -439,14 +444,18 @@ fn training_speed(tr: &mut Trainer, sizes: &BenchSizes) -> Result<Stat, Diverged
 
 /// Cost of one checkpoint whose buffer segment holds `n` new transitions (and of resuming
 /// from it): `n` synthetic transitions are pushed into a trainer, then saved and restored.
-pub fn checkpoint_cost(cfg: &RunConfig, n: usize, repeats: usize) -> CheckpointCost {
-    let mut c = cfg.clone();
-    c.algo.buffer_capacity = c.algo.buffer_capacity.max(n);
-    c.train.save_buffer = true;
+/// (The buffer's capacity and `save_buffer` are raised on a copy of `run`: neither enters the
+/// environment spec or the learners.)
+pub fn checkpoint_cost(run: &Resolved, n: usize, repeats: usize) -> CheckpointCost {
+    let cfg = &run.cfg;
+    let mut big = run.clone();
+    big.cfg.algo.buffer_capacity = big.cfg.algo.buffer_capacity.max(n);
+    big.cfg.train.save_buffer = true;
+    let c = &big.cfg;
     let mut rng = Pcg64::from_seed_u64(cfg.seed);
     let (mut save_ms, mut restore_ms, mut bytes) = (Vec::new(), Vec::new(), 0);
     for r in 0..repeats {
-        let mut tr = Trainer::new(&c);
+        let mut tr = Trainer::new(&big);
         let l = tr.buffer.layout().clone();
         let obs: Vec<f64> = (0..l.total_obs).map(|_| rng.next_double()).collect();
         let act: Vec<f32> = (0..l.total_act).map(|_| rng.next_f32()).collect();
@@ -466,7 +475,7 @@ pub fn checkpoint_cost(cfg: &RunConfig, n: usize, repeats: usize) -> CheckpointC
             bytes = dir_bytes(&root);
             let t = Instant::now();
             let ok = checkpoint::verify(&dir, &c.setup())
-                .and_then(|v| Trainer::new(&c).restore(&v, &root));
+                .and_then(|v| Trainer::new(&big).restore(&v, &root));
             if ok.is_ok() {
                 restore_ms.push(1000.0 * t.elapsed().as_secs_f64());
             }
@@ -496,9 +505,9 @@ fn dir_bytes(dir: &std::path::Path) -> u64 {
 }
 
 /// Microseconds per minibatch (indices + gather) from a full buffer: uniform vs. PER.
-fn sampling_speed(cfg: &RunConfig, sizes: &BenchSizes) -> (Stat, Stat) {
-    let env = cfg.env.make(cfg.seed);
-    let layout = Layout::new(env.spec());
+fn sampling_speed(run: &Resolved, sizes: &BenchSizes) -> (Stat, Stat) {
+    let cfg = &run.cfg;
+    let layout = Layout::new(&run.spec);
     let n = layout.n_agents();
     let mut buf = ReplayBuffer::new(layout.clone(), sizes.sample_slots);
     let per_cfg = PerConfig {

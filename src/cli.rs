@@ -20,242 +20,274 @@ pub struct Cli {
 #[derive(Subcommand, Debug)]
 pub enum Command {
     /// Train from a config; writes runs/<name>/{config.toml, metrics.csv, checkpoints/, summary.json}.
-    Train {
-        /// Experiment config (TOML). Not needed with --resume.
-        #[arg(long, required_unless_present = "resume")]
-        config: Option<PathBuf>,
-        /// Override the config's seed (not with --resume: a resumed run keeps its seed).
-        #[arg(long)]
-        seed: Option<u64>,
-        /// Override the number of training episodes.
-        #[arg(long)]
-        episodes: Option<usize>,
-        /// Override the device: ndarray, flex, wgpu, cuda or cuda:N (GPUs need a build with
-        /// the cargo feature of that name).
-        #[arg(long)]
-        device: Option<DeviceKind>,
-        /// Override the run name.
-        #[arg(long)]
-        name: Option<String>,
-        /// Override the number of compute threads.
-        #[arg(long)]
-        threads: Option<usize>,
-        /// Folder that holds the runs.
-        #[arg(long, default_value = "runs")]
-        runs: PathBuf,
-        /// Continue runs/<name> from its latest checkpoint (its config.toml is used).
-        #[arg(long, conflicts_with_all = ["config", "name"])]
-        resume: Option<PathBuf>,
-        /// Replace an existing run of the same name.
-        #[arg(long)]
-        force: bool,
-        /// No progress bar.
-        #[arg(long)]
-        quiet: bool,
-        /// Override one config value (dotted key, TOML value), e.g. `--set algo.ea.times=3`;
-        /// repeatable.
-        #[arg(long = "set", value_name = "KEY=VALUE", conflicts_with = "resume")]
-        set: Vec<String>,
-    },
+    Train(TrainArgs),
     /// Evaluate a run's checkpoint without training and print its metrics.
-    Eval {
-        #[command(flatten)]
-        who: PolicyArgs,
-        /// Evaluation episodes.
-        #[arg(long, default_value_t = 100)]
-        episodes: usize,
-        /// Compute threads.
-        #[arg(long, default_value_t = 1)]
-        threads: usize,
-        /// Print JSON instead of a table.
-        #[arg(long)]
-        json: bool,
-    },
+    Eval(EvalArgs),
     /// Draw evaluation episodes as an animated GIF and/or PNG frames.
-    Render {
-        #[command(flatten)]
-        who: PolicyArgs,
-        /// Episodes to draw.
-        #[arg(long, default_value_t = 1)]
-        episodes: usize,
-        /// The animated GIF to write.
-        #[arg(long, required_unless_present = "frames")]
-        out: Option<PathBuf>,
-        /// Also (or instead) write one PNG per state into this folder (new or empty).
-        #[arg(long)]
-        frames: Option<PathBuf>,
-        /// Replace the GIF, and frame files of the same names, if they exist.
-        #[arg(long)]
-        force: bool,
-        /// Side of the square image in pixels.
-        #[arg(long, default_value_t = 480)]
-        size: u32,
-        /// GIF delay between frames, in milliseconds.
-        #[arg(long, default_value_t = 100)]
-        delay_ms: u32,
-    },
+    Render(RenderArgs),
     /// Replay golden MPE traces and compare every number.
-    Conformance {
-        /// Trace files (JSON, schema 1).
-        #[arg(required = true)]
-        files: Vec<PathBuf>,
-    },
+    Conformance(ConformanceArgs),
     /// Results tables: runs grouped by config, each metric's mean ± std and 95% CI over seeds
     /// in the final window, wall time, and time to a baseline's final reward.
-    Report {
-        #[command(flatten)]
-        runs: RunsArgs,
-        /// The final window: the last N episodes of each run (default: the last 25%).
-        #[arg(long)]
-        window: Option<usize>,
-        /// The final window as a fraction of each run's episodes.
-        #[arg(long, default_value_t = 0.25, conflicts_with = "window")]
-        window_frac: f64,
-        /// End the window at this episode instead of each run's last row.
-        #[arg(long)]
-        at: Option<usize>,
-        /// Confidence interval over seeds.
-        #[arg(long, value_enum, default_value = "t")]
-        ci: crate::report::CiMethod,
-        /// Baseline group of the time-to-target table (a group's name, or the one ending in
-        /// `-<it>`; default maddpg when there is one).
-        #[arg(long)]
-        baseline: Option<String>,
-        /// Metric of the time-to-target table.
-        #[arg(long, default_value = "reward")]
-        metric: String,
-        /// The target metric is better when lower (distance, collisions).
-        #[arg(long)]
-        minimize: bool,
-        /// Trailing moving average, in episodes, of the mean curve for time-to-target.
-        #[arg(long, default_value_t = 1000)]
-        smooth: usize,
-        /// Also write the table as CSV (one line per group and metric) to this file.
-        #[arg(long)]
-        csv: Option<PathBuf>,
-        /// Replace the --csv file if it exists.
-        #[arg(long, requires = "csv")]
-        force: bool,
-    },
+    Report(ReportArgs),
     /// Learning curves of run groups (mean over seeds and a quantile band) against episodes
     /// and wall-clock seconds, one row per metric, as PNG or SVG.
-    Plot {
-        #[command(flatten)]
-        runs: RunsArgs,
-        /// The figure: a .png or .svg file.
-        #[arg(long)]
-        out: PathBuf,
-        /// Replace the figure if the file exists.
-        #[arg(long)]
-        force: bool,
-        /// Metric to draw (repeatable; default: every metric of the scenario).
-        #[arg(long)]
-        metric: Vec<String>,
-        /// X axis: episodes, wall-clock seconds, or both side by side.
-        #[arg(long, value_enum, default_value = "both")]
-        x: crate::plot::XAxis,
-        /// Band over seeds: 25–75% quantiles, min–max, or none.
-        #[arg(long, value_enum, default_value = "iqr")]
-        band: crate::plot::Band,
-        /// Figure title (default: the scenario, seeds and band).
-        #[arg(long)]
-        title: Option<String>,
-        /// Width of one panel in pixels.
-        #[arg(long, default_value_t = 640)]
-        panel_width: u32,
-        /// Height of one panel in pixels.
-        #[arg(long, default_value_t = 380)]
-        panel_height: u32,
-    },
+    Plot(PlotArgs),
     /// Train an experiment file's grid (configs × overrides × seeds), `--jobs` runs at a time;
     /// finished runs are skipped, interrupted ones resumed. Or emit it for Slurm / GNU parallel.
-    Sweep {
-        /// Experiment file (TOML; see configs/experiments/).
-        file: PathBuf,
-        /// Put the runs in this folder instead of the file's `runs`.
-        #[arg(long)]
-        runs: Option<PathBuf>,
-        /// Train this many episodes per run instead of the file's.
-        #[arg(long)]
-        episodes: Option<usize>,
-        /// Keep only the first N seeds of the file.
-        #[arg(long)]
-        seeds: Option<usize>,
-        /// Train every run on this device instead of the file's or the configs'.
-        #[arg(long)]
-        device: Option<DeviceKind>,
-        /// Runs trained at once (default: cores / threads per run).
-        #[arg(long)]
-        jobs: Option<usize>,
-        /// Train only the runs whose name contains this text (repeatable).
-        #[arg(long)]
-        only: Vec<String>,
-        /// Run only cell K of the grid in this process (what each job of --emit runs).
-        #[arg(long, conflicts_with_all = ["emit", "list"])]
-        cell: Option<usize>,
-        /// Print the grid's cells and where each stands, and train nothing.
-        #[arg(long, conflicts_with = "emit")]
-        list: bool,
-        /// Write a Slurm job-array script or a GNU parallel job list instead of training.
-        #[arg(long, value_enum)]
-        emit: Option<Emit>,
-        /// Write the emitted script to this file instead of stdout.
-        #[arg(long, requires = "emit")]
-        out: Option<PathBuf>,
-        /// Replace the --out file if it exists.
-        #[arg(long, requires = "out")]
-        force: bool,
-        /// Slurm: CPUs per array task (default: threads per run).
-        #[arg(long)]
-        cpus_per_task: Option<usize>,
-        /// Slurm: memory per array task.
-        #[arg(long, default_value = "4G")]
-        mem: String,
-        /// Slurm: time limit per array task.
-        #[arg(long, default_value = "24:00:00")]
-        time: String,
-        /// Slurm: partition.
-        #[arg(long)]
-        partition: Option<String>,
-        /// Slurm: at most this many array tasks at once.
-        #[arg(long)]
-        max_parallel: Option<usize>,
-        /// No progress bars (one line per started / finished run instead).
-        #[arg(long)]
-        quiet: bool,
-    },
+    Sweep(SweepArgs),
     /// Measure simulator, acting, update and training speed.
-    Bench {
-        /// Config to measure.
-        #[arg(long, default_value = "configs/spread/maddpg.toml")]
-        config: PathBuf,
-        /// Override the device: ndarray, flex, wgpu, cuda or cuda:N (GPUs need a build with
-        /// the cargo feature of that name).
-        #[arg(long)]
-        device: Option<DeviceKind>,
-        /// Override the number of compute threads.
-        #[arg(long)]
-        threads: Option<usize>,
-        /// Repeats per measurement (the median is reported).
-        #[arg(long, default_value_t = 5)]
-        repeats: usize,
-        /// Measure only a checkpoint (write, verify + resume, size) at 10^5 and 10^6 new
-        /// transitions.
-        #[arg(long)]
-        checkpoint: bool,
-        /// Measure only where an update round's time goes: time per phase (sample + gather,
-        /// upload, target actions, target Q, critic and actor forward / backward / step,
-        /// read-back, polyak) over this many rounds.
-        #[arg(long, value_name = "ROUNDS", num_args = 0..=1, default_missing_value = "50", conflicts_with = "checkpoint")]
-        profile: Option<usize>,
-        /// Small measurements (10^5 env steps, 100 acting steps, 3 update rounds, 8 training
-        /// episodes): seconds, where every op is slow (a software GPU).
-        #[arg(long)]
-        quick: bool,
-        /// Print JSON instead of a table.
-        #[arg(long)]
-        json: bool,
-    },
+    Bench(BenchArgs),
+}
+
+/// `eamarl train`'s flags.
+#[derive(clap::Args, Debug)]
+pub struct TrainArgs {
+    /// Experiment config (TOML). Not needed with --resume.
+    #[arg(long, required_unless_present = "resume")]
+    pub config: Option<PathBuf>,
+    /// Override the config's seed (not with --resume: a resumed run keeps its seed).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Override the number of training episodes.
+    #[arg(long)]
+    pub episodes: Option<usize>,
+    /// Override the device: ndarray, flex, wgpu, cuda or cuda:N (GPUs need a build with
+    /// the cargo feature of that name).
+    #[arg(long)]
+    pub device: Option<DeviceKind>,
+    /// Override the run name.
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Override the number of compute threads.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Folder that holds the runs.
+    #[arg(long, default_value = "runs")]
+    pub runs: PathBuf,
+    /// Continue runs/<name> from its latest checkpoint (its config.toml is used).
+    #[arg(long, conflicts_with_all = ["config", "name"])]
+    pub resume: Option<PathBuf>,
+    /// Replace an existing run of the same name.
+    #[arg(long)]
+    pub force: bool,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Override one config value (dotted key, TOML value), e.g. `--set algo.ea.times=3`;
+    /// repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE", conflicts_with = "resume")]
+    pub set: Vec<String>,
+}
+
+/// `eamarl eval`'s flags.
+#[derive(clap::Args, Debug)]
+pub struct EvalArgs {
+    #[command(flatten)]
+    pub who: PolicyArgs,
+    /// Evaluation episodes.
+    #[arg(long, default_value_t = 100, value_parser = count(1, usize::MAX))]
+    pub episodes: usize,
+    /// Compute threads.
+    #[arg(long, default_value_t = 1, value_parser = count(1, 256))]
+    pub threads: usize,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `eamarl render`'s flags.
+#[derive(clap::Args, Debug)]
+pub struct RenderArgs {
+    #[command(flatten)]
+    pub who: PolicyArgs,
+    /// Episodes to draw (1 to 1000).
+    #[arg(long, default_value_t = 1, value_parser = count(1, 1000))]
+    pub episodes: usize,
+    /// The animated GIF to write.
+    #[arg(long, required_unless_present = "frames")]
+    pub out: Option<PathBuf>,
+    /// Also (or instead) write one PNG per state into this folder (new or empty).
+    #[arg(long)]
+    pub frames: Option<PathBuf>,
+    /// Replace the GIF, and frame files of the same names, if they exist.
+    #[arg(long)]
+    pub force: bool,
+    /// Side of the square image in pixels (64 to 4096).
+    #[arg(long, default_value_t = 480, value_parser = clap::value_parser!(u32).range(64..=4096))]
+    pub size: u32,
+    /// GIF delay between frames, in milliseconds.
+    #[arg(long, default_value_t = 100)]
+    pub delay_ms: u32,
+}
+
+/// `eamarl conformance`'s flags.
+#[derive(clap::Args, Debug)]
+pub struct ConformanceArgs {
+    /// Trace files (JSON, schema 1).
+    #[arg(required = true)]
+    pub files: Vec<PathBuf>,
+}
+
+/// `eamarl report`'s flags.
+#[derive(clap::Args, Debug)]
+pub struct ReportArgs {
+    #[command(flatten)]
+    pub runs: RunsArgs,
+    /// The final window: the last N episodes of each run (default: the last 25%).
+    #[arg(long, value_parser = count(1, usize::MAX))]
+    pub window: Option<usize>,
+    /// The final window as a fraction of each run's episodes, in (0, 1].
+    #[arg(long, default_value_t = 0.25, conflicts_with = "window", value_parser = fraction)]
+    pub window_frac: f64,
+    /// End the window at this episode instead of each run's last row.
+    #[arg(long)]
+    pub at: Option<usize>,
+    /// Confidence interval over seeds.
+    #[arg(long, value_enum, default_value = "t")]
+    pub ci: crate::report::CiMethod,
+    /// Baseline group of the time-to-target table (a group's name, or the one ending in
+    /// `-<it>`; default maddpg when there is one).
+    #[arg(long)]
+    pub baseline: Option<String>,
+    /// Metric of the time-to-target table.
+    #[arg(long, default_value = "reward")]
+    pub metric: String,
+    /// The target metric is better when lower (distance, collisions).
+    #[arg(long)]
+    pub minimize: bool,
+    /// Trailing moving average, in episodes, of the mean curve for time-to-target.
+    #[arg(long, default_value_t = 1000)]
+    pub smooth: usize,
+    /// Also write the table as CSV (one line per group and metric) to this file.
+    #[arg(long)]
+    pub csv: Option<PathBuf>,
+    /// Replace the --csv file if it exists.
+    #[arg(long, requires = "csv")]
+    pub force: bool,
+}
+
+/// `eamarl plot`'s flags.
+#[derive(clap::Args, Debug)]
+pub struct PlotArgs {
+    #[command(flatten)]
+    pub runs: RunsArgs,
+    /// The figure: a .png or .svg file.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Replace the figure if the file exists.
+    #[arg(long)]
+    pub force: bool,
+    /// Metric to draw (repeatable; default: every metric of the scenario).
+    #[arg(long)]
+    pub metric: Vec<String>,
+    /// X axis: episodes, wall-clock seconds, or both side by side.
+    #[arg(long, value_enum, default_value = "both")]
+    pub x: crate::plot::XAxis,
+    /// Band over seeds: 25–75% quantiles, min–max, or none.
+    #[arg(long, value_enum, default_value = "iqr")]
+    pub band: crate::plot::Band,
+    /// Figure title (default: the scenario, seeds and band).
+    #[arg(long)]
+    pub title: Option<String>,
+    /// Width of one panel in pixels (100 to 4000).
+    #[arg(long, default_value_t = 640, value_parser = clap::value_parser!(u32).range(100..=4000))]
+    pub panel_width: u32,
+    /// Height of one panel in pixels (100 to 4000).
+    #[arg(long, default_value_t = 380, value_parser = clap::value_parser!(u32).range(100..=4000))]
+    pub panel_height: u32,
+}
+
+/// `eamarl sweep`'s flags.
+#[derive(clap::Args, Debug)]
+pub struct SweepArgs {
+    /// Experiment file (TOML; see configs/experiments/).
+    pub file: PathBuf,
+    /// Put the runs in this folder instead of the file's `runs`.
+    #[arg(long)]
+    pub runs: Option<PathBuf>,
+    /// Train this many episodes per run instead of the file's.
+    #[arg(long)]
+    pub episodes: Option<usize>,
+    /// Keep only the first N seeds of the file.
+    #[arg(long)]
+    pub seeds: Option<usize>,
+    /// Train every run on this device instead of the file's or the configs'.
+    #[arg(long)]
+    pub device: Option<DeviceKind>,
+    /// Runs trained at once (default: cores / threads per run).
+    #[arg(long, value_parser = count(1, 4096))]
+    pub jobs: Option<usize>,
+    /// Train only the runs whose name contains this text (repeatable).
+    #[arg(long)]
+    pub only: Vec<String>,
+    /// Run only cell K of the grid in this process (what each job of --emit runs).
+    #[arg(long, conflicts_with_all = ["emit", "list"])]
+    pub cell: Option<usize>,
+    /// Print the grid's cells and where each stands, and train nothing.
+    #[arg(long, conflicts_with = "emit")]
+    pub list: bool,
+    /// Write a Slurm job-array script or a GNU parallel job list instead of training.
+    #[arg(long, value_enum)]
+    pub emit: Option<Emit>,
+    /// Write the emitted script to this file instead of stdout.
+    #[arg(long, requires = "emit")]
+    pub out: Option<PathBuf>,
+    /// Replace the --out file if it exists.
+    #[arg(long, requires = "out")]
+    pub force: bool,
+    /// Slurm: CPUs per array task (default: threads per run).
+    #[arg(long)]
+    pub cpus_per_task: Option<usize>,
+    /// Slurm: memory per array task.
+    #[arg(long, default_value = "4G")]
+    pub mem: String,
+    /// Slurm: time limit per array task.
+    #[arg(long, default_value = "24:00:00")]
+    pub time: String,
+    /// Slurm: partition.
+    #[arg(long)]
+    pub partition: Option<String>,
+    /// Slurm: at most this many array tasks at once.
+    #[arg(long)]
+    pub max_parallel: Option<usize>,
+    /// No progress bars (one line per started / finished run instead).
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// `eamarl bench`'s flags.
+#[derive(clap::Args, Debug)]
+pub struct BenchArgs {
+    /// Config to measure.
+    #[arg(long, default_value = "configs/spread/maddpg.toml")]
+    pub config: PathBuf,
+    /// Override the device: ndarray, flex, wgpu, cuda or cuda:N (GPUs need a build with
+    /// the cargo feature of that name).
+    #[arg(long)]
+    pub device: Option<DeviceKind>,
+    /// Override the number of compute threads.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Repeats per measurement (the median is reported).
+    #[arg(long, default_value_t = 5, value_parser = count(1, 10_000))]
+    pub repeats: usize,
+    /// Measure only a checkpoint (write, verify + resume, size) at 10^5 and 10^6 new
+    /// transitions.
+    #[arg(long)]
+    pub checkpoint: bool,
+    /// Measure only where an update round's time goes: time per phase (sample + gather,
+    /// upload, target actions, target Q, critic and actor forward / backward / step,
+    /// read-back, polyak) over this many rounds.
+    #[arg(long, value_name = "ROUNDS", num_args = 0..=1, default_missing_value = "50", conflicts_with = "checkpoint", value_parser = count(1, 100_000))]
+    pub profile: Option<usize>,
+    /// Small measurements (10^5 env steps, 100 acting steps, 3 update rounds, 8 training
+    /// episodes): seconds, where every op is slow (a software GPU).
+    #[arg(long)]
+    pub quick: bool,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// What `eamarl sweep --emit` writes.
@@ -358,16 +390,46 @@ impl PolicyArgs {
         }
     }
 
-    /// The config of the run, or the given one.
-    pub fn config(&self) -> Result<crate::config::RunConfig, crate::Error> {
-        let mut cfg = match (&self.run, &self.config) {
-            (Some(r), _) => crate::config::RunConfig::load(&r.join("config.toml"))?,
-            (None, Some(c)) => crate::config::RunConfig::load(c)?,
+    /// The run's configuration, or the given config's, resolved with `--device`.
+    pub fn resolve(&self) -> Result<crate::config::Resolved, crate::Error> {
+        use crate::config::{Flags, Source};
+        let source = match (&self.run, &self.config) {
+            (Some(r), _) => Source::Run(r),
+            (None, Some(c)) => Source::File { path: c, set: &[] },
             (None, None) => return Err(crate::Error::Usage("needs --run or --config".into())),
         };
-        if let Some(d) = self.device {
-            cfg.device = d;
+        let flags = Flags {
+            device: self.device,
+            ..Default::default()
+        };
+        Ok(crate::config::resolve(source, &flags)?)
+    }
+}
+
+/// A clap value parser for a whole number in `lo..=hi`.
+fn count(lo: usize, hi: usize) -> impl Fn(&str) -> Result<usize, String> + Clone {
+    move |s: &str| {
+        let n: usize = s
+            .parse()
+            .map_err(|e| format!("{s:?} is not a whole number: {e}"))?;
+        if (lo..=hi).contains(&n) {
+            Ok(n)
+        } else if hi == usize::MAX {
+            Err(format!("{n} is less than {lo}"))
+        } else {
+            Err(format!("{n} is outside {lo}..={hi}"))
         }
-        Ok(cfg)
+    }
+}
+
+/// A clap value parser for a fraction in (0, 1].
+fn fraction(s: &str) -> Result<f64, String> {
+    let f: f64 = s
+        .parse()
+        .map_err(|e| format!("{s:?} is not a number: {e}"))?;
+    if f > 0.0 && f <= 1.0 {
+        Ok(f)
+    } else {
+        Err(format!("{f} is outside (0, 1]"))
     }
 }

@@ -1,7 +1,9 @@
-//! Experiment configuration: TOML files → a validated [`RunConfig`].
+//! Experiment configuration: TOML files → [`RunConfig`] → one validated [`Resolved`] run.
 //!
-//! Precedence: CLI flags > file > defaults. Unknown keys, wrong types and impossible values
-//! are errors that name the file and the key.
+//! Precedence: CLI flags > `--set` > file > defaults, applied by [`resolve`], the one place a
+//! run's configuration is validated and its environment spec and per-agent learner table are
+//! built; train, eval, render, bench and sweep borrow what it returns. Unknown keys, wrong types
+//! and impossible values are errors that name the file and the key.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -303,6 +305,88 @@ pub struct TeamConfig {
     pub per: Option<PerConfig>,
 }
 
+/// A run's configuration, validated, with what is built from it once: the environment's spec
+/// and every agent's learner. Made by [`resolve`] (or [`RunConfig::resolve`]); train, eval,
+/// render, bench and sweep borrow it.
+#[derive(Clone, Debug)]
+pub struct Resolved {
+    pub cfg: RunConfig,
+    pub spec: EnvSpec,
+    /// One learner per agent, in agent order.
+    pub learners: Vec<Learner>,
+}
+
+/// Where a run's configuration comes from.
+pub enum Source<'a> {
+    /// A config file and `--set` overrides (dotted key, TOML value): a new run.
+    File {
+        path: &'a Path,
+        set: &'a [(String, toml::Value)],
+    },
+    /// An existing run folder's `config.toml`: the run goes on, under the folder's name.
+    Run(&'a Path),
+}
+
+/// The command-line flags that override a config (`None`: keep the config's).
+#[derive(Clone, Debug, Default)]
+pub struct Flags {
+    pub seed: Option<u64>,
+    pub episodes: Option<usize>,
+    pub device: Option<DeviceKind>,
+    pub name: Option<String>,
+    pub threads: Option<usize>,
+}
+
+/// file → `--set` → flags → one validated run: the only place a run's configuration is put
+/// together. A new run (`Source::File`) fixes PER's β schedule at its episodes
+/// ([`RunConfig::fix_anneal`]); a resumed one keeps its folder's config as it was written.
+pub fn resolve(source: Source<'_>, flags: &Flags) -> Result<Resolved, ConfigError> {
+    let mut cfg = match source {
+        Source::File { path, set } => RunConfig::load_with(path, set)?,
+        Source::Run(dir) => {
+            let mut cfg = RunConfig::load(&dir.join("config.toml"))?;
+            // the folder is the run, whatever name its config carries
+            if let Some(name) = dir.file_name() {
+                cfg.name = name.to_string_lossy().to_string();
+            }
+            cfg
+        }
+    };
+    let Flags {
+        seed,
+        episodes,
+        device,
+        name,
+        threads,
+    } = flags.clone();
+    cfg.seed = seed.unwrap_or(cfg.seed);
+    cfg.train.episodes = episodes.unwrap_or(cfg.train.episodes);
+    cfg.device = device.unwrap_or(cfg.device);
+    cfg.name = name.unwrap_or(cfg.name);
+    cfg.threads = threads.unwrap_or(cfg.threads);
+    let file = match source {
+        Source::File { path, .. } => path.display().to_string(),
+        Source::Run(dir) => dir.join("config.toml").display().to_string(),
+    };
+    if matches!(source, Source::File { .. }) {
+        cfg.fix_anneal();
+    }
+    let given = [
+        (seed.is_some(), "--seed"),
+        (episodes.is_some(), "--episodes"),
+        (device.is_some(), "--device"),
+        (flags.name.is_some(), "--name"),
+        (threads.is_some(), "--threads"),
+    ];
+    let flagged: Vec<&str> = given.iter().filter(|g| g.0).map(|g| g.1).collect();
+    let source = if flagged.is_empty() {
+        file
+    } else {
+        format!("{file} with {}", flagged.join(" "))
+    };
+    cfg.resolve(&source)
+}
+
 /// One agent's learner, from `[algo]` and its team's section: the table the trainer is built
 /// from (the update reads it as data).
 #[derive(Clone, Debug, PartialEq)]
@@ -419,8 +503,9 @@ fn key_at(text: &str, offset: usize) -> String {
 }
 
 impl RunConfig {
-    /// Parse TOML text; `file` names the source in errors.
-    pub fn from_toml(text: &str, file: &str) -> Result<Self, ConfigError> {
+    /// Parse TOML text (types and unknown keys checked, values not yet); `file` names the
+    /// source in errors.
+    pub fn parse(text: &str, file: &str) -> Result<Self, ConfigError> {
         let cfg: RunConfig = toml::from_str(text).map_err(|e| {
             let (key, line) = match e.span() {
                 Some(span) => (key_at(text, span.start), line_of(text, span.start)),
@@ -437,18 +522,23 @@ impl RunConfig {
                 },
             }
         })?;
-        cfg.validate(file)?;
         Ok(cfg)
     }
 
-    /// Read and validate a config file.
+    /// [`RunConfig::parse`], then the checks a run makes ([`RunConfig::resolve`]): a complete
+    /// file, valid as it stands.
+    pub fn from_toml(text: &str, file: &str) -> Result<Self, ConfigError> {
+        Ok(Self::parse(text, file)?.resolve(file)?.cfg)
+    }
+
+    /// Read a config file (parsed, not yet validated: see [`resolve`]).
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
             file: path.display().to_string(),
             key: "(file)".into(),
             message: format!("cannot read: {e}"),
         })?;
-        Self::from_toml(&text, &path.display().to_string())
+        Self::parse(&text, &path.display().to_string())
     }
 
     /// Read a config file and apply `overrides` (dotted key, TOML value) on top of it, as if
@@ -481,15 +571,17 @@ impl RunConfig {
             source += &format!(" with {key} = {value}");
         }
         let text = toml::to_string(&table).expect("a TOML table always serialises");
-        Self::from_toml(&text, &source)
+        Self::parse(&text, &source)
     }
 
     pub fn to_toml(&self) -> String {
         toml::to_string_pretty(self).expect("a RunConfig always serialises")
     }
 
-    /// Check every value that could make the run impossible or meaningless.
-    pub fn validate(&self, file: &str) -> Result<(), ConfigError> {
+    /// Check every value that could make the run impossible or meaningless, and build what
+    /// the run is made from: its environment spec and every agent's learner. Errors name
+    /// `file` (the config's source) and the key.
+    pub fn resolve(self, file: &str) -> Result<Resolved, ConfigError> {
         let err = |key: &str, message: String| {
             Err(ConfigError {
                 file: file.to_string(),
@@ -781,13 +873,11 @@ impl RunConfig {
                 "must be at least 1 (leave it unset to keep all)".into(),
             );
         }
-        Ok(())
-    }
-
-    /// Every agent's learner, in agent order (the config must be valid).
-    pub fn learners(&self, spec: &EnvSpec) -> Vec<Learner> {
-        self.learners_of(spec, "config")
-            .expect("learners of a validated config")
+        Ok(Resolved {
+            spec,
+            learners,
+            cfg: self,
+        })
     }
 
     /// Build and check every agent's learner; errors name `file` and the key.

@@ -9,7 +9,7 @@ use crate::Error;
 use crate::algo::Learners;
 use crate::buffer::Layout;
 use crate::checkpoint;
-use crate::config::RunConfig;
+use crate::config::Resolved;
 use crate::env::{Env, EpisodeMetrics};
 use crate::metrics::{MetricValue, mean_std};
 use crate::rng::Pcg64;
@@ -102,14 +102,14 @@ pub struct Episodes {
 
 /// Evaluate `e.policy` on `cfg`: the checkpoint `e.checkpoint` of the run in `run_dir` for
 /// [`Policy::Trained`] (the only policy that needs a run), or a baseline.
-pub fn eval(cfg: &RunConfig, run_dir: Option<&Path>, e: &Episodes) -> Result<EvalReport, Error> {
-    rollout(cfg, run_dir, e, &mut |_, _| Ok(()))
+pub fn eval(run: &Resolved, run_dir: Option<&Path>, e: &Episodes) -> Result<EvalReport, Error> {
+    rollout(run, run_dir, e, &mut |_, _| Ok(()))
 }
 
 /// [`eval`], calling `on_state(env, episode)` on every state of every episode: after each
 /// reset and after each step (`eamarl render` draws them).
 pub fn rollout(
-    cfg: &RunConfig,
+    run: &Resolved,
     run_dir: Option<&Path>,
     e: &Episodes,
     on_state: &mut dyn FnMut(&Env, usize) -> Result<(), Error>,
@@ -122,6 +122,7 @@ pub fn rollout(
         greedy,
     } = *e;
     let which = checkpoint.as_str();
+    let cfg = &run.cfg;
     if episodes == 0 {
         return Err(Error::Usage("--episodes must be at least 1".into()));
     }
@@ -137,7 +138,7 @@ pub fn rollout(
         let ckpt = checkpoint::verify(&dir, &cfg.setup())?;
         let mut algo = Learners::new(
             &cfg.algo,
-            &cfg.learners(env.spec()),
+            &run.learners,
             layout.clone(),
             &cfg.device.open().map_err(Error::Usage)?,
             &mut Pcg64::from_seed_u64(seed),

@@ -7,6 +7,7 @@ pub mod bench;
 pub mod buffer;
 pub mod checkpoint;
 pub mod cli;
+pub mod commands;
 pub mod config;
 pub mod conformance;
 pub mod device;

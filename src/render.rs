@@ -9,7 +9,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use crate::Error;
-use crate::config::RunConfig;
+use crate::config::Resolved;
 use crate::env::Env;
 use crate::env::scenario::Overlay;
 use crate::eval::{Episodes, EvalReport, Policy, rollout};
@@ -217,14 +217,14 @@ fn draw_frame<DB: DrawingBackend>(
 /// Play `o.episodes` evaluation episodes of `cfg` (the run in `run_dir` for a trained policy)
 /// and draw every state. Files are written under temporary names and renamed.
 pub fn render(
-    cfg: &RunConfig,
+    run: &Resolved,
     run_dir: Option<&Path>,
     o: &RenderOptions,
 ) -> Result<Rendered, Error> {
     crate::plot::register_font();
     let mut snaps: Vec<Snapshot> = vec![];
     let mut scenario = String::new();
-    let report = rollout(cfg, run_dir, &o.episodes, &mut |env, ep| {
+    let report = rollout(run, run_dir, &o.episodes, &mut |env, ep| {
         if scenario.is_empty() {
             scenario = env.spec().scenario.clone();
         }
@@ -255,7 +255,7 @@ pub fn render(
         half[s.episode] = half[s.episode].max(m * 1.08);
     }
     let header = match o.episodes.policy {
-        Policy::Trained => format!("{scenario}  {}", cfg.name),
+        Policy::Trained => format!("{scenario}  {}", run.cfg.name),
         p => format!("{scenario}  {} policy", format!("{p:?}").to_lowercase()),
     };
     const TRAIL: usize = 8;

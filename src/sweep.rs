@@ -16,7 +16,7 @@ use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde::Deserialize;
 
 use crate::Error;
-use crate::config::{DeviceKind, RunConfig};
+use crate::config::{DeviceKind, Flags, RunConfig, Source, resolve};
 use crate::metrics::Summary;
 
 /// Seeds of an experiment: a list, or a count `n` meaning seeds 1..=n.
@@ -79,6 +79,19 @@ pub struct Cell {
     pub episodes: usize,
     pub device: Option<DeviceKind>,
     pub threads: Option<usize>,
+}
+
+impl Cell {
+    /// What the cell sets on top of its config, as command-line flags would.
+    pub fn flags(&self) -> Flags {
+        Flags {
+            seed: Some(self.seed),
+            episodes: Some(self.episodes),
+            device: self.device,
+            name: Some(self.name.clone()),
+            threads: self.threads,
+        }
+    }
 }
 
 /// The grid of an experiment file: its cells in order (seed-major: every config and override
@@ -192,6 +205,20 @@ impl Grid {
                 for combo in &combos {
                     let overrides: Vec<_> = fixed.iter().chain(combo).cloned().collect();
                     let cfg = RunConfig::load_with(config, &overrides)
+                        .map_err(|e| Error::Usage(format!("{}: configs: {e}", file.display())))?;
+                    let flags = Flags {
+                        seed: Some(seed),
+                        episodes: Some(episodes),
+                        device,
+                        threads: exp.threads,
+                        ..Default::default()
+                    };
+                    // every cell must be a valid run before any is trained
+                    let source = Source::File {
+                        path: config,
+                        set: &overrides,
+                    };
+                    resolve(source, &flags)
                         .map_err(|e| Error::Usage(format!("{}: configs: {e}", file.display())))?;
                     threads_per_run = threads_per_run.max(exp.threads.unwrap_or(cfg.threads));
                     let d = device.unwrap_or(cfg.device);
@@ -336,7 +363,7 @@ pub fn run_cell(grid: &Grid, k: usize, progress: bool) -> Result<String, Error> 
         ))
     })?;
     let dir = grid.dir(cell);
-    let (mut cfg, resume) = match cell_state(&dir, cell)? {
+    let resume = match cell_state(&dir, cell)? {
         CellState::Done { episodes } => {
             return Ok(format!(
                 "{}: finished ({episodes} episodes), skipped",
@@ -355,24 +382,23 @@ pub fn run_cell(grid: &Grid, k: usize, progress: bool) -> Result<String, Error> 
                 cell.name
             ));
         }
-        CellState::New => (RunConfig::load_with(&cell.config, &cell.overrides)?, false),
-        CellState::Resume { .. } => (RunConfig::load(&dir.join("config.toml"))?, true),
+        CellState::New => false,
+        CellState::Resume { .. } => true,
     };
-    cfg.name = cell.name.clone();
-    cfg.seed = cell.seed;
-    cfg.train.episodes = cell.episodes;
-    if let Some(d) = cell.device {
-        cfg.device = d;
-    }
-    if let Some(t) = cell.threads {
-        cfg.threads = t;
-    }
-    cfg.validate(&grid.file.display().to_string())?;
+    let source = if resume {
+        Source::Run(&dir)
+    } else {
+        Source::File {
+            path: &cell.config,
+            set: &cell.overrides,
+        }
+    };
+    let run = resolve(source, &cell.flags())?;
     fs::create_dir_all(&grid.runs).map_err(|e| Error::Io {
         path: grid.runs.display().to_string(),
         message: e.to_string(),
     })?;
-    let s = crate::train::train_command(&cfg, grid.runs.clone(), resume, false, progress)?;
+    let s = crate::train::train_command(&run, grid.runs.clone(), resume, false, progress)?;
     Ok(format!(
         "{}: {} {} episodes in {:.1} s",
         cell.name,

@@ -16,7 +16,7 @@ use crate::buffer::{Layout, ReplayBuffer};
 use crate::checkpoint::{
     self, BufferState, CheckpointError, Extras, SegmentRef, TrainState, Verified,
 };
-use crate::config::RunConfig;
+use crate::config::{Resolved, RunConfig};
 use crate::env::{Env, EpisodeMetrics};
 use crate::metrics::{LogWindow, MetricsWriter, Summary, WindowState, mean_std};
 use crate::rng::Pcg64;
@@ -94,12 +94,13 @@ impl std::fmt::Display for Diverged {
 
 impl Trainer {
     /// Fresh run state: env, networks, buffer, all seeded from `cfg.seed`.
-    pub fn new(cfg: &RunConfig) -> Self {
+    pub fn new(run: &Resolved) -> Self {
+        let cfg = &run.cfg;
         let env = cfg.env.make(cfg.seed);
-        let layout = Layout::new(env.spec());
+        let layout = Layout::new(&run.spec);
         let mut init_rng = Pcg64::derived(cfg.seed, STREAM_INIT);
         // one learner per agent (its team's, or [algo]): the table everything is built from
-        let learners = cfg.learners(env.spec());
+        let learners = &run.learners;
         let algo = Learners::new(
             &cfg.algo,
             &learners,
@@ -424,14 +425,15 @@ impl TrainOptions {
 /// a worker of a pool of `cfg.threads` threads. Call it from the main thread of a process that
 /// has started no other thread (see [`crate::limit_matmul_threads`]).
 pub fn train_command(
-    cfg: &RunConfig,
+    run: &Resolved,
     runs_root: PathBuf,
     resume: bool,
     force: bool,
     progress: bool,
 ) -> Result<Summary, Error> {
     use signal_hook::consts::{SIGINT, SIGTERM};
-    crate::limit_matmul_threads(cfg.threads);
+    let threads = run.cfg.threads;
+    crate::limit_matmul_threads(threads);
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [SIGINT, SIGTERM] {
         signal_hook::flag::register_conditional_shutdown(sig, 130, stop.clone())
@@ -445,7 +447,7 @@ pub fn train_command(
         progress,
         stop: Some(stop),
     };
-    crate::on_worker(cfg.threads, || train(cfg, &opts))?
+    crate::on_worker(threads, || train(run, &opts))?
 }
 
 fn io_err(path: &Path, e: impl std::fmt::Display) -> Error {
@@ -469,14 +471,14 @@ fn write_config(run: &RunDir, cfg: &RunConfig) -> Result<(), Error> {
 /// setup is an error, not something to skip.
 fn resume_latest(
     run: &RunDir,
-    cfg: &RunConfig,
+    cfg: &Resolved,
     names: &[&str],
     final_window: usize,
 ) -> Result<Started, Error> {
     let root = run.checkpoints();
     let csv = run.file("metrics.csv");
     let mut skipped = 0;
-    for (path, v) in run.checkpoints_verified(&cfg.setup()) {
+    for (path, v) in run.checkpoints_verified(&cfg.cfg.setup()) {
         let outcome = v.and_then(|v| {
             let mut t = Trainer::new(cfg);
             t.restore(&v, &root).map(|()| (t, v))
@@ -532,7 +534,7 @@ type Started = (Trainer, MetricsWriter, LogWindow, f64);
 /// A fresh trainer with a new `metrics.csv` (header only) and an empty log window.
 fn start_fresh(
     run: &RunDir,
-    cfg: &RunConfig,
+    cfg: &Resolved,
     names: &[&str],
     final_window: usize,
 ) -> Result<Started, Error> {
@@ -547,29 +549,26 @@ fn start_fresh(
 /// Errors: bad input (exit 2), [`Error::Diverged`] after a non-finite value (exit 3; the last
 /// good checkpoint is kept and `summary.json` says what happened), [`Error::Interrupted`] when
 /// `opts.stop` was set (exit 130, after writing a checkpoint).
-pub fn train(cfg: &RunConfig, opts: &TrainOptions) -> Result<Summary, Error> {
+pub fn train(resolved: &Resolved, opts: &TrainOptions) -> Result<Summary, Error> {
+    let cfg = &resolved.cfg;
     cfg.device.open().map_err(Error::Usage)?;
-    let mut cfg = cfg.clone();
     let run = if opts.resume {
         RunDir::open(&opts.runs_root.join(&cfg.name))?
     } else {
-        cfg.fix_anneal();
         RunDir::create(&opts.runs_root, &cfg.name, opts.force)?
     };
-    let cfg = &cfg;
     if !opts.resume {
         // first, so that a run killed from here on is recognisably a run
         write_config(&run, cfg)?;
     }
     let ckpt_root = run.checkpoints();
-    let spec = cfg.env.make(cfg.seed).spec().clone();
-    let names: Vec<&str> = spec.metrics.iter().map(|m| m.0).collect();
+    let names: Vec<&str> = resolved.spec.metrics.iter().map(|m| m.0).collect();
     let total = cfg.train.episodes;
     let final_window = cfg.train.log_every.min(total);
     let (mut trainer, mut metrics, mut window, wall_offset) = if opts.resume {
-        resume_latest(&run, cfg, &names, final_window)?
+        resume_latest(&run, resolved, &names, final_window)?
     } else {
-        start_fresh(&run, cfg, &names, final_window)?
+        start_fresh(&run, resolved, &names, final_window)?
     };
     // a run killed after its last checkpoint but before its summary: only the summary is left
     let finished_before = std::fs::read_to_string(run.file("summary.json"))

@@ -105,3 +105,10 @@ pub fn train_smoke_for(runs: &str, episodes: &str, extra: &[&str]) {
     args.extend_from_slice(extra);
     eamarl_ok(&args);
 }
+
+/// `cfg` resolved as a run (it must be valid).
+pub fn resolved(cfg: &RunConfig) -> eamarl::config::Resolved {
+    cfg.clone()
+        .resolve("test config")
+        .unwrap_or_else(|e| panic!("{e}"))
+}

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use eamarl::config::RunConfig;
 use eamarl::train::{TrainOptions, train};
 
-use crate::common::{TempDir, root};
+use crate::common::{TempDir, resolved, root};
 
 fn configs(dir: &Path, out: &mut Vec<PathBuf>) {
     for e in std::fs::read_dir(dir).unwrap() {
@@ -39,7 +39,7 @@ fn every_shipped_config_trains() {
         cfg.train.save_every = 2;
         cfg.device = eamarl::config::DeviceKind::Ndarray;
         let opts = TrainOptions::new(runs.path());
-        let s = train(&cfg, &opts).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+        let s = train(&resolved(&cfg), &opts).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
         assert_eq!(s.episodes, 4);
         assert!(s.update_rounds > 0, "{}: no update ran", f.display());
         assert!(

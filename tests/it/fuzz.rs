@@ -10,7 +10,7 @@ use eamarl::config::RunConfig;
 use eamarl::rng::Pcg64;
 use eamarl::train::{TrainOptions, Trainer};
 
-use crate::common::{TempDir, root};
+use crate::common::{TempDir, resolved, root};
 
 const VALUES: [&str; 24] = [
     "-1",
@@ -163,7 +163,9 @@ fn thousands_of_mutated_configs_never_panic() {
                     cfg.name = format!("c{case}");
                     let opts = TrainOptions::new(runs.path());
                     let r = catch_unwind(AssertUnwindSafe(|| {
-                        eamarl::on_worker(cfg.threads, || eamarl::train::train(&cfg, &opts))
+                        eamarl::on_worker(cfg.threads, || {
+                            eamarl::train::train(&resolved(&cfg), &opts)
+                        })
                     }));
                     let r =
                         r.unwrap_or_else(|_| panic!("case {case} panicked in training:\n{text}"));
@@ -219,7 +221,7 @@ fn load(cfg: &RunConfig, run: &Path) -> Result<(), String> {
     let root = run.join("checkpoints");
     let (_, newest) = checkpoint::list(&root).remove(0);
     let v = checkpoint::verify(&newest, &cfg.setup()).map_err(|e| e.to_string())?;
-    Trainer::new(cfg)
+    Trainer::new(&resolved(cfg))
         .restore(&v, &root)
         .map_err(|e| e.to_string())
 }
@@ -232,7 +234,7 @@ fn every_truncation_or_bit_flip_of_a_checkpoint_is_reported() {
     cfg.train.episodes = 20;
     cfg.train.save_every = 10;
     let opts = TrainOptions::new(runs.path());
-    eamarl::train::train(&cfg, &opts).unwrap();
+    eamarl::train::train(&resolved(&cfg), &opts).unwrap();
     let cfg = RunConfig::load(&runs.path().join("smoke/config.toml")).unwrap();
     let run = runs.path().join("smoke");
     load(&cfg, &run).expect("the intact checkpoint loads");

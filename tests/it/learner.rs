@@ -9,7 +9,7 @@ use eamarl::nets::{Mlp, gumbel_noise, gumbel_softmax, upload};
 use eamarl::rng::Pcg64;
 use eamarl::train::Trainer;
 
-use crate::common::{TempDir, tiny};
+use crate::common::{TempDir, resolved, tiny};
 
 pub fn all_params(algo: &Learners) -> Vec<Vec<f32>> {
     algo.agents
@@ -82,7 +82,7 @@ fn gumbel_softmax_gives_probability_vectors_with_the_right_mean() {
 
 /// A trainer with a warm buffer.
 pub fn warm_trainer(cfg: &RunConfig) -> Trainer {
-    let mut t = Trainer::new(cfg);
+    let mut t = Trainer::new(&resolved(cfg));
     while !t.warm() {
         t.run_episode().unwrap();
     }
@@ -122,7 +122,7 @@ fn one_update_on_a_fixed_batch_lowers_the_critic_loss() {
 fn identically_seeded_training_runs_agree_exactly() {
     let cfg = tiny("");
     let run = |cfg: &RunConfig| {
-        let mut t = Trainer::new(cfg);
+        let mut t = Trainer::new(&resolved(cfg));
         let metrics: Vec<Vec<f64>> = (0..12).map(|_| t.run_episode().unwrap().metrics).collect();
         assert!(t.rounds > 0, "the run must train");
         (metrics, all_params(&t.algo))
@@ -140,7 +140,7 @@ fn identically_seeded_training_runs_agree_exactly() {
 /// Plain MADDPG driven by hand, without the schedule: act, step, store, and every
 /// `train_every` steps one update per agent in index order on a fresh uniform minibatch.
 fn plain_maddpg_by_hand(cfg: &RunConfig, episodes: usize) -> (Vec<f64>, Vec<Vec<f32>>) {
-    let mut t = Trainer::new(cfg);
+    let mut t = Trainer::new(&resolved(cfg));
     let l = t.algo.layout.clone();
     let mut obs = t.env.observations().to_vec();
     let mut actions = vec![0.0f32; l.total_act];
@@ -188,7 +188,7 @@ fn ea_zero_is_plain_maddpg_bit_for_bit() {
     );
     let by_hand = plain_maddpg_by_hand(&e0, 10);
     let run = |cfg: &RunConfig| {
-        let mut t = Trainer::new(cfg);
+        let mut t = Trainer::new(&resolved(cfg));
         for _ in 0..10 {
             t.run_episode().unwrap();
         }
@@ -344,7 +344,7 @@ fn every_schedule_row_trains() {
         "[algo.per]\nenabled = true\n[algo.ea]\ntimes = 1",
     ] {
         let cfg = tiny(extra);
-        let mut t = Trainer::new(&cfg);
+        let mut t = Trainer::new(&resolved(&cfg));
         let mut updates = 0;
         for _ in 0..8 {
             let r = t.run_episode().unwrap();
@@ -384,7 +384,7 @@ fn a_reloaded_checkpoint_acts_and_trains_identically() {
     // fresh networks from another seed, then the checkpoint
     let mut other = Learners::new(
         &cfg.algo,
-        &cfg.learners(t.env.spec()),
+        &resolved(&cfg).learners,
         t.algo.layout.clone(),
         &cfg.device.device(),
         &mut Pcg64::from_seed_u64(999),
@@ -413,7 +413,7 @@ fn a_reloaded_checkpoint_acts_and_trains_identically() {
     // a fresh optimiser would not give the same step
     let mut fresh = Learners::new(
         &cfg.algo,
-        &cfg.learners(t.env.spec()),
+        &resolved(&cfg).learners,
         t.algo.layout.clone(),
         &cfg.device.device(),
         &mut Pcg64::from_seed_u64(999),
@@ -423,7 +423,7 @@ fn a_reloaded_checkpoint_acts_and_trains_identically() {
     t.buffer.gather(0, &idx, None, &mut mb);
     let mut reference = Learners::new(
         &cfg.algo,
-        &cfg.learners(t.env.spec()),
+        &resolved(&cfg).learners,
         t.algo.layout.clone(),
         &cfg.device.device(),
         &mut Pcg64::from_seed_u64(999),
@@ -442,7 +442,7 @@ fn world_comm_leader_acts_with_one_soft_categorical_per_segment() {
     let text = "name = \"w\"\nseed = 2\n[env]\nscenario = \"simple_world_comm\"\n[algo]\nhidden = 16\n\
                 batch_size = 32\nbuffer_capacity = 1000\nwarmup = 100\ntrain_every = 25\n";
     let cfg = RunConfig::from_toml(text, "w.toml").unwrap();
-    let mut t = Trainer::new(&cfg);
+    let mut t = Trainer::new(&resolved(&cfg));
     let l = t.algo.layout.clone();
     assert_eq!(l.act_segments[0], vec![5, 4], "the leader moves and speaks");
     assert!(l.act_segments[1..].iter().all(|s| s == &vec![5]));
@@ -488,7 +488,7 @@ fn world(teams: &str) -> Result<RunConfig, eamarl::config::ConfigError> {
 fn teams_get_their_own_learners() {
     // Table 3's MADDPG prey vs EA-MADDPG(E=3) predators
     let cfg = world("[teams.predators.ea]\ntimes = 3\n").unwrap();
-    let mut t = Trainer::new(&cfg);
+    let mut t = Trainer::new(&resolved(&cfg));
     let spec = t.env.spec().clone();
     assert_eq!(
         spec.obs_dims,
@@ -502,7 +502,7 @@ fn teams_get_their_own_learners() {
             ("prey".to_string(), vec![4, 5])
         ]
     );
-    let learners = cfg.learners(&spec);
+    let learners = resolved(&cfg).learners;
     assert!(
         learners[..4]
             .iter()
@@ -525,13 +525,13 @@ fn teams_get_their_own_learners() {
 
     // own_team: the predators' shuffles leave the prey in place (3! = 6)
     let own = world("[teams.predators.ea]\ntimes = 3\nown_team = true\n").unwrap();
-    let l = own.learners(&spec);
+    let l = resolved(&own).learners;
     assert_eq!(l[0].groups.n_permutations(), 6);
     assert!(l[0].groups.groups().contains(&vec![4]) && l[0].groups.groups().contains(&vec![5]));
 
     // DDPG prey: local critics; the predators keep centralised ones
     let cfg = world("[teams.prey]\nkind = \"ddpg\"\nlr = 0.01\n").unwrap();
-    let mut t = Trainer::new(&cfg);
+    let mut t = Trainer::new(&resolved(&cfg));
     let width = t.algo.layout.critic_width();
     let first_layer = |i: usize| net(&t.algo, i, "critic").layers[0].weight.val().dims()[0];
     assert_eq!(first_layer(0), width);
@@ -577,8 +577,8 @@ fn bad_team_sections_name_the_key() {
 }
 
 /// Every agent's parameters after `episodes` episodes of `cfg`.
-fn trained_params(cfg: &RunConfig, episodes: usize) -> Vec<Vec<f32>> {
-    let mut t = Trainer::new(cfg);
+fn trained_params(run: &eamarl::config::Resolved, episodes: usize) -> Vec<Vec<f32>> {
+    let mut t = Trainer::new(run);
     for _ in 0..episodes {
         t.run_episode().unwrap();
     }
@@ -592,11 +592,11 @@ fn the_simultaneous_order_differs_from_the_reference_only_by_its_target_snapshot
     // in the reference order, the interval's starting ones in the simultaneous order). With
     // tau = 0 the target networks never move, so the two must agree bit for bit; with tau > 0
     // they must not.
-    // (tau = 0 is no valid config, so it is set on the loaded one)
+    // (tau = 0 is no valid config, so it is set on the resolved one)
     let with = |extra: &str, tau: f64| {
-        let mut c = tiny(extra);
-        c.algo.tau = tau;
-        c
+        let mut run = resolved(&tiny(extra));
+        run.cfg.algo.tau = tau;
+        run
     };
     for (tau, same) in [(0.0, true), (0.01, false)] {
         let reference = with("", tau);
@@ -639,7 +639,7 @@ fn the_stacked_simultaneous_update_is_the_agent_by_agent_one() {
         let run = |stacked: bool| {
             let mut cfg = cfg.clone();
             cfg.algo.stacked = stacked;
-            let mut t = Trainer::new(&cfg);
+            let mut t = Trainer::new(&resolved(&cfg));
             assert!(t.algo.stackable() && t.schedule.stack == stacked);
             for _ in 0..12 {
                 t.run_episode().unwrap();

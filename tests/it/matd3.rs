@@ -8,7 +8,7 @@ use eamarl::nets::{gumbel_noise, normal_noise};
 use eamarl::rng::Pcg64;
 use eamarl::train::Trainer;
 
-use crate::common::{TempDir, tiny};
+use crate::common::{TempDir, resolved, tiny};
 use crate::learner::{all_params, host_mlp, host_softmax, net, warm_trainer};
 
 /// Flat parameters of agent i's network `name`.
@@ -240,7 +240,7 @@ fn matd3_checkpoint_round_trip_continues_bit_for_bit() {
     // another seed's fresh networks, then the checkpoint: the same networks and counters
     let mut other_cfg = cfg.clone();
     other_cfg.seed += 100;
-    let mut other = Trainer::new(&other_cfg);
+    let mut other = Trainer::new(&resolved(&other_cfg));
     assert_ne!(all_params(&other.algo), all_params(&t.algo));
     other.restore(&v, dir.path()).unwrap();
     assert_eq!(all_params(&other.algo), all_params(&t.algo));
@@ -263,7 +263,7 @@ fn ea_needs_nothing_matd3_specific() {
     // the shuffled updates of EA-MATD3 are MATD3 updates on shuffled minibatches: per agent
     // 1 + E updates per interval, all reporting the twin-critic losses
     let cfg = tiny("kind = \"matd3\"\n[algo.ea]\ntimes = 3\n");
-    let mut t = Trainer::new(&cfg);
+    let mut t = Trainer::new(&resolved(&cfg));
     let mut updates = Vec::new();
     for _ in 0..8 {
         updates.extend(t.run_episode().unwrap().updates);

@@ -11,7 +11,8 @@ use eamarl::rng::Pcg64;
 use eamarl::rundir::RunDir;
 
 use crate::common::{
-    TempDir, assert_clean_error, eamarl, eamarl_ok, root, stderr, train_smoke, train_smoke_for,
+    TempDir, assert_clean_error, eamarl, eamarl_ok, resolved, root, stderr, train_smoke,
+    train_smoke_for,
 };
 use crate::learner::all_params;
 
@@ -108,7 +109,7 @@ fn final_state(run: &Path) -> (Vec<Vec<f32>>, Vec<Vec<f32>>) {
     let root = run.join("checkpoints");
     let dir = checkpoint::resolve(&root, "latest").unwrap();
     let v = checkpoint::verify(&dir, &cfg.setup()).unwrap();
-    let mut t = eamarl::train::Trainer::new(&cfg);
+    let mut t = eamarl::train::Trainer::new(&resolved(&cfg));
     t.restore(&v, &root).unwrap();
     let at_end = all_params(&t.algo);
     t.update_round().unwrap();

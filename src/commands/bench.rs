@@ -1,0 +1,49 @@
+//! `eamarl bench`: simulator, acting, update and training speed of a config (or where an update
+//! round's time goes, or what a checkpoint costs).
+
+use super::print_report;
+use crate::Error;
+use crate::bench::{self, BenchSizes};
+use crate::cli::BenchArgs;
+use crate::config::{Flags, Source, resolve};
+
+pub fn run(a: BenchArgs) -> Result<(), Error> {
+    let flags = Flags {
+        device: a.device,
+        threads: a.threads,
+        ..Default::default()
+    };
+    let source = Source::File {
+        path: &a.config,
+        set: &[],
+    };
+    let run = resolve(source, &flags)?;
+    run.cfg.device.open().map_err(Error::Usage)?;
+    let threads = run.cfg.threads;
+    crate::limit_matmul_threads(threads);
+    if a.checkpoint {
+        let costs = crate::on_worker(threads, || {
+            [100_000, 1_000_000].map(|n| bench::checkpoint_cost(&run, n, a.repeats))
+        })?;
+        print_report(a.json, &costs, || costs.iter().map(|c| c.line()).collect());
+        return Ok(());
+    }
+    let label = a.config.display().to_string();
+    if let Some(rounds) = a.profile {
+        let report = crate::on_worker(threads, || bench::profile(&run, &label, rounds))?
+            .map_err(|d| Error::Diverged(format!("{label}: {d}")))?;
+        print_report(a.json, &report, || report.table());
+        return Ok(());
+    }
+    let sizes = if a.quick {
+        BenchSizes::quick(a.repeats)
+    } else {
+        BenchSizes {
+            repeats: a.repeats,
+            ..Default::default()
+        }
+    };
+    let report = crate::on_worker(threads, || bench::bench(&run, &label, &sizes))??;
+    print_report(a.json, &report, || report.table());
+    Ok(())
+}

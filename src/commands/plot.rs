@@ -1,0 +1,26 @@
+//! `eamarl plot`: learning curves of run groups as PNG or SVG.
+
+use super::refuse_existing;
+use crate::Error;
+use crate::cli::PlotArgs;
+
+pub fn run(a: PlotArgs) -> Result<(), Error> {
+    refuse_existing(&a.out, a.force)?;
+    let dirs = a.runs.dirs()?;
+    let groups = crate::report::group(crate::report::read_runs(&dirs)?);
+    let opts = crate::plot::PlotOptions {
+        metrics: a.metric,
+        x: a.x,
+        band: a.band,
+        title: a.title,
+        panel: (a.panel_width, a.panel_height),
+    };
+    let (w, h) = crate::plot::plot(&groups, &opts, &a.out)?;
+    println!(
+        "wrote {} ({w}x{h}, {} groups, {} runs)",
+        a.out.display(),
+        groups.len(),
+        dirs.len()
+    );
+    Ok(())
+}
