@@ -12,13 +12,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::algo::matd3::Matd3Config;
 use crate::augment::{Groups, PermutationMode};
-use crate::env::scenarios::simple_adversary::{AdversaryParams, SimpleAdversary};
-use crate::env::scenarios::simple_spread::{SimpleSpread, SpreadParams};
-use crate::env::scenarios::simple_tag::{SimpleTag, TagParams};
-use crate::env::scenarios::simple_world_comm::{SimpleWorldComm, WorldCommParams};
-use crate::env::scenarios::uav_mbs::{UavMbs, UavParams};
-use crate::env::world::{ActionSign, Integrator};
-use crate::env::{Env, EnvSpec, scenario::Scenario};
+use crate::env::EnvSpec;
+pub use crate::env::scenarios::{EnvConfig, ScenarioKind};
 
 /// A configuration problem: which file, which key, what is wrong.
 #[derive(Debug, thiserror::Error)]
@@ -31,16 +26,6 @@ pub struct ConfigError {
 
 pub use crate::device::DeviceKind;
 
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ScenarioKind {
-    SimpleSpread,
-    SimpleWorldComm,
-    UavMbs,
-    SimpleTag,
-    SimpleAdversary,
-}
-
 /// An agent's learner (the registry that builds each is [`AlgoKind::learner`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -51,80 +36,6 @@ pub enum AlgoKind {
     Ddpg,
     /// MATD3: twin centralised critics, target smoothing, delayed actor and targets.
     Matd3,
-}
-
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct EnvConfig {
-    /// `simple_spread`, `simple_world_comm`, `uav_mbs`, `simple_tag` or `simple_adversary`.
-    pub scenario: ScenarioKind,
-    /// `original` (paper) or `mpe2`.
-    #[serde(default = "default_integrator")]
-    pub integrator: Integrator,
-    /// `original` (paper) or `mpe2`.
-    #[serde(default = "default_sign")]
-    pub action_sign: ActionSign,
-    /// Steps per episode.
-    #[serde(default = "default_max_steps")]
-    pub max_steps: usize,
-    #[serde(default)]
-    pub simple_spread: SpreadParams,
-    #[serde(default)]
-    pub simple_world_comm: WorldCommParams,
-    #[serde(default)]
-    pub uav_mbs: UavParams,
-    #[serde(default)]
-    pub simple_tag: TagParams,
-    #[serde(default)]
-    pub simple_adversary: AdversaryParams,
-}
-
-fn default_integrator() -> Integrator {
-    Integrator::Original
-}
-fn default_sign() -> ActionSign {
-    ActionSign::Original
-}
-fn default_max_steps() -> usize {
-    25
-}
-
-impl EnvConfig {
-    pub fn scenario(&self) -> Box<dyn Scenario> {
-        match self.scenario {
-            ScenarioKind::SimpleSpread => Box::new(SimpleSpread::new(
-                &self.simple_spread,
-                self.integrator,
-                self.action_sign,
-            )),
-            ScenarioKind::SimpleWorldComm => Box::new(SimpleWorldComm::new(
-                &self.simple_world_comm,
-                self.integrator,
-                self.action_sign,
-            )),
-            ScenarioKind::UavMbs => Box::new(UavMbs::new(
-                self.uav_mbs.clone(),
-                self.max_steps,
-                self.integrator,
-                self.action_sign,
-            )),
-            ScenarioKind::SimpleTag => Box::new(SimpleTag::new(
-                &self.simple_tag,
-                self.integrator,
-                self.action_sign,
-            )),
-            ScenarioKind::SimpleAdversary => Box::new(SimpleAdversary::new(
-                &self.simple_adversary,
-                self.integrator,
-                self.action_sign,
-            )),
-        }
-    }
-
-    /// A fresh environment seeded with `seed`.
-    pub fn make(&self, seed: u64) -> Env {
-        Env::new(self.scenario(), self.max_steps, seed)
-    }
 }
 
 /// Which minibatch the E extra updates permute.
@@ -604,127 +515,8 @@ impl RunConfig {
                 format!("{} is outside 1..=1000000", e.max_steps),
             );
         }
-        match e.scenario {
-            ScenarioKind::SimpleSpread => {
-                let s = &e.simple_spread;
-                if s.n_agents < 1 || s.n_agents > 16 {
-                    return err(
-                        "env.simple_spread.n_agents",
-                        format!("{} is outside 1..=16", s.n_agents),
-                    );
-                }
-                if !(0.0..=1.0).contains(&s.local_ratio) {
-                    return err(
-                        "env.simple_spread.local_ratio",
-                        format!("{} is outside [0, 1]", s.local_ratio),
-                    );
-                }
-            }
-            ScenarioKind::SimpleWorldComm => {
-                let w = &e.simple_world_comm;
-                for (key, v) in [
-                    ("num_good", w.num_good),
-                    ("num_adversaries", w.num_adversaries),
-                    ("num_obstacles", w.num_obstacles),
-                    ("num_food", w.num_food),
-                ] {
-                    if v > 16 {
-                        return err(
-                            &format!("env.simple_world_comm.{key}"),
-                            format!("{v} is more than 16"),
-                        );
-                    }
-                }
-                for (key, v) in [
-                    ("catch_reward", w.catch_reward),
-                    ("food_reward", w.food_reward),
-                ] {
-                    if !v.is_finite() {
-                        return err(
-                            &format!("env.simple_world_comm.{key}"),
-                            format!("{v} is not a finite number"),
-                        );
-                    }
-                }
-                if w.num_adversaries < 1 {
-                    return err(
-                        "env.simple_world_comm.num_adversaries",
-                        "needs at least the leader (1)".into(),
-                    );
-                }
-                if w.num_good < 1 {
-                    return err(
-                        "env.simple_world_comm.num_good",
-                        "must be at least 1".into(),
-                    );
-                }
-                if w.num_food < 1 {
-                    return err(
-                        "env.simple_world_comm.num_food",
-                        "must be at least 1".into(),
-                    );
-                }
-                if w.num_forests > 16 {
-                    return err("env.simple_world_comm.num_forests", "at most 16".into());
-                }
-            }
-            ScenarioKind::SimpleTag => {
-                let t = &e.simple_tag;
-                for (key, v, min) in [
-                    ("num_good", t.num_good, 1),
-                    ("num_adversaries", t.num_adversaries, 1),
-                    ("num_obstacles", t.num_obstacles, 0),
-                ] {
-                    if v < min || v > 16 {
-                        return err(
-                            &format!("env.simple_tag.{key}"),
-                            format!("{v} is outside {min}..=16"),
-                        );
-                    }
-                }
-            }
-            ScenarioKind::SimpleAdversary => {
-                let n = e.simple_adversary.n_good;
-                if !(1..=16).contains(&n) {
-                    return err(
-                        "env.simple_adversary.n_good",
-                        format!("{n} is outside 1..=16"),
-                    );
-                }
-            }
-            ScenarioKind::UavMbs => {
-                let u = &e.uav_mbs;
-                if u.n_uavs < 1 || u.n_uavs > 16 {
-                    return err(
-                        "env.uav_mbs.n_uavs",
-                        format!("{} is outside 1..=16", u.n_uavs),
-                    );
-                }
-                if u.n_pois < 1 || u.n_pois > 10_000 {
-                    return err(
-                        "env.uav_mbs.n_pois",
-                        format!("{} is outside 1..=10000", u.n_pois),
-                    );
-                }
-                if u.centres.is_empty() || u.centres.iter().flatten().any(|c| !c.is_finite()) {
-                    return err(
-                        "env.uav_mbs.centres",
-                        "needs at least one centre of finite coordinates".into(),
-                    );
-                }
-                if !(u.sigma >= 0.0 && u.sigma.is_finite()) {
-                    return err(
-                        "env.uav_mbs.sigma",
-                        format!("{} must be a non-negative number", u.sigma),
-                    );
-                }
-                if !(u.r_cov > 0.0 && u.r_cov.is_finite()) {
-                    return err(
-                        "env.uav_mbs.r_cov",
-                        format!("{} must be a positive number", u.r_cov),
-                    );
-                }
-            }
+        if let Err((key, m)) = e.check_params() {
+            return err(&key, m);
         }
         if a.hidden == 0 || a.hidden > 4096 {
             return err("algo.hidden", format!("{} is outside 1..=4096", a.hidden));

@@ -6,11 +6,9 @@ use std::path::Path;
 use serde_json::Value;
 
 use crate::env::Env;
-use crate::env::scenario::Scenario;
-use crate::env::scenarios::simple_adversary::{AdversaryParams, SimpleAdversary};
-use crate::env::scenarios::simple_spread::{BenchmarkCount, SimpleSpread, SpreadReward};
-use crate::env::scenarios::simple_tag::SimpleTag;
-use crate::env::scenarios::simple_world_comm::{FoodSign, SimpleWorldComm};
+use crate::env::scenario::{Common, MpeArgs, Scenario};
+use crate::env::scenarios::ScenarioKind;
+use crate::env::scenarios::simple_adversary::SimpleAdversary;
 use crate::env::world::{ActionSign, Integrator};
 
 /// Absolute tolerance on forces, states, observations and benchmark values.
@@ -144,74 +142,33 @@ fn scenario_of(t: &Trace, d: &Value) -> Result<(Box<dyn Scenario>, usize, bool),
     } else {
         t.usize(kw, "max_cycles")?
     };
-    let opt = |key: &str, default: usize| -> Result<usize, TraceError> {
-        match kw.get(key) {
-            None => Ok(default),
-            Some(_) => t.usize(kw, key),
-        }
-    };
     let name = module.rsplit('.').next().unwrap_or(module);
-    let scenario: Box<dyn Scenario> = match name.trim_end_matches("_v3") {
-        "simple_spread" => Box::new(SimpleSpread {
-            n_agents: opt("N", 3)?,
-            reward: if original {
-                SpreadReward::Original
-            } else {
-                SpreadReward::Mpe2
-            },
-            local_ratio: if original {
-                0.0
-            } else {
-                t.f64(kw, "local_ratio")?
-            },
-            benchmark_count: if original {
-                BenchmarkCount::WithSelf
-            } else {
-                BenchmarkCount::WithoutSelf
-            },
-            integrator,
-            action_sign,
-        }),
-        "simple_world_comm" => Box::new(SimpleWorldComm {
-            num_good: opt("num_good", 2)?,
-            num_adversaries: opt("num_adversaries", 4)?,
-            num_obstacles: opt("num_obstacles", 1)?,
-            num_food: opt("num_food", 2)?,
-            num_forests: opt("num_forests", 2)?,
-            catch_reward: 5.0,
-            food_reward: 2.0,
-            food_sign: if original {
-                FoodSign::Original
-            } else {
-                FoodSign::Fixed
-            },
-            integrator,
-            action_sign,
-        }),
-        "simple_tag" => Box::new(SimpleTag {
-            num_good: opt("num_good", 1)?,
-            num_adversaries: opt("num_adversaries", 3)?,
-            num_obstacles: opt("num_obstacles", 2)?,
-            integrator,
-            action_sign,
-        }),
-        "simple_adversary" => Box::new(SimpleAdversary::new(
-            &AdversaryParams {
-                n_good: opt("N", 2)?,
-                original_reward: original,
-            },
-            integrator,
-            action_sign,
-        )),
-        _ => {
-            return Err(t.err(
+    let common = Common {
+        integrator,
+        action_sign,
+        max_steps,
+    };
+    let args = MpeArgs {
+        kwargs: kw,
+        original,
+    };
+    let scenario = ScenarioKind::from_name(name)
+        .and_then(|k| k.from_mpe(&args, &common))
+        .ok_or_else(|| {
+            let mpe: Vec<&str> = ScenarioKind::ALL
+                .iter()
+                .filter(|k| k.from_mpe(&args, &common).is_some())
+                .map(|k| k.name())
+                .collect();
+            t.err(
                 "env.module",
                 format!(
-                    "scenario {module:?} is not supported (supported: simple_spread, simple_world_comm, simple_tag, simple_adversary)"
+                    "scenario {module:?} is not supported (supported: {})",
+                    mpe.join(", ")
                 ),
-            ));
-        }
-    };
+            )
+        })?
+        .map_err(|(field, message)| t.err(&field, message))?;
     Ok((scenario, max_steps, original))
 }
 

@@ -35,16 +35,12 @@ struct Snapshot {
     overlay: Overlay,
 }
 
-/// MPE's colours: predators/adversaries red, prey/good agents green, cooperative agents blue;
-/// food dark blue, forests light green, obstacles and landmarks dark grey.
-fn agent_colour(team: &str) -> RGBColor {
-    if team.contains("pred") || team.contains("advers") {
-        RGBColor(217, 89, 89)
-    } else if team.contains("prey") || team.contains("good") {
-        RGBColor(89, 217, 89)
-    } else {
-        RGBColor(89, 89, 217)
-    }
+/// A team's agents in the scenario's colour (the registry's: MPE's red predators, green prey,
+/// blue cooperative agents).
+fn agent_colour(scenario: &str, team: &str) -> RGBColor {
+    let [r, g, b] = crate::config::ScenarioKind::from_name(scenario)
+        .map_or([89, 89, 217], |k| k.team_colour(team));
+    RGBColor(r, g, b)
 }
 
 fn snapshot(env: &Env, episode: usize) -> Snapshot {
@@ -84,7 +80,7 @@ fn snapshot(env: &Env, episode: usize) -> Snapshot {
         bodies.push(Body {
             pos: e.pos,
             size: e.size,
-            colour: agent_colour(team),
+            colour: agent_colour(&spec.scenario, team),
             alpha: 1.0,
             agent: Some(i),
         });

@@ -310,13 +310,12 @@ pub fn ci95(v: &[f64], method: CiMethod, rng: &mut Pcg64) -> Option<(f64, f64)> 
     }
 }
 
-/// A metric's name as the table shows it: the team rewards of the predator-prey scenarios by
-/// the team (MPE's `agent` is the prey, `adversary` the predators).
+/// A metric's name as the table shows it: the scenario's label for it (the registry's), or the
+/// column's name for a scenario this eamarl does not know.
 pub fn display_name(scenario: &str, column: &str) -> String {
-    match (scenario, column) {
-        ("simple_world_comm" | "simple_tag", "agent_reward") => "prey reward".into(),
-        ("simple_world_comm" | "simple_tag", "adversary_reward") => "predator reward".into(),
-        _ => column.replace('_', " "),
+    match crate::config::ScenarioKind::from_name(scenario) {
+        Some(k) => k.metric_label(column),
+        None => column.replace('_', " "),
     }
 }
 

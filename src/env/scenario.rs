@@ -1,6 +1,6 @@
 //! The scenario interface and the geometry helpers every scenario shares.
 
-use super::world::{Entity, World};
+use super::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
 
 /// How a per-step metric is folded into an episode value.
@@ -54,6 +54,95 @@ pub trait Scenario: Send + Sync {
     /// What a drawing of the state shows beyond the world's bodies (`eamarl render`).
     fn overlay(&self) -> Overlay {
         Overlay::default()
+    }
+}
+
+/// What every scenario is built with besides its own parameters: the physics options and the
+/// episode length.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Common {
+    pub integrator: Integrator,
+    pub action_sign: ActionSign,
+    pub max_steps: usize,
+}
+
+/// A scenario's parameters (its `[env.<name>]` table), which its file gives the registry
+/// (`env/scenarios/mod.rs`): defaults (serde), the checks of its values, its constructor, and
+/// what the tools show of it.
+pub trait ScenarioParams:
+    Clone + Default + PartialEq + std::fmt::Debug + serde::Serialize + serde::de::DeserializeOwned
+{
+    /// The scenario's name in configs, run summaries and golden traces (`simple_spread`).
+    const NAME: &'static str;
+    /// The first impossible value, as (key under `env.<name>`, message).
+    fn check(&self) -> Result<(), (String, String)>;
+    /// The scenario these parameters describe.
+    fn build(&self, common: &Common) -> Box<dyn Scenario>;
+    /// The parameters of an MPE / mpe2 environment made with the constructor arguments `args`
+    /// (a golden trace's `env.kwargs`); `None` for a scenario that is not an MPE one.
+    fn from_mpe(_args: &MpeArgs<'_>) -> Option<Result<Self, (String, String)>> {
+        None
+    }
+    /// How the tables and figures call the metric column `column` (default: its name with
+    /// spaces).
+    fn metric_label(column: &str) -> String {
+        column.replace('_', " ")
+    }
+    /// The colour a drawing gives the agents of `team` (MPE's: cooperative agents blue).
+    fn team_colour(_team: &str) -> [u8; 3] {
+        [89, 89, 217]
+    }
+}
+
+/// MPE's predator-prey colours: predators/adversaries red, prey/good agents green.
+pub fn predator_prey_colour(team: &str) -> [u8; 3] {
+    match team {
+        "predators" | "adversaries" => [217, 89, 89],
+        _ => [89, 217, 89],
+    }
+}
+
+/// The predator-prey scenarios' team rewards by team (MPE's `agent` is the prey, `adversary`
+/// the predators).
+pub fn predator_prey_label(column: &str) -> String {
+    match column {
+        "agent_reward" => "prey reward".into(),
+        "adversary_reward" => "predator reward".into(),
+        _ => column.replace('_', " "),
+    }
+}
+
+/// The keyword arguments of an MPE (`original`) or mpe2 environment constructor, as a golden
+/// trace records them; errors are (key, message) with the key as `env.kwargs.<name>`.
+pub struct MpeArgs<'a> {
+    pub kwargs: &'a serde_json::Value,
+    /// The original MPE (openai's multiagent-particle-envs) rather than mpe2.
+    pub original: bool,
+}
+
+impl MpeArgs<'_> {
+    fn key(name: &str) -> String {
+        format!("env.kwargs.{name}")
+    }
+
+    /// A whole-number argument, or `default` where the constructor was not given it.
+    pub fn usize(&self, name: &str, default: usize) -> Result<usize, (String, String)> {
+        match self.kwargs.get(name) {
+            None => Ok(default),
+            Some(v) => v
+                .as_u64()
+                .map(|x| x as usize)
+                .ok_or_else(|| (Self::key(name), "not a non-negative integer".to_string())),
+        }
+    }
+
+    /// A number argument the constructor must have been given.
+    pub fn f64(&self, name: &str) -> Result<f64, (String, String)> {
+        self.kwargs
+            .get(name)
+            .ok_or_else(|| (Self::key(name), "missing".to_string()))?
+            .as_f64()
+            .ok_or_else(|| (Self::key(name), "not a number".to_string()))
     }
 }
 

@@ -5,7 +5,9 @@
 //! covering it while keeping the adversary, who does not know it, away; the adversary is
 //! rewarded for being near the goal. No contact forces: nobody collides.
 
-use crate::env::scenario::{Agg, Scenario, place_uniform, put_rel};
+use crate::env::scenario::{
+    Agg, Common, MpeArgs, Scenario, ScenarioParams, place_uniform, predator_prey_colour, put_rel,
+};
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
 
@@ -38,6 +40,36 @@ impl Default for AdversaryParams {
             n_good: 2,
             original_reward: false,
         }
+    }
+}
+
+impl ScenarioParams for AdversaryParams {
+    const NAME: &'static str = "simple_adversary";
+
+    fn check(&self) -> Result<(), (String, String)> {
+        if !(1..=16).contains(&self.n_good) {
+            return Err((
+                "n_good".into(),
+                format!("{} is outside 1..=16", self.n_good),
+            ));
+        }
+        Ok(())
+    }
+
+    fn build(&self, c: &Common) -> Box<dyn Scenario> {
+        Box::new(SimpleAdversary::new(self, c.integrator, c.action_sign))
+    }
+
+    /// MPE's `N` (2 good agents); the original's squared-distance adversary reward.
+    fn from_mpe(a: &MpeArgs<'_>) -> Option<Result<Self, (String, String)>> {
+        Some(a.usize("N", 2).map(|n_good| Self {
+            n_good,
+            original_reward: a.original,
+        }))
+    }
+
+    fn team_colour(team: &str) -> [u8; 3] {
+        predator_prey_colour(team)
     }
 }
 

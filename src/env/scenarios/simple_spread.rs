@@ -6,7 +6,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::env::scenario::{Agg, Scenario, min_dist, place_uniform, put_rel, put2};
+use crate::env::scenario::{
+    Agg, Common, MpeArgs, Scenario, ScenarioParams, min_dist, place_uniform, put_rel, put2,
+};
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
 
@@ -64,6 +66,51 @@ impl Default for SpreadParams {
             local_ratio: 0.5,
             benchmark_self: true,
         }
+    }
+}
+
+impl ScenarioParams for SpreadParams {
+    const NAME: &'static str = "simple_spread";
+
+    fn check(&self) -> Result<(), (String, String)> {
+        if !(1..=16).contains(&self.n_agents) {
+            return Err((
+                "n_agents".into(),
+                format!("{} is outside 1..=16", self.n_agents),
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.local_ratio) {
+            return Err((
+                "local_ratio".into(),
+                format!("{} is outside [0, 1]", self.local_ratio),
+            ));
+        }
+        Ok(())
+    }
+
+    fn build(&self, c: &Common) -> Box<dyn Scenario> {
+        Box::new(SimpleSpread::new(self, c.integrator, c.action_sign))
+    }
+
+    /// MPE's `N` (3); the original's summed reward without a local term and counting the
+    /// self-collision in its benchmark, or mpe2's `local_ratio` reward without it.
+    fn from_mpe(a: &MpeArgs<'_>) -> Option<Result<Self, (String, String)>> {
+        Some((|| {
+            Ok(Self {
+                n_agents: a.usize("N", 3)?,
+                reward: if a.original {
+                    SpreadReward::Original
+                } else {
+                    SpreadReward::Mpe2
+                },
+                local_ratio: if a.original {
+                    0.0
+                } else {
+                    a.f64("local_ratio")?
+                },
+                benchmark_self: a.original,
+            })
+        })())
     }
 }
 

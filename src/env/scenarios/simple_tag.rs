@@ -6,8 +6,8 @@
 //! the integrator and the action sign.
 
 use crate::env::scenario::{
-    Agg, Scenario, body, bound, colliding_pairs, hits_benchmark, place_uniform,
-    predator_prey_metrics, put_rel, put2,
+    Agg, Common, MpeArgs, Scenario, ScenarioParams, body, bound, colliding_pairs, hits_benchmark,
+    place_uniform, predator_prey_colour, predator_prey_label, predator_prey_metrics, put_rel, put2,
 };
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
@@ -41,6 +41,46 @@ impl Default for TagParams {
             num_adversaries: 3,
             num_obstacles: 2,
         }
+    }
+}
+
+impl ScenarioParams for TagParams {
+    const NAME: &'static str = "simple_tag";
+
+    fn check(&self) -> Result<(), (String, String)> {
+        for (key, v, min) in [
+            ("num_good", self.num_good, 1),
+            ("num_adversaries", self.num_adversaries, 1),
+            ("num_obstacles", self.num_obstacles, 0),
+        ] {
+            if v < min || v > 16 {
+                return Err((key.into(), format!("{v} is outside {min}..=16")));
+            }
+        }
+        Ok(())
+    }
+
+    fn build(&self, c: &Common) -> Box<dyn Scenario> {
+        Box::new(SimpleTag::new(self, c.integrator, c.action_sign))
+    }
+
+    /// MPE's sizes: 1 good agent, 3 adversaries, 2 obstacles.
+    fn from_mpe(a: &MpeArgs<'_>) -> Option<Result<Self, (String, String)>> {
+        Some((|| {
+            Ok(Self {
+                num_good: a.usize("num_good", 1)?,
+                num_adversaries: a.usize("num_adversaries", 3)?,
+                num_obstacles: a.usize("num_obstacles", 2)?,
+            })
+        })())
+    }
+
+    fn metric_label(column: &str) -> String {
+        predator_prey_label(column)
+    }
+
+    fn team_colour(team: &str) -> [u8; 3] {
+        predator_prey_colour(team)
     }
 }
 

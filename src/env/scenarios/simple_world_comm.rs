@@ -5,8 +5,9 @@
 //! agents. Landmarks: obstacles (colliding), food, forests (not colliding).
 
 use crate::env::scenario::{
-    Agg, Scenario, body, bound, colliding_pairs, hits_benchmark, min_dist, place_uniform,
-    predator_prey_metrics, put_rel, put2,
+    Agg, Common, MpeArgs, Scenario, ScenarioParams, body, bound, colliding_pairs, hits_benchmark,
+    min_dist, place_uniform, predator_prey_colour, predator_prey_label, predator_prey_metrics,
+    put_rel, put2,
 };
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
@@ -63,6 +64,75 @@ impl Default for WorldCommParams {
             food_reward: 2.0,
             original_food_sign: false,
         }
+    }
+}
+
+impl ScenarioParams for WorldCommParams {
+    const NAME: &'static str = "simple_world_comm";
+
+    fn check(&self) -> Result<(), (String, String)> {
+        for (key, v) in [
+            ("num_good", self.num_good),
+            ("num_adversaries", self.num_adversaries),
+            ("num_obstacles", self.num_obstacles),
+            ("num_food", self.num_food),
+        ] {
+            if v > 16 {
+                return Err((key.into(), format!("{v} is more than 16")));
+            }
+        }
+        for (key, v) in [
+            ("catch_reward", self.catch_reward),
+            ("food_reward", self.food_reward),
+        ] {
+            if !v.is_finite() {
+                return Err((key.into(), format!("{v} is not a finite number")));
+            }
+        }
+        if self.num_adversaries < 1 {
+            return Err((
+                "num_adversaries".into(),
+                "needs at least the leader (1)".into(),
+            ));
+        }
+        for (key, v) in [("num_good", self.num_good), ("num_food", self.num_food)] {
+            if v < 1 {
+                return Err((key.into(), "must be at least 1".into()));
+            }
+        }
+        if self.num_forests > 16 {
+            return Err(("num_forests".into(), "at most 16".into()));
+        }
+        Ok(())
+    }
+
+    fn build(&self, c: &Common) -> Box<dyn Scenario> {
+        Box::new(SimpleWorldComm::new(self, c.integrator, c.action_sign))
+    }
+
+    /// MPE's sizes (2 good, 4 adversaries, 1 obstacle, 2 food, 2 forests) and rewards (catch 5,
+    /// food 2); the original's food-reward sign.
+    fn from_mpe(a: &MpeArgs<'_>) -> Option<Result<Self, (String, String)>> {
+        Some((|| {
+            Ok(Self {
+                num_good: a.usize("num_good", 2)?,
+                num_adversaries: a.usize("num_adversaries", 4)?,
+                num_obstacles: a.usize("num_obstacles", 1)?,
+                num_food: a.usize("num_food", 2)?,
+                num_forests: a.usize("num_forests", 2)?,
+                catch_reward: 5.0,
+                food_reward: 2.0,
+                original_food_sign: a.original,
+            })
+        })())
+    }
+
+    fn metric_label(column: &str) -> String {
+        predator_prey_label(column)
+    }
+
+    fn team_colour(team: &str) -> [u8; 3] {
+        predator_prey_colour(team)
     }
 }
 

@@ -11,7 +11,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::env::scenario::{Agg, Overlay, Scenario, place_uniform, put_rel, put2};
+use crate::env::scenario::{
+    Agg, Common, Overlay, Scenario, ScenarioParams, place_uniform, put_rel, put2,
+};
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
 
@@ -53,6 +55,53 @@ impl Default for UavParams {
             sigma: 0.15,
             r_cov: 0.3,
         }
+    }
+}
+
+impl ScenarioParams for UavParams {
+    const NAME: &'static str = "uav_mbs";
+
+    fn check(&self) -> Result<(), (String, String)> {
+        if !(1..=16).contains(&self.n_uavs) {
+            return Err((
+                "n_uavs".into(),
+                format!("{} is outside 1..=16", self.n_uavs),
+            ));
+        }
+        if !(1..=10_000).contains(&self.n_pois) {
+            return Err((
+                "n_pois".into(),
+                format!("{} is outside 1..=10000", self.n_pois),
+            ));
+        }
+        if self.centres.is_empty() || self.centres.iter().flatten().any(|c| !c.is_finite()) {
+            return Err((
+                "centres".into(),
+                "needs at least one centre of finite coordinates".into(),
+            ));
+        }
+        if !(self.sigma >= 0.0 && self.sigma.is_finite()) {
+            return Err((
+                "sigma".into(),
+                format!("{} must be a non-negative number", self.sigma),
+            ));
+        }
+        if !(self.r_cov > 0.0 && self.r_cov.is_finite()) {
+            return Err((
+                "r_cov".into(),
+                format!("{} must be a positive number", self.r_cov),
+            ));
+        }
+        Ok(())
+    }
+
+    fn build(&self, c: &Common) -> Box<dyn Scenario> {
+        Box::new(UavMbs::new(
+            self.clone(),
+            c.max_steps,
+            c.integrator,
+            c.action_sign,
+        ))
     }
 }
 
