@@ -145,7 +145,7 @@ pub struct ReportArgs {
     pub at: Option<usize>,
     /// Confidence interval over seeds.
     #[arg(long, value_enum, default_value = "t")]
-    pub ci: crate::report::CiMethod,
+    pub ci: crate::tools::report::CiMethod,
     /// Baseline group of the time-to-target table (a group's name, or the one ending in
     /// `-<it>`; default maddpg when there is one).
     #[arg(long)]
@@ -183,10 +183,10 @@ pub struct PlotArgs {
     pub metric: Vec<String>,
     /// X axis: episodes, wall-clock seconds, or both side by side.
     #[arg(long, value_enum, default_value = "both")]
-    pub x: crate::plot::XAxis,
+    pub x: crate::tools::plot::XAxis,
     /// Band over seeds: 25–75% quantiles, min–max, or none.
     #[arg(long, value_enum, default_value = "iqr")]
-    pub band: crate::plot::Band,
+    pub band: crate::tools::plot::Band,
     /// Figure title (default: the scenario, seeds and band).
     #[arg(long)]
     pub title: Option<String>,
@@ -325,9 +325,9 @@ impl RunsArgs {
         let Some(file) = &self.sweep else {
             return Ok(self.runs.clone());
         };
-        let grid = crate::sweep::Grid::load(
+        let grid = crate::tools::sweep::Grid::load(
             file,
-            crate::sweep::Scale {
+            crate::tools::sweep::Scale {
                 runs: self.runs_dir.clone(),
                 episodes: self.episodes,
                 seeds: self.seeds,
@@ -338,7 +338,7 @@ impl RunsArgs {
             .cells
             .iter()
             .map(|c| grid.dir(c))
-            .filter(|d| crate::rundir::is_run(d))
+            .filter(|d| crate::run::rundir::is_run(d))
             .collect();
         if dirs.is_empty() {
             return Err(crate::Error::Usage(format!(
@@ -363,7 +363,7 @@ pub struct PolicyArgs {
     pub config: Option<PathBuf>,
     /// `trained` (the run's checkpoint), or a baseline: `random` actions or `still`.
     #[arg(long, value_enum, default_value = "trained")]
-    pub policy: crate::eval::Policy,
+    pub policy: crate::tools::eval::Policy,
     /// `latest` or an episode number.
     #[arg(long, default_value = "latest")]
     pub checkpoint: String,
@@ -380,8 +380,8 @@ pub struct PolicyArgs {
 
 impl PolicyArgs {
     /// The episodes to play.
-    pub fn episodes(&self, episodes: usize) -> crate::eval::Episodes {
-        crate::eval::Episodes {
+    pub fn episodes(&self, episodes: usize) -> crate::tools::eval::Episodes {
+        crate::tools::eval::Episodes {
             policy: self.policy,
             checkpoint: self.checkpoint.clone(),
             episodes,

@@ -10,8 +10,11 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::algo::matd3::Matd3Config;
-use crate::augment::{Groups, PermutationMode};
+pub use crate::algo::settings::{
+    AlgoConfig, AlgoKind, EaConfig, EaMinibatch, Learner, Matd3Config, UpdateOrder,
+};
+use crate::data::augment::Groups;
+pub use crate::data::per::PerConfig;
 use crate::env::EnvSpec;
 pub use crate::env::scenarios::{EnvConfig, ScenarioKind};
 
@@ -25,176 +28,6 @@ pub struct ConfigError {
 }
 
 pub use crate::device::DeviceKind;
-
-/// An agent's learner (the registry that builds each is [`AlgoKind::learner`]).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum AlgoKind {
-    /// MADDPG: centralised critic Q_i(o_0..o_{N−1}, a_0..a_{N−1}).
-    Maddpg,
-    /// DDPG: MADDPG with a local critic Q_i(o_i, a_i).
-    Ddpg,
-    /// MATD3: twin centralised critics, target smoothing, delayed actor and targets.
-    Matd3,
-}
-
-/// Which minibatch the E extra updates permute.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum EaMinibatch {
-    /// A freshly sampled minibatch per extra update (the paper's reading).
-    Fresh,
-    /// The agent's own minibatch of its ordinary update, re-permuted each time.
-    Own,
-}
-
-/// Experience Augmentation settings.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct EaConfig {
-    /// E: extra updates per agent per interval on shuffled experience (0 = plain MADDPG).
-    pub times: usize,
-    /// `per_sample` (each sample its own σ) or `per_batch`.
-    pub permutation: PermutationMode,
-    /// Allow σ = identity among the shuffles.
-    pub include_identity: bool,
-    /// `fresh` minibatches for the extra updates, or the agent's `own`.
-    pub minibatch: EaMinibatch,
-    /// Override of the scenario's homogeneous groups (agent indices); must be homogeneous.
-    pub groups: Option<Vec<Vec<usize>>>,
-    /// Permute only the groups of the agent's own team (opponents stay in place).
-    pub own_team: bool,
-}
-
-impl Default for EaConfig {
-    fn default() -> Self {
-        Self {
-            times: 0,
-            permutation: PermutationMode::PerSample,
-            include_identity: false,
-            minibatch: EaMinibatch::Fresh,
-            groups: None,
-            own_team: false,
-        }
-    }
-}
-
-/// PER settings.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct PerConfig {
-    /// Use prioritized replay.
-    pub enabled: bool,
-    /// Priority exponent α.
-    pub alpha: f64,
-    /// Initial importance exponent β, annealed linearly to 1 over the run.
-    pub beta0: f64,
-    /// Added to |δ| so no transition gets zero priority.
-    pub eps: f64,
-    /// Episodes over which β anneals to 1. Unset in a config: the run's `train.episodes`,
-    /// fixed when the run starts, so extending a run (`--resume --episodes N`) keeps β's
-    /// schedule and continues at β = 1 past it.
-    pub anneal_episodes: Option<usize>,
-}
-
-impl Default for PerConfig {
-    fn default() -> Self {
-        Self {
-            enabled: false,
-            alpha: 0.6,
-            beta0: 0.4,
-            eps: 1e-6,
-            anneal_episodes: None,
-        }
-    }
-}
-
-/// The learner: MADDPG / DDPG hyper-parameters (`mpe-spec.md` §7, `paper-spec.md` §2).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct AlgoConfig {
-    /// `maddpg` (centralised critic), `ddpg` (local critic) or `matd3` (twin centralised
-    /// critics).
-    pub kind: AlgoKind,
-    /// Width of both hidden layers of every actor and critic.
-    pub hidden: usize,
-    /// Adam learning rate (actor and critic).
-    pub lr: f64,
-    /// Discount γ.
-    pub gamma: f64,
-    /// Transitions per minibatch.
-    pub batch_size: usize,
-    /// Polyak factor: `target ← (1 − tau)·target + tau·online`.
-    pub tau: f64,
-    /// Per-tensor gradient-norm clip.
-    pub grad_clip: f64,
-    /// Coefficient of the mean squared actor logits.
-    pub p_reg: f64,
-    /// Gumbel-softmax temperature.
-    pub temperature: f64,
-    /// Adam epsilon (TensorFlow's 1e-8).
-    pub adam_eps: f64,
-    /// Replay capacity (joint transitions).
-    pub buffer_capacity: usize,
-    /// Transitions in the buffer before the first update (MADDPG: batch_size · 25).
-    pub warmup: usize,
-    /// Environment steps between update rounds (the training interval τ).
-    pub train_every: usize,
-    /// Ordinary updates per agent per interval.
-    pub updates_per_interval: usize,
-    /// Do those updates all on one minibatch (the paper's 1x4) instead of fresh ones (1+1+1+1).
-    pub repeat_minibatch: bool,
-    /// Experience Augmentation: E extra updates on shuffled experience.
-    pub ea: EaConfig,
-    /// Proportional prioritized replay.
-    pub per: PerConfig,
-    /// `reference` (openai/maddpg: agent by agent, each with its soft target update) or
-    /// `simultaneous` (every agent's update k from the same target networks, then all soft
-    /// target updates, as BenchMARL and most PyTorch ports do).
-    pub update_order: UpdateOrder,
-    /// Under the simultaneous order, run each slot's updates of all agents as one update with
-    /// each role's networks stacked (batched matmuls; the same results bit for bit on the CPU
-    /// devices). Needs MADDPG or DDPG agents of one shape.
-    pub stacked: bool,
-    /// MATD3's settings (used by agents whose learner is `matd3`).
-    pub matd3: Matd3Config,
-}
-
-/// The order of the agents' updates within an interval (see [`crate::algo::schedule`]).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum UpdateOrder {
-    #[default]
-    Reference,
-    Simultaneous,
-}
-
-impl Default for AlgoConfig {
-    fn default() -> Self {
-        Self {
-            kind: AlgoKind::Maddpg,
-            hidden: 128,
-            lr: 1e-3,
-            gamma: 0.95,
-            batch_size: 1024,
-            tau: 0.01,
-            grad_clip: 0.5,
-            p_reg: 1e-3,
-            temperature: 1.0,
-            adam_eps: 1e-8,
-            buffer_capacity: 1_000_000,
-            warmup: 25_600,
-            train_every: 100,
-            updates_per_interval: 1,
-            repeat_minibatch: false,
-            ea: EaConfig::default(),
-            per: PerConfig::default(),
-            update_order: UpdateOrder::Reference,
-            stacked: false,
-            matd3: Matd3Config::default(),
-        }
-    }
-}
 
 /// One team's learner: what differs from `[algo]` (`[teams.<team>]`; unset keys take
 /// `[algo]`'s, and a `[teams.<team>.ea]` or `.per` table replaces `[algo.ea]` / `[algo.per]`
@@ -296,20 +129,6 @@ pub fn resolve(source: Source<'_>, flags: &Flags) -> Result<Resolved, ConfigErro
         format!("{file} with {}", flagged.join(" "))
     };
     cfg.resolve(&source)
-}
-
-/// One agent's learner, from `[algo]` and its team's section: the table the trainer is built
-/// from (the update reads it as data).
-#[derive(Clone, Debug, PartialEq)]
-pub struct Learner {
-    pub team: String,
-    pub kind: AlgoKind,
-    pub lr: f64,
-    pub ea: EaConfig,
-    pub per: PerConfig,
-    /// The groups its shuffled updates permute: the scenario's (every σ over them is a valid
-    /// transition, opponents included), or with `ea.own_team` only those of its own team.
-    pub groups: Groups,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -503,7 +322,7 @@ impl RunConfig {
         let a = &self.algo;
         let t = &self.train;
         let e = &self.env;
-        if let Err(m) = crate::rundir::check_name(&self.name) {
+        if let Err(m) = check_name(&self.name) {
             return err("name", m);
         }
         if self.threads == 0 || self.threads > 256 {
@@ -901,6 +720,21 @@ pub fn parse_override(s: &str) -> Result<(String, toml::Value), String> {
         .and_then(|mut t| t.remove("v"))
         .unwrap_or_else(|| toml::Value::String(v.to_string()));
     Ok((k.to_string(), value))
+}
+
+/// A run name must be one plain path component.
+pub fn check_name(name: &str) -> Result<(), String> {
+    if name.trim().is_empty()
+        || name == "."
+        || name == ".."
+        || name.contains(['/', '\\', '\0'])
+        || name.starts_with('-')
+    {
+        return Err(format!(
+            "{name:?} is not a valid run name (one folder name: no `/`, `\\`, `.` or `..`)"
+        ));
+    }
+    Ok(())
 }
 
 /// Where a run's outputs live.

@@ -1,27 +1,23 @@
 //! eamarl: Experience Augmentation for off-policy multi-agent RL, on an MPE-exact particle
-//! world, with MADDPG/DDPG learners built on burn.
+//! world, with MADDPG/DDPG/MATD3 learners built on burn.
+//!
+//! Arrows point one way: `commands` (one file per CLI command) → `tools` (conformance, bench,
+//! report, plot, render, sweep, eval) → `run` (the training loop, run folders, checkpoints,
+//! metrics) → `algo` (the learner seam, its learners, the schedule) → `data` (replay buffer,
+//! augmentation, PER) → `env` (the particle world and the scenario registry); `config` resolves
+//! a run's settings once, from the settings types of `algo`, `data` and `env`.
 
 pub mod algo;
-pub mod augment;
-pub mod bench;
-pub mod buffer;
-pub mod checkpoint;
 pub mod cli;
 pub mod commands;
 pub mod config;
-pub mod conformance;
+pub mod data;
 pub mod device;
 pub mod env;
-pub mod eval;
-pub mod metrics;
 pub mod nets;
-pub mod plot;
-pub mod render;
-pub mod report;
 pub mod rng;
-pub mod rundir;
-pub mod sweep;
-pub mod train;
+pub mod run;
+pub mod tools;
 
 /// Every error the library reports: each names the file or run it concerns.
 #[derive(Debug, thiserror::Error)]
@@ -29,9 +25,9 @@ pub enum Error {
     #[error(transparent)]
     Config(#[from] config::ConfigError),
     #[error(transparent)]
-    Checkpoint(#[from] checkpoint::CheckpointError),
+    Checkpoint(#[from] run::checkpoint::CheckpointError),
     #[error(transparent)]
-    Trace(#[from] conformance::TraceError),
+    Trace(#[from] tools::conformance::TraceError),
     #[error("{path}: {message}")]
     Io { path: String, message: String },
     #[error("{0}")]

@@ -37,5 +37,8 @@ mod configs;
 #[path = "it/sweep.rs"]
 mod sweep;
 
+#[path = "it/layout.rs"]
+mod layout;
+
 #[path = "it/device.rs"]
 mod device;

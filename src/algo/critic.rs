@@ -7,7 +7,7 @@ use std::ops::Range;
 
 use burn::tensor::Tensor;
 
-use crate::buffer::Layout;
+use crate::data::buffer::Layout;
 
 /// A piece of a critic's input row.
 #[derive(Clone, Debug, PartialEq)]

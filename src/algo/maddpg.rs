@@ -24,7 +24,7 @@ use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
 
 use crate::algo::critic::assemble;
-use crate::algo::{
+use crate::algo::learner::{
     AgentLearner, NewAgent, NonFinite, Profile, Update, UpdateStats, adam, finite, mark,
 };
 use crate::nets::{Mlp, gumbel_softmax_segments};
@@ -288,11 +288,11 @@ impl AgentLearner for MaddpgAgent {
         self.lr
     }
 
-    fn as_maddpg(&self) -> Option<&MaddpgAgent> {
-        Some(self)
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
     }
 
-    fn as_maddpg_mut(&mut self) -> Option<&mut MaddpgAgent> {
-        Some(self)
+    fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
+        self
     }
 }

@@ -22,60 +22,18 @@
 //! Everything else is MADDPG's (the steps are shared with [`crate::algo::maddpg`]); EA needs
 //! nothing here: it shuffles the minibatch before the update sees it.
 
-use burn::module::Module;
-use burn::optim::ModuleOptimizer;
-use serde::{Deserialize, Serialize};
-
 use crate::algo::critic::assemble;
+use crate::algo::learner::{
+    AgentLearner, NewAgent, NonFinite, Profile, Update, UpdateStats, adam, mark,
+};
 use crate::algo::maddpg::{
     ACTOR, CRITIC, Role, actor_loss, adam_step, critic_loss, read_back, target_y,
 };
-use crate::algo::{AgentLearner, NewAgent, NonFinite, Profile, Update, UpdateStats, adam, mark};
+use crate::algo::settings::Matd3Config;
 use crate::nets::{Mlp, normal_noise};
 use crate::rng::Pcg64;
-
-/// MATD3's settings (`[algo.matd3]`).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct Matd3Config {
-    /// Critic updates per actor update (and per soft target update).
-    pub policy_delay: usize,
-    /// σ of the Gaussian smoothing noise on the agent's own target logits.
-    pub target_noise: f64,
-    /// The smoothing noise is clipped to [−noise_clip, noise_clip].
-    pub noise_clip: f64,
-}
-
-impl Default for Matd3Config {
-    fn default() -> Self {
-        Self {
-            policy_delay: 2,
-            target_noise: 0.2,
-            noise_clip: 0.5,
-        }
-    }
-}
-
-impl Matd3Config {
-    /// The first impossible value, as (key under `algo.matd3`, message).
-    pub fn check(&self) -> Result<(), (&'static str, String)> {
-        if !(1..=1000).contains(&self.policy_delay) {
-            return Err((
-                "policy_delay",
-                format!("{} is outside 1..=1000", self.policy_delay),
-            ));
-        }
-        for (key, v) in [
-            ("target_noise", self.target_noise),
-            ("noise_clip", self.noise_clip),
-        ] {
-            if !(v >= 0.0 && v.is_finite()) {
-                return Err((key, format!("{v} must be a non-negative number")));
-            }
-        }
-        Ok(())
-    }
-}
+use burn::module::Module;
+use burn::optim::ModuleOptimizer;
 
 const CRITIC2: Role = Role {
     column: "critic2_loss",
@@ -274,5 +232,13 @@ impl AgentLearner for Matd3Agent {
 
     fn lr(&self) -> f64 {
         self.lr
+    }
+
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
+    }
+
+    fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
+        self
     }
 }

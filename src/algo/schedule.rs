@@ -16,12 +16,13 @@
 //! | repeat4      | 100         | 4       | yes    | 0  |
 //! | eaE          | 100         | 1       | no     | E  |
 
-use crate::algo::per::Prioritized;
+use crate::algo::Learners;
+use crate::algo::learner::{NonFinite, UpdateStats};
+use crate::algo::settings::{EaConfig, EaMinibatch, UpdateOrder};
 use crate::algo::stacked::Stage;
-use crate::algo::{Learners, NonFinite, UpdateStats};
-use crate::augment::{Groups, sample_slots};
-use crate::buffer::{Minibatch, ReplayBuffer};
-use crate::config::{EaConfig, EaMinibatch, UpdateOrder};
+use crate::data::augment::{Groups, sample_slots};
+use crate::data::buffer::{Minibatch, ReplayBuffer};
+use crate::data::per::Prioritized;
 use crate::rng::Pcg64;
 
 /// The per-interval update plan, with its scratch buffers. Every agent has its own EA

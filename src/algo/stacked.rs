@@ -20,12 +20,13 @@ use burn::module::Module;
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
 
+use crate::algo::Learners;
 use crate::algo::critic::{Piece, assemble};
-use crate::algo::maddpg::{ACTOR, CRITIC, MaddpgAgent};
-use crate::algo::{
-    AgentLearner, Learners, NonFinite, Profile, UpdateInputs, UpdateStats, finite, mark,
+use crate::algo::learner::{
+    AgentLearner, NonFinite, Profile, UpdateInputs, UpdateStats, finite, mark,
 };
-use crate::buffer::Minibatch;
+use crate::algo::maddpg::{ACTOR, CRITIC, MaddpgAgent};
+use crate::data::buffer::Minibatch;
 use crate::nets::{Blocks, Mlp, Stacked, gumbel_noise, gumbel_softmax_segments};
 use crate::rng::Pcg64;
 
@@ -121,7 +122,9 @@ fn steps(
 
 /// The MADDPG learner of a stackable agent.
 fn maddpg(a: &mut Box<dyn AgentLearner>) -> &mut MaddpgAgent {
-    a.as_maddpg_mut().expect("stacked agents are MADDPG agents")
+    a.as_any_mut()
+        .downcast_mut()
+        .expect("stacked agents are MADDPG agents")
 }
 
 impl Learners {
@@ -129,7 +132,7 @@ impl Learners {
     pub fn stackable(&self) -> bool {
         let l = &self.layout;
         (0..l.n_agents()).all(|j| {
-            self.agents[j].as_maddpg().is_some()
+            self.agents[j].as_any().is::<MaddpgAgent>()
                 && l.obs_dims[j] == l.obs_dims[0]
                 && l.act_dims[j] == l.act_dims[0]
                 && l.act_segments[j] == l.act_segments[0]
@@ -382,7 +385,8 @@ impl Learners {
     /// Agent i's MADDPG learner (stackable agents only).
     fn mad(&self, i: usize) -> &MaddpgAgent {
         self.agents[i]
-            .as_maddpg()
+            .as_any()
+            .downcast_ref()
             .expect("stacked agents are MADDPG agents")
     }
 }

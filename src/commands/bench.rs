@@ -3,9 +3,9 @@
 
 use super::print_report;
 use crate::Error;
-use crate::bench::{self, BenchSizes};
 use crate::cli::BenchArgs;
 use crate::config::{Flags, Source, resolve};
+use crate::tools::bench::{self, BenchSizes};
 
 pub fn run(a: BenchArgs) -> Result<(), Error> {
     let flags = Flags {

@@ -6,7 +6,7 @@ use crate::cli::ConformanceArgs;
 pub fn run(a: ConformanceArgs) -> Result<(), Error> {
     let mut failed = 0;
     for f in &a.files {
-        let report = crate::conformance::check_file(f)?;
+        let report = crate::tools::conformance::check_file(f)?;
         println!("{}", report.line());
         failed += usize::from(!report.passed());
     }

@@ -7,15 +7,15 @@ use crate::cli::PlotArgs;
 pub fn run(a: PlotArgs) -> Result<(), Error> {
     refuse_existing(&a.out, a.force)?;
     let dirs = a.runs.dirs()?;
-    let groups = crate::report::group(crate::report::read_runs(&dirs)?);
-    let opts = crate::plot::PlotOptions {
+    let groups = crate::tools::report::group(crate::tools::report::read_runs(&dirs)?);
+    let opts = crate::tools::plot::PlotOptions {
         metrics: a.metric,
         x: a.x,
         band: a.band,
         title: a.title,
         panel: (a.panel_width, a.panel_height),
     };
-    let (w, h) = crate::plot::plot(&groups, &opts, &a.out)?;
+    let (w, h) = crate::tools::plot::plot(&groups, &opts, &a.out)?;
     println!(
         "wrote {} ({w}x{h}, {} groups, {} runs)",
         a.out.display(),

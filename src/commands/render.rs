@@ -33,7 +33,7 @@ pub fn run(a: RenderArgs) -> Result<(), Error> {
             message: e.to_string(),
         })?;
     }
-    let opts = crate::render::RenderOptions {
+    let opts = crate::tools::render::RenderOptions {
         episodes: a.who.episodes(a.episodes),
         gif: a.out.clone(),
         frames: a.frames.clone(),
@@ -42,7 +42,7 @@ pub fn run(a: RenderArgs) -> Result<(), Error> {
     };
     crate::limit_matmul_threads(1);
     let r = crate::on_worker(1, || {
-        crate::render::render(&run, a.who.run.as_deref(), &opts)
+        crate::tools::render::render(&run, a.who.run.as_deref(), &opts)
     })??;
     for (what, p) in [("animation", &a.out), ("frames", &a.frames)] {
         if let Some(p) = p {

@@ -3,7 +3,7 @@
 use super::{refuse_existing, write_output};
 use crate::Error;
 use crate::cli::ReportArgs;
-use crate::report::{self, ReportOptions, Window};
+use crate::tools::report::{self, ReportOptions, Window};
 
 pub fn run(a: ReportArgs) -> Result<(), Error> {
     let window = match a.window {

@@ -4,7 +4,7 @@
 use super::{refuse_existing, write_output};
 use crate::Error;
 use crate::cli::{Emit, SweepArgs};
-use crate::sweep::{self, Grid, Scale, SlurmOptions, SweepOptions};
+use crate::tools::sweep::{self, Grid, Scale, SlurmOptions, SweepOptions};
 
 pub fn run(a: SweepArgs) -> Result<(), Error> {
     let scale = Scale {

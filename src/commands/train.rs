@@ -18,7 +18,7 @@ pub fn run(a: TrainArgs) -> Result<(), Error> {
                 dir.display()
             )));
         }
-        Some(dir) if !crate::rundir::is_run(dir) => {
+        Some(dir) if !crate::run::rundir::is_run(dir) => {
             return Err(Error::Usage(format!(
                 "{}: not an eamarl run (no config.toml and run.json); nothing to resume",
                 dir.display()
@@ -46,7 +46,7 @@ pub fn run(a: TrainArgs) -> Result<(), Error> {
     let run = resolve(source, &flags)?;
     let resuming = a.resume.is_some();
     let summary =
-        crate::train::train_command(&run, runs_root.clone(), resuming, a.force, !a.quiet)?;
+        crate::run::train::train_command(&run, runs_root.clone(), resuming, a.force, !a.quiet)?;
     println!(
         "trained {} episodes ({} steps, {} update rounds) in {:.1} s -> {}",
         summary.episodes,

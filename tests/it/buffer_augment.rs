@@ -2,10 +2,10 @@
 
 use std::collections::HashMap;
 
-use eamarl::algo::per::{PerConfig, Prioritized, SumTree};
-use eamarl::augment::{Groups, PermutationMode, sample_slots};
-use eamarl::buffer::{Layout, Minibatch, ReplayBuffer};
 use eamarl::config::RunConfig;
+use eamarl::data::augment::{Groups, PermutationMode, sample_slots};
+use eamarl::data::buffer::{Layout, Minibatch, ReplayBuffer};
+use eamarl::data::per::{PerConfig, Prioritized, SumTree};
 use eamarl::rng::Pcg64;
 
 use crate::common::tiny;

@@ -133,7 +133,7 @@ fn corrupt_and_foreign_checkpoints_are_clear_errors() {
     std::fs::copy(dir.join("checkpoints/ep0000020/agent1_actor.bpk"), &f).unwrap();
     let sums_path = dir.join("checkpoints/ep0000020/SHA256SUMS");
     let sums = std::fs::read_to_string(&sums_path).unwrap();
-    let new_hash = eamarl::checkpoint::sha256_hex(&std::fs::read(&f).unwrap());
+    let new_hash = eamarl::run::checkpoint::sha256_hex(&std::fs::read(&f).unwrap());
     let sums: String = sums
         .lines()
         .map(|l| {

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 
 use eamarl::config::RunConfig;
-use eamarl::train::{TrainOptions, train};
+use eamarl::run::train::{TrainOptions, train};
 
 use crate::common::{TempDir, resolved, root};
 
@@ -56,7 +56,7 @@ fn every_shipped_config_trains() {
 /// and 80,000 episodes each, as the paper ran them.
 #[test]
 fn every_experiment_file_expands() {
-    use eamarl::sweep::{Grid, Scale};
+    use eamarl::tools::sweep::{Grid, Scale};
     let cells = [
         ("table1", 4 * 10),
         ("table2", 4 * 10),

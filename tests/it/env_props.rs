@@ -1,7 +1,7 @@
 //! Environment properties: determinism, and the two properties the shuffle trick relies on
 //! (`paper-spec.md` §1.2), checked on the simulator itself over many random states.
 
-use eamarl::augment::Groups;
+use eamarl::data::augment::Groups;
 use eamarl::env::Env;
 use eamarl::env::scenario::Scenario;
 use eamarl::env::scenarios::simple_spread::{BenchmarkCount, SimpleSpread, SpreadReward};

@@ -5,10 +5,10 @@
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
 
-use eamarl::checkpoint;
 use eamarl::config::RunConfig;
 use eamarl::rng::Pcg64;
-use eamarl::train::{TrainOptions, Trainer};
+use eamarl::run::checkpoint;
+use eamarl::run::train::{TrainOptions, Trainer};
 
 use crate::common::{TempDir, resolved, root};
 
@@ -164,7 +164,7 @@ fn thousands_of_mutated_configs_never_panic() {
                     let opts = TrainOptions::new(runs.path());
                     let r = catch_unwind(AssertUnwindSafe(|| {
                         eamarl::on_worker(cfg.threads, || {
-                            eamarl::train::train(&resolved(&cfg), &opts)
+                            eamarl::run::train::train(&resolved(&cfg), &opts)
                         })
                     }));
                     let r =
@@ -234,7 +234,7 @@ fn every_truncation_or_bit_flip_of_a_checkpoint_is_reported() {
     cfg.train.episodes = 20;
     cfg.train.save_every = 10;
     let opts = TrainOptions::new(runs.path());
-    eamarl::train::train(&resolved(&cfg), &opts).unwrap();
+    eamarl::run::train::train(&resolved(&cfg), &opts).unwrap();
     let cfg = RunConfig::load(&runs.path().join("smoke/config.toml")).unwrap();
     let run = runs.path().join("smoke");
     load(&cfg, &run).expect("the intact checkpoint loads");
@@ -274,11 +274,11 @@ fn every_truncation_or_bit_flip_of_a_golden_trace_is_reported() {
     std::fs::copy(golden.join("SHA256SUMS"), dir.path().join("SHA256SUMS")).unwrap();
     let f = dir.path().join(name);
     std::fs::write(&f, &good).unwrap();
-    assert!(eamarl::conformance::check_file(&f).unwrap().passed());
+    assert!(eamarl::tools::conformance::check_file(&f).unwrap().passed());
     let mut rng = Pcg64::from_seed_u64(5);
     for k in 0..300 {
         std::fs::write(&f, corrupt(&good, k % 4 == 0, &mut rng)).unwrap();
-        let r = catch_unwind(|| eamarl::conformance::check_file(&f))
+        let r = catch_unwind(|| eamarl::tools::conformance::check_file(&f))
             .unwrap_or_else(|_| panic!("mutation {k} panicked"));
         assert!(!r.is_ok_and(|rep| rep.passed()), "mutation {k} passed");
     }
@@ -301,5 +301,5 @@ fn every_truncation_or_bit_flip_of_a_golden_trace_is_reported() {
         changed[digit] + 1
     };
     std::fs::write(&f, &changed).unwrap();
-    assert!(!eamarl::conformance::check_file(&f).unwrap().passed());
+    assert!(!eamarl::tools::conformance::check_file(&f).unwrap().passed());
 }

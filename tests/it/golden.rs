@@ -1,7 +1,7 @@
 //! Golden MPE traces: our world reproduces every number of every file in tests/golden/.
 
-use eamarl::conformance::check_file;
 use eamarl::env::world::{ActionSign, Integrator};
+use eamarl::tools::conformance::check_file;
 
 use crate::common::{TempDir, root};
 

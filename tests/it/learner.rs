@@ -2,12 +2,12 @@
 
 use burn::tensor::activation::softmax;
 use eamarl::algo::Learners;
-use eamarl::buffer::Minibatch;
-use eamarl::checkpoint;
 use eamarl::config::{DeviceKind, RunConfig};
+use eamarl::data::buffer::Minibatch;
 use eamarl::nets::{Mlp, gumbel_noise, gumbel_softmax, upload};
 use eamarl::rng::Pcg64;
-use eamarl::train::Trainer;
+use eamarl::run::checkpoint;
+use eamarl::run::train::Trainer;
 
 use crate::common::{TempDir, resolved, tiny};
 
@@ -548,7 +548,8 @@ fn teams_get_their_own_learners() {
     }
     // a checkpoint of the DDPG-prey run is refused by an all-MADDPG config, naming the key
     assert_ne!(cfg.setup(), world("").unwrap().setup());
-    let diff = eamarl::checkpoint::setup_differences(&cfg.setup(), &world("").unwrap().setup());
+    let diff =
+        eamarl::run::checkpoint::setup_differences(&cfg.setup(), &world("").unwrap().setup());
     assert!(
         diff.contains("teams.prey.kind = ddpg in the checkpoint"),
         "{diff}"

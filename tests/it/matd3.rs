@@ -2,11 +2,11 @@
 //! actor and targets, the twin-critic minimum, checkpoint round trip and exact continuation.
 
 use eamarl::algo::Learners;
-use eamarl::buffer::Minibatch;
-use eamarl::checkpoint;
+use eamarl::data::buffer::Minibatch;
 use eamarl::nets::{gumbel_noise, normal_noise};
 use eamarl::rng::Pcg64;
-use eamarl::train::Trainer;
+use eamarl::run::checkpoint;
+use eamarl::run::train::Trainer;
 
 use crate::common::{TempDir, resolved, tiny};
 use crate::learner::{all_params, host_mlp, host_softmax, net, warm_trainer};

@@ -6,9 +6,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use eamarl::checkpoint;
 use eamarl::rng::Pcg64;
-use eamarl::rundir::RunDir;
+use eamarl::run::checkpoint;
+use eamarl::run::rundir::RunDir;
 
 use crate::common::{
     TempDir, assert_clean_error, eamarl, eamarl_ok, resolved, root, stderr, train_smoke,
@@ -109,7 +109,7 @@ fn final_state(run: &Path) -> (Vec<Vec<f32>>, Vec<Vec<f32>>) {
     let root = run.join("checkpoints");
     let dir = checkpoint::resolve(&root, "latest").unwrap();
     let v = checkpoint::verify(&dir, &cfg.setup()).unwrap();
-    let mut t = eamarl::train::Trainer::new(&resolved(&cfg));
+    let mut t = eamarl::run::train::Trainer::new(&resolved(&cfg));
     t.restore(&v, &root).unwrap();
     let at_end = all_params(&t.algo);
     t.update_round().unwrap();

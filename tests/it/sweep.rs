@@ -5,7 +5,7 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use eamarl::sweep::{Grid, Scale};
+use eamarl::tools::sweep::{Grid, Scale};
 
 use crate::common::*;
 

@@ -1,4 +1,4 @@
-//! `eamarl plot`: learning curves of run groups (see [`crate::report`] for the grouping), one
+//! `eamarl plot`: learning curves of run groups (see [`crate::tools::report`] for the grouping), one
 //! row of panels per metric, against episodes and against wall-clock seconds: the mean over
 //! seeds as a line and a quantile band over seeds, one colour per group, the legend in its own
 //! strip above the panels (never over the data). PNG or SVG by the file's extension.
@@ -9,8 +9,8 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 
 use crate::Error;
-use crate::metrics::quantile;
-use crate::report::{Group, display_name};
+use crate::run::metrics::quantile;
+use crate::tools::report::{Group, display_name};
 
 /// The band drawn around each mean curve.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -48,7 +48,7 @@ pub struct PlotOptions {
 pub fn register_font() {
     static ONCE: std::sync::Once = std::sync::Once::new();
     ONCE.call_once(|| {
-        let font: &'static [u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
+        let font: &'static [u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
         plotters::style::register_font("sans-serif", FontStyle::Normal, font)
             .map_err(|_| ())
             .expect("the shipped DejaVu Sans is a valid font");

@@ -23,8 +23,8 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 use crate::algo::Learners;
-use crate::metrics::WindowState;
 use crate::rng::Pcg64;
+use crate::run::metrics::WindowState;
 
 /// Format version of `state.json`.
 pub const STATE_VERSION: u32 = 2;
@@ -163,9 +163,9 @@ pub fn is_segment_file(name: &str) -> bool {
 
 /// What a new checkpoint writes besides the networks and the state.
 pub struct Extras<'a> {
-    /// PER priorities ([`crate::algo::per::Prioritized::to_bytes`]).
+    /// PER priorities ([`crate::data::per::Prioritized::to_bytes`]).
     pub per: Option<Vec<u8>>,
-    /// The new buffer segment's bytes ([`crate::buffer::ReplayBuffer::segment_bytes`]); the
+    /// The new buffer segment's bytes ([`crate::data::buffer::ReplayBuffer::segment_bytes`]); the
     /// state's segment list must end with it.
     pub segment: Option<&'a [u8]>,
 }
@@ -222,7 +222,7 @@ pub fn save(
     write_synced(&tmp.join(SUMS), sums.as_bytes())?;
     if fin.exists() {
         // a checkpoint of the same episode from before a resume: ours, replaced
-        crate::rundir::remove_ours(&fin)?;
+        remove_ours(&fin)?;
     }
     fs::rename(&tmp, &fin).map_err(|e| io(&fin, e))?;
     let latest_tmp = root.join(".latest.tmp");
@@ -235,6 +235,26 @@ pub fn save(
         }
     }
     Ok(fin)
+}
+
+/// Remove a checkpoint folder (or its temporary) that eamarl wrote: only the files a
+/// checkpoint consists of, then the folder if that left it empty (a file of the user's keeps
+/// it).
+pub fn remove_ours(dir: &Path) -> Result<(), CheckpointError> {
+    let entries = match fs::read_dir(dir) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(io(dir, e)),
+    };
+    for e in entries.filter_map(|e| e.ok()) {
+        let name = e.file_name().to_string_lossy().to_string();
+        if is_checkpoint_file(&name) && e.file_type().is_ok_and(|t| t.is_file()) {
+            fs::remove_file(e.path()).map_err(|err| io(&e.path(), err))?;
+        }
+    }
+    // only succeeds when nothing of the user's is left inside
+    let _ = fs::remove_dir(dir);
+    Ok(())
 }
 
 /// A checkpoint whose manifest and files checked out.

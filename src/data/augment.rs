@@ -3,7 +3,7 @@
 //! A partition of the agents into homogeneous groups defines the feasible permutations P (each
 //! maps every group onto itself; |P| = Π_g |g|!). Applying σ ∈ P to a joint transition means:
 //! slot j takes agent σ(j)'s observation, action, reward, next observation and done flag. Here
-//! σ is only an index map handed to [`crate::buffer::ReplayBuffer::gather`]: no tensor work.
+//! σ is only an index map handed to [`crate::data::buffer::ReplayBuffer::gather`]: no tensor work.
 
 use crate::env::EnvSpec;
 use crate::rng::Pcg64;

@@ -6,12 +6,12 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use crate::Error;
-use crate::algo::per::{PerConfig, Prioritized};
-use crate::buffer::{Layout, Minibatch, ReplayBuffer};
-use crate::checkpoint;
 use crate::config::{Resolved, RunConfig};
+use crate::data::buffer::{Layout, Minibatch, ReplayBuffer};
+use crate::data::per::{PerConfig, Prioritized};
 use crate::rng::Pcg64;
-use crate::train::{Diverged, Trainer};
+use crate::run::checkpoint;
+use crate::run::train::{Diverged, Trainer};
 
 /// Medians (and all samples) of each measurement.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -12,7 +12,7 @@ use crate::Error;
 use crate::config::Resolved;
 use crate::env::Env;
 use crate::env::scenario::Overlay;
-use crate::eval::{Episodes, EvalReport, Policy, rollout};
+use crate::tools::eval::{Episodes, EvalReport, Policy, rollout};
 
 /// One body as drawn.
 #[derive(Clone, Debug, PartialEq)]
@@ -217,7 +217,7 @@ pub fn render(
     run_dir: Option<&Path>,
     o: &RenderOptions,
 ) -> Result<Rendered, Error> {
-    crate::plot::register_font();
+    crate::tools::plot::register_font();
     let mut snaps: Vec<Snapshot> = vec![];
     let mut scenario = String::new();
     let report = rollout(run, run_dir, &o.episodes, &mut |env, ep| {

@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::Error;
-use crate::checkpoint::{self, CheckpointError, Verified};
+use crate::run::checkpoint::{self, CheckpointError, Verified};
 
 /// The marker file of a run folder.
 pub const MARKER: &str = "run.json";
@@ -49,21 +49,6 @@ fn io_err(path: &Path, e: impl std::fmt::Display) -> Error {
     }
 }
 
-/// A run name must be one plain path component.
-pub fn check_name(name: &str) -> Result<(), String> {
-    if name.trim().is_empty()
-        || name == "."
-        || name == ".."
-        || name.contains(['/', '\\', '\0'])
-        || name.starts_with('-')
-    {
-        return Err(format!(
-            "{name:?} is not a valid run name (one folder name: no `/`, `\\`, `.` or `..`)"
-        ));
-    }
-    Ok(())
-}
-
 /// Whether `dir` is recognisably a run eamarl made: its `config.toml` exists and its marker
 /// (or, for runs made before markers, a `summary.json` or `checkpoints/latest`) is there.
 pub fn is_run(dir: &Path) -> bool {
@@ -91,7 +76,6 @@ fn is_ours(parent_kind: Kind, name: &str) -> Option<Kind> {
             Some(Kind::Checkpoint)
         }
         Kind::Checkpoints if name == "latest" || name == ".latest.tmp" => Some(Kind::File),
-        Kind::Checkpoint if checkpoint::is_checkpoint_file(name) => Some(Kind::File),
         Kind::Buffer if checkpoint::is_segment_file(name) => Some(Kind::File),
         _ => None,
     }
@@ -123,6 +107,10 @@ fn remove_tree(dir: &Path, kind: Kind) -> Result<(), CheckpointError> {
         let is_dir = e.file_type().is_ok_and(|t| t.is_dir());
         let res = match is_ours(kind, &name) {
             Some(Kind::File) if !is_dir => fs::remove_file(&path),
+            Some(Kind::Checkpoint) if is_dir => {
+                checkpoint::remove_ours(&path)?;
+                Ok(())
+            }
             Some(k) if is_dir && k != Kind::File => {
                 remove_tree(&path, k)?;
                 Ok(())
@@ -137,12 +125,6 @@ fn remove_tree(dir: &Path, kind: Kind) -> Result<(), CheckpointError> {
     // only succeeds when nothing of the user's is left inside
     let _ = fs::remove_dir(dir);
     Ok(())
-}
-
-/// Remove a checkpoint folder (or its temporary) that eamarl wrote: only the files a
-/// checkpoint consists of, then the folder if that left it empty.
-pub fn remove_ours(checkpoint_dir: &Path) -> Result<(), CheckpointError> {
-    remove_tree(checkpoint_dir, Kind::Checkpoint)
 }
 
 /// An open run folder, locked by this process for as long as the value lives.
@@ -198,7 +180,7 @@ impl RunDir {
     /// (eamarl's files removed, anything else kept); an existing folder or file that is not a
     /// run is never touched.
     pub fn create(root: &Path, name: &str, force: bool) -> Result<Self, Error> {
-        check_name(name).map_err(Error::Usage)?;
+        crate::config::check_name(name).map_err(Error::Usage)?;
         let dir = root.join(name);
         let lock = if dir.exists() || dir.is_symlink() {
             if !dir.is_dir() || dir.is_symlink() || !is_run(&dir) {
@@ -302,7 +284,7 @@ impl RunDir {
             let Ok(v) = v else { continue };
             valid += 1;
             if keep.is_some_and(|k| valid > k.max(1)) {
-                remove_ours(path)?;
+                checkpoint::remove_ours(path)?;
                 removed.push(path.clone());
             } else {
                 kept_segments.extend(

@@ -202,7 +202,7 @@ pub fn check_file(path: &Path) -> Result<Report, TraceError> {
     let t = Trace { file: &file };
     let bytes = std::fs::read(path).map_err(|e| t.err("(file)", format!("cannot read: {e}")))?;
     if let Some(want) = listed_checksum(path)
-        && crate::checkpoint::sha256_hex(&bytes) != want
+        && crate::run::checkpoint::sha256_hex(&bytes) != want
     {
         return Err(t.err(
             "(file)",

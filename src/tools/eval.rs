@@ -7,12 +7,12 @@ use serde::{Deserialize, Serialize};
 
 use crate::Error;
 use crate::algo::Learners;
-use crate::buffer::Layout;
-use crate::checkpoint;
 use crate::config::Resolved;
+use crate::data::buffer::Layout;
 use crate::env::{Env, EpisodeMetrics};
-use crate::metrics::{MetricValue, mean_std};
 use crate::rng::Pcg64;
+use crate::run::checkpoint;
+use crate::run::metrics::{MetricValue, mean_std};
 
 /// Result of `eamarl eval`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

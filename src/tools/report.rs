@@ -15,8 +15,8 @@ use statrs::distribution::{ContinuousCDF, StudentsT};
 
 use crate::Error;
 use crate::config::{RunConfig, TrainConfig};
-use crate::metrics::{mean_sample_std, quantile};
 use crate::rng::Pcg64;
+use crate::run::metrics::{mean_sample_std, quantile};
 
 /// An input that cannot be read is bad input (exit 2), like a malformed one.
 fn io(path: &Path, e: impl std::fmt::Display) -> Error {
@@ -680,7 +680,7 @@ impl Report {
 /// The run folders of `args` (skipping, with a line on stderr, what is not a run), read.
 pub fn read_runs(args: &[PathBuf]) -> Result<Vec<RunData>, Error> {
     let (dirs, skipped): (Vec<&PathBuf>, Vec<&PathBuf>) =
-        args.iter().partition(|r| crate::rundir::is_run(r));
+        args.iter().partition(|r| crate::run::rundir::is_run(r));
     if dirs.is_empty() {
         return Err(Error::Usage(format!(
             "no run folders among the arguments ({} is not a run)",

@@ -5,8 +5,38 @@
 //! maximum priority. Sampling is stratified-proportional, and importance weights
 //! w_k = (len · P(k))^−β are normalised by the minibatch maximum.
 
-pub use crate::config::PerConfig;
 use crate::rng::Pcg64;
+use serde::{Deserialize, Serialize};
+
+/// PER settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PerConfig {
+    /// Use prioritized replay.
+    pub enabled: bool,
+    /// Priority exponent α.
+    pub alpha: f64,
+    /// Initial importance exponent β, annealed linearly to 1 over the run.
+    pub beta0: f64,
+    /// Added to |δ| so no transition gets zero priority.
+    pub eps: f64,
+    /// Episodes over which β anneals to 1. Unset in a config: the run's `train.episodes`,
+    /// fixed when the run starts, so extending a run (`--resume --episodes N`) keeps β's
+    /// schedule and continues at β = 1 past it.
+    pub anneal_episodes: Option<usize>,
+}
+
+impl Default for PerConfig {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            alpha: 0.6,
+            beta0: 0.4,
+            eps: 1e-6,
+            anneal_episodes: None,
+        }
+    }
+}
 
 /// A binary sum tree over `capacity` leaves: O(log n) update and prefix search.
 #[derive(Clone, Debug)]

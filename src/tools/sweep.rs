@@ -17,7 +17,7 @@ use serde::Deserialize;
 
 use crate::Error;
 use crate::config::{DeviceKind, Flags, RunConfig, Source, resolve};
-use crate::metrics::Summary;
+use crate::run::metrics::Summary;
 
 /// Seeds of an experiment: a list, or a count `n` meaning seeds 1..=n.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
@@ -242,7 +242,7 @@ impl Grid {
                             ),
                         ));
                     }
-                    crate::rundir::check_name(&name).map_err(|m| bad(file, "configs", m))?;
+                    crate::config::check_name(&name).map_err(|m| bad(file, "configs", m))?;
                     cells.push(Cell {
                         name,
                         config: config.clone(),
@@ -325,12 +325,12 @@ pub fn cell_state(dir: &Path, cell: &Cell) -> Result<CellState, Error> {
     if !dir.exists() {
         return Ok(CellState::New);
     }
-    if !crate::rundir::is_run(dir) {
+    if !crate::run::rundir::is_run(dir) {
         // a folder a run left while being created has run.json but no config.toml yet:
         // train refuses only what is not eamarl's, and says so
         return Ok(CellState::New);
     }
-    if crate::rundir::is_busy(dir) {
+    if crate::run::rundir::is_busy(dir) {
         return Ok(CellState::Busy);
     }
     let summary: Option<Summary> = fs::read_to_string(dir.join("summary.json"))
@@ -398,7 +398,7 @@ pub fn run_cell(grid: &Grid, k: usize, progress: bool) -> Result<String, Error> 
         path: grid.runs.display().to_string(),
         message: e.to_string(),
     })?;
-    let s = crate::train::train_command(&run, grid.runs.clone(), resume, false, progress)?;
+    let s = crate::run::train::train_command(&run, grid.runs.clone(), resume, false, progress)?;
     Ok(format!(
         "{}: {} {} episodes in {:.1} s",
         cell.name,

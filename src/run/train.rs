@@ -1,7 +1,7 @@
 //! The training loop (`mpe-spec.md` §7.7): act, step, store, update every `train_every`
 //! steps once the buffer is warm, log a metrics row every `log_every` episodes, checkpoint
 //! every `save_every` episodes and at the end. The run folder's rules live in
-//! [`crate::rundir`], the CSV in [`crate::metrics`].
+//! [`crate::run::rundir`], the CSV in [`crate::run::metrics`].
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -9,18 +9,18 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use crate::Error;
-use crate::algo::per::Prioritized;
 use crate::algo::schedule::Schedule;
 use crate::algo::{Learners, NonFinite, UpdateStats};
-use crate::buffer::{Layout, ReplayBuffer};
-use crate::checkpoint::{
+use crate::config::{Resolved, RunConfig};
+use crate::data::buffer::{Layout, ReplayBuffer};
+use crate::data::per::Prioritized;
+use crate::env::{Env, EpisodeMetrics};
+use crate::rng::Pcg64;
+use crate::run::checkpoint::{
     self, BufferState, CheckpointError, Extras, SegmentRef, TrainState, Verified,
 };
-use crate::config::{Resolved, RunConfig};
-use crate::env::{Env, EpisodeMetrics};
-use crate::metrics::{LogWindow, MetricsWriter, Summary, WindowState, mean_std};
-use crate::rng::Pcg64;
-use crate::rundir::RunDir;
+use crate::run::metrics::{LogWindow, MetricsWriter, Summary, WindowState, mean_std};
+use crate::run::rundir::RunDir;
 
 /// RNG stream tags derived from the run seed.
 const STREAM_INIT: u64 = 1;
@@ -460,7 +460,7 @@ fn io_err(path: &Path, e: impl std::fmt::Display) -> Error {
 /// Write the resolved config as the run's `config.toml` (temporary name, then renamed).
 fn write_config(run: &RunDir, cfg: &RunConfig) -> Result<(), Error> {
     let path = run.file("config.toml");
-    let tmp = run.file(crate::rundir::CONFIG_TMP);
+    let tmp = run.file(crate::run::rundir::CONFIG_TMP);
     std::fs::write(&tmp, cfg.to_toml())
         .and_then(|_| std::fs::rename(&tmp, &path))
         .map_err(|e| io_err(&path, e))

@@ -1,0 +1,5 @@
+//! A run: the training loop, its folder, checkpoints and metrics.
+pub mod checkpoint;
+pub mod metrics;
+pub mod rundir;
+pub mod train;

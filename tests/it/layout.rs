@@ -1,0 +1,149 @@
+//! The layout's rules: no module imports a module that imports it back (directly or through
+//! others), and `main.rs` only parses, dispatches and maps errors.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
+
+use crate::common::root;
+
+/// Every module of `src/` (`algo::maddpg`, `algo` for `algo/mod.rs`) with its code, comments
+/// and unit tests left out.
+fn modules() -> BTreeMap<String, String> {
+    fn walk(dir: &Path, prefix: &[String], out: &mut BTreeMap<String, String>) {
+        for e in std::fs::read_dir(dir).unwrap() {
+            let p = e.unwrap().path();
+            let stem = p.file_stem().unwrap().to_string_lossy().to_string();
+            if p.is_dir() {
+                let mut next = prefix.to_vec();
+                next.push(stem);
+                walk(&p, &next, out);
+            } else if p.extension().is_some_and(|x| x == "rs") {
+                let mut path = prefix.to_vec();
+                if stem != "mod" && !(prefix.is_empty() && (stem == "lib" || stem == "main")) {
+                    path.push(stem);
+                }
+                let text = std::fs::read_to_string(&p).unwrap();
+                // unit tests (`use super::*` there is the file itself) are not the layout
+                let text = text.split("#[cfg(test)]").next().unwrap_or("");
+                let code: String = text
+                    .lines()
+                    .filter(|l| !l.trim_start().starts_with("//"))
+                    .map(|l| format!("{l}\n"))
+                    .collect();
+                out.entry(path.join("::")).or_default().push_str(&code);
+            }
+        }
+    }
+    let mut out = BTreeMap::new();
+    walk(&root().join("src"), &[], &mut out);
+    out
+}
+
+/// The module a path (`algo::maddpg::MaddpgAgent`) names: its longest prefix that is one.
+fn module_of(path: &str, mods: &BTreeMap<String, String>) -> String {
+    let parts: Vec<&str> = path.split("::").collect();
+    (0..=parts.len())
+        .rev()
+        .map(|k| parts[..k].join("::"))
+        .find(|m| mods.contains_key(m))
+        .unwrap_or_default()
+}
+
+/// Module → the modules it imports (`crate::…`, `super::…`, and its own submodules by name).
+fn imports(mods: &BTreeMap<String, String>) -> BTreeMap<String, BTreeSet<String>> {
+    let word = |c: char| c.is_ascii_alphanumeric() || c == '_' || c == ':';
+    let mut out: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    for (m, code) in mods {
+        let parent = m.rsplit_once("::").map_or("", |p| p.0);
+        let mut targets = BTreeSet::new();
+        for (i, _) in code.match_indices("crate::") {
+            let rest: String = code[i + 7..].chars().take_while(|&c| word(c)).collect();
+            targets.insert(module_of(&rest, mods));
+        }
+        for (i, _) in code.match_indices("super::") {
+            let rest: String = code[i + 7..].chars().take_while(|&c| word(c)).collect();
+            let full = if parent.is_empty() {
+                rest
+            } else {
+                format!("{parent}::{rest}")
+            };
+            targets.insert(module_of(&full, mods));
+        }
+        for line in code.lines() {
+            if let Some(rest) = line
+                .trim_start()
+                .strip_prefix("pub use ")
+                .or_else(|| line.trim_start().strip_prefix("use "))
+            {
+                let child = if m.is_empty() {
+                    rest.to_string()
+                } else {
+                    format!("{m}::{rest}")
+                };
+                let t = module_of(&child, mods);
+                if t.len() > m.len() {
+                    targets.insert(t);
+                }
+            }
+        }
+        targets.remove(m);
+        // the crate root (lib.rs: the Error type, the thread helpers) is below every module
+        targets.remove("");
+        out.insert(m.clone(), targets);
+    }
+    out
+}
+
+#[test]
+fn no_module_imports_one_that_imports_it_back() {
+    let mods = modules();
+    assert!(mods.contains_key("algo::matd3") && mods.contains_key("run::train"));
+    let g = imports(&mods);
+    assert!(
+        g["algo::matd3"].contains("algo::learner"),
+        "{:?}",
+        g["algo::matd3"]
+    );
+    // a circle is a path from a module's import back to the module
+    let mut circles = Vec::new();
+    for (m, targets) in &g {
+        for t in targets {
+            let mut seen = BTreeSet::new();
+            let mut stack = vec![vec![m.clone(), t.clone()]];
+            while let Some(path) = stack.pop() {
+                let last = path.last().unwrap();
+                if last == m {
+                    circles.push(path.join(" → "));
+                    break;
+                }
+                if !seen.insert(last.clone()) {
+                    continue;
+                }
+                for next in g.get(last).into_iter().flatten() {
+                    let mut p = path.clone();
+                    p.push(next.clone());
+                    stack.push(p);
+                }
+            }
+        }
+    }
+    assert!(
+        circles.is_empty(),
+        "import circles:\n{}",
+        circles.join("\n")
+    );
+}
+
+#[test]
+fn main_parses_dispatches_and_maps_errors() {
+    let main = std::fs::read_to_string(root().join("src/main.rs")).unwrap();
+    assert!(
+        main.lines().count() <= 50,
+        "main.rs is {} lines",
+        main.lines().count()
+    );
+    assert!(
+        main.contains("commands::run"),
+        "main dispatches to the commands"
+    );
+}
