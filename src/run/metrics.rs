@@ -279,7 +279,12 @@ pub struct Summary {
     pub s_per_1000_episodes_training: Option<f64>,
     /// Episodes averaged in `final`.
     pub final_window: usize,
-    /// Scenario metrics averaged over the last `final_window` episodes (mean and std).
+    /// Which episodes `final_metrics` are, in words: the last `train.log_every` episodes of
+    /// the run (`eamarl report`'s default window is another one: the last 25% of episodes).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub final_window_is: String,
+    /// Scenario metrics over the last `final_window` episodes (mean and sample std over
+    /// episodes).
     pub final_metrics: Vec<MetricValue>,
 }
 

@@ -753,6 +753,11 @@ impl Clock {
                 (eps > 0).then(|| 1000.0 * (here - t0) / eps as f64)
             }),
             final_window: recent.len(),
+            final_window_is: format!(
+                "the last {} episodes (train.log_every = {}); eamarl report's default window is the last 25% of episodes",
+                recent.len(),
+                cfg.train.log_every
+            ),
             final_metrics: mean_std(names, recent),
         }
     }
