@@ -312,178 +312,29 @@ impl RunConfig {
     /// the run is made from: its environment spec and every agent's learner. Errors name
     /// `file` (the config's source) and the key.
     pub fn resolve(self, file: &str) -> Result<Resolved, ConfigError> {
-        let err = |key: &str, message: String| {
-            Err(ConfigError {
-                file: file.to_string(),
-                key: key.to_string(),
-                message,
-            })
+        let at = |(key, message): (String, String)| ConfigError {
+            file: file.to_string(),
+            key,
+            message,
         };
-        let a = &self.algo;
-        let t = &self.train;
-        let e = &self.env;
-        if let Err(m) = check_name(&self.name) {
-            return err("name", m);
-        }
+        check_name(&self.name).map_err(|m| at(("name".into(), m)))?;
         if self.threads == 0 || self.threads > 256 {
-            return err("threads", format!("{} is outside 1..=256", self.threads));
+            let m = format!("{} is outside 1..=256", self.threads);
+            return Err(at(("threads".into(), m)));
         }
+        let e = &self.env;
         if e.max_steps == 0 || e.max_steps > 1_000_000 {
-            return err(
-                "env.max_steps",
-                format!("{} is outside 1..=1000000", e.max_steps),
-            );
+            let m = format!("{} is outside 1..=1000000", e.max_steps);
+            return Err(at(("env.max_steps".into(), m)));
         }
-        if let Err((key, m)) = e.check_params() {
-            return err(&key, m);
-        }
-        if a.hidden == 0 || a.hidden > 4096 {
-            return err("algo.hidden", format!("{} is outside 1..=4096", a.hidden));
-        }
-        if !(a.lr > 0.0 && a.lr.is_finite()) {
-            return err("algo.lr", format!("{} must be a positive number", a.lr));
-        }
-        if !(a.gamma > 0.0 && a.gamma <= 1.0) {
-            return err("algo.gamma", format!("{} is outside (0, 1]", a.gamma));
-        }
-        if a.batch_size == 0 || a.batch_size > 1 << 20 {
-            return err(
-                "algo.batch_size",
-                format!("{} is outside 1..=1048576", a.batch_size),
-            );
-        }
-        if !(a.tau > 0.0 && a.tau <= 1.0) {
-            return err("algo.tau", format!("{} is outside (0, 1]", a.tau));
-        }
-        if !(a.grad_clip > 0.0 && a.grad_clip.is_finite()) {
-            return err(
-                "algo.grad_clip",
-                format!("{} must be a positive number", a.grad_clip),
-            );
-        }
-        if !(a.p_reg >= 0.0 && a.p_reg.is_finite()) {
-            return err(
-                "algo.p_reg",
-                format!("{} must be a non-negative number", a.p_reg),
-            );
-        }
-        if !(a.temperature > 0.0 && a.temperature.is_finite()) {
-            return err(
-                "algo.temperature",
-                format!("{} must be a positive number", a.temperature),
-            );
-        }
-        if !(a.adam_eps > 0.0 && a.adam_eps.is_finite()) {
-            return err(
-                "algo.adam_eps",
-                format!("{} must be a positive number", a.adam_eps),
-            );
-        }
-        if a.buffer_capacity < a.batch_size {
-            return err(
-                "algo.buffer_capacity",
-                format!(
-                    "{} is smaller than algo.batch_size ({})",
-                    a.buffer_capacity, a.batch_size
-                ),
-            );
-        }
-        let spec = self.env.make(0).spec().clone();
-        let row_bytes = 4 * (2 * spec.total_obs() + spec.total_act() + 2 * spec.n_agents());
-        let need = a.buffer_capacity as u128 * row_bytes as u128;
-        let limit = memory_bytes();
-        if need > limit as u128 {
-            return err(
-                "algo.buffer_capacity",
-                format!(
-                    "{} transitions need {:.1} GB for the replay buffer; this machine has {:.1} GB",
-                    a.buffer_capacity,
-                    need as f64 / 1e9,
-                    limit as f64 / 1e9
-                ),
-            );
-        }
-        if a.warmup > a.buffer_capacity {
-            return err(
-                "algo.warmup",
-                format!(
-                    "{} exceeds algo.buffer_capacity ({}): training would never start",
-                    a.warmup, a.buffer_capacity
-                ),
-            );
-        }
-        if a.train_every == 0 {
-            return err("algo.train_every", "must be at least 1".into());
-        }
-        if a.updates_per_interval > 1000 {
-            return err(
-                "algo.updates_per_interval",
-                format!("{} is more than 1000", a.updates_per_interval),
-            );
-        }
-        if let Err((key, m)) = a.matd3.check() {
-            return err(&format!("algo.matd3.{key}"), m);
-        }
+        e.check_params().map_err(at)?;
+        self.algo.check().map_err(at)?;
+        self.train.check().map_err(at)?;
+        let spec = e.make(0).spec().clone();
+        check_buffer_memory(&spec, self.algo.buffer_capacity).map_err(at)?;
         // every agent's learner ([algo], or its team's section): EA, PER, lr
         let learners = self.learners_of(&spec, file)?;
-        if a.stacked && learners.iter().any(|l| l.kind == AlgoKind::Matd3) {
-            return err(
-                "algo.stacked",
-                "MATD3 agents do not stack (the stacked update is MADDPG's and DDPG's)".into(),
-            );
-        }
-        if a.stacked {
-            if a.update_order != UpdateOrder::Simultaneous {
-                return err(
-                    "algo.stacked",
-                    "needs algo.update_order = \"simultaneous\" (the reference order updates \
-                     the agents one after another)"
-                        .into(),
-                );
-            }
-            let same = |v: &[String]| v.iter().all(|x| *x == v[0]);
-            let shapes: [(&str, Vec<String>); 3] = [
-                (
-                    "observation sizes",
-                    spec.obs_dims.iter().map(|d| d.to_string()).collect(),
-                ),
-                (
-                    "action segments",
-                    spec.act_segments.iter().map(|s| format!("{s:?}")).collect(),
-                ),
-                (
-                    "critic kinds",
-                    learners.iter().map(|l| format!("{:?}", l.kind)).collect(),
-                ),
-            ];
-            for (what, v) in shapes {
-                if !same(&v) {
-                    return err(
-                        "algo.stacked",
-                        format!(
-                            "the agents of {} differ in {what} ({}): their networks do not stack",
-                            spec.scenario,
-                            v.join(", ")
-                        ),
-                    );
-                }
-            }
-        }
-        if t.episodes == 0 {
-            return err("train.episodes", "must be at least 1".into());
-        }
-        if t.log_every == 0 {
-            return err("train.log_every", "must be at least 1".into());
-        }
-        if t.save_every == 0 {
-            return err("train.save_every", "must be at least 1".into());
-        }
-        if t.keep_checkpoints == Some(0) {
-            return err(
-                "train.keep_checkpoints",
-                "must be at least 1 (leave it unset to keep all)".into(),
-            );
-        }
+        check_stacking(&self.algo, &spec, &learners).map_err(at)?;
         Ok(Resolved {
             spec,
             learners,
@@ -669,6 +520,94 @@ fn flatten(prefix: &str, v: &toml::Value, out: &mut BTreeMap<String, String>) {
         other => {
             out.insert(prefix.to_string(), other.to_string());
         }
+    }
+}
+
+/// The replay buffer of `capacity` transitions must fit in this machine's memory.
+fn check_buffer_memory(spec: &EnvSpec, capacity: usize) -> Result<(), (String, String)> {
+    let row_bytes = 4 * (2 * spec.total_obs() + spec.total_act() + 2 * spec.n_agents());
+    let need = capacity as u128 * row_bytes as u128;
+    let limit = memory_bytes();
+    if need > limit as u128 {
+        return Err((
+            "algo.buffer_capacity".into(),
+            format!(
+                "{capacity} transitions need {:.1} GB for the replay buffer; this machine has {:.1} GB",
+                need as f64 / 1e9,
+                limit as f64 / 1e9
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// `algo.stacked` needs the simultaneous order and MADDPG/DDPG agents whose networks stack.
+fn check_stacking(
+    a: &AlgoConfig,
+    spec: &EnvSpec,
+    learners: &[Learner],
+) -> Result<(), (String, String)> {
+    if !a.stacked {
+        return Ok(());
+    }
+    let err = |m: String| Err(("algo.stacked".to_string(), m));
+    if learners.iter().any(|l| l.kind == AlgoKind::Matd3) {
+        return err("MATD3 agents do not stack (the stacked update is MADDPG's and DDPG's)".into());
+    }
+    if a.update_order != UpdateOrder::Simultaneous {
+        return err(
+            "needs algo.update_order = \"simultaneous\" (the reference order updates the agents \
+             one after another)"
+                .into(),
+        );
+    }
+    let same = |v: &[String]| v.iter().all(|x| *x == v[0]);
+    let shapes: [(&str, Vec<String>); 3] = [
+        (
+            "observation sizes",
+            spec.obs_dims.iter().map(|d| d.to_string()).collect(),
+        ),
+        (
+            "action segments",
+            spec.act_segments.iter().map(|s| format!("{s:?}")).collect(),
+        ),
+        (
+            "critic kinds",
+            learners.iter().map(|l| format!("{:?}", l.kind)).collect(),
+        ),
+    ];
+    for (what, v) in shapes {
+        if !same(&v) {
+            return err(format!(
+                "the agents of {} differ in {what} ({}): their networks do not stack",
+                spec.scenario,
+                v.join(", ")
+            ));
+        }
+    }
+    Ok(())
+}
+
+impl TrainConfig {
+    /// The first impossible value, as (dotted key, message).
+    pub fn check(&self) -> Result<(), (String, String)> {
+        let t = self;
+        for (key, v) in [
+            ("episodes", t.episodes),
+            ("log_every", t.log_every),
+            ("save_every", t.save_every),
+        ] {
+            if v == 0 {
+                return Err((format!("train.{key}"), "must be at least 1".into()));
+            }
+        }
+        if t.keep_checkpoints == Some(0) {
+            return Err((
+                "train.keep_checkpoints".into(),
+                "must be at least 1 (leave it unset to keep all)".into(),
+            ));
+        }
+        Ok(())
     }
 }
 

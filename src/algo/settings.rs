@@ -146,6 +146,91 @@ impl Default for AlgoConfig {
     }
 }
 
+impl AlgoConfig {
+    /// The first impossible value of `[algo]` itself, as (dotted key, message) (its teams'
+    /// settings are checked where the learners are built).
+    pub fn check(&self) -> Result<(), (String, String)> {
+        let a = self;
+        let err = |key: &str, message: String| Err((key.to_string(), message));
+        if a.hidden == 0 || a.hidden > 4096 {
+            return err("algo.hidden", format!("{} is outside 1..=4096", a.hidden));
+        }
+        if !(a.lr > 0.0 && a.lr.is_finite()) {
+            return err("algo.lr", format!("{} must be a positive number", a.lr));
+        }
+        if !(a.gamma > 0.0 && a.gamma <= 1.0) {
+            return err("algo.gamma", format!("{} is outside (0, 1]", a.gamma));
+        }
+        if a.batch_size == 0 || a.batch_size > 1 << 20 {
+            return err(
+                "algo.batch_size",
+                format!("{} is outside 1..=1048576", a.batch_size),
+            );
+        }
+        if !(a.tau > 0.0 && a.tau <= 1.0) {
+            return err("algo.tau", format!("{} is outside (0, 1]", a.tau));
+        }
+        if !(a.grad_clip > 0.0 && a.grad_clip.is_finite()) {
+            return err(
+                "algo.grad_clip",
+                format!("{} must be a positive number", a.grad_clip),
+            );
+        }
+        if !(a.p_reg >= 0.0 && a.p_reg.is_finite()) {
+            return err(
+                "algo.p_reg",
+                format!("{} must be a non-negative number", a.p_reg),
+            );
+        }
+        if !(a.temperature > 0.0 && a.temperature.is_finite()) {
+            return err(
+                "algo.temperature",
+                format!("{} must be a positive number", a.temperature),
+            );
+        }
+        if !(a.adam_eps > 0.0 && a.adam_eps.is_finite()) {
+            return err(
+                "algo.adam_eps",
+                format!("{} must be a positive number", a.adam_eps),
+            );
+        }
+        if a.buffer_capacity < a.batch_size {
+            return err(
+                "algo.buffer_capacity",
+                format!(
+                    "{} is smaller than algo.batch_size ({})",
+                    a.buffer_capacity, a.batch_size
+                ),
+            );
+        }
+        if a.warmup > a.buffer_capacity {
+            return err(
+                "algo.warmup",
+                format!(
+                    "{} exceeds algo.buffer_capacity ({}): training would never start",
+                    a.warmup, a.buffer_capacity
+                ),
+            );
+        }
+        if a.train_every == 0 {
+            return err("algo.train_every", "must be at least 1".into());
+        }
+        if a.updates_per_interval > 1000 {
+            return err(
+                "algo.updates_per_interval",
+                format!("{} is more than 1000", a.updates_per_interval),
+            );
+        }
+        if let Err((key, m)) = a.matd3.check() {
+            return err(&format!("algo.matd3.{key}"), m);
+        }
+        if let Err((key, m)) = a.matd3.check() {
+            return err(&format!("algo.matd3.{key}"), m);
+        }
+        Ok(())
+    }
+}
+
 /// MATD3's settings (`[algo.matd3]`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
