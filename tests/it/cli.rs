@@ -61,7 +61,10 @@ fn smoke_config_trains_evaluates_and_resumes() {
     assert_eq!(summary["steps"], 1000);
     // the summary names its final window (the smoke config logs every 10 episodes)
     let window = summary["final_window_is"].as_str().unwrap();
-    assert!(window.starts_with("the last 10 episodes (train.log_every = 10)"), "{window}");
+    assert!(
+        window.starts_with("the last 10 episodes (train.log_every = 10)"),
+        "{window}"
+    );
     // eval, table and JSON; the same seed gives the same numbers
     let o = eamarl(&["eval", "--run", dir.to_str().unwrap(), "--episodes", "4"]);
     assert!(o.status.success(), "{}", stderr(&o));

@@ -4,7 +4,7 @@
 use eamarl::data::augment::Groups;
 use eamarl::env::Env;
 use eamarl::env::scenario::Scenario;
-use eamarl::env::scenarios::simple_spread::{BenchmarkCount, SimpleSpread, SpreadReward};
+use eamarl::env::scenarios::simple_spread::{SimpleSpread, SpreadParams, SpreadReward};
 use eamarl::env::world::{ActionSign, Integrator};
 use eamarl::rng::Pcg64;
 
@@ -35,14 +35,13 @@ fn identically_seeded_envs_agree_exactly() {
 }
 
 fn spread(n: usize, reward: SpreadReward) -> SimpleSpread {
-    SimpleSpread {
+    let p = SpreadParams {
         n_agents: n,
         reward,
         local_ratio: 0.5,
-        benchmark_count: BenchmarkCount::WithSelf,
-        integrator: Integrator::Original,
-        action_sign: ActionSign::Original,
-    }
+        benchmark_self: true,
+    };
+    SimpleSpread::new(&p, Integrator::Original, ActionSign::Original)
 }
 
 /// Random crowded state: agents in a small box so collisions are common.

@@ -15,15 +15,6 @@ const AGENT_SIZE: f64 = 0.15;
 const LANDMARK_SIZE: f64 = 0.08;
 const DIM_C: usize = 2;
 
-/// The adversary's own reward.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum AdversaryReward {
-    /// Original MPE: `−‖adv − goal‖²`.
-    SquaredDistance,
-    /// PettingZoo / MPE2: `−‖adv − goal‖`.
-    Distance,
-}
-
 /// The scenario's parameters, exactly as `[env.simple_adversary]` in a config.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -75,9 +66,8 @@ impl ScenarioParams for AdversaryParams {
 
 #[derive(Clone, Debug)]
 pub struct SimpleAdversary {
-    /// Good agents (N), and landmarks.
-    pub n_good: usize,
-    pub adversary_reward: AdversaryReward,
+    /// Its parameters, as `[env.simple_adversary]` gives them.
+    pub p: AdversaryParams,
     pub integrator: Integrator,
     pub action_sign: ActionSign,
     /// The goal landmark of this episode (0-based among the landmarks).
@@ -87,12 +77,7 @@ pub struct SimpleAdversary {
 impl SimpleAdversary {
     pub fn new(p: &AdversaryParams, integrator: Integrator, action_sign: ActionSign) -> Self {
         Self {
-            n_good: p.n_good,
-            adversary_reward: if p.original_reward {
-                AdversaryReward::SquaredDistance
-            } else {
-                AdversaryReward::Distance
-            },
+            p: p.clone(),
             integrator,
             action_sign,
             goal: 0,
@@ -100,7 +85,7 @@ impl SimpleAdversary {
     }
 
     fn n_agents(&self) -> usize {
-        self.n_good + 1
+        self.p.n_good + 1
     }
 
     /// Entity index of the goal landmark.
@@ -131,7 +116,7 @@ impl Scenario for SimpleAdversary {
                 (e, true)
             })
             .collect();
-        let landmarks = (0..self.n_good)
+        let landmarks = (0..self.p.n_good)
             .map(|i| Entity::landmark(format!("landmark {i}"), LANDMARK_SIZE, false))
             .collect();
         World::new(agents, landmarks, DIM_C, self.integrator, self.action_sign)
@@ -139,7 +124,7 @@ impl Scenario for SimpleAdversary {
 
     fn agent_names(&self) -> Vec<String> {
         std::iter::once("adversary_0".to_string())
-            .chain((0..self.n_good).map(|i| format!("agent_{i}")))
+            .chain((0..self.p.n_good).map(|i| format!("agent_{i}")))
             .collect()
     }
 
@@ -157,7 +142,7 @@ impl Scenario for SimpleAdversary {
     /// The goal first (MPE2's `np_random.choice` over the landmarks: a buffered 32-bit draw),
     /// then agents and landmarks `U(−1, 1)²`.
     fn reset(&mut self, world: &mut World, rng: &mut Pcg64) {
-        self.goal = rng.integers_u32(self.n_good as u32) as usize;
+        self.goal = rng.integers_u32(self.p.n_good as u32) as usize;
         let n = self.n_agents();
         place_uniform(world, 0..n, -1.0, 1.0, rng);
         place_uniform(world, n..world.entities.len(), -1.0, 1.0, rng);
@@ -165,7 +150,7 @@ impl Scenario for SimpleAdversary {
     }
 
     fn obs_dim(&self, _world: &World, agent: usize) -> usize {
-        let base = 2 * self.n_good + 2 * (self.n_agents() - 1);
+        let base = 2 * self.p.n_good + 2 * (self.n_agents() - 1);
         if agent == 0 { base } else { base + 2 }
     }
 
@@ -195,9 +180,9 @@ impl Scenario for SimpleAdversary {
             .fold(f64::INFINITY, f64::min);
         for (i, r) in out.iter_mut().enumerate() {
             *r = if i == 0 {
-                match self.adversary_reward {
-                    AdversaryReward::SquaredDistance => -adv_d2,
-                    AdversaryReward::Distance => -adv_d2.sqrt(),
+                match self.p.original_reward {
+                    true => -adv_d2,
+                    false => -adv_d2.sqrt(),
                 }
             } else {
                 pos_rew + adv_rew
@@ -237,7 +222,7 @@ impl Scenario for SimpleAdversary {
         out[1] = (1..self.n_agents())
             .map(|a| Self::sq_dist(world, a, g).sqrt())
             .fold(f64::INFINITY, f64::min);
-        out[2] = rewards[1..].iter().sum::<f64>() / self.n_good as f64;
+        out[2] = rewards[1..].iter().sum::<f64>() / self.p.n_good as f64;
         out[3] = rewards[0];
     }
 

@@ -35,15 +35,6 @@ pub enum SpreadReward {
     Paper,
 }
 
-/// Which benchmark collision count the scenario reports.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum BenchmarkCount {
-    /// openai MPE / PettingZoo: the self pair is counted.
-    WithSelf,
-    /// mpe2 1.1.x: self excluded.
-    WithoutSelf,
-}
-
 /// The scenario's parameters, exactly as `[env.simple_spread]` in a config.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -116,10 +107,8 @@ impl ScenarioParams for SpreadParams {
 
 #[derive(Clone, Debug)]
 pub struct SimpleSpread {
-    pub n_agents: usize,
-    pub reward: SpreadReward,
-    pub local_ratio: f64,
-    pub benchmark_count: BenchmarkCount,
+    /// Its parameters, as `[env.simple_spread]` gives them.
+    pub p: SpreadParams,
     pub integrator: Integrator,
     pub action_sign: ActionSign,
 }
@@ -127,14 +116,7 @@ pub struct SimpleSpread {
 impl SimpleSpread {
     pub fn new(p: &SpreadParams, integrator: Integrator, action_sign: ActionSign) -> Self {
         Self {
-            n_agents: p.n_agents,
-            reward: p.reward,
-            local_ratio: p.local_ratio,
-            benchmark_count: if p.benchmark_self {
-                BenchmarkCount::WithSelf
-            } else {
-                BenchmarkCount::WithoutSelf
-            },
+            p: p.clone(),
             integrator,
             action_sign,
         }
@@ -142,7 +124,7 @@ impl SimpleSpread {
 
     /// `C_i`: agents colliding with `i`, self included when `with_self`.
     fn collisions(&self, world: &World, i: usize, with_self: bool) -> usize {
-        (0..self.n_agents)
+        (0..self.p.n_agents)
             .filter(|&a| (with_self || a != i) && world.is_collision(a, i))
             .count()
     }
@@ -150,7 +132,7 @@ impl SimpleSpread {
     /// `(−D, per-landmark min distances summed, occupied landmarks)`, accumulated as the
     /// reference does (`0 − m_0 − m_1 − …`).
     fn landmark_terms(&self, world: &World) -> (f64, f64, usize) {
-        let n = self.n_agents;
+        let n = self.p.n_agents;
         let (mut neg, mut sum, mut occ) = (0.0, 0.0, 0);
         for l in n..2 * n {
             let m = min_dist(world, l, 0..n);
@@ -168,32 +150,32 @@ impl Scenario for SimpleSpread {
     }
 
     fn make_world(&self) -> World {
-        let agents = (0..self.n_agents)
+        let agents = (0..self.p.n_agents)
             .map(|i| (Entity::agent(format!("agent_{i}"), AGENT_SIZE), true))
             .collect();
-        let landmarks = (0..self.n_agents)
+        let landmarks = (0..self.p.n_agents)
             .map(|i| Entity::landmark(format!("landmark {i}"), LANDMARK_SIZE, false))
             .collect();
         World::new(agents, landmarks, DIM_C, self.integrator, self.action_sign)
     }
 
     fn agent_names(&self) -> Vec<String> {
-        (0..self.n_agents).map(|i| format!("agent_{i}")).collect()
+        (0..self.p.n_agents).map(|i| format!("agent_{i}")).collect()
     }
 
     fn groups(&self) -> Vec<Vec<usize>> {
-        vec![(0..self.n_agents).collect()]
+        vec![(0..self.p.n_agents).collect()]
     }
 
     fn reset(&mut self, world: &mut World, rng: &mut Pcg64) {
-        let n = self.n_agents;
+        let n = self.p.n_agents;
         place_uniform(world, 0..n, -1.0, 1.0, rng);
         place_uniform(world, n..2 * n, -1.0, 1.0, rng);
         world.zero_motion();
     }
 
     fn obs_dim(&self, _world: &World, _agent: usize) -> usize {
-        6 * self.n_agents
+        6 * self.p.n_agents
     }
 
     fn observation(&self, world: &World, agent: usize, out: &mut [f64]) {
@@ -218,10 +200,10 @@ impl Scenario for SimpleSpread {
 
     fn rewards(&self, world: &World, out: &mut [f64]) {
         let (global, _, _) = self.landmark_terms(world);
-        match self.reward {
+        match self.p.reward {
             SpreadReward::Original => {
                 let mut total = 0.0;
-                for i in 0..self.n_agents {
+                for i in 0..self.p.n_agents {
                     let mut r = global;
                     for _ in 0..self.collisions(world, i, true) {
                         r -= 1.0;
@@ -233,14 +215,14 @@ impl Scenario for SimpleSpread {
             SpreadReward::Mpe2 => {
                 for (i, r) in out.iter_mut().enumerate() {
                     let mut local = 0.0;
-                    for a in 0..self.n_agents {
+                    for a in 0..self.p.n_agents {
                         local -= if a != i && world.is_collision(a, i) {
                             1.0
                         } else {
                             0.0
                         };
                     }
-                    *r = global * (1.0 - self.local_ratio) + local * self.local_ratio;
+                    *r = global * (1.0 - self.p.local_ratio) + local * self.p.local_ratio;
                 }
             }
             SpreadReward::Paper => {
@@ -253,7 +235,7 @@ impl Scenario for SimpleSpread {
 
     fn benchmark(&self, world: &World, agent: usize) -> Vec<f64> {
         let (neg, sum, occ) = self.landmark_terms(world);
-        let with_self = self.benchmark_count == BenchmarkCount::WithSelf;
+        let with_self = self.p.benchmark_self;
         let col = self.collisions(world, agent, with_self);
         let mut rew = neg;
         for _ in 0..col {
@@ -272,8 +254,8 @@ impl Scenario for SimpleSpread {
 
     fn step_metrics(&self, world: &World, rewards: &[f64], out: &mut [f64]) {
         let (_, sum, _) = self.landmark_terms(world);
-        out[0] = sum / self.n_agents as f64;
-        out[1] = (0..self.n_agents)
+        out[0] = sum / self.p.n_agents as f64;
+        out[1] = (0..self.p.n_agents)
             .map(|i| self.collisions(world, i, true))
             .sum::<usize>() as f64;
         out[2] = rewards.iter().sum::<f64>() / rewards.len() as f64;

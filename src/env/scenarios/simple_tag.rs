@@ -86,9 +86,8 @@ impl ScenarioParams for TagParams {
 
 #[derive(Clone, Debug)]
 pub struct SimpleTag {
-    pub num_good: usize,
-    pub num_adversaries: usize,
-    pub num_obstacles: usize,
+    /// Its parameters, as `[env.simple_tag]` gives them.
+    pub p: TagParams,
     pub integrator: Integrator,
     pub action_sign: ActionSign,
 }
@@ -96,25 +95,23 @@ pub struct SimpleTag {
 impl SimpleTag {
     pub fn new(p: &TagParams, integrator: Integrator, action_sign: ActionSign) -> Self {
         Self {
-            num_good: p.num_good,
-            num_adversaries: p.num_adversaries,
-            num_obstacles: p.num_obstacles,
+            p: p.clone(),
             integrator,
             action_sign,
         }
     }
 
     fn n_agents(&self) -> usize {
-        self.num_good + self.num_adversaries
+        self.p.num_good + self.p.num_adversaries
     }
     fn is_adversary(&self, i: usize) -> bool {
-        i < self.num_adversaries
+        i < self.p.num_adversaries
     }
     fn adversaries(&self) -> std::ops::Range<usize> {
-        0..self.num_adversaries
+        0..self.p.num_adversaries
     }
     fn goods(&self) -> std::ops::Range<usize> {
-        self.num_adversaries..self.n_agents()
+        self.p.num_adversaries..self.n_agents()
     }
     /// Colliding (good, adversary) pairs in the world.
     fn caught(&self, world: &World) -> usize {
@@ -139,7 +136,7 @@ impl Scenario for SimpleTag {
                 (body(&names[i], e.0, e.1, e.2), true)
             })
             .collect();
-        let landmarks = (0..self.num_obstacles)
+        let landmarks = (0..self.p.num_obstacles)
             .map(|i| Entity::landmark(format!("landmark {i}"), OBSTACLE_SIZE, true))
             .collect();
         World::new(agents, landmarks, DIM_C, self.integrator, self.action_sign)
@@ -151,7 +148,7 @@ impl Scenario for SimpleTag {
                 if self.is_adversary(i) {
                     format!("adversary_{i}")
                 } else {
-                    format!("agent_{}", i - self.num_adversaries)
+                    format!("agent_{}", i - self.p.num_adversaries)
                 }
             })
             .collect()
@@ -177,7 +174,7 @@ impl Scenario for SimpleTag {
     }
 
     fn obs_dim(&self, world: &World, agent: usize) -> usize {
-        let goods_seen = self.num_good - usize::from(!self.is_adversary(agent));
+        let goods_seen = self.p.num_good - usize::from(!self.is_adversary(agent));
         4 + 2 * world.landmarks().len() + 2 * (self.n_agents() - 1) + 2 * goods_seen
     }
 
@@ -236,6 +233,6 @@ impl Scenario for SimpleTag {
 
     /// caught: colliding (good, adversary) pairs; each team's mean reward per agent and step.
     fn step_metrics(&self, world: &World, rewards: &[f64], out: &mut [f64]) {
-        predator_prey_metrics(self.caught(world), rewards, self.num_adversaries, out);
+        predator_prey_metrics(self.caught(world), rewards, self.p.num_adversaries, out);
     }
 }

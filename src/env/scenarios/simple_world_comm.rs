@@ -25,15 +25,6 @@ const DIM_C: usize = 4;
 /// Landmarks are placed in `U(−LANDMARK_RANGE, LANDMARK_RANGE)²`.
 const LANDMARK_RANGE: f64 = 0.9;
 
-/// Sign of the food-distance term in the good agents' reward.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum FoodSign {
-    /// openai MPE: `+0.05·m` (the sign bug).
-    Original,
-    /// PettingZoo / MPE2: `−0.05·m`.
-    Fixed,
-}
-
 /// The scenario's parameters, exactly as `[env.simple_world_comm]` in a config (MPE's
 /// defaults; the paper's variant sets `num_forests = 1`, `catch_reward = 10`).
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -138,16 +129,8 @@ impl ScenarioParams for WorldCommParams {
 
 #[derive(Clone, Debug)]
 pub struct SimpleWorldComm {
-    pub num_good: usize,
-    pub num_adversaries: usize,
-    pub num_obstacles: usize,
-    pub num_food: usize,
-    pub num_forests: usize,
-    /// Team reward per colliding (adversary, good) pair; a good agent loses it per adversary.
-    pub catch_reward: f64,
-    /// Reward for touching a food item.
-    pub food_reward: f64,
-    pub food_sign: FoodSign,
+    /// Its parameters, as `[env.simple_world_comm]` gives them.
+    pub p: WorldCommParams,
     pub integrator: Integrator,
     pub action_sign: ActionSign,
 }
@@ -155,42 +138,31 @@ pub struct SimpleWorldComm {
 impl SimpleWorldComm {
     pub fn new(p: &WorldCommParams, integrator: Integrator, action_sign: ActionSign) -> Self {
         Self {
-            num_good: p.num_good,
-            num_adversaries: p.num_adversaries,
-            num_obstacles: p.num_obstacles,
-            num_food: p.num_food,
-            num_forests: p.num_forests,
-            catch_reward: p.catch_reward,
-            food_reward: p.food_reward,
-            food_sign: if p.original_food_sign {
-                FoodSign::Original
-            } else {
-                FoodSign::Fixed
-            },
+            p: p.clone(),
             integrator,
             action_sign,
         }
     }
 
     fn n_agents(&self) -> usize {
-        self.num_good + self.num_adversaries
+        self.p.num_good + self.p.num_adversaries
     }
     fn is_adversary(&self, i: usize) -> bool {
-        i < self.num_adversaries
+        i < self.p.num_adversaries
     }
     fn adversaries(&self) -> std::ops::Range<usize> {
-        0..self.num_adversaries
+        0..self.p.num_adversaries
     }
     fn goods(&self) -> std::ops::Range<usize> {
-        self.num_adversaries..self.n_agents()
+        self.p.num_adversaries..self.n_agents()
     }
     fn food(&self) -> std::ops::Range<usize> {
-        let s = self.n_agents() + self.num_obstacles;
-        s..s + self.num_food
+        let s = self.n_agents() + self.p.num_obstacles;
+        s..s + self.p.num_food
     }
     fn forests(&self) -> std::ops::Range<usize> {
         let s = self.food().end;
-        s..s + self.num_forests
+        s..s + self.p.num_forests
     }
     /// Bit mask of the forests entity `e` is inside.
     fn forest_mask(&self, world: &World, e: usize) -> u64 {
@@ -223,17 +195,17 @@ impl Scenario for SimpleWorldComm {
             })
             .collect();
         let mut landmarks = Vec::new();
-        for i in 0..self.num_obstacles {
+        for i in 0..self.p.num_obstacles {
             landmarks.push(Entity::landmark(
                 format!("landmark {i}"),
                 OBSTACLE_SIZE,
                 true,
             ));
         }
-        for i in 0..self.num_food {
+        for i in 0..self.p.num_food {
             landmarks.push(Entity::landmark(format!("food {i}"), FOOD_SIZE, false));
         }
-        for i in 0..self.num_forests {
+        for i in 0..self.p.num_forests {
             landmarks.push(Entity::landmark(format!("forest {i}"), FOREST_SIZE, false));
         }
         World::new(agents, landmarks, DIM_C, self.integrator, self.action_sign)
@@ -244,7 +216,7 @@ impl Scenario for SimpleWorldComm {
             .map(|i| match i {
                 0 => "leadadversary_0".to_string(),
                 i if self.is_adversary(i) => format!("adversary_{}", i - 1),
-                i => format!("agent_{}", i - self.num_adversaries),
+                i => format!("agent_{}", i - self.p.num_adversaries),
             })
             .collect()
     }
@@ -252,14 +224,14 @@ impl Scenario for SimpleWorldComm {
     fn groups(&self) -> Vec<Vec<usize>> {
         vec![
             vec![0],
-            (1..self.num_adversaries).collect(),
+            (1..self.p.num_adversaries).collect(),
             self.goods().collect(),
         ]
     }
 
     fn teams(&self) -> Vec<(&'static str, Vec<usize>)> {
         vec![
-            ("predators", (0..self.num_adversaries).collect()),
+            ("predators", (0..self.p.num_adversaries).collect()),
             ("prey", self.goods().collect()),
         ]
     }
@@ -276,11 +248,11 @@ impl Scenario for SimpleWorldComm {
 
     fn obs_dim(&self, world: &World, agent: usize) -> usize {
         let n_lm = world.landmarks().len();
-        let base = 4 + 2 * n_lm + 2 * (self.n_agents() - 1) + self.num_forests;
+        let base = 4 + 2 * n_lm + 2 * (self.n_agents() - 1) + self.p.num_forests;
         if self.is_adversary(agent) {
-            base + 2 * self.num_good + DIM_C
+            base + 2 * self.p.num_good + DIM_C
         } else {
-            base + 2 * (self.num_good - 1)
+            base + 2 * (self.p.num_good - 1)
         }
     }
 
@@ -322,10 +294,10 @@ impl Scenario for SimpleWorldComm {
             k
         };
         let put_flags = |rest: &'_ mut [f64]| {
-            for k in 0..self.num_forests {
+            for k in 0..self.p.num_forests {
                 rest[k] = if mine & (1 << k) != 0 { 1.0 } else { -1.0 };
             }
-            self.num_forests
+            self.p.num_forests
         };
         if self.is_adversary(agent) {
             let k = good_vels(rest);
@@ -344,14 +316,14 @@ impl Scenario for SimpleWorldComm {
             *r = if self.is_adversary(i) {
                 let mut r = 0.0 - 0.1 * min_dist(world, i, self.goods());
                 for _ in 0..caught {
-                    r += self.catch_reward;
+                    r += self.p.catch_reward;
                 }
                 r
             } else {
                 let mut r = 0.0;
                 for a in self.adversaries() {
                     if world.is_collision(a, i) {
-                        r -= self.catch_reward;
+                        r -= self.p.catch_reward;
                     }
                 }
                 for p in 0..2 {
@@ -359,13 +331,13 @@ impl Scenario for SimpleWorldComm {
                 }
                 for f in self.food() {
                     if world.is_collision(i, f) {
-                        r += self.food_reward;
+                        r += self.p.food_reward;
                     }
                 }
                 let m = min_dist(world, i, self.food());
-                match self.food_sign {
-                    FoodSign::Original => r + 0.05 * m,
-                    FoodSign::Fixed => r - 0.05 * m,
+                match self.p.original_food_sign {
+                    true => r + 0.05 * m,
+                    false => r - 0.05 * m,
                 }
             };
         }
@@ -384,6 +356,6 @@ impl Scenario for SimpleWorldComm {
     }
 
     fn step_metrics(&self, world: &World, rewards: &[f64], out: &mut [f64]) {
-        predator_prey_metrics(self.caught(world), rewards, self.num_adversaries, out);
+        predator_prey_metrics(self.caught(world), rewards, self.p.num_adversaries, out);
     }
 }
