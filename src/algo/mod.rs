@@ -59,6 +59,28 @@ impl AlgoKind {
     }
 }
 
+/// The staged updates of one slot of an interval ([`Learners::stage`], then
+/// [`Learners::update_slot`]): one update of one agent under the reference order, update k of
+/// every agent under the simultaneous order. Its buffers are kept from slot to slot.
+#[derive(Default)]
+pub struct Slot {
+    /// Run the slot as one stacked update (the simultaneous order with `algo.stacked`, and
+    /// MADDPG/DDPG agents of one shape): the same math as agent by agent, batched.
+    pub stacked: bool,
+    staged: Vec<Staged>,
+    /// One upload's host buffer per staged update.
+    hosts: Vec<Vec<f32>>,
+    stack: stacked::Stage,
+}
+
+/// One staged update.
+struct Staged {
+    agent: usize,
+    batch: usize,
+    want_td: bool,
+    weighted: bool,
+}
+
 /// Every agent's learner, and what they share.
 pub struct Learners {
     pub cfg: AlgoConfig,
@@ -75,8 +97,6 @@ pub struct Learners {
     pub steps: Vec<u64>,
     /// Scratch for Gumbel noise.
     noise: Vec<f32>,
-    /// Scratch for the one upload of an update.
-    pub(crate) upload: Vec<f32>,
     /// Time per phase of the updates, when measuring (`eamarl bench --profile`).
     pub profile: Option<Profile>,
 }
@@ -119,7 +139,6 @@ impl Learners {
             critic_inputs,
             steps: vec![0; n],
             noise: Vec::new(),
-            upload: Vec::new(),
             profile: None,
         }
     }
@@ -210,16 +229,39 @@ impl Learners {
         want_td: bool,
         rng: &mut Pcg64,
     ) -> Result<UpdateStats, NonFinite> {
-        let mut prof = self.profile.take();
-        mark(&mut prof, None, &self.device);
+        let mut slot = Slot::default();
+        self.stage(&mut slot, i, mb, want_td, rng);
+        self.update_slot(&mut slot)
+            .map(|mut s| s.remove(0))
+            .map_err(|(_, e)| e)
+    }
+
+    /// Stage update `k` of agent `i` for [`Learners::update_slot`]: its minibatch and the
+    /// noise the update draws from `rng` now (the target actions' Gumbel noise for every
+    /// agent, then the actor's, then the learner's extra noise), so that the draws are in
+    /// staging order whichever implementation runs the slot.
+    pub fn stage(
+        &mut self,
+        slot: &mut Slot,
+        i: usize,
+        mb: &Minibatch,
+        want_td: bool,
+        rng: &mut Pcg64,
+    ) {
+        if slot.stacked {
+            return self.stage_stacked(&mut slot.stack, i, mb, want_td, rng);
+        }
+        mark(&mut self.profile, None, &self.device);
         let l = &self.layout;
         let b = mb.batch;
-        let (to, ta, ad) = (l.total_obs, l.total_act, l.act_dims[i]);
+        let (ta, ad) = (l.total_act, l.act_dims[i]);
         let extra = self.agents[i].extra_noise(ad);
-
-        // --- one upload: next observations, replay rows, rewards, 1 − done, the noise, the
-        // PER weights, as blocks of one buffer
-        let host = &mut self.upload;
+        if slot.hosts.len() == slot.staged.len() {
+            slot.hosts.push(Vec::new());
+        }
+        // --- the one upload's host side: next observations, replay rows, rewards, 1 − done,
+        // the noise, the PER weights, as blocks of one buffer
+        let host = &mut slot.hosts[slot.staged.len()];
         host.clear();
         host.extend_from_slice(&mb.next_obs);
         host.extend_from_slice(&mb.critic_in);
@@ -234,11 +276,44 @@ impl Learners {
             self.agents[i].draw_noise(rng, &mut host[at..]);
         }
         host.extend_from_slice(&mb.weights);
+        slot.staged.push(Staged {
+            agent: i,
+            batch: b,
+            want_td,
+            weighted: !mb.weights.is_empty(),
+        });
+        mark(&mut self.profile, Some("upload"), &self.device);
+    }
+
+    /// The online steps of every staged update of `slot`, their target networks left as they
+    /// are: one batched update when the slot is stacked ([`Slot::stacked`]), otherwise each
+    /// agent's learner in staging order. The slot is emptied. `Err` carries how many of the
+    /// staged updates had succeeded and the first non-finite value met.
+    pub fn update_slot(&mut self, slot: &mut Slot) -> Result<Vec<UpdateStats>, (usize, NonFinite)> {
+        if slot.stacked {
+            return self.update_stacked(&mut slot.stack);
+        }
+        let mut out = Vec::with_capacity(slot.staged.len());
+        for (n, s) in std::mem::take(&mut slot.staged).into_iter().enumerate() {
+            let stats = self.run(&s, &slot.hosts[n]).map_err(|e| (out.len(), e))?;
+            out.push(stats);
+        }
+        Ok(out)
+    }
+
+    /// One staged update of one agent: the upload, the agent's learner.
+    fn run(&mut self, s: &Staged, host: &[f32]) -> Result<UpdateStats, NonFinite> {
+        let mut prof = self.profile.take();
+        mark(&mut prof, None, &self.device);
+        let (i, b) = (s.agent, s.batch);
+        let l = &self.layout;
+        let (to, ta, ad) = (l.total_obs, l.total_act, l.act_dims[i]);
+        let extra = self.agents[i].extra_noise(ad);
         let mut up = Blocks::upload(host, &self.device);
         let inputs = UpdateInputs::cut(
             |k| up.take([b, k]),
             [to, l.critic_width(), ta, ad, extra],
-            !mb.weights.is_empty(),
+            s.weighted,
         );
         mark(&mut prof, Some("upload"), &self.device);
 
@@ -258,7 +333,7 @@ impl Learners {
             device: &self.device,
             batch: b,
             step: self.steps[i],
-            want_td,
+            want_td: s.want_td,
             inputs,
             targets,
         };

@@ -16,10 +16,9 @@
 //! | repeat4      | 100         | 4       | yes    | 0  |
 //! | eaE          | 100         | 1       | no     | E  |
 
-use crate::algo::Learners;
 use crate::algo::learner::{NonFinite, UpdateStats};
 use crate::algo::settings::{EaConfig, EaMinibatch, UpdateOrder};
-use crate::algo::stacked::Stage;
+use crate::algo::{Learners, Slot};
 use crate::data::augment::{Groups, sample_slots};
 use crate::data::buffer::{Minibatch, ReplayBuffer};
 use crate::data::per::Prioritized;
@@ -37,8 +36,8 @@ pub struct Schedule {
     /// Under the simultaneous order, run each slot's updates as one stacked update (when the
     /// agents' networks stack; `algo.stacked`): the same math as agent by agent.
     pub stack: bool,
-    /// The stacked update's staged minibatches.
-    stage: Stage,
+    /// The staged updates of the slot being run.
+    slot: Slot,
     /// Per agent: its minibatch indices, σ slots and gathered minibatch, kept across its
     /// updates of an interval (a repeated or reused minibatch is the agent's own).
     scratch: Vec<Scratch>,
@@ -68,7 +67,7 @@ impl Schedule {
             batch,
             order,
             stack: false,
-            stage: Stage::default(),
+            slot: Slot::default(),
             scratch,
         }
     }
@@ -96,76 +95,44 @@ impl Schedule {
     ) -> Result<Vec<UpdateStats>, (usize, NonFinite)> {
         let n = buffer.layout().n_agents();
         let mut stats = Vec::with_capacity((0..n).map(|i| self.updates_per_agent(i)).sum());
-        match self.order {
-            UpdateOrder::Reference => {
-                for (i, &beta) in betas.iter().enumerate().take(n) {
-                    for k in 0..self.updates_per_agent(i) {
-                        let u = self
-                            .update(k, i, algo, buffer, per.as_deref_mut(), beta, rng)
-                            .map_err(|e| (stats.len(), e))?;
-                        algo.polyak(i);
-                        stats.push(u);
-                    }
-                }
-            }
+        // the slots in order, each (k, the agents doing their update k in it)
+        let slots: Vec<(usize, Vec<usize>)> = match self.order {
+            UpdateOrder::Reference => (0..n)
+                .flat_map(|i| (0..self.updates_per_agent(i)).map(move |k| (k, vec![i])))
+                .collect(),
             UpdateOrder::Simultaneous => {
-                let stack = self.stack && algo.stackable();
-                let slots = (0..n).map(|i| self.updates_per_agent(i)).max().unwrap_or(0);
-                for k in 0..slots {
-                    let now: Vec<usize> =
-                        (0..n).filter(|&i| k < self.updates_per_agent(i)).collect();
-                    if stack {
-                        for &i in &now {
-                            let want_td =
-                                self.prepare(k, i, algo, buffer, per.as_deref(), betas[i], rng);
-                            algo.stage(&mut self.stage, i, &self.scratch[i].mb, want_td, rng);
-                        }
-                        let done = algo
-                            .update_stacked(&mut self.stage)
-                            .map_err(|(s, e)| (stats.len() + s, e))?;
-                        for (&i, u) in now.iter().zip(done) {
-                            if let (true, Some(p)) = (!u.td_abs.is_empty(), per.as_deref_mut()) {
-                                p.update(i, &self.scratch[i].idx, &u.td_abs);
-                            }
-                            stats.push(u);
-                        }
-                    } else {
-                        for &i in &now {
-                            let u = self
-                                .update(k, i, algo, buffer, per.as_deref_mut(), betas[i], rng)
-                                .map_err(|e| (stats.len(), e))?;
-                            stats.push(u);
-                        }
-                    }
-                    for &i in &now {
-                        algo.polyak(i);
-                    }
+                let most = (0..n).map(|i| self.updates_per_agent(i)).max().unwrap_or(0);
+                (0..most)
+                    .map(|k| {
+                        (
+                            k,
+                            (0..n).filter(|&i| k < self.updates_per_agent(i)).collect(),
+                        )
+                    })
+                    .collect()
+            }
+        };
+        self.slot.stacked =
+            self.stack && self.order == UpdateOrder::Simultaneous && algo.stackable();
+        for (k, agents) in slots {
+            for &i in &agents {
+                let want_td = self.prepare(k, i, algo, buffer, per.as_deref(), betas[i], rng);
+                algo.stage(&mut self.slot, i, &self.scratch[i].mb, want_td, rng);
+            }
+            let done = algo
+                .update_slot(&mut self.slot)
+                .map_err(|(s, e)| (stats.len() + s, e))?;
+            for (&i, u) in agents.iter().zip(done) {
+                if let (false, Some(p)) = (u.td_abs.is_empty(), per.as_deref_mut()) {
+                    p.update(i, &self.scratch[i].idx, &u.td_abs);
                 }
+                stats.push(u);
+            }
+            for &i in &agents {
+                algo.polyak(i);
             }
         }
         Ok(stats)
-    }
-
-    /// Update `k` of agent `i` in an interval, without its soft target update: its minibatch
-    /// ([`Schedule::prepare`]), the update, and its PER priorities.
-    #[allow(clippy::too_many_arguments)]
-    fn update(
-        &mut self,
-        k: usize,
-        i: usize,
-        algo: &mut Learners,
-        buffer: &ReplayBuffer,
-        per: Option<&mut Prioritized>,
-        beta: f64,
-        rng: &mut Pcg64,
-    ) -> Result<UpdateStats, NonFinite> {
-        let want_td = self.prepare(k, i, algo, buffer, per.as_deref(), beta, rng);
-        let sc = &self.scratch[i];
-        let s = algo.update_online(i, &sc.mb, want_td, rng)?;
-        if let (true, Some(p)) = (want_td, per) {
-            p.update(i, &sc.idx, &s.td_abs);
-        }
-        Ok(s)
     }
 
     /// Gather the minibatch of update `k` of agent `i` into its scratch: ordinary updates first

@@ -46,6 +46,8 @@ pub struct Stage {
     /// PER weights, 1 for an agent without (`w·sq` is then `sq` exactly).
     weights: Vec<f32>,
     any_weights: bool,
+    /// The one upload's buffer.
+    host: Vec<f32>,
 }
 
 impl Stage {
@@ -140,10 +142,10 @@ impl Learners {
         })
     }
 
-    /// Stage agent `i`'s minibatch for the next [`Learners::update_stacked`], drawing its Gumbel
+    /// Stage agent `i`'s minibatch for the next [`Learners::update_slot`], drawing its Gumbel
     /// noise from `rng` now (the targets' for every agent, then the actor's), where
     /// [`Learners::update_online`] would draw it.
-    pub fn stage(
+    pub(crate) fn stage_stacked(
         &mut self,
         st: &mut Stage,
         i: usize,
@@ -186,7 +188,7 @@ impl Learners {
     /// updates are left to the caller), with one upload and one read-back. The stage is emptied.
     /// `Err` carries how many of the staged agents' updates had succeeded (in stage order) and
     /// the first non-finite value met.
-    pub fn update_stacked(
+    pub(crate) fn update_stacked(
         &mut self,
         st: &mut Stage,
     ) -> Result<Vec<UpdateStats>, (usize, NonFinite)> {
@@ -203,7 +205,7 @@ impl Learners {
         let inputs: Vec<_> = ags.iter().map(|&i| &self.critic_inputs[i]).collect();
 
         // --- 0. one upload, every block [m, b, k]
-        let host = &mut self.upload;
+        let host = &mut st.host;
         host.clear();
         for v in [&st.next, &st.x, &st.rew, &st.not_done, &st.noise, &st.g] {
             host.extend_from_slice(v);
