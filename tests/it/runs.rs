@@ -729,3 +729,34 @@ fn pruning_and_segment_cleanup_leave_files_eamarl_did_not_write() {
     }
     checkpoint::verify(&root.join("ep0000040"), &setup).unwrap();
 }
+
+#[test]
+fn replacing_a_checkpoint_of_the_same_episode_keeps_the_users_files() {
+    // a resume that fell back to an older checkpoint writes the newer episodes again: the old
+    // folder of that name is eamarl's and replaced, but not a file of the user's inside it
+    let cfg = crate::common::tiny("");
+    let mut t = eamarl::run::train::Trainer::new(&resolved(&cfg));
+    let dir = TempDir::new("replace");
+    let first = t
+        .checkpoint(dir.path(), 1.0, 0, Default::default())
+        .unwrap();
+    let again = t
+        .checkpoint(dir.path(), 2.0, 0, Default::default())
+        .unwrap();
+    assert_eq!(first, again);
+    let v = checkpoint::verify(&again, &cfg.setup()).unwrap();
+    assert_eq!(
+        v.state.wall_s, 2.0,
+        "the newer checkpoint replaced the older"
+    );
+    std::fs::write(again.join("mine.txt"), "mine").unwrap();
+    let e = t
+        .checkpoint(dir.path(), 3.0, 0, Default::default())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains(&again.display().to_string()), "{e}");
+    assert_eq!(
+        std::fs::read_to_string(again.join("mine.txt")).unwrap(),
+        "mine"
+    );
+}
