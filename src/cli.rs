@@ -433,3 +433,16 @@ fn fraction(s: &str) -> Result<f64, String> {
         Err(format!("{f} is outside (0, 1]"))
     }
 }
+
+/// A clap error as one line: the text before its `Usage:` / `For more information` footer,
+/// its lines joined.
+pub fn one_line(text: &str) -> String {
+    let body = text
+        .split("\n\nUsage:")
+        .next()
+        .unwrap_or(text)
+        .split("\n\nFor more information")
+        .next()
+        .unwrap_or(text);
+    body.split_whitespace().collect::<Vec<_>>().join(" ")
+}

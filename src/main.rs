@@ -20,7 +20,15 @@ fn main() -> ExitCode {
             std::env::set_var("BURN_DEVICE", "flex");
         }
     }
-    let cli = eamarl::cli::Cli::parse();
+    let cli = match eamarl::cli::Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) if e.use_stderr() => {
+            // one line, like every other error: clap's text without its usage footer
+            eprintln!("{}", eamarl::cli::one_line(&e.to_string()));
+            return ExitCode::from(2);
+        }
+        Err(e) => e.exit(), // --help, --version
+    };
     match eamarl::commands::run(cli.command) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -446,3 +446,39 @@ fn bench_quick_and_profile_measure_the_smoke_config() {
     assert!(floor > 0.0, "{p}");
     assert!(p["round_gflop"].as_f64().unwrap() > 0.0, "{p}");
 }
+
+#[test]
+fn flag_errors_are_one_line_naming_the_flag() {
+    for (args, needles) in [
+        (
+            vec![
+                "render",
+                "--config",
+                "configs/smoke.toml",
+                "--size",
+                "10",
+                "--out",
+                "x.gif",
+            ],
+            vec!["--size", "64..=4096"],
+        ),
+        (
+            vec!["report", "runs", "--window", "0"],
+            vec!["--window", "less than 1"],
+        ),
+        (
+            vec!["report", "runs", "--window-frac", "1.5"],
+            vec!["--window-frac", "(0, 1]"],
+        ),
+        (vec!["bench", "--repeats", "0"], vec!["--repeats"]),
+        (vec!["sweep", "x.toml", "--jobs", "0"], vec!["--jobs"]),
+        (vec!["train"], vec!["--config"]),
+    ] {
+        let o = eamarl(&args);
+        assert_clean_error(&o, &needles);
+    }
+    // --help still prints the whole usage, and succeeds
+    let o = eamarl(&["train", "--help"]);
+    assert!(o.status.success());
+    assert!(String::from_utf8_lossy(&o.stdout).contains("--resume"));
+}
