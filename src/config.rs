@@ -304,6 +304,23 @@ impl RunConfig {
         Self::parse(&text, &source)
     }
 
+    /// Whether the agents' updates of a slot run as parallel tasks: `threads > 1` under the
+    /// simultaneous order (the reference order updates agents one after another, so there its
+    /// threads are burn's intra-op threads).
+    pub fn parallel_agents(&self) -> bool {
+        self.threads > 1 && self.algo.update_order == UpdateOrder::Simultaneous
+    }
+
+    /// Threads of ndarray's matrix products: one per task when the agents run in parallel
+    /// (not a pool beside ours), the run's threads otherwise.
+    pub fn matmul_threads(&self) -> usize {
+        if self.parallel_agents() {
+            1
+        } else {
+            self.threads
+        }
+    }
+
     pub fn to_toml(&self) -> String {
         toml::to_string_pretty(self).expect("a RunConfig always serialises")
     }

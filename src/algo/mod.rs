@@ -34,7 +34,7 @@ use burn::tensor::{Device, Tensor};
 
 use crate::algo::settings::{AlgoConfig, AlgoKind, Learner};
 use crate::data::buffer::{Layout, Minibatch};
-use crate::nets::{Blocks, gumbel_noise, gumbel_softmax_segments, upload};
+use crate::nets::{Blocks, Mlp, gumbel_noise, gumbel_softmax_segments, upload};
 use crate::rng::Pcg64;
 use critic::CriticInput;
 use learner::mark;
@@ -99,6 +99,9 @@ pub struct Learners {
     noise: Vec<f32>,
     /// Time per phase of the updates, when measuring (`eamarl bench --profile`).
     pub profile: Option<Profile>,
+    /// Run the agents' updates of a slot as parallel tasks on the current rayon pool
+    /// (`threads > 1` under the simultaneous order): the same results as one after another.
+    pub parallel: bool,
 }
 
 impl Learners {
@@ -140,6 +143,7 @@ impl Learners {
             steps: vec![0; n],
             noise: Vec::new(),
             profile: None,
+            parallel: false,
         }
     }
 
@@ -293,54 +297,64 @@ impl Learners {
         if slot.stacked {
             return self.update_stacked(&mut slot.stack);
         }
-        let mut out = Vec::with_capacity(slot.staged.len());
-        for (n, s) in std::mem::take(&mut slot.staged).into_iter().enumerate() {
-            let stats = self.run(&s, &slot.hosts[n]).map_err(|e| (out.len(), e))?;
-            out.push(stats);
+        let staged = std::mem::take(&mut slot.staged);
+        // the target actors as the slot starts (cheap copies: the parameters are shared)
+        let targets: Vec<Mlp> = self
+            .agents
+            .iter()
+            .map(|a| a.target_actor().clone())
+            .collect();
+        let shared = Shared {
+            cfg: &self.cfg,
+            layout: &self.layout,
+            inputs: &self.critic_inputs,
+            device: &self.device,
+            targets: &targets,
+        };
+        let results: Vec<Result<UpdateStats, NonFinite>> =
+            if self.parallel && staged.len() > 1 && self.profile.is_none() {
+                // each agent's whole update a task of its own (its own tensors and graph)
+                use rayon::prelude::*;
+                let mut jobs: Vec<Option<(usize, &Staged, &[f32])>> = vec![None; self.agents.len()];
+                for (n, s) in staged.iter().enumerate() {
+                    jobs[s.agent] = Some((n, s, &slot.hosts[n][..]));
+                }
+                let mut done: Vec<(usize, Result<UpdateStats, NonFinite>)> = self
+                    .agents
+                    .par_iter_mut()
+                    .zip(self.steps.par_iter_mut())
+                    .zip(jobs.into_par_iter())
+                    .filter_map(|((agent, step), job)| {
+                        let (n, s, host) = job?;
+                        Some((
+                            n,
+                            run_one(agent.as_mut(), step, &shared, s, host, &mut None),
+                        ))
+                    })
+                    .collect();
+                done.sort_by_key(|d| d.0);
+                done.into_iter().map(|d| d.1).collect()
+            } else {
+                let mut prof = self.profile.take();
+                let mut out = Vec::with_capacity(staged.len());
+                for (n, s) in staged.iter().enumerate() {
+                    let agent = self.agents[s.agent].as_mut();
+                    let step = &mut self.steps[s.agent];
+                    let r = run_one(agent, step, &shared, s, &slot.hosts[n], &mut prof);
+                    let failed = r.is_err();
+                    out.push(r);
+                    if failed {
+                        break; // training stops: the later updates are not run
+                    }
+                }
+                self.profile = prof;
+                out
+            };
+        let mut out = Vec::with_capacity(results.len());
+        for r in results {
+            out.push(r.map_err(|e| (out.len(), e))?);
         }
         Ok(out)
-    }
-
-    /// One staged update of one agent: the upload, the agent's learner.
-    fn run(&mut self, s: &Staged, host: &[f32]) -> Result<UpdateStats, NonFinite> {
-        let mut prof = self.profile.take();
-        mark(&mut prof, None, &self.device);
-        let (i, b) = (s.agent, s.batch);
-        let l = &self.layout;
-        let (to, ta, ad) = (l.total_obs, l.total_act, l.act_dims[i]);
-        let extra = self.agents[i].extra_noise(ad);
-        let mut up = Blocks::upload(host, &self.device);
-        let inputs = UpdateInputs::cut(
-            |k| up.take([b, k]),
-            [to, l.critic_width(), ta, ad, extra],
-            s.weighted,
-        );
-        mark(&mut prof, Some("upload"), &self.device);
-
-        let (head, rest) = self.agents.split_at_mut(i);
-        let (me, tail) = rest.split_first_mut().expect("agent i exists");
-        let targets = head
-            .iter()
-            .map(|a| Some(a.target_actor()))
-            .chain([None])
-            .chain(tail.iter().map(|a| Some(a.target_actor())))
-            .collect();
-        let u = Update {
-            agent: i,
-            cfg: &self.cfg,
-            layout: l,
-            input: &self.critic_inputs[i],
-            device: &self.device,
-            batch: b,
-            step: self.steps[i],
-            want_td: s.want_td,
-            inputs,
-            targets,
-        };
-        let out = me.update(u, &mut prof);
-        self.profile = prof;
-        self.steps[i] += 1;
-        out
     }
 
     /// The files [`Learners::save`] writes, in order.
@@ -390,6 +404,57 @@ impl Learners {
         }
         Ok(())
     }
+}
+
+/// What every update of a slot reads and no update changes.
+struct Shared<'a> {
+    cfg: &'a AlgoConfig,
+    layout: &'a Layout,
+    inputs: &'a [CriticInput],
+    device: &'a Device,
+    /// Every agent's target actor as the slot started.
+    targets: &'a [Mlp],
+}
+
+/// One staged update of one agent: the upload, the agent's learner, its update count.
+fn run_one(
+    agent: &mut dyn AgentLearner,
+    step: &mut u64,
+    sh: &Shared<'_>,
+    s: &Staged,
+    host: &[f32],
+    prof: &mut Option<Profile>,
+) -> Result<UpdateStats, NonFinite> {
+    mark(prof, None, sh.device);
+    let (i, b) = (s.agent, s.batch);
+    let l = sh.layout;
+    let (to, ta, ad) = (l.total_obs, l.total_act, l.act_dims[i]);
+    let extra = agent.extra_noise(ad);
+    let mut up = Blocks::upload(host, sh.device);
+    let inputs = UpdateInputs::cut(
+        |k| up.take([b, k]),
+        [to, l.critic_width(), ta, ad, extra],
+        s.weighted,
+    );
+    mark(prof, Some("upload"), sh.device);
+    let targets = (0..sh.targets.len())
+        .map(|j| (j != i).then(|| &sh.targets[j]))
+        .collect();
+    let u = Update {
+        agent: i,
+        cfg: sh.cfg,
+        layout: l,
+        input: &sh.inputs[i],
+        device: sh.device,
+        batch: b,
+        step: *step,
+        want_td: s.want_td,
+        inputs,
+        targets,
+    };
+    let out = agent.update(u, prof);
+    *step += 1;
+    out
 }
 
 /// The checkpoint file of agent `i`'s network or optimiser `name`.

@@ -20,7 +20,7 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
     let run = resolve(source, &flags)?;
     run.cfg.device.open().map_err(Error::Usage)?;
     let threads = run.cfg.threads;
-    crate::limit_matmul_threads(threads);
+    crate::limit_matmul_threads(run.cfg.matmul_threads());
     if a.checkpoint {
         let costs = crate::on_worker(threads, || {
             [100_000, 1_000_000].map(|n| bench::checkpoint_cost(&run, n, a.repeats))

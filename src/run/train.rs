@@ -108,6 +108,8 @@ impl Trainer {
             &cfg.device.device(),
             &mut init_rng,
         );
+        let mut algo = algo;
+        algo.parallel = cfg.parallel_agents();
         let n_act = layout.total_act;
         let ep_metrics = EpisodeMetrics::new(env.spec());
         let a = &cfg.algo;
@@ -433,7 +435,7 @@ pub fn train_command(
 ) -> Result<Summary, Error> {
     use signal_hook::consts::{SIGINT, SIGTERM};
     let threads = run.cfg.threads;
-    crate::limit_matmul_threads(threads);
+    crate::limit_matmul_threads(run.cfg.matmul_threads());
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [SIGINT, SIGTERM] {
         signal_hook::flag::register_conditional_shutdown(sig, 130, stop.clone())

@@ -675,3 +675,38 @@ fn stacking_agents_of_different_shapes_is_refused() {
         "{e}"
     );
 }
+
+#[test]
+fn parallel_agents_give_the_one_thread_run_bit_for_bit() {
+    // threads = 2 under the simultaneous order: each agent's update of a slot is a task of its
+    // own; the draws are made in staging order and the priorities set after the slot, so the
+    // run is the one-thread run
+    let spread_ea_per = || tiny("[algo.ea]\ntimes = 2\n[algo.per]\nenabled = true\n");
+    let world_teams = || world("[teams.prey.ea]\ntimes = 2\n").unwrap();
+    let cases: [(&str, fn() -> RunConfig, DeviceKind); 3] = [
+        ("spread EA + PER", spread_ea_per, DeviceKind::Ndarray),
+        ("spread EA + PER", spread_ea_per, DeviceKind::Flex),
+        ("world, EA prey", world_teams, DeviceKind::Flex),
+    ];
+    for (what, make, device) in cases {
+        let run = |threads: usize| {
+            let mut cfg = make();
+            cfg.device = device;
+            cfg.threads = threads;
+            cfg.algo.update_order = eamarl::config::UpdateOrder::Simultaneous;
+            eamarl::on_worker(threads, || {
+                let mut t = Trainer::new(&resolved(&cfg));
+                assert_eq!(t.algo.parallel, threads > 1);
+                let mut losses = Vec::new();
+                for _ in 0..10 {
+                    losses.extend(t.run_episode().unwrap().updates);
+                }
+                assert!(t.rounds > 0);
+                (losses, all_params(&t.algo))
+            })
+            .unwrap()
+        };
+        let (one, two) = (run(1), run(2));
+        assert!(one == two, "{what} on {device}");
+    }
+}

@@ -157,6 +157,14 @@ fn killed_and_resumed_equals_uninterrupted(cfg: &Path, seed: u64) -> usize {
     let mut kills = 0;
     let mut resumes = Vec::new();
     loop {
+        // a kill that landed after the run had finished (its summary written) ends the loop
+        let summary = std::fs::read_to_string(cut.join("summary.json")).unwrap_or_default();
+        let done = serde_json::from_str::<serde_json::Value>(&summary).is_ok_and(|v| {
+            v["status"] == "finished" && v["episodes"].as_u64() == Some(total as u64)
+        });
+        if done && kills > 0 {
+            break;
+        }
         let args = vec![
             "train",
             "--resume",
