@@ -85,15 +85,20 @@ pub struct Flags {
 /// together. A new run (`Source::File`) fixes PER's β schedule at its episodes
 /// ([`RunConfig::fix_anneal`]); a resumed one keeps its folder's config as it was written.
 pub fn resolve(source: Source<'_>, flags: &Flags) -> Result<Resolved, ConfigError> {
-    let mut cfg = match source {
-        Source::File { path, set } => RunConfig::load_with(path, set)?,
+    let (mut cfg, file, new_run) = match source {
+        Source::File { path, set } => (
+            RunConfig::load_with(path, set)?,
+            path.display().to_string(),
+            true,
+        ),
         Source::Run(dir) => {
-            let mut cfg = RunConfig::load(&dir.join("config.toml"))?;
+            let path = dir.join("config.toml");
+            let mut cfg = RunConfig::load(&path)?;
             // the folder is the run, whatever name its config carries
             if let Some(name) = dir.file_name() {
                 cfg.name = name.to_string_lossy().to_string();
             }
-            cfg
+            (cfg, path.display().to_string(), false)
         }
     };
     let Flags {
@@ -108,11 +113,7 @@ pub fn resolve(source: Source<'_>, flags: &Flags) -> Result<Resolved, ConfigErro
     cfg.device = device.unwrap_or(cfg.device);
     cfg.name = name.unwrap_or(cfg.name);
     cfg.threads = threads.unwrap_or(cfg.threads);
-    let file = match source {
-        Source::File { path, .. } => path.display().to_string(),
-        Source::Run(dir) => dir.join("config.toml").display().to_string(),
-    };
-    if matches!(source, Source::File { .. }) {
+    if new_run {
         cfg.fix_anneal();
     }
     let given = [

@@ -77,6 +77,8 @@ pub struct Slot {
 struct Staged {
     agent: usize,
     batch: usize,
+    /// Columns of the learner's extra noise per sample.
+    extra: usize,
     want_td: bool,
     weighted: bool,
 }
@@ -283,6 +285,7 @@ impl Learners {
         slot.staged.push(Staged {
             agent: i,
             batch: b,
+            extra,
             want_td,
             weighted: !mb.weights.is_empty(),
         });
@@ -429,11 +432,10 @@ fn run_one(
     let (i, b) = (s.agent, s.batch);
     let l = sh.layout;
     let (to, ta, ad) = (l.total_obs, l.total_act, l.act_dims[i]);
-    let extra = agent.extra_noise(ad);
     let mut up = Blocks::upload(host, sh.device);
     let inputs = UpdateInputs::cut(
         |k| up.take([b, k]),
-        [to, l.critic_width(), ta, ad, extra],
+        [to, l.critic_width(), ta, ad, s.extra],
         s.weighted,
     );
     mark(prof, Some("upload"), sh.device);

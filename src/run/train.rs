@@ -101,14 +101,13 @@ impl Trainer {
         let mut init_rng = Pcg64::derived(cfg.seed, STREAM_INIT);
         // one learner per agent (its team's, or [algo]): the table everything is built from
         let learners = &run.learners;
-        let algo = Learners::new(
+        let mut algo = Learners::new(
             &cfg.algo,
-            &learners,
+            learners,
             layout.clone(),
             &cfg.device.device(),
             &mut init_rng,
         );
-        let mut algo = algo;
         algo.parallel = cfg.parallel_agents();
         let n_act = layout.total_act;
         let ep_metrics = EpisodeMetrics::new(env.spec());

@@ -16,7 +16,7 @@ use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 use serde::Deserialize;
 
 use crate::Error;
-use crate::config::{DeviceKind, Flags, RunConfig, Source, resolve};
+use crate::config::{DeviceKind, Flags, Source, resolve};
 use crate::run::metrics::Summary;
 
 /// Seeds of an experiment: a list, or a count `n` meaning seeds 1..=n.
@@ -204,8 +204,6 @@ impl Grid {
             for config in &exp.configs {
                 for combo in &combos {
                     let overrides: Vec<_> = fixed.iter().chain(combo).cloned().collect();
-                    let cfg = RunConfig::load_with(config, &overrides)
-                        .map_err(|e| Error::Usage(format!("{}: configs: {e}", file.display())))?;
                     let flags = Flags {
                         seed: Some(seed),
                         episodes: Some(episodes),
@@ -218,12 +216,12 @@ impl Grid {
                         path: config,
                         set: &overrides,
                     };
-                    resolve(source, &flags)
+                    let run = resolve(source, &flags)
                         .map_err(|e| Error::Usage(format!("{}: configs: {e}", file.display())))?;
-                    threads_per_run = threads_per_run.max(exp.threads.unwrap_or(cfg.threads));
-                    let d = device.unwrap_or(cfg.device);
-                    if !devices.contains(&d) {
-                        devices.push(d);
+                    let cfg = &run.cfg;
+                    threads_per_run = threads_per_run.max(cfg.threads);
+                    if !devices.contains(&cfg.device) {
+                        devices.push(cfg.device);
                     }
                     let mut name = cfg.name.clone();
                     for (k, v) in combo {
