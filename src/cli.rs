@@ -269,6 +269,10 @@ pub struct BenchArgs {
     /// Override the number of compute threads.
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Override one config value (dotted key, TOML value), e.g.
+    /// `--set algo.update_order="simultaneous"`; repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
     /// Repeats per measurement (the median is reported).
     #[arg(long, default_value_t = 5, value_parser = count(1, 10_000))]
     pub repeats: usize,

@@ -13,9 +13,10 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
         threads: a.threads,
         ..Default::default()
     };
+    let set = super::overrides(&a.set)?;
     let source = Source::File {
         path: &a.config,
-        set: &[],
+        set: &set,
     };
     let run = resolve(source, &flags)?;
     run.cfg.device.open().map_err(Error::Usage)?;
@@ -28,7 +29,10 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
         print_report(a.json, &costs, || costs.iter().map(|c| c.line()).collect());
         return Ok(());
     }
-    let label = a.config.display().to_string();
+    let mut label = a.config.display().to_string();
+    for kv in &a.set {
+        label.push_str(&format!(" --set {kv}"));
+    }
     if let Some(rounds) = a.profile {
         let report = crate::on_worker(threads, || bench::profile(&run, &label, rounds))?
             .map_err(|d| Error::Diverged(format!("{label}: {d}")))?;

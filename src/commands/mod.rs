@@ -59,3 +59,11 @@ fn write_output(path: &Path, text: &str) -> Result<(), Error> {
         message: e.to_string(),
     })
 }
+
+/// The `--set KEY=VALUE` flags of `train` and `bench`, parsed.
+fn overrides(set: &[String]) -> Result<Vec<(String, toml::Value)>, Error> {
+    set.iter()
+        .map(|s| crate::config::parse_override(s))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|m| Error::Usage(format!("--set {m}")))
+}

@@ -2,15 +2,10 @@
 
 use crate::Error;
 use crate::cli::TrainArgs;
-use crate::config::{Flags, Source, parse_override, resolve};
+use crate::config::{Flags, Source, resolve};
 
 pub fn run(a: TrainArgs) -> Result<(), Error> {
-    let set = a
-        .set
-        .iter()
-        .map(|s| parse_override(s))
-        .collect::<Result<Vec<_>, _>>()
-        .map_err(|m| Error::Usage(format!("--set {m}")))?;
+    let set = super::overrides(&a.set)?;
     let (source, runs_root) = match &a.resume {
         Some(dir) if a.seed.is_some() => {
             return Err(Error::Usage(format!(

@@ -263,6 +263,14 @@ fn bad_configs_name_the_file_and_the_key() {
     assert_clean_error(&o, &["train.episodes"]);
     let o = eamarl(&["bench", "--config", "configs/nope.toml"]);
     assert_clean_error(&o, &["configs/nope.toml"]);
+    let o = eamarl(&[
+        "bench",
+        "--config",
+        "configs/smoke.toml",
+        "--set",
+        "algo.update_ordr=\"simultaneous\"",
+    ]);
+    assert_clean_error(&o, &["configs/smoke.toml", "algo.update_ordr"]);
 }
 
 #[test]
@@ -394,9 +402,17 @@ fn bench_quick_and_profile_measure_the_smoke_config() {
         "--quick",
         "--repeats",
         "1",
+        "--threads",
+        "2",
+        "--set",
+        "algo.update_order=\"simultaneous\"",
         "--json",
     ]);
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(
+        v["config"],
+        "configs/smoke.toml --set algo.update_order=\"simultaneous\""
+    );
     for key in [
         "env_steps_per_s",
         "update_round_ms",

@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# The README's Speed table, measured in one window: `eamarl bench` (flex and ndarray, threads 1
+# and 2, spread under update_order = "simultaneous") beside what a user would run instead on the
+# same task — BenchMARL's PyTorch MADDPG on mpe2's simple_spread_v3, and mpe2's env alone
+# (scripts/peers.py). The peers go into a throwaway venv (PEERS_VENV, default target/peers-venv;
+# about 3 GB, torch's wheel with its CUDA libraries is PyPI's only Linux build); the raw JSON goes
+# to target/speed-table/. Run it with nothing else on the machine: about 15 minutes here.
+#
+#   scripts/speed-table.sh [REPEATS]      (eamarl bench --repeats, default 3)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+repeats=${1:-3}
+venv=${PEERS_VENV:-target/peers-venv}
+out=target/speed-table
+mkdir -p "$out"
+
+if [ ! -x "$venv/bin/python" ]; then
+    python3 -m venv "$venv"
+fi
+"$venv/bin/pip" install -q torch==2.15.0 torchrl==0.11.1 tensordict==0.11.0 benchmarl==1.5.2 \
+    mpe2==1.1.1 pettingzoo==1.27.0 numpy
+cargo build --release -q
+
+set_order='algo.update_order="simultaneous"'
+for threads in 1 2; do
+    for device in flex ndarray; do
+        echo "eamarl bench --device $device --threads $threads" >&2
+        target/release/eamarl bench --device "$device" --threads "$threads" --set "$set_order" \
+            --repeats "$repeats" --json >"$out/eamarl-$device-t$threads.json"
+    done
+    echo "peers (BenchMARL MADDPG, mpe2) with $threads torch thread(s)" >&2
+    "$venv/bin/python" scripts/peers.py --threads "$threads" --out "$out/peers-t$threads.json" \
+        >"$out/peers-t$threads.log" 2>&1
+done
+
+python3 scripts/speed_table.py "$out"
