@@ -4,6 +4,7 @@
 //! [`EnvSpec`] gives each agent's offsets. Episodes are truncated (never terminated) after
 //! `max_steps` world steps, as MPE does.
 
+pub mod npexp;
 pub mod scenario;
 pub mod scenarios;
 pub mod world;
@@ -170,9 +171,19 @@ impl Env {
     pub fn step<S: ActionScalar>(&mut self, actions: &[S]) -> StepOutput<'_> {
         for i in 0..self.spec.n_agents() {
             let o = self.spec.act_offsets[i];
-            self.world
-                .set_action(i, &actions[o..o + self.spec.act_dims[i]]);
+            self.set_action(i, &actions[o..o + self.spec.act_dims[i]]);
         }
+        self.advance()
+    }
+
+    /// Set agent `i`'s action (its [`EnvSpec::act_dims`] entries) for the next [`Env::advance`];
+    /// each agent's in its own scalar type, as mpe2 takes each agent's array as given.
+    pub fn set_action<S: ActionScalar>(&mut self, i: usize, action: &[S]) {
+        self.world.set_action(i, action);
+    }
+
+    /// Advance one step with the actions set by [`Env::set_action`].
+    pub fn advance(&mut self) -> StepOutput<'_> {
         self.world.step();
         self.scenario.on_step(&self.world);
         self.t += 1;

@@ -1,6 +1,7 @@
 //! The scenario interface and the geometry helpers every scenario shares.
 
 use super::world::{ActionSign, Entity, Integrator, World};
+use crate::env::npexp::Exp;
 use crate::rng::Pcg64;
 
 /// How a per-step metric is folded into an episode value.
@@ -250,14 +251,15 @@ pub fn predator_prey_metrics(
     out[2] = adv.iter().sum::<f64>() / adv.len() as f64;
 }
 
-/// MPE's boundary penalty for one coordinate's magnitude.
+/// MPE's boundary penalty for one coordinate's magnitude, with the world's `exp` (numpy's
+/// `np.exp`: the C library's, or SVML's on AVX-512 machines; `env::npexp`).
 #[inline]
-pub fn bound(x: f64) -> f64 {
+pub fn bound(x: f64, exp: Exp) -> f64 {
     if x < 0.9 {
         0.0
     } else if x < 1.0 {
         (x - 0.9) * 10.0
     } else {
-        (2.0 * x - 2.0).exp().min(10.0)
+        exp.exp(2.0 * x - 2.0).min(10.0)
     }
 }

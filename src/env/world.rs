@@ -4,6 +4,7 @@
 //! numpy-exact softplus contact forces, both integrators and both continuous-action sign
 //! conventions.
 
+use crate::env::npexp::Exp;
 use serde::{Deserialize, Serialize};
 
 /// Integration time step.
@@ -129,6 +130,9 @@ pub struct World {
     pub dim_c: usize,
     pub integrator: Integrator,
     pub action_sign: ActionSign,
+    /// The `exp` of the boundary penalty ([`Exp::Libm`] unless an env says otherwise: see
+    /// `env::npexp`).
+    pub exp: Exp,
     /// Scratch: the force on each entity during a step (`None` = no force).
     force: Vec<Option<[f64; 2]>>,
 }
@@ -182,6 +186,7 @@ impl World {
             entities,
             agents: comm,
             dim_c,
+            exp: Exp::Libm,
             integrator,
             action_sign,
             force: vec![None; n],

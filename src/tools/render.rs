@@ -210,6 +210,45 @@ fn draw_frame<DB: DrawingBackend>(
     Ok(())
 }
 
+/// Half the side of a view that shows every body (and overlay point) of `s`, with a margin.
+fn view_half(s: &Snapshot) -> f64 {
+    let m = s
+        .bodies
+        .iter()
+        .filter(|b| b.size < 0.5) // a huge forest does not zoom the view out
+        .map(|b| {
+            let reach = match (b.agent, s.overlay.agent_radius) {
+                (Some(_), Some(r)) => r.max(b.size),
+                _ => b.size,
+            };
+            b.pos[0].abs().max(b.pos[1].abs()) + reach
+        })
+        .chain(
+            s.overlay
+                .points
+                .iter()
+                .map(|p| p.0[0].abs().max(p.0[1].abs())),
+        )
+        .fold(0.0, f64::max);
+    m * 1.08
+}
+
+/// `env`'s current state drawn as `eamarl render` draws it (no trails, the view fitted to this
+/// state, at least [-1, 1]²): `size × size` pixels, rows top to bottom, 3 bytes (RGB) each. The
+/// `rgb_array` frame of the Python package's environments.
+pub fn rgb_frame(env: &Env, size: u32) -> Result<Vec<u8>, String> {
+    crate::tools::plot::register_font();
+    let s = snapshot(env, 0);
+    let header = env.spec().scenario.clone();
+    let mut buf = vec![0u8; size as usize * size as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (size, size)).into_drawing_area();
+        draw_frame(&root, &s, &[], view_half(&s).max(1.0), &header).map_err(|e| e.to_string())?;
+        root.present().map_err(|e| e.to_string())?;
+    }
+    Ok(buf)
+}
+
 /// Play `o.episodes` evaluation episodes of `cfg` (the run in `run_dir` for a trained policy)
 /// and draw every state. Files are written under temporary names and renamed.
 pub fn render(
@@ -230,25 +269,7 @@ pub fn render(
     // one view per episode, fitting all of its states
     let mut half = vec![1.0f64; o.episodes.episodes];
     for s in &snaps {
-        let m = s
-            .bodies
-            .iter()
-            .filter(|b| b.size < 0.5) // a huge forest does not zoom the view out
-            .map(|b| {
-                let reach = match (b.agent, s.overlay.agent_radius) {
-                    (Some(_), Some(r)) => r.max(b.size),
-                    _ => b.size,
-                };
-                b.pos[0].abs().max(b.pos[1].abs()) + reach
-            })
-            .chain(
-                s.overlay
-                    .points
-                    .iter()
-                    .map(|p| p.0[0].abs().max(p.0[1].abs())),
-            )
-            .fold(0.0, f64::max);
-        half[s.episode] = half[s.episode].max(m * 1.08);
+        half[s.episode] = half[s.episode].max(view_half(s));
     }
     let header = match o.episodes.policy {
         Policy::Trained => format!("{scenario}  {}", run.cfg.name),

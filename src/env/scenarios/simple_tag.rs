@@ -212,7 +212,7 @@ impl Scenario for SimpleTag {
                     }
                 }
                 for p in 0..2 {
-                    r -= bound(world.entities[i].pos[p].abs());
+                    r -= bound(world.entities[i].pos[p].abs(), world.exp);
                 }
                 r
             };

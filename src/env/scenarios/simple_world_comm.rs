@@ -327,7 +327,7 @@ impl Scenario for SimpleWorldComm {
                     }
                 }
                 for p in 0..2 {
-                    r -= 2.0 * bound(world.entities[i].pos[p].abs());
+                    r -= 2.0 * bound(world.entities[i].pos[p].abs(), world.exp);
                 }
                 for f in self.food() {
                     if world.is_collision(i, f) {

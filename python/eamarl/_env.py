@@ -1,0 +1,205 @@
+"""PettingZoo environments over eamarl's Rust worlds (`eamarl._eamarl.Worlds`).
+
+`ParallelWorld` is a `pettingzoo.ParallelEnv` that behaves as mpe2 1.1.1's `parallel_env` does:
+the same agents in the same order, the same spaces, `reset(seed)` seeding the world's reset
+stream exactly as mpe2 (numpy's PCG64 through SeedSequence), float32 observations, float64
+rewards, every agent truncated after `max_cycles` steps (then `agents` is empty), continuous
+actions clipped to their Box as mpe2's `ClipOutOfBoundsWrapper` does. `env(...)` is the AEC form
+(PettingZoo's `parallel_to_aec`).
+"""
+
+from __future__ import annotations
+
+import json
+import secrets
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+from pettingzoo.utils.conversions import parallel_to_aec
+
+from eamarl._eamarl import Worlds, exp_variants
+
+
+def _numpy_exp() -> str:
+    """Which exp the installed numpy computes for float64 ("svml" on AVX-512 CPUs with an
+    SVML-linked numpy, "libm" elsewhere), told apart on inputs where the two differ: mpe2's
+    boundary penalty calls np.exp, and eamarl reproduces whichever this numpy uses."""
+    svml = libm = True
+    for k in range(4000):
+        x = np.float64(k / 1000.0)
+        c, s = exp_variants(float(x))
+        got = float(np.exp(x))
+        svml &= got == s
+        libm &= got == c
+    if svml and not libm:
+        return "svml"
+    if libm:
+        return "libm"
+    import warnings
+    warnings.warn("numpy's exp is neither the C library's nor SVML's: eamarl's boundary "
+                  "penalty (simple_tag, simple_world_comm) uses the C library's and may differ "
+                  "from mpe2's in the last bit with this numpy")
+    return "libm"
+
+
+NUMPY_EXP = _numpy_exp()
+
+
+def _seed_value(seed) -> int:
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
+        raise TypeError(f"seed must be a non-negative integer, not {seed!r}")
+    if not 0 <= int(seed) < 2**64:
+        raise ValueError(f"seed must be in [0, 2**64), not {seed}")
+    return int(seed)
+
+
+class ParallelWorld(ParallelEnv):
+    """One of eamarl's worlds as a PettingZoo parallel environment."""
+
+    metadata = {"render_modes": ["rgb_array"], "is_parallelizable": True, "render_fps": 10}
+
+    def __init__(self, module: str, kwargs: dict[str, Any], continuous_actions: bool,
+                 render_mode: str | None = None):
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
+        self.render_mode = render_mode
+        self.continuous_actions = bool(continuous_actions)
+        self.max_cycles = int(kwargs["max_cycles"])
+        self.metadata = dict(self.metadata, name=module)
+        # mpe2's constructor draws an unseeded reset; so does this one (from OS entropy)
+        self._worlds = Worlds(module, json.dumps(kwargs), 1, secrets.randbits(64),
+                              exp=NUMPY_EXP)
+        w = self._worlds
+        self.possible_agents = list(w.agent_names)
+        self.agents = self.possible_agents[:]
+        self._obs_bounds = np.cumsum([0, *w.obs_dims])
+        self._act_bounds = np.cumsum([0, *w.act_dims])
+        self.observation_spaces = {
+            a: spaces.Box(low=-np.float32(np.inf), high=+np.float32(np.inf), shape=(d,),
+                          dtype=np.float32)
+            for a, d in zip(self.possible_agents, w.obs_dims)
+        }
+        if self.continuous_actions:
+            self.action_spaces = {a: spaces.Box(low=0, high=1, shape=(d,))
+                                  for a, d in zip(self.possible_agents, w.act_dims)}
+        else:
+            self.action_spaces = {a: spaces.Discrete(n)
+                                  for a, n in zip(self.possible_agents, w.discrete_sizes)}
+        self.state_space = spaces.Box(low=-np.float32(np.inf), high=+np.float32(np.inf),
+                                      shape=(int(self._obs_bounds[-1]),), dtype=np.float32)
+        self._obs = None
+
+    def observation_space(self, agent):
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent):
+        return self.action_spaces[agent]
+
+    def _split(self, flat: np.ndarray) -> dict[str, np.ndarray]:
+        b = self._obs_bounds
+        return {a: flat[b[i]:b[i + 1]].copy() for i, a in enumerate(self.possible_agents)}
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        obs = self._worlds.reset(None if seed is None else _seed_value(seed))
+        self._obs = obs[0]
+        self.agents = self.possible_agents[:]
+        return self._split(self._obs), {a: {} for a in self.agents}
+
+    def step(self, actions: dict):
+        if not self.agents:
+            raise RuntimeError("step() after the episode ended: call reset() first")
+        missing = [a for a in self.agents if a not in actions]
+        unknown = [a for a in actions if a not in self.possible_agents]
+        if missing or unknown:
+            raise ValueError(f"actions: missing agents {missing}, unknown agents {unknown}")
+        if self.continuous_actions:
+            parts = []
+            for a in self.agents:
+                x = np.asarray(actions[a])
+                space = self.action_spaces[a]
+                if x.shape != space.shape:
+                    raise ValueError(f"action of {a}: shape {x.shape}, expected {space.shape}")
+                if not space.contains(x):  # as mpe2's ClipOutOfBoundsWrapper
+                    x = np.clip(x, space.low, space.high)
+                parts.append(x)
+            narrow = [p.dtype == np.float32 for p in parts]
+            flat = np.concatenate([p.astype(np.float64) for p in parts])[None, :]
+            obs, rew, trunc = self._worlds.step_continuous(flat, narrow)
+        else:
+            idx = []
+            for a in self.agents:
+                x = actions[a]
+                if not self.action_spaces[a].contains(x):
+                    raise ValueError(f"action of {a}: {x!r} is not in {self.action_spaces[a]}")
+                idx.append(int(x))
+            obs, rew, trunc = self._worlds.step_discrete(np.asarray([idx], dtype=np.int64))
+        self._obs = obs[0]
+        agents = self.agents
+        rewards = {a: float(rew[0, i]) for i, a in enumerate(agents)}
+        done = bool(trunc[0])
+        terminations = {a: False for a in agents}
+        truncations = {a: done for a in agents}
+        infos = {a: {} for a in agents}
+        observations = self._split(self._obs)
+        if done:
+            self.agents = []
+        return observations, rewards, terminations, truncations, infos
+
+    def state(self) -> np.ndarray:
+        return self._obs.copy()
+
+    def render(self):
+        if self.render_mode is None:
+            import gymnasium
+            gymnasium.logger.warn("You are calling render method without specifying any render mode.")
+            return None
+        return self._worlds.render(0, 700)
+
+    def close(self):
+        pass
+
+
+# module name -> (its arguments with their defaults, the arguments accepted only at defaults)
+SCENARIOS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {}
+
+
+def scenario_args(module: str, kwargs: dict[str, Any]) -> dict[str, Any]:
+    """The world arguments of `module` made with `kwargs` (mpe2's constructor arguments):
+    unknown arguments, and arguments eamarl does not implement at other than their default,
+    raise."""
+    defaults, unsupported = SCENARIOS[module]
+    known = {**defaults, **unsupported, "continuous_actions": False, "render_mode": None,
+             "dynamic_rescaling": True, "benchmark_data": False}
+    bad = [k for k in kwargs if k not in known]
+    if bad:
+        raise TypeError(f"{module}: unexpected arguments {bad} (it takes {sorted(known)})")
+    for k, v in unsupported.items():
+        if k in kwargs and kwargs[k] != v:
+            raise NotImplementedError(f"{module}: {k}={kwargs[k]!r} is not implemented in "
+                                      f"eamarl (only {v!r}); mpe2 has it")
+    if kwargs.get("benchmark_data"):
+        raise NotImplementedError(f"{module}: benchmark_data=True is not implemented in "
+                                  "eamarl's Python environments")
+    return {k: kwargs.get(k, v) for k, v in defaults.items()}
+
+
+def make_module(module: str, defaults: dict[str, Any], unsupported: dict[str, Any]):
+    """`parallel_env`, `env` and `raw_env` of one mpe2-style module: mpe2's constructor
+    arguments with mpe2's defaults; the arguments eamarl does not implement are accepted at
+    their defaults and refused otherwise."""
+
+    SCENARIOS[module] = (defaults, unsupported)
+
+    def parallel_env(**kwargs) -> ParallelWorld:
+        args = scenario_args(module, kwargs)
+        return ParallelWorld(module, args, kwargs.get("continuous_actions", False),
+                             kwargs.get("render_mode"))
+
+    def env(**kwargs):
+        return parallel_to_aec(parallel_env(**kwargs))
+
+    parallel_env.__doc__ = f"eamarl's {module} as a PettingZoo ParallelEnv (mpe2's arguments)."
+    env.__doc__ = f"eamarl's {module} as a PettingZoo AECEnv (mpe2's arguments)."
+    return parallel_env, env

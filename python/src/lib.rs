@@ -1,0 +1,450 @@
+//! `eamarl._eamarl`: eamarl's worlds for Python. One class, [`Worlds`]: `num_envs` copies of one
+//! scenario stepped together, numpy arrays in and out. The PettingZoo environments
+//! (`eamarl.mpe.*`, `eamarl.uav_mbs_v1`) are one `Worlds` of one env; `eamarl.mpe.VecEnv` is
+//! many. The physics, the scenarios and their seeding are the eamarl library's (mpe2 1.1.1 bit
+//! for bit); this file only moves numbers across.
+
+use numpy::ndarray::{Array1, Array2, Array3};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+
+use eamarl::config::{EnvConfig, ScenarioKind};
+use eamarl::env::npexp::{Exp, svml_exp};
+use eamarl::env::scenario::{Common, MpeArgs, Scenario};
+use eamarl::env::world::{ActionSign, Integrator};
+use eamarl::env::{Env, EnvSpec};
+
+/// `num_envs` worlds of one scenario.
+#[pyclass(module = "eamarl._eamarl")]
+struct Worlds {
+    envs: Vec<Env>,
+    spec: EnvSpec,
+    /// Per agent, the sizes of its action's segments (movement 5, then comm), whose product is
+    /// its `Discrete(n)`.
+    segments: Vec<Vec<usize>>,
+    /// Autoreset (VecEnv): a truncated world starts its next episode at once, its last
+    /// observations kept in `final_obs`.
+    autoreset: bool,
+    final_obs: Vec<f32>,
+    actions64: Vec<f64>,
+}
+
+fn err(e: impl std::fmt::Display) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+/// The scenario `module` (an mpe2 module name like `simple_spread_v3`, or `uav_mbs`) made with
+/// `kwargs` (JSON: mpe2's constructor arguments, or `[env.uav_mbs]`'s keys), and its steps per
+/// episode.
+fn build(module: &str, kwargs: &serde_json::Value) -> PyResult<(Box<dyn Scenario>, usize)> {
+    let kind = ScenarioKind::from_name(module)
+        .ok_or_else(|| err(format!("{module}: not one of eamarl's scenarios")))?;
+    if kind == ScenarioKind::UavMbs {
+        let max_steps = kwargs
+            .get("max_cycles")
+            .and_then(|v| v.as_u64())
+            .unwrap_or(25) as usize;
+        let mut params = kwargs.clone();
+        if let Some(m) = params.as_object_mut() {
+            m.remove("max_cycles");
+        }
+        let cfg: EnvConfig = serde_json::from_value(serde_json::json!({
+            "scenario": "uav_mbs",
+            "max_steps": max_steps,
+            "uav_mbs": params,
+        }))
+        .map_err(|e| err(format!("uav_mbs: {e}")))?;
+        cfg.check_params()
+            .map_err(|(k, m)| err(format!("uav_mbs: {k}: {m}")))?;
+        return Ok((cfg.scenario(), max_steps));
+    }
+    let max_steps = kwargs
+        .get("max_cycles")
+        .and_then(|v| v.as_u64())
+        .ok_or_else(|| err(format!("{module}: max_cycles must be a positive integer")))?
+        as usize;
+    let common = Common {
+        integrator: Integrator::Mpe2,
+        action_sign: ActionSign::Mpe2,
+        max_steps,
+    };
+    let args = MpeArgs {
+        kwargs,
+        original: false,
+    };
+    let scenario = kind
+        .from_mpe(&args, &common)
+        .ok_or_else(|| err(format!("{module}: not an mpe2 scenario")))?
+        .map_err(|(k, m)| {
+            err(format!(
+                "{module}: {}: {m}",
+                k.trim_start_matches("env.kwargs.")
+            ))
+        })?;
+    Ok((scenario, max_steps))
+}
+
+impl Worlds {
+    fn n(&self) -> usize {
+        self.spec.n_agents()
+    }
+
+    /// Observations of every world as f32 (`.astype(float32)`, as mpe2 returns them).
+    fn observations(&self) -> Array2<f32> {
+        let d = self.spec.total_obs();
+        let mut out = Array2::<f32>::zeros((self.envs.len(), d));
+        for (k, env) in self.envs.iter().enumerate() {
+            for (o, x) in out.row_mut(k).iter_mut().zip(env.observations()) {
+                *o = *x as f32;
+            }
+        }
+        out
+    }
+
+    /// Step world `k` after `set` gave its agents their actions, then autoreset it if asked;
+    /// the world's rewards go into `rewards`, whether it was truncated is returned.
+    fn step_world(&mut self, k: usize, set: impl FnOnce(&mut Env), rewards: &mut [f64]) -> bool {
+        let env = &mut self.envs[k];
+        set(env);
+        let out = env.advance();
+        rewards.copy_from_slice(out.rewards);
+        let truncated = out.truncated;
+        if truncated && self.autoreset {
+            let d = self.spec.total_obs();
+            for (o, x) in self.final_obs[k * d..(k + 1) * d]
+                .iter_mut()
+                .zip(env.observations())
+            {
+                *o = *x as f32;
+            }
+            env.reset(None);
+        }
+        truncated
+    }
+
+    fn outputs<'py>(
+        &self,
+        py: Python<'py>,
+        rewards: Array2<f64>,
+        truncated: Array1<bool>,
+    ) -> (
+        Bound<'py, PyArray2<f32>>,
+        Bound<'py, PyArray2<f64>>,
+        Bound<'py, PyArray1<bool>>,
+    ) {
+        (
+            self.observations().into_pyarray(py),
+            rewards.into_pyarray(py),
+            truncated.into_pyarray(py),
+        )
+    }
+}
+
+#[pymethods]
+impl Worlds {
+    /// `Worlds(module, kwargs_json, num_envs, seed, autoreset, exp)`: every world made with the
+    /// same arguments; world k reset with `seed + k`. `exp` ("libm" or "svml") is the `np.exp`
+    /// to reproduce in the boundary penalty (`eamarl._env` asks the installed numpy).
+    #[new]
+    #[pyo3(signature = (module, kwargs_json, num_envs, seed, autoreset=false, exp="libm"))]
+    fn new(
+        module: &str,
+        kwargs_json: &str,
+        num_envs: usize,
+        seed: u64,
+        autoreset: bool,
+        exp: &str,
+    ) -> PyResult<Self> {
+        let exp = match exp {
+            "libm" => Exp::Libm,
+            "svml" => Exp::Svml,
+            other => {
+                return Err(err(format!(
+                    "exp must be \"libm\" or \"svml\", not {other:?}"
+                )));
+            }
+        };
+        if num_envs == 0 {
+            return Err(err("num_envs must be at least 1"));
+        }
+        let kwargs: serde_json::Value = serde_json::from_str(kwargs_json).map_err(err)?;
+        let mut envs = Vec::with_capacity(num_envs);
+        for k in 0..num_envs {
+            let (scenario, max_steps) = build(module, &kwargs)?;
+            let mut env = Env::new(scenario, max_steps, seed.wrapping_add(k as u64));
+            env.world.exp = exp;
+            envs.push(env);
+        }
+        let spec = envs[0].spec().clone();
+        let segments = spec.act_segments.clone();
+        let d = spec.total_obs();
+        Ok(Self {
+            final_obs: vec![0.0; num_envs * d],
+            actions64: vec![0.0; spec.total_act()],
+            envs,
+            spec,
+            segments,
+            autoreset,
+        })
+    }
+
+    #[getter]
+    fn num_envs(&self) -> usize {
+        self.envs.len()
+    }
+    #[getter]
+    fn agent_names(&self) -> Vec<String> {
+        self.spec.agent_names.clone()
+    }
+    #[getter]
+    fn obs_dims(&self) -> Vec<usize> {
+        self.spec.obs_dims.clone()
+    }
+    /// Per agent, the length of its continuous action (`Box(0, 1, (n,))`).
+    #[getter]
+    fn act_dims(&self) -> Vec<usize> {
+        self.spec.act_dims.clone()
+    }
+    /// Per agent, its `Discrete(n)`: the product of its action segments.
+    #[getter]
+    fn discrete_sizes(&self) -> Vec<usize> {
+        self.segments.iter().map(|s| s.iter().product()).collect()
+    }
+    #[getter]
+    fn max_steps(&self) -> usize {
+        self.spec.max_steps
+    }
+    /// Homogeneous groups of agent indices (EA's shuffle is valid inside each).
+    #[getter]
+    fn groups(&self) -> Vec<Vec<usize>> {
+        self.spec.groups.clone()
+    }
+    /// Steps taken in each world's current episode.
+    #[getter]
+    fn steps(&self) -> Vec<usize> {
+        self.envs.iter().map(|e| e.t()).collect()
+    }
+
+    /// Start a new episode in world `k` (every world when `k` is None): `seed` re-seeds its
+    /// reset stream (world k of several gets `seed + k`), None continues it (mpe2's `reset()`).
+    /// Returns every world's observations, `[num_envs, sum of obs dims]` float32.
+    #[pyo3(signature = (seed=None, k=None))]
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        seed: Option<u64>,
+        k: Option<usize>,
+    ) -> PyResult<Bound<'py, PyArray2<f32>>> {
+        let which: Vec<usize> = match k {
+            Some(k) if k >= self.envs.len() => return Err(err(format!("no world {k}"))),
+            Some(k) => vec![k],
+            None => (0..self.envs.len()).collect(),
+        };
+        for k in which {
+            self.envs[k].reset(seed.map(|s| s.wrapping_add(k as u64)));
+        }
+        Ok(self.observations().into_pyarray(py))
+    }
+
+    /// Step every world with discrete actions, `[num_envs, n_agents]` integers (agent i's in
+    /// `0..discrete_sizes[i]`: movement `a mod 5`, then the comm word, as mpe2 decodes them).
+    /// Returns (observations `[num_envs, obs]` float32, rewards `[num_envs, n_agents]` float64,
+    /// truncated `[num_envs]` bool); with autoreset the observations of a truncated world are
+    /// its next episode's first, its last ones in `final_observations()`.
+    fn step_discrete<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: PyReadonlyArray2<'py, i64>,
+    ) -> PyResult<(
+        Bound<'py, PyArray2<f32>>,
+        Bound<'py, PyArray2<f64>>,
+        Bound<'py, PyArray1<bool>>,
+    )> {
+        let n = self.n();
+        let e = self.envs.len();
+        if actions.shape() != [e, n] {
+            return Err(err(format!(
+                "actions: shape {:?}, expected [{e}, {n}]",
+                actions.shape()
+            )));
+        }
+        let a = actions.as_array();
+        let mut rewards = Array2::<f64>::zeros((e, n));
+        let mut truncated = Array1::<bool>::from_elem(e, false);
+        let mut flat = std::mem::take(&mut self.actions64);
+        for k in 0..e {
+            flat.fill(0.0);
+            for i in 0..n {
+                let size: usize = self.segments[i].iter().product();
+                let mut v = a[[k, i]];
+                if v < 0 || v as usize >= size {
+                    self.actions64 = flat;
+                    return Err(err(format!(
+                        "action of {} is {v}, outside Discrete({size})",
+                        self.spec.agent_names[i]
+                    )));
+                }
+                let mut at = self.spec.act_offsets[i];
+                for &seg in &self.segments[i] {
+                    flat[at + (v as usize % seg)] = 1.0;
+                    v /= seg as i64;
+                    at += seg;
+                }
+            }
+            let mut r = vec![0.0; n];
+            let spec = &self.spec;
+            let spans: Vec<(usize, usize)> = (0..n)
+                .map(|i| (spec.act_offsets[i], spec.act_dims[i]))
+                .collect();
+            truncated[k] = self.step_world(
+                k,
+                |env| {
+                    for (i, &(o, len)) in spans.iter().enumerate() {
+                        env.set_action(i, &flat[o..o + len]);
+                    }
+                },
+                &mut r,
+            );
+            rewards
+                .row_mut(k)
+                .iter_mut()
+                .zip(&r)
+                .for_each(|(o, x)| *o = *x);
+        }
+        self.actions64 = flat;
+        Ok(self.outputs(py, rewards, truncated))
+    }
+
+    /// Step every world with continuous actions, `[num_envs, sum of act dims]`, float32 or
+    /// float64, each agent's kept in its dtype as mpe2 does (it subtracts float32 actions in
+    /// float32): a float64 array with `float32_agents[i]` true holds agent i's float32 values
+    /// widened. Clipping to the Box is the caller's (the Python side clips as mpe2's wrapper).
+    #[pyo3(signature = (actions, float32_agents=None))]
+    fn step_continuous<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: &Bound<'py, PyAny>,
+        float32_agents: Option<Vec<bool>>,
+    ) -> PyResult<(
+        Bound<'py, PyArray2<f32>>,
+        Bound<'py, PyArray2<f64>>,
+        Bound<'py, PyArray1<bool>>,
+    )> {
+        let n = self.n();
+        let e = self.envs.len();
+        let d = self.spec.total_act();
+        let shape_err = |s: &[usize]| err(format!("actions: shape {s:?}, expected [{e}, {d}]"));
+        let mut rewards = Array2::<f64>::zeros((e, n));
+        let mut truncated = Array1::<bool>::from_elem(e, false);
+        let mut r = vec![0.0; n];
+        let spans: Vec<(usize, usize)> = (0..n)
+            .map(|i| (self.spec.act_offsets[i], self.spec.act_dims[i]))
+            .collect();
+        if let Ok(a32) = actions.extract::<PyReadonlyArray2<'py, f32>>() {
+            if a32.shape() != [e, d] {
+                return Err(shape_err(a32.shape()));
+            }
+            let a = a32.as_array();
+            for k in 0..e {
+                let row: Vec<f32> = a.row(k).to_vec();
+                truncated[k] = self.step_world(
+                    k,
+                    |env| {
+                        for (i, &(o, len)) in spans.iter().enumerate() {
+                            env.set_action(i, &row[o..o + len]);
+                        }
+                    },
+                    &mut r,
+                );
+                rewards
+                    .row_mut(k)
+                    .iter_mut()
+                    .zip(&r)
+                    .for_each(|(o, x)| *o = *x);
+            }
+        } else {
+            let a64 = actions.extract::<PyReadonlyArray2<'py, f64>>().map_err(|_| {
+                err("actions: expected a float32 or float64 array of [num_envs, sum of act dims]")
+            })?;
+            if a64.shape() != [e, d] {
+                return Err(shape_err(a64.shape()));
+            }
+            let narrow = float32_agents.unwrap_or_else(|| vec![false; n]);
+            if narrow.len() != n {
+                return Err(err(format!(
+                    "float32_agents: {} entries for {n} agents",
+                    narrow.len()
+                )));
+            }
+            let a = a64.as_array();
+            for k in 0..e {
+                let row: Vec<f64> = a.row(k).to_vec();
+                truncated[k] = self.step_world(
+                    k,
+                    |env| {
+                        for (i, &(o, len)) in spans.iter().enumerate() {
+                            let x = &row[o..o + len];
+                            if narrow[i] {
+                                let x32: Vec<f32> = x.iter().map(|v| *v as f32).collect();
+                                env.set_action(i, &x32);
+                            } else {
+                                env.set_action(i, x);
+                            }
+                        }
+                    },
+                    &mut r,
+                );
+                rewards
+                    .row_mut(k)
+                    .iter_mut()
+                    .zip(&r)
+                    .for_each(|(o, x)| *o = *x);
+            }
+        }
+        Ok(self.outputs(py, rewards, truncated))
+    }
+
+    /// The last observations of the worlds truncated by the latest step (autoreset), as
+    /// `[num_envs, obs]` float32 (rows of worlds that were not truncated hold older values).
+    fn final_observations<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f32>> {
+        let d = self.spec.total_obs();
+        Array2::from_shape_vec((self.envs.len(), d), self.final_obs.clone())
+            .expect("final_obs holds num_envs × obs")
+            .into_pyarray(py)
+    }
+
+    /// World `k` drawn as `eamarl render` draws it: `[size, size, 3]` uint8.
+    #[pyo3(signature = (k=0, size=700))]
+    fn render<'py>(
+        &self,
+        py: Python<'py>,
+        k: usize,
+        size: u32,
+    ) -> PyResult<Bound<'py, PyArray3<u8>>> {
+        let env = self
+            .envs
+            .get(k)
+            .ok_or_else(|| err(format!("no world {k}")))?;
+        let px = eamarl::tools::render::rgb_frame(env, size).map_err(err)?;
+        let s = size as usize;
+        Ok(Array3::from_shape_vec((s, s, 3), px)
+            .expect("size × size × 3 bytes")
+            .into_pyarray(py))
+    }
+}
+
+/// `(C library exp(x), SVML exp(x))`: the two `np.exp` a numpy may compute, for probing which
+/// one the installed numpy uses.
+#[pyfunction]
+fn exp_variants(x: f64) -> (f64, f64) {
+    (x.exp(), svml_exp(x))
+}
+
+#[pymodule]
+fn _eamarl(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Worlds>()?;
+    m.add_function(wrap_pyfunction!(exp_variants, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

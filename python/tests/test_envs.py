@@ -1,0 +1,169 @@
+"""eamarl's PettingZoo environments: PettingZoo's own checks, and bit for bit against mpe2."""
+
+import importlib
+
+import numpy as np
+import pytest
+from pettingzoo.test import api_test, max_cycles_test, parallel_api_test, parallel_seed_test
+
+import eamarl.mpe
+import eamarl.uav_mbs
+from eamarl.mpe import VecEnv
+
+MPE = ["simple_spread_v3", "simple_tag_v3", "simple_world_comm_v3", "simple_adversary_v3"]
+MODULES = [importlib.import_module(f"eamarl.mpe.{m}") for m in MPE] + [eamarl.uav_mbs]
+IDS = MPE + ["uav_mbs"]
+
+# non-default arguments per scenario, for the comparisons with mpe2
+VARIANTS = {
+    "simple_spread_v3": [{}, {"N": 5, "local_ratio": 0.25, "max_cycles": 40}],
+    "simple_tag_v3": [{}, {"num_good": 2, "num_adversaries": 4, "num_obstacles": 1}],
+    "simple_world_comm_v3": [{}, {"num_good": 3, "num_adversaries": 3, "num_food": 3,
+                                  "num_forests": 1, "num_obstacles": 2}],
+    "simple_adversary_v3": [{}, {"N": 3, "max_cycles": 30}],
+}
+
+
+@pytest.mark.parametrize("mod", MODULES, ids=IDS)
+@pytest.mark.parametrize("continuous", [False, True])
+def test_pettingzoo_checks(mod, continuous):
+    parallel_api_test(mod.parallel_env(continuous_actions=continuous), num_cycles=60)
+    parallel_seed_test(lambda: mod.parallel_env(continuous_actions=continuous), num_cycles=60)
+    api_test(mod.env(continuous_actions=continuous), num_cycles=60)
+    max_cycles_test(mod)
+
+
+def _trajectory(env, seed, actions_rng, steps):
+    """reset(seed) then steps with actions drawn from `actions_rng` (the same draws for both
+    envs): every output of every step."""
+    out = [env.reset(seed=seed)[0]]
+    for _ in range(steps):
+        if not env.agents:
+            out.append(("reset", env.reset()[0]))
+            continue
+        acts = {}
+        for a in env.agents:
+            sp = env.action_space(a)
+            if hasattr(sp, "n"):
+                acts[a] = int(actions_rng.integers(sp.n))
+            else:
+                acts[a] = actions_rng.random(sp.shape[0]).astype(np.float32)
+        out.append(env.step(acts)[:4])
+    return out
+
+
+def _same(x, y, path="out"):
+    if isinstance(x, dict):
+        assert list(x) == list(y), f"{path}: keys {list(x)} vs {list(y)}"
+        for k in x:
+            _same(x[k], y[k], f"{path}[{k}]")
+    elif isinstance(x, (tuple, list)):
+        assert len(x) == len(y), path
+        for i, (a, b) in enumerate(zip(x, y)):
+            _same(a, b, f"{path}[{i}]")
+    elif isinstance(x, np.ndarray):
+        assert x.dtype == y.dtype, f"{path}: dtype {x.dtype} vs {y.dtype}"
+        assert np.array_equal(x, y), f"{path}: {x} vs {y}"
+    else:
+        assert x == y, f"{path}: {x!r} vs {y!r}"
+
+
+@pytest.mark.parametrize("name", MPE)
+@pytest.mark.parametrize("continuous", [False, True])
+def test_bit_for_bit_with_mpe2(name, continuous):
+    mpe2_mod = importlib.import_module(f"mpe2.{name}")
+    ours_mod = importlib.import_module(f"eamarl.mpe.{name}")
+    for kwargs in VARIANTS[name]:
+        for seed in (0, 7, 123456789):
+            kw = dict(kwargs, continuous_actions=continuous)
+            ref = _trajectory(mpe2_mod.parallel_env(**kw), seed, np.random.default_rng(seed), 60)
+            got = _trajectory(ours_mod.parallel_env(**kw), seed, np.random.default_rng(seed), 60)
+            _same(ref, got, f"{name} {kw} seed {seed}")
+
+
+def test_float64_and_out_of_range_actions_as_mpe2():
+    """mpe2 subtracts each agent's action in its own dtype and clips out-of-range values."""
+    import mpe2.simple_spread_v3 as ref_mod
+    ref = ref_mod.parallel_env(continuous_actions=True)
+    got = eamarl.mpe.simple_spread_v3.parallel_env(continuous_actions=True)
+    rng = np.random.default_rng(3)
+    _same(ref.reset(seed=3), got.reset(seed=3))
+    import warnings
+    for t in range(25):
+        acts = {}
+        for i, a in enumerate(ref.agents):
+            x = rng.random(5) * 1.4 - 0.2  # some outside [0, 1]
+            acts[a] = x if (t + i) % 2 else x.astype(np.float32)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            _same(ref.step(acts)[:4], got.step(acts)[:4], f"step {t}")
+
+
+def test_render_rgb_array():
+    env = eamarl.mpe.simple_tag_v3.parallel_env(render_mode="rgb_array")
+    env.reset(seed=1)
+    frame = env.render()
+    assert frame.shape == (700, 700, 3) and frame.dtype == np.uint8
+    assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 3  # bodies drawn, not a blank image
+
+
+def test_bad_arguments_are_clear_errors():
+    with pytest.raises(TypeError, match="nope"):
+        eamarl.mpe.simple_spread_v3.parallel_env(nope=1)
+    with pytest.raises(NotImplementedError, match="curriculum"):
+        eamarl.mpe.simple_spread_v3.parallel_env(curriculum=True)
+    with pytest.raises(ValueError, match="N"):
+        eamarl.mpe.simple_spread_v3.parallel_env(N=-1)
+    env = eamarl.mpe.simple_spread_v3.parallel_env()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="missing agents"):
+        env.step({"agent_0": 0})
+    with pytest.raises(ValueError, match="not in Discrete"):
+        env.step({a: 9 for a in env.agents})
+    with pytest.raises(ValueError, match="seed"):
+        env.reset(seed=-1)
+
+
+@pytest.mark.parametrize("name", MPE)
+@pytest.mark.parametrize("continuous", [False, True])
+def test_vecenv_equals_parallel_envs(name, continuous):
+    """World k of a VecEnv seeded s is parallel_env reset with s + k, through autoresets."""
+    n, seed, steps = 3, 11, 60
+    vec = VecEnv(name, n, seed=seed, continuous_actions=continuous)
+    envs = [importlib.import_module(f"eamarl.mpe.{name}").parallel_env(
+        continuous_actions=continuous) for _ in range(n)]
+    obs = vec.reset(seed=seed)
+    ref = [e.reset(seed=seed + k)[0] for k, e in enumerate(envs)]
+    rng = np.random.default_rng(0)
+    for t in range(steps):
+        for k in range(n):
+            for i, a in enumerate(vec.agents):
+                d = vec.obs_dims[i]
+                assert np.array_equal(obs[k, i, :d], ref[k][a]), (t, k, a)
+        if continuous:
+            acts = rng.random((n, vec.n_agents, max(vec.act_dims))).astype(np.float32)
+        else:
+            acts = np.stack([rng.integers(0, vec.discrete_sizes) for _ in range(n)])
+        obs, rew, term, trunc = vec.step(acts)
+        for k, e in enumerate(envs):
+            da = {a: (acts[k, i, :vec.act_dims[i]] if continuous else int(acts[k, i]))
+                  for i, a in enumerate(vec.agents)}
+            o, r, _, tr, _ = e.step(da)
+            assert [r[a] for a in vec.agents] == list(rew[k])
+            assert bool(trunc[k, 0]) == tr[vec.agents[0]]
+            if tr[vec.agents[0]]:
+                final = vec.final_observations
+                for i, a in enumerate(vec.agents):
+                    assert np.array_equal(final[k, i, :vec.obs_dims[i]], o[a])
+                o = e.reset()[0]
+            ref[k] = o
+
+
+def test_numpy_exp_is_reproduced():
+    """The exp eamarl picked for the boundary penalty is the installed numpy's, bit for bit."""
+    from eamarl._eamarl import exp_variants
+    from eamarl._env import NUMPY_EXP
+    rng = np.random.default_rng(0)
+    pick = 1 if NUMPY_EXP == "svml" else 0
+    for x in rng.uniform(-30, 30, 20000):
+        assert exp_variants(float(x))[pick] == float(np.exp(np.float64(x))), (NUMPY_EXP, x)
