@@ -8,12 +8,22 @@
 # working cluster; 77: no cluster could be set up here (the reason is printed), nothing tested.
 #   scripts/slurm-test.sh            # uses target/release/eamarl, building it if missing
 #   EAMARL=path/to/eamarl scripts/slurm-test.sh
+# Other experiment files, at a shortened budget (one array each, all checked the same way):
+#   scripts/slurm-test.sh configs/experiments/table{1,2,3,4}.toml -- --episodes 40 --seeds 2
 set -euo pipefail
 cd "$(dirname "$0")/.."
 skip() {
     echo "SKIP: $*"
     exit 77
 }
+experiments=()
+while [ $# -gt 0 ] && [ "$1" != "--" ]; do
+    experiments+=("$1")
+    shift
+done
+[ "${1:-}" = "--" ] && shift
+budget=("$@") # flags for every sweep command (--episodes N --seeds S)
+[ ${#experiments[@]} -gt 0 ] || experiments=(configs/experiments/smoke.toml)
 bin="${EAMARL:-target/release/eamarl}"
 [ -x "$bin" ] || cargo build --release
 bin="$(realpath "$bin")"
@@ -84,29 +94,36 @@ sinfo
 sinfo -h -o %T | grep -qE '^idle' ||
     skip "the node never became idle: $(tail -5 "$work/slurmctld.log" "$work/slurmd.log")"
 
-"$bin" sweep configs/experiments/smoke.toml --runs "$work/runs" --emit slurm \
-    --out "$work/array.sh" --time 00:10:00 --mem 500M
-n="$(grep -c . <("$bin" sweep configs/experiments/smoke.toml --runs "$work/runs" --list))"
-echo "submitting $n array tasks"
-sbatch --wait "$work/array.sh" || echo "sbatch reports a failed task"
 fail=0
-for d in $("$bin" sweep configs/experiments/smoke.toml --runs "$work/runs" --list | awk '{print $2}'); do
-    if grep -q '"status": "finished"' "$d/summary.json" 2>/dev/null; then
-        echo "ok       $(basename "$d")"
-    else
-        echo "FAIL     $(basename "$d") did not finish"
-        fail=1
-    fi
+total=0
+for exp in "${experiments[@]}"; do
+    name="$(basename "$exp" .toml)"
+    runs="$work/runs/$name"
+    sweep() { "$bin" sweep "$exp" --runs "$runs" "${budget[@]}" "$@"; }
+    sweep --emit slurm --out "$work/$name.sh" --time 00:10:00 --mem 500M
+    n="$(grep -c . <(sweep --list))"
+    total=$((total + n))
+    echo "$name: submitting $n array tasks"
+    sbatch --wait "$work/$name.sh" || echo "sbatch reports a failed task"
+    for d in $(sweep --list | awk '{print $2}'); do
+        if grep -q '"status": "finished"' "$d/summary.json" 2>/dev/null; then
+            echo "ok       $(basename "$d")"
+        else
+            echo "FAIL     $(basename "$d") did not finish"
+            fail=1
+        fi
+    done
+    echo "$name: resubmitting, every task must be a skip"
+    sbatch --wait "$work/$name.sh" || fail=1
+    skips="$(cat "$runs/.sweep-logs"/slurm-*.out | grep -c 'skipped' || true)"
+    echo "$skips of $n tasks skipped on resubmission"
+    [ "$skips" -eq "$n" ] || fail=1
+    "$bin" report --sweep "$exp" --runs-dir "$runs" "${budget[@]}"
 done
-echo "resubmitting: every task must be a skip"
-sbatch --wait "$work/array.sh" || fail=1
-skips="$(cat "$work/runs/.sweep-logs"/slurm-*.out | grep -c 'skipped' || true)"
-echo "$skips of $n tasks skipped on resubmission"
-[ "$skips" -eq "$n" ] || fail=1
-"$bin" report --sweep configs/experiments/smoke.toml --runs-dir "$work/runs"
 if [ "$fail" -ne 0 ]; then
     echo "FAIL: see $work"
     exit 1
 fi
+n=$total
 echo "PASS: $n runs of a Slurm job array on $host, each finished; a resubmission skipped all"
 rm -rf "$work"
