@@ -15,6 +15,22 @@ use eamarl::env::scenario::{Common, MpeArgs, Scenario};
 use eamarl::env::world::{ActionSign, Integrator};
 use eamarl::env::{Env, EnvSpec};
 
+/// What a step returns: observations `[num_envs, obs]` float32, rewards `[num_envs, n_agents]`
+/// float64, truncated `[num_envs]`.
+type Stepped<'py> = (
+    Bound<'py, PyArray2<f32>>,
+    Bound<'py, PyArray2<f64>>,
+    Bound<'py, PyArray1<bool>>,
+);
+
+/// One world's flat action row: float32, or float64 with, per agent, whether its values are
+/// float32 ones widened.
+#[derive(Clone, Copy)]
+enum Row<'a> {
+    F32(&'a [f32]),
+    F64(&'a [f64], &'a [bool]),
+}
+
 /// `num_envs` worlds of one scenario.
 #[pyclass(module = "eamarl._eamarl")]
 struct Worlds {
@@ -102,13 +118,29 @@ impl Worlds {
         out
     }
 
-    /// Step world `k` after `set` gave its agents their actions, then autoreset it if asked;
-    /// the world's rewards go into `rewards`, whether it was truncated is returned.
-    fn step_world(&mut self, k: usize, set: impl FnOnce(&mut Env), rewards: &mut [f64]) -> bool {
+    /// Step world `k` with its flat action row (each agent's part in the row's scalar type;
+    /// with `Row::F64`'s flag set, that agent's values are float32 widened and go back to
+    /// float32), its rewards into row `k` of `rewards`, then autoreset it if asked. Returns
+    /// whether it was truncated.
+    fn step_row(&mut self, k: usize, row: Row<'_>, rewards: &mut Array2<f64>) -> bool {
         let env = &mut self.envs[k];
-        set(env);
+        for i in 0..self.spec.n_agents() {
+            let span = self.spec.act_offsets[i]..self.spec.act_offsets[i] + self.spec.act_dims[i];
+            match row {
+                Row::F32(a) => env.set_action(i, &a[span]),
+                Row::F64(a, narrow) if narrow[i] => {
+                    let x: Vec<f32> = a[span].iter().map(|v| *v as f32).collect();
+                    env.set_action(i, &x);
+                }
+                Row::F64(a, _) => env.set_action(i, &a[span]),
+            }
+        }
         let out = env.advance();
-        rewards.copy_from_slice(out.rewards);
+        rewards
+            .row_mut(k)
+            .iter_mut()
+            .zip(out.rewards)
+            .for_each(|(o, x)| *o = *x);
         let truncated = out.truncated;
         if truncated && self.autoreset {
             let d = self.spec.total_obs();
@@ -128,11 +160,7 @@ impl Worlds {
         py: Python<'py>,
         rewards: Array2<f64>,
         truncated: Array1<bool>,
-    ) -> (
-        Bound<'py, PyArray2<f32>>,
-        Bound<'py, PyArray2<f64>>,
-        Bound<'py, PyArray1<bool>>,
-    ) {
+    ) -> Stepped<'py> {
         (
             self.observations().into_pyarray(py),
             rewards.into_pyarray(py),
@@ -256,11 +284,7 @@ impl Worlds {
         &mut self,
         py: Python<'py>,
         actions: PyReadonlyArray2<'py, i64>,
-    ) -> PyResult<(
-        Bound<'py, PyArray2<f32>>,
-        Bound<'py, PyArray2<f64>>,
-        Bound<'py, PyArray1<bool>>,
-    )> {
+    ) -> PyResult<Stepped<'py>> {
         let n = self.n();
         let e = self.envs.len();
         if actions.shape() != [e, n] {
@@ -273,6 +297,7 @@ impl Worlds {
         let mut rewards = Array2::<f64>::zeros((e, n));
         let mut truncated = Array1::<bool>::from_elem(e, false);
         let mut flat = std::mem::take(&mut self.actions64);
+        let wide = vec![false; n];
         for k in 0..e {
             flat.fill(0.0);
             for i in 0..n {
@@ -292,25 +317,7 @@ impl Worlds {
                     at += seg;
                 }
             }
-            let mut r = vec![0.0; n];
-            let spec = &self.spec;
-            let spans: Vec<(usize, usize)> = (0..n)
-                .map(|i| (spec.act_offsets[i], spec.act_dims[i]))
-                .collect();
-            truncated[k] = self.step_world(
-                k,
-                |env| {
-                    for (i, &(o, len)) in spans.iter().enumerate() {
-                        env.set_action(i, &flat[o..o + len]);
-                    }
-                },
-                &mut r,
-            );
-            rewards
-                .row_mut(k)
-                .iter_mut()
-                .zip(&r)
-                .for_each(|(o, x)| *o = *x);
+            truncated[k] = self.step_row(k, Row::F64(&flat, &wide), &mut rewards);
         }
         self.actions64 = flat;
         Ok(self.outputs(py, rewards, truncated))
@@ -326,21 +333,13 @@ impl Worlds {
         py: Python<'py>,
         actions: &Bound<'py, PyAny>,
         float32_agents: Option<Vec<bool>>,
-    ) -> PyResult<(
-        Bound<'py, PyArray2<f32>>,
-        Bound<'py, PyArray2<f64>>,
-        Bound<'py, PyArray1<bool>>,
-    )> {
+    ) -> PyResult<Stepped<'py>> {
         let n = self.n();
         let e = self.envs.len();
         let d = self.spec.total_act();
         let shape_err = |s: &[usize]| err(format!("actions: shape {s:?}, expected [{e}, {d}]"));
         let mut rewards = Array2::<f64>::zeros((e, n));
         let mut truncated = Array1::<bool>::from_elem(e, false);
-        let mut r = vec![0.0; n];
-        let spans: Vec<(usize, usize)> = (0..n)
-            .map(|i| (self.spec.act_offsets[i], self.spec.act_dims[i]))
-            .collect();
         if let Ok(a32) = actions.extract::<PyReadonlyArray2<'py, f32>>() {
             if a32.shape() != [e, d] {
                 return Err(shape_err(a32.shape()));
@@ -348,20 +347,7 @@ impl Worlds {
             let a = a32.as_array();
             for k in 0..e {
                 let row: Vec<f32> = a.row(k).to_vec();
-                truncated[k] = self.step_world(
-                    k,
-                    |env| {
-                        for (i, &(o, len)) in spans.iter().enumerate() {
-                            env.set_action(i, &row[o..o + len]);
-                        }
-                    },
-                    &mut r,
-                );
-                rewards
-                    .row_mut(k)
-                    .iter_mut()
-                    .zip(&r)
-                    .for_each(|(o, x)| *o = *x);
+                truncated[k] = self.step_row(k, Row::F32(&row), &mut rewards);
             }
         } else {
             let a64 = actions.extract::<PyReadonlyArray2<'py, f64>>().map_err(|_| {
@@ -380,26 +366,7 @@ impl Worlds {
             let a = a64.as_array();
             for k in 0..e {
                 let row: Vec<f64> = a.row(k).to_vec();
-                truncated[k] = self.step_world(
-                    k,
-                    |env| {
-                        for (i, &(o, len)) in spans.iter().enumerate() {
-                            let x = &row[o..o + len];
-                            if narrow[i] {
-                                let x32: Vec<f32> = x.iter().map(|v| *v as f32).collect();
-                                env.set_action(i, &x32);
-                            } else {
-                                env.set_action(i, x);
-                            }
-                        }
-                    },
-                    &mut r,
-                );
-                rewards
-                    .row_mut(k)
-                    .iter_mut()
-                    .zip(&r)
-                    .for_each(|(o, x)| *o = *x);
+                truncated[k] = self.step_row(k, Row::F64(&row, &narrow), &mut rewards);
             }
         }
         Ok(self.outputs(py, rewards, truncated))
