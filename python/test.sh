@@ -17,6 +17,9 @@ fi
 rm -rf ../target/wheels/eamarl-*.whl
 "$venv/bin/maturin" build --release --quiet --out ../target/wheels
 "$venv/bin/pip" install -q --force-reinstall --no-deps ../target/wheels/eamarl-*.whl
+# the CLI, for the tests that train and evaluate runs (already built by `cargo test --release`)
+(cd .. && cargo build --release --quiet --bin eamarl)
+export EAMARL_BIN="$(realpath ../target/release/eamarl)"
 # from outside the source folder, so the installed package (with its extension) is the one tested
 cd tests
 "$venv/bin/python" -m pytest -q -p no:cacheprovider "$@" .

@@ -61,17 +61,19 @@ class ParallelWorld(ParallelEnv):
     metadata = {"render_modes": ["rgb_array"], "is_parallelizable": True, "render_fps": 10}
 
     def __init__(self, module: str, kwargs: dict[str, Any], continuous_actions: bool,
-                 render_mode: str | None = None):
+                 render_mode: str | None = None, worlds: Worlds | None = None):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
         self.render_mode = render_mode
         self.continuous_actions = bool(continuous_actions)
-        self.max_cycles = int(kwargs["max_cycles"])
         self.metadata = dict(self.metadata, name=module)
-        # mpe2's constructor draws an unseeded reset; so does this one (from OS entropy)
-        self._worlds = Worlds(module, json.dumps(kwargs), 1, secrets.randbits(64),
-                              exp=NUMPY_EXP)
+        if worlds is None:
+            # mpe2's constructor draws an unseeded reset; so does this one (from OS entropy)
+            worlds = Worlds(module, json.dumps(kwargs), 1, secrets.randbits(64),
+                            exp=NUMPY_EXP)
+        self._worlds = worlds
         w = self._worlds
+        self.max_cycles = w.max_steps
         self.possible_agents = list(w.agent_names)
         self.agents = self.possible_agents[:]
         self._obs_bounds = np.cumsum([0, *w.obs_dims])
@@ -146,6 +148,16 @@ class ParallelWorld(ParallelEnv):
         if done:
             self.agents = []
         return observations, rewards, terminations, truncations, infos
+
+    def step_metrics(self) -> dict[str, float]:
+        """eamarl's per-step metrics of the scenario after the latest step (what `eamarl
+        train` and `eval` fold into episode values: `metric_defs`)."""
+        return dict(zip([n for n, _ in self._worlds.metric_defs], self._worlds.step_metrics(0)))
+
+    @property
+    def metric_defs(self) -> list[tuple[str, str]]:
+        """(name, "mean" | "sum" | "last") of each per-step metric."""
+        return list(self._worlds.metric_defs)
 
     def state(self) -> np.ndarray:
         return self._obs.copy()

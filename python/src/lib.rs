@@ -5,15 +5,23 @@
 //! for bit); this file only moves numbers across.
 
 use numpy::ndarray::{Array1, Array2, Array3};
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{
+    IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2,
+    PyUntypedArrayMethods,
+};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
-use eamarl::config::{EnvConfig, ScenarioKind};
+use std::path::Path;
+
+use eamarl::algo::Learners;
+use eamarl::config::{EnvConfig, Flags, ScenarioKind, Source, resolve};
+use eamarl::data::buffer::Layout;
 use eamarl::env::npexp::{Exp, svml_exp};
 use eamarl::env::scenario::{Common, MpeArgs, Scenario};
 use eamarl::env::world::{ActionSign, Integrator};
 use eamarl::env::{Env, EnvSpec};
+use eamarl::rng::Pcg64;
 
 /// What a step returns: observations `[num_envs, obs]` float32, rewards `[num_envs, n_agents]`
 /// float64, truncated `[num_envs]`.
@@ -102,6 +110,19 @@ fn build(module: &str, kwargs: &serde_json::Value) -> PyResult<(Box<dyn Scenario
 }
 
 impl Worlds {
+    fn of(envs: Vec<Env>, autoreset: bool) -> Self {
+        let spec = envs[0].spec().clone();
+        let d = spec.total_obs();
+        Self {
+            final_obs: vec![0.0; envs.len() * d],
+            actions64: vec![0.0; spec.total_act()],
+            segments: spec.act_segments.clone(),
+            envs,
+            spec,
+            autoreset,
+        }
+    }
+
     fn n(&self) -> usize {
         self.spec.n_agents()
     }
@@ -204,17 +225,36 @@ impl Worlds {
             env.world.exp = exp;
             envs.push(env);
         }
-        let spec = envs[0].spec().clone();
-        let segments = spec.act_segments.clone();
-        let d = spec.total_obs();
-        Ok(Self {
-            final_obs: vec![0.0; num_envs * d],
-            actions64: vec![0.0; spec.total_act()],
-            envs,
-            spec,
-            segments,
-            autoreset,
-        })
+        Ok(Self::of(envs, autoreset))
+    }
+
+    /// One world of the run in `run_dir`, as its config makes it (its scenario, parameters and
+    /// physics: `eamarl eval`'s world), reset with `seed`.
+    #[staticmethod]
+    fn from_run(run_dir: &str, seed: u64) -> PyResult<Self> {
+        let run = resolve(Source::Run(Path::new(run_dir)), &Flags::default()).map_err(err)?;
+        Ok(Self::of(vec![run.cfg.env.make(seed)], false))
+    }
+
+    /// The scenario's per-step metrics of world `k` after its latest step (`metric_defs` says
+    /// how `eamarl` folds each into an episode value).
+    #[pyo3(signature = (k=0))]
+    fn step_metrics(&mut self, k: usize) -> PyResult<Vec<f64>> {
+        let env = self
+            .envs
+            .get_mut(k)
+            .ok_or_else(|| err(format!("no world {k}")))?;
+        Ok(env.step_metrics().to_vec())
+    }
+
+    /// `(name, "mean" | "sum" | "last")` of each per-step metric: how an episode folds it.
+    #[getter]
+    fn metric_defs(&self) -> Vec<(String, String)> {
+        self.spec
+            .metrics
+            .iter()
+            .map(|(n, a)| (n.to_string(), format!("{a:?}").to_lowercase()))
+            .collect()
     }
 
     #[getter]
@@ -401,6 +441,82 @@ impl Worlds {
     }
 }
 
+/// A trained run's policy: its actors, loaded from one of its checkpoints.
+#[pyclass(module = "eamarl._eamarl", unsendable)]
+struct Policy {
+    learners: Learners,
+    rng: Pcg64,
+    spec: EnvSpec,
+    #[pyo3(get)]
+    checkpoint: String,
+    #[pyo3(get)]
+    trained_episodes: usize,
+    #[pyo3(get)]
+    run_dir: String,
+}
+
+#[pymethods]
+impl Policy {
+    /// `Policy.load(run_dir, checkpoint="latest", seed=0)`: the run's networks from its
+    /// checkpoint `latest`, `best` or a folder name, on the run's device; `seed` seeds the
+    /// Gumbel noise of non-greedy actions as `eamarl eval --seed` does.
+    #[staticmethod]
+    #[pyo3(signature = (run_dir, checkpoint="latest", seed=0))]
+    fn load(run_dir: &str, checkpoint: &str, seed: u64) -> PyResult<Self> {
+        let dir = Path::new(run_dir);
+        let run = resolve(Source::Run(dir), &Flags::default()).map_err(err)?;
+        let env = run.cfg.env.make(seed);
+        let spec = env.spec().clone();
+        let t = eamarl::tools::eval::load_trained(&run, dir, checkpoint, Layout::new(&spec), seed)
+            .map_err(err)?;
+        Ok(Self {
+            learners: t.learners,
+            rng: Pcg64::derived(seed, 7),
+            spec,
+            checkpoint: t.checkpoint,
+            trained_episodes: t.episodes,
+            run_dir: run_dir.to_string(),
+        })
+    }
+
+    #[getter]
+    fn agent_names(&self) -> Vec<String> {
+        self.spec.agent_names.clone()
+    }
+    #[getter]
+    fn obs_dims(&self) -> Vec<usize> {
+        self.spec.obs_dims.clone()
+    }
+    #[getter]
+    fn act_segments(&self) -> Vec<Vec<usize>> {
+        self.spec.act_segments.clone()
+    }
+
+    /// Every agent's action from the flat observations (agents in order): the softmax of its
+    /// logits per action segment when `greedy`, else a Gumbel-softmax sample; flat float32.
+    fn act<'py>(
+        &mut self,
+        py: Python<'py>,
+        observations: PyReadonlyArray1<'py, f64>,
+        greedy: bool,
+    ) -> PyResult<Bound<'py, PyArray1<f32>>> {
+        let obs = observations.as_slice().map_err(err)?;
+        if obs.len() != self.spec.total_obs() {
+            return Err(err(format!(
+                "observations: {} values, the run's agents observe {}",
+                obs.len(),
+                self.spec.total_obs()
+            )));
+        }
+        if let Some(x) = obs.iter().find(|x| !x.is_finite()) {
+            return Err(err(format!("observations: {x} is not a finite number")));
+        }
+        let mut out = vec![0.0f32; self.spec.total_act()];
+        self.learners.act(obs, greedy, &mut self.rng, &mut out);
+        Ok(Array1::from_vec(out).into_pyarray(py))
+    }
+}
+
 /// `(C library exp(x), SVML exp(x))`: the two `np.exp` a numpy may compute, for probing which
 /// one the installed numpy uses.
 #[pyfunction]
@@ -411,6 +527,7 @@ fn exp_variants(x: f64) -> (f64, f64) {
 #[pymodule]
 fn _eamarl(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Worlds>()?;
+    m.add_class::<Policy>()?;
     m.add_function(wrap_pyfunction!(exp_variants, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

@@ -100,6 +100,46 @@ pub struct Episodes {
     pub greedy: bool,
 }
 
+/// A run's trained networks, loaded from one of its checkpoints.
+pub struct Trained {
+    pub learners: Learners,
+    /// The checkpoint's folder name.
+    pub checkpoint: String,
+    /// Episodes the run had trained when it wrote that checkpoint.
+    pub episodes: usize,
+}
+
+/// The networks of the run in `run_dir` (resolved as `run`) from its checkpoint `which`
+/// (`latest`, `best` or a folder name), verified first; `seed` seeds the (overwritten) initial
+/// networks. What `eamarl eval` and the Python package's `Policy` act with.
+pub fn load_trained(
+    run: &Resolved,
+    run_dir: &Path,
+    which: &str,
+    layout: Layout,
+    seed: u64,
+) -> Result<Trained, Error> {
+    let cfg = &run.cfg;
+    let dir = checkpoint::resolve(&run_dir.join("checkpoints"), which)?;
+    let ckpt = checkpoint::verify(&dir, &cfg.setup())?;
+    let mut learners = Learners::new(
+        &cfg.algo,
+        &run.learners,
+        layout,
+        &cfg.device.open().map_err(Error::Usage)?,
+        &mut Pcg64::from_seed_u64(seed),
+    );
+    checkpoint::load_nets(&ckpt, &mut learners)?;
+    Ok(Trained {
+        learners,
+        checkpoint: dir
+            .file_name()
+            .map(|s| s.to_string_lossy().to_string())
+            .unwrap_or_default(),
+        episodes: ckpt.state.episode,
+    })
+}
+
 /// Evaluate `e.policy` on `cfg`: the checkpoint `e.checkpoint` of the run in `run_dir` for
 /// [`Policy::Trained`] (the only policy that needs a run), or a baseline.
 pub fn eval(run: &Resolved, run_dir: Option<&Path>, e: &Episodes) -> Result<EvalReport, Error> {
@@ -134,22 +174,9 @@ pub fn rollout(
         let run_dir = run_dir.ok_or_else(|| {
             Error::Usage("--policy trained needs --run (a trained run folder)".into())
         })?;
-        let dir = checkpoint::resolve(&run_dir.join("checkpoints"), which)?;
-        let ckpt = checkpoint::verify(&dir, &cfg.setup())?;
-        let mut algo = Learners::new(
-            &cfg.algo,
-            &run.learners,
-            layout.clone(),
-            &cfg.device.open().map_err(Error::Usage)?,
-            &mut Pcg64::from_seed_u64(seed),
-        );
-        checkpoint::load_nets(&ckpt, &mut algo)?;
-        checkpoint_name = dir
-            .file_name()
-            .map(|s| s.to_string_lossy().to_string())
-            .unwrap_or_default();
-        trained_episodes = ckpt.state.episode;
-        trained = Some(algo);
+        let t = load_trained(run, run_dir, which, layout.clone(), seed)?;
+        (checkpoint_name, trained_episodes) = (t.checkpoint, t.episodes);
+        trained = Some(t.learners);
     }
     let mut rng = Pcg64::derived(seed, 7);
     let mut actions = vec![0.0f32; layout.total_act];

@@ -59,7 +59,7 @@ fn every_experiment_file_expands() {
     use eamarl::tools::sweep::{Grid, Scale};
     let cells = [
         ("table1", 4 * 10),
-        ("table2", 4 * 10),
+        ("table2", 6 * 10), // the paper's four rows and MATD3, EA3-MATD3
         ("table3", 5 * 10),
         ("table4", 7 * 10),
         ("ablation", 5 * 10),

@@ -1,0 +1,64 @@
+"""Trained eamarl policies from Python: `Policy.load(run_dir)` and `.act(observations)`."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from eamarl._eamarl import Policy as _Policy
+from eamarl._eamarl import Worlds
+from eamarl._env import ParallelWorld
+
+
+class Policy:
+    """The actors of a trained run (any run folder `eamarl train` made), from its `latest` or
+    `best` checkpoint (or a checkpoint folder's name), on the run's device.
+
+    `act(observations, greedy=True)` takes a PettingZoo observations dict (every agent of the
+    run, as float arrays) and returns the actions dict: for eamarl's own worlds (`env()`,
+    `continuous` Box actions) the soft action vectors the run trained with (the softmax of
+    each action segment's logits when greedy, a Gumbel-softmax sample otherwise); with
+    `discrete=True`, the index of each agent's most likely action (movement, then comm word,
+    combined as mpe2's `Discrete(n)` decodes them).
+    """
+
+    def __init__(self, inner: _Policy):
+        self._p = inner
+        self.agents = list(inner.agent_names)
+        self.checkpoint = inner.checkpoint
+        self.trained_episodes = inner.trained_episodes
+        self.run_dir = inner.run_dir
+        self._obs_at = np.cumsum([0, *inner.obs_dims])
+        self._segments = [list(s) for s in inner.act_segments]
+        self._act_at = np.cumsum([0, *[sum(s) for s in self._segments]])
+
+    @classmethod
+    def load(cls, run_dir, checkpoint: str = "latest", seed: int = 0) -> "Policy":
+        """`seed` seeds the Gumbel noise of non-greedy actions (as `eamarl eval --seed`)."""
+        return cls(_Policy.load(str(run_dir), checkpoint, int(seed)))
+
+    def act(self, observations: dict, greedy: bool = True, discrete: bool = False) -> dict:
+        missing = [a for a in self.agents if a not in observations]
+        if missing:
+            raise ValueError(f"observations: missing agents {missing} (the run has {self.agents})")
+        flat = np.concatenate([np.asarray(observations[a], dtype=np.float64).ravel()
+                               for a in self.agents])
+        soft = self._p.act(flat, bool(greedy))
+        out = {}
+        for i, a in enumerate(self.agents):
+            x = soft[self._act_at[i]:self._act_at[i + 1]]
+            if not discrete:
+                out[a] = x
+                continue
+            index, radix, at = 0, 1, 0
+            for seg in self._segments[i]:
+                index += int(np.argmax(x[at:at + seg])) * radix
+                radix *= seg
+                at += seg
+            out[a] = index
+        return out
+
+    def env(self, render_mode: str | None = None) -> ParallelWorld:
+        """The run's own world as a PettingZoo parallel env (its scenario, parameters and
+        physics; Box actions taking `act`'s soft vectors): what `eamarl eval` evaluates on."""
+        worlds = Worlds.from_run(self.run_dir, 0)
+        return ParallelWorld(f"run {self.run_dir}", {}, True, render_mode, worlds=worlds)
