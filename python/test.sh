@@ -19,7 +19,8 @@ rm -rf ../target/wheels/eamarl-*.whl
 "$venv/bin/pip" install -q --force-reinstall --no-deps ../target/wheels/eamarl-*.whl
 # the CLI, for the tests that train and evaluate runs (already built by `cargo test --release`)
 (cd .. && cargo build --release --quiet --bin eamarl)
-export EAMARL_BIN="$(realpath ../target/release/eamarl)"
+export EAMARL_BIN="$(cd .. && realpath -m "${CARGO_TARGET_DIR:-target}")/release/eamarl"
+[ -x "$EAMARL_BIN" ] || { echo "python/test.sh: no eamarl binary at $EAMARL_BIN" >&2; exit 1; }
 # from outside the source folder, so the installed package (with its extension) is the one tested
 cd tests
 "$venv/bin/python" -m pytest -q -p no:cacheprovider "$@" .

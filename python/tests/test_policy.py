@@ -10,7 +10,7 @@ import pytest
 import eamarl
 from eamarl import Policy
 
-BIN = os.environ.get("EAMARL_BIN", "eamarl")
+BIN = os.environ.get("EAMARL_BIN") or "eamarl"  # python/test.sh sets it
 
 
 @pytest.fixture(scope="module")
