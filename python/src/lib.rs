@@ -1,8 +1,9 @@
-//! `eamarl._eamarl`: eamarl's worlds for Python. One class, [`Worlds`]: `num_envs` copies of one
-//! scenario stepped together, numpy arrays in and out. The PettingZoo environments
-//! (`eamarl.mpe.*`, `eamarl.uav_mbs_v1`) are one `Worlds` of one env; `eamarl.mpe.VecEnv` is
-//! many. The physics, the scenarios and their seeding are the eamarl library's (mpe2 1.1.1 bit
-//! for bit); this file only moves numbers across.
+//! `eamarl._eamarl`: eamarl for Python. [`Worlds`]: `num_envs` copies of one scenario stepped
+//! together, numpy arrays in and out; the PettingZoo environments (`eamarl.mpe.*`,
+//! `eamarl.uav_mbs`) are one `Worlds` of one env, `eamarl.mpe.VecEnv` is many. [`Policy`]: a
+//! trained run's actors (`eamarl.Policy`). The physics, the scenarios, their seeding and the
+//! networks are the eamarl library's (the worlds mpe2 1.1.1's bit for bit); this file only moves
+//! numbers across.
 
 use numpy::ndarray::{Array1, Array2, Array3};
 use numpy::{

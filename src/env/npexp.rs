@@ -92,7 +92,7 @@ fn f(bits: u64) -> f64 {
 /// there; here to the C library's `exp` (infinite, zero or subnormal results, where the two
 /// agree but for subnormals, which MPE never reaches).
 pub fn svml_exp(x: f64) -> f64 {
-    if !(x.abs() < f(THRESHOLD)) {
+    if x.is_nan() || x.abs() >= f(THRESHOLD) {
         return x.exp();
     }
     let s = f(SHIFTER);
