@@ -5,15 +5,16 @@
 //! networks are the eamarl library's (the worlds mpe2 1.1.1's bit for bit); this file only moves
 //! numbers across.
 
-use numpy::ndarray::{Array1, Array2, Array3};
+use std::borrow::Cow;
+use std::path::Path;
+
+use numpy::ndarray::{Array1, Array2, Array3, ArrayView2};
 use numpy::{
     IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2,
     PyUntypedArrayMethods,
 };
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-
-use std::path::Path;
 
 use eamarl::algo::Learners;
 use eamarl::config::{EnvConfig, Flags, ScenarioKind, Source, resolve};
@@ -45,14 +46,20 @@ enum Row<'a> {
 struct Worlds {
     envs: Vec<Env>,
     spec: EnvSpec,
-    /// Per agent, the sizes of its action's segments (movement 5, then comm), whose product is
-    /// its `Discrete(n)`.
-    segments: Vec<Vec<usize>>,
     /// Autoreset (VecEnv): a truncated world starts its next episode at once, its last
     /// observations kept in `final_obs`.
     autoreset: bool,
     final_obs: Vec<f32>,
     actions64: Vec<f64>,
+}
+
+/// The array's values row after row: borrowed when numpy laid it out that way (what the Python
+/// side passes), one copy otherwise; not a copy per world per step.
+fn contiguous<T: Copy>(a: ArrayView2<'_, T>) -> Cow<'_, [T]> {
+    match a.to_slice() {
+        Some(s) => Cow::Borrowed(s),
+        None => Cow::Owned(a.iter().copied().collect()),
+    }
 }
 
 fn err(e: impl std::fmt::Display) -> PyErr {
@@ -117,7 +124,6 @@ impl Worlds {
         Self {
             final_obs: vec![0.0; envs.len() * d],
             actions64: vec![0.0; spec.total_act()],
-            segments: spec.act_segments.clone(),
             envs,
             spec,
             autoreset,
@@ -278,7 +284,11 @@ impl Worlds {
     /// Per agent, its `Discrete(n)`: the product of its action segments.
     #[getter]
     fn discrete_sizes(&self) -> Vec<usize> {
-        self.segments.iter().map(|s| s.iter().product()).collect()
+        self.spec
+            .act_segments
+            .iter()
+            .map(|s| s.iter().product())
+            .collect()
     }
     #[getter]
     fn max_steps(&self) -> usize {
@@ -342,7 +352,7 @@ impl Worlds {
         for k in 0..e {
             flat.fill(0.0);
             for i in 0..n {
-                let size: usize = self.segments[i].iter().product();
+                let size: usize = self.spec.act_segments[i].iter().product();
                 let mut v = a[[k, i]];
                 if v < 0 || v as usize >= size {
                     self.actions64 = flat;
@@ -352,7 +362,7 @@ impl Worlds {
                     )));
                 }
                 let mut at = self.spec.act_offsets[i];
-                for &seg in &self.segments[i] {
+                for &seg in &self.spec.act_segments[i] {
                     flat[at + (v as usize % seg)] = 1.0;
                     v /= seg as i64;
                     at += seg;
@@ -385,10 +395,10 @@ impl Worlds {
             if a32.shape() != [e, d] {
                 return Err(shape_err(a32.shape()));
             }
-            let a = a32.as_array();
+            let rows = contiguous(a32.as_array());
             for k in 0..e {
-                let row: Vec<f32> = a.row(k).to_vec();
-                truncated[k] = self.step_row(k, Row::F32(&row), &mut rewards);
+                let row = &rows[k * d..(k + 1) * d];
+                truncated[k] = self.step_row(k, Row::F32(row), &mut rewards);
             }
         } else {
             let a64 = actions.extract::<PyReadonlyArray2<'py, f64>>().map_err(|_| {
@@ -404,10 +414,10 @@ impl Worlds {
                     narrow.len()
                 )));
             }
-            let a = a64.as_array();
+            let rows = contiguous(a64.as_array());
             for k in 0..e {
-                let row: Vec<f64> = a.row(k).to_vec();
-                truncated[k] = self.step_row(k, Row::F64(&row, &narrow), &mut rewards);
+                let row = &rows[k * d..(k + 1) * d];
+                truncated[k] = self.step_row(k, Row::F64(row, &narrow), &mut rewards);
             }
         }
         Ok(self.outputs(py, rewards, truncated))

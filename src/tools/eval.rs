@@ -161,7 +161,6 @@ pub fn rollout(
         seed,
         greedy,
     } = *e;
-    let which = checkpoint.as_str();
     let cfg = &run.cfg;
     if episodes == 0 {
         return Err(Error::Usage("--episodes must be at least 1".into()));
@@ -174,7 +173,7 @@ pub fn rollout(
         let run_dir = run_dir.ok_or_else(|| {
             Error::Usage("--policy trained needs --run (a trained run folder)".into())
         })?;
-        let t = load_trained(run, run_dir, which, layout.clone(), seed)?;
+        let t = load_trained(run, run_dir, checkpoint, layout.clone(), seed)?;
         (checkpoint_name, trained_episodes) = (t.checkpoint, t.episodes);
         trained = Some(t.learners);
     }
