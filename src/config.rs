@@ -15,8 +15,9 @@ pub use crate::algo::settings::{
 };
 use crate::data::augment::Groups;
 pub use crate::data::per::PerConfig;
-use crate::env::EnvSpec;
-pub use crate::env::scenarios::{EnvConfig, ScenarioKind};
+use crate::env::{EnvError, EnvSpec, Environment};
+pub use crate::env::scenarios::{EnvConfig, PythonEnvConfig, ScenarioKind};
+use std::sync::Arc;
 
 /// A configuration problem: which file, which key, what is wrong.
 #[derive(Debug, thiserror::Error)]
@@ -49,15 +50,49 @@ pub struct TeamConfig {
     pub per: Option<PerConfig>,
 }
 
-/// A run's configuration, validated, with what is built from it once: the environment's spec
-/// and every agent's learner. Made by [`resolve`] (or [`RunConfig::resolve`]); train, eval,
-/// render, bench and sweep borrow it.
+/// A run's configuration, validated, with what is built from it once: the environment's spec,
+/// what makes the environment, and every agent's learner. Made by [`resolve`] (or
+/// [`RunConfig::resolve`]); train, eval, render, bench and sweep borrow it.
 #[derive(Clone, Debug)]
 pub struct Resolved {
     pub cfg: RunConfig,
     pub spec: EnvSpec,
     /// One learner per agent, in agent order.
     pub learners: Vec<Learner>,
+    /// Makes the run's environment.
+    pub maker: EnvMaker,
+}
+
+impl Resolved {
+    /// A fresh environment of this run, reset with `seed`.
+    pub fn make_env(&self, seed: u64) -> Result<Box<dyn Environment>, crate::Error> {
+        (self.maker.0)(seed).map_err(|e| crate::Error::Env(e.0))
+    }
+}
+
+/// What makes a run's environment, reset with a seed: the built-in scenarios' own
+/// ([`EnvMaker::builtin`]), or the Python package's for a Python env.
+#[derive(Clone)]
+pub struct EnvMaker(
+    pub Arc<dyn Fn(u64) -> Result<Box<dyn Environment>, EnvError> + Send + Sync>,
+);
+
+impl EnvMaker {
+    /// The built-in scenario of `env`.
+    pub fn builtin(env: &EnvConfig) -> Self {
+        let env = env.clone();
+        Self(Arc::new(move |seed| {
+            env.make(seed)
+                .map(|e| Box::new(e) as Box<dyn Environment>)
+                .map_err(EnvError)
+        }))
+    }
+}
+
+impl std::fmt::Debug for EnvMaker {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("EnvMaker")
+    }
 }
 
 /// Where a run's configuration comes from.
@@ -85,6 +120,16 @@ pub struct Flags {
 /// together. A new run (`Source::File`) fixes PER's β schedule at its episodes
 /// ([`RunConfig::fix_anneal`]); a resumed one keeps its folder's config as it was written.
 pub fn resolve(source: Source<'_>, flags: &Flags) -> Result<Resolved, ConfigError> {
+    resolve_with(source, flags, None)
+}
+
+/// [`resolve`] with the maker of a Python env (the Python package's; `None`: a built-in
+/// scenario, and a Python env's config is refused).
+pub fn resolve_with(
+    source: Source<'_>,
+    flags: &Flags,
+    maker: Option<EnvMaker>,
+) -> Result<Resolved, ConfigError> {
     let (mut cfg, file, new_run) = match source {
         Source::File { path, set } => (
             RunConfig::load_with(path, set)?,
@@ -129,7 +174,7 @@ pub fn resolve(source: Source<'_>, flags: &Flags) -> Result<Resolved, ConfigErro
     } else {
         format!("{file} with {}", flagged.join(" "))
     };
-    cfg.resolve(&source)
+    cfg.resolve_with(&source, maker)
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -305,6 +350,42 @@ impl RunConfig {
         Self::parse(&text, &source)
     }
 
+    /// A new run's configuration on a Python env (what `eamarl.train` trains): the config file
+    /// `base` (or the defaults) with `name`, its `[env]` replaced by `env`, then `overrides`
+    /// (dotted key, TOML value) applied; errors name `base` (or `source`) and the key.
+    pub fn for_python_env(
+        base: Option<&Path>,
+        source: &str,
+        name: &str,
+        env: &EnvConfig,
+        overrides: &[(String, toml::Value)],
+    ) -> Result<Self, ConfigError> {
+        let file = base.map_or_else(|| source.to_string(), |p| p.display().to_string());
+        let bad = |key: &str, message: String| ConfigError {
+            file: file.clone(),
+            key: key.to_string(),
+            message,
+        };
+        let mut table: toml::Table = match base {
+            Some(path) => {
+                let text = std::fs::read_to_string(path)
+                    .map_err(|e| bad("(file)", format!("cannot read: {e}")))?;
+                toml::from_str(&text).map_err(|e| bad("(file)", e.message().replace('\n', " ")))?
+            }
+            None => toml::Table::new(),
+        };
+        table.insert("name".into(), toml::Value::String(name.to_string()));
+        let env = toml::Value::try_from(env).map_err(|e| bad("env", e.to_string()))?;
+        table.insert("env".into(), env);
+        let mut source = file.clone();
+        for (key, value) in overrides {
+            set_dotted(&mut table, key, value.clone()).map_err(|m| bad(key, m))?;
+            source += &format!(" with {key} = {value}");
+        }
+        let text = toml::to_string(&table).expect("a TOML table always serialises");
+        Self::parse(&text, &source)
+    }
+
     /// Whether the agents' updates of a slot run as parallel tasks: `threads > 1` under the
     /// simultaneous order (the reference order updates agents one after another, so there its
     /// threads are burn's intra-op threads).
@@ -330,6 +411,15 @@ impl RunConfig {
     /// the run is made from: its environment spec and every agent's learner. Errors name
     /// `file` (the config's source) and the key.
     pub fn resolve(self, file: &str) -> Result<Resolved, ConfigError> {
+        self.resolve_with(file, None)
+    }
+
+    /// [`RunConfig::resolve`] with the maker of a Python env (see [`resolve_with`]).
+    pub fn resolve_with(
+        self,
+        file: &str,
+        maker: Option<EnvMaker>,
+    ) -> Result<Resolved, ConfigError> {
         let at = |(key, message): (String, String)| ConfigError {
             file: file.to_string(),
             key,
@@ -348,7 +438,22 @@ impl RunConfig {
         e.check_params().map_err(at)?;
         self.algo.check().map_err(at)?;
         self.train.check().map_err(at)?;
-        let spec = e.make(0).spec().clone();
+        let python = e.scenario == ScenarioKind::Python;
+        let maker = match maker {
+            Some(m) if python => m,
+            _ if python => {
+                return Err(at((
+                    "env.scenario".into(),
+                    crate::env::scenarios::PYTHON_ONLY.into(),
+                )));
+            }
+            _ => EnvMaker::builtin(e),
+        };
+        let key = if python { "env.python" } else { "env" };
+        let spec = (maker.0)(0)
+            .map_err(|m| at((key.into(), m.0)))?
+            .spec()
+            .clone();
         check_buffer_memory(&spec, self.algo.buffer_capacity).map_err(at)?;
         // every agent's learner ([algo], or its team's section): EA, PER, lr
         let learners = self.learners_of(&spec, file)?;
@@ -356,6 +461,7 @@ impl RunConfig {
         Ok(Resolved {
             spec,
             learners,
+            maker,
             cfg: self,
         })
     }
@@ -435,9 +541,17 @@ impl RunConfig {
             let groups =
                 Groups::new(groups, spec).map_err(|m| err(format!("{ea_key}.groups"), m))?;
             if ea.times > 0 && !ea.include_identity && groups.n_permutations() < 2 {
+                let hint = if self.env.scenario == ScenarioKind::Python {
+                    "; EA shuffles only agents declared interchangeable: name them with \
+                     groups=[[...]] (env.python.groups)"
+                } else {
+                    ""
+                };
                 return Err(err(
                     format!("{ea_key}.groups"),
-                    "no group has two members: there is no permutation to augment with".into(),
+                    format!(
+                        "no group has two members: there is no permutation to augment with{hint}"
+                    ),
                 ));
             }
             let per = t.per.unwrap_or_else(|| a.per.clone());
@@ -586,8 +700,8 @@ fn check_stacking(
             spec.obs_dims.iter().map(|d| d.to_string()).collect(),
         ),
         (
-            "action segments",
-            spec.act_segments.iter().map(|s| format!("{s:?}")).collect(),
+            "action heads",
+            spec.act_heads.iter().map(|h| format!("{h:?}")).collect(),
         ),
         (
             "critic kinds",

@@ -35,6 +35,10 @@ pub enum Error {
     /// Training met a non-finite loss, gradient norm or parameter.
     #[error("{0}")]
     Diverged(String),
+    /// An environment failed while training or evaluating (a Python env raised, or broke the
+    /// contract eamarl trains on).
+    #[error("{0}")]
+    Env(String),
     /// Some runs of a sweep failed (each is reported with its error line).
     #[error("{0}")]
     Failed(String),
@@ -49,7 +53,7 @@ impl Error {
     /// 3 for a diverged run, 130 for an interrupted one.
     pub fn exit_code(&self) -> i32 {
         match self {
-            Error::Io { .. } | Error::Failed(_) => 1,
+            Error::Io { .. } | Error::Failed(_) | Error::Env(_) => 1,
             Error::Diverged(_) => 3,
             Error::Interrupted(_) => 130,
             _ => 2,

@@ -3,10 +3,11 @@
 use burn::module::{Module, Param};
 use burn::nn::Linear;
 use burn::optim::GradientsParams;
-use burn::tensor::activation::{relu, softmax};
+use burn::tensor::activation::{relu, softmax, tanh};
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::RngCore;
 
+use crate::env::ActionHead;
 use crate::rng::Pcg64;
 
 /// A ReLU multi-layer perceptron `input → hidden → … → output (linear)`.
@@ -255,6 +256,24 @@ pub fn gumbel_softmax_segments<const D: usize>(
         })
         .collect();
     Tensor::cat(parts, D - 1)
+}
+
+/// An agent's action from its actor's outputs under its [`ActionHead`]: the Gumbel-softmax
+/// sample per segment (noise `gumbel`), or `tanh` of the outputs (the Gumbel noise unused: a
+/// bounded head's actor is deterministic, its exploration noise is added when acting).
+///
+/// # Shapes
+/// `logits, gumbel: [.., actions]` → `[.., actions]`.
+pub fn head_action<const D: usize>(
+    logits: Tensor<D>,
+    gumbel: Tensor<D>,
+    temperature: f64,
+    head: &ActionHead,
+) -> Tensor<D> {
+    match head {
+        ActionHead::Soft(segments) => gumbel_softmax_segments(logits, gumbel, temperature, segments),
+        ActionHead::Tanh => tanh(logits),
+    }
 }
 
 /// A host buffer uploaded as one tensor and cut back into its blocks in the order they were

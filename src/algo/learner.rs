@@ -9,7 +9,8 @@ use burn::tensor::{Device, Tensor};
 use crate::algo::critic::CriticInput;
 use crate::algo::settings::AlgoConfig;
 use crate::data::buffer::Layout;
-use crate::nets::{Mlp, gumbel_softmax_segments};
+use crate::env::ActionHead;
+use crate::nets::{Mlp, head_action};
 use crate::rng::Pcg64;
 
 /// What a learner's constructor gets: agent `i`'s shapes and its learner settings.
@@ -97,24 +98,26 @@ pub struct Update<'a> {
 
 impl Update<'_> {
     /// Agent j's target action `a'_j = softmax(μ'_j(o'_j) + g'_j)` per action segment, from
-    /// the update's Gumbel noise; `own` is the updated agent's target actor, `smooth` extra
-    /// noise on its logits (MATD3).
+    /// the update's Gumbel noise (`tanh μ'_j(o'_j)` for a bounded head); `own` is the updated
+    /// agent's target actor, `smooth` extra noise (MATD3): added to the logits of a soft head,
+    /// to the action of a bounded one (clipped back to [−1, 1], as TD3).
     pub fn target_action(&self, j: usize, own: &Mlp, smooth: Option<Tensor<2>>) -> Tensor<2> {
         let (l, b) = (self.layout, self.batch);
         let (o, d) = (l.obs_offsets[j], l.obs_dims[j]);
         let (a, k) = (l.act_offsets[j], l.act_dims[j]);
         let net = self.targets[j].unwrap_or(own);
         let logits = net.forward(self.inputs.next.clone().slice([0..b, o..o + d]));
-        let logits = match smooth {
-            Some(s) => logits.add(s),
-            None => logits,
-        };
-        gumbel_softmax_segments(
-            logits,
-            self.inputs.noise.clone().slice([0..b, a..a + k]),
-            self.cfg.temperature,
-            &l.act_segments[j],
-        )
+        let gumbel = self.inputs.noise.clone().slice([0..b, a..a + k]);
+        let head = &l.act_heads[j];
+        match (smooth, head) {
+            (Some(s), ActionHead::Tanh) => head_action(logits, gumbel, self.cfg.temperature, head)
+                .add(s)
+                .clamp(-1.0, 1.0),
+            (Some(s), ActionHead::Soft(_)) => {
+                head_action(logits.add(s), gumbel, self.cfg.temperature, head)
+            }
+            (None, _) => head_action(logits, gumbel, self.cfg.temperature, head),
+        }
     }
 }
 

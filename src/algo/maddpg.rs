@@ -27,7 +27,7 @@ use crate::algo::critic::assemble;
 use crate::algo::learner::{
     AgentLearner, NewAgent, NonFinite, Profile, Update, UpdateStats, adam, finite, mark,
 };
-use crate::nets::{Mlp, gumbel_softmax_segments};
+use crate::nets::{Mlp, head_action};
 use crate::rng::Pcg64;
 
 /// One MADDPG agent's networks and optimisers.
@@ -120,7 +120,7 @@ pub(crate) fn critic_loss(
     (loss, td_abs)
 }
 
-/// Step 3's loss: `â_i = softmax(μ_i(o_i) + g)` in agent i's action slot (replay actions
+/// Step 3's loss: `â_i = softmax(μ_i(o_i) + g)` (`tanh μ_i(o_i)` for a bounded head) in agent i's action slot (replay actions
 /// elsewhere) through `critic` with its parameters frozen,
 /// `L_π = −mean Q(o, a_0..â_i..a_{N−1}) + p_reg·mean μ_i(o_i)²`.
 pub(crate) fn actor_loss(u: &Update<'_>, actor: &Mlp, critic: &Mlp) -> Tensor<1> {
@@ -129,7 +129,7 @@ pub(crate) fn actor_loss(u: &Update<'_>, actor: &Mlp, critic: &Mlp) -> Tensor<1>
     let x = &u.inputs.x;
     let logits = actor.forward(x.clone().slice([0..b, oo..oo + od]));
     let g = Tensor::from_inner(u.inputs.g.clone());
-    let a_hat = gumbel_softmax_segments(logits.clone(), g, u.cfg.temperature, &l.act_segments[i]);
+    let a_hat = head_action(logits.clone(), g, u.cfg.temperature, &l.act_heads[i]);
     let q_in = assemble(&u.input.actor, x, |_| a_hat.clone());
     let q = critic.clone().no_grad().forward(q_in);
     let p_reg = logits.square().mean().mul_scalar(u.cfg.p_reg);

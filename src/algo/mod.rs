@@ -34,7 +34,8 @@ use burn::tensor::{Device, Tensor};
 
 use crate::algo::settings::{AlgoConfig, AlgoKind, Learner};
 use crate::data::buffer::{Layout, Minibatch};
-use crate::nets::{Blocks, Mlp, gumbel_noise, gumbel_softmax_segments, upload};
+use crate::env::ActionHead;
+use crate::nets::{Blocks, Mlp, gumbel_noise, head_action, normal_noise, upload};
 use crate::rng::Pcg64;
 use critic::CriticInput;
 use learner::mark;
@@ -167,9 +168,10 @@ impl Learners {
         mark(&mut self.profile, phase, &self.device);
     }
 
-    /// Soft actions for every agent from the flat observation `obs`: a fresh Gumbel-softmax
-    /// sample (as the reference acts), or the softmax mode when `greedy`. Writes the flat
-    /// action vector into `out`.
+    /// Actions for every agent from the flat observation `obs`, written into `out` (the flat
+    /// action vector): for a soft head a fresh Gumbel-softmax sample (as the reference acts),
+    /// or the softmax mode when `greedy`; for a bounded head `tanh μ(o)`, plus Gaussian noise of
+    /// σ = `action_noise` clipped to [−1, 1] unless `greedy` (the DDPG convention).
     pub fn act(&mut self, obs: &[f64], greedy: bool, rng: &mut Pcg64, out: &mut [f32]) {
         let l = &self.layout;
         let mut parts = Vec::with_capacity(l.n_agents());
@@ -178,18 +180,23 @@ impl Learners {
             let o: Vec<f32> = obs[oo..oo + od].iter().map(|&x| x as f32).collect();
             let logits = agent.acting().forward(upload(o, 1, od, &self.device));
             self.noise.resize(ad, 0.0);
+            let head = &l.act_heads[i];
             if greedy {
                 self.noise.iter_mut().for_each(|g| *g = 0.0);
+            } else if *head == ActionHead::Tanh {
+                normal_noise(rng, &mut self.noise);
+                let sigma = self.cfg.action_noise as f32;
+                self.noise.iter_mut().for_each(|g| *g *= sigma);
             } else {
                 gumbel_noise(rng, &mut self.noise);
             }
             let g = upload(self.noise.clone(), 1, ad, &self.device);
-            parts.push(gumbel_softmax_segments(
-                logits,
-                g,
-                self.cfg.temperature,
-                &l.act_segments[i],
-            ));
+            parts.push(match head {
+                ActionHead::Soft(_) => head_action(logits, g, self.cfg.temperature, head),
+                ActionHead::Tanh => {
+                    head_action(logits, g.clone(), 1.0, head).add(g).clamp(-1.0, 1.0)
+                }
+            });
         }
         let all = Tensor::cat(parts, 1).into_data();
         out.copy_from_slice(all.as_slice::<f32>().expect("f32 actions"));

@@ -82,6 +82,10 @@ pub struct AlgoConfig {
     pub p_reg: f64,
     /// Gumbel-softmax temperature.
     pub temperature: f64,
+    /// σ of the Gaussian exploration noise of bounded (`Box`) actions, in units of half the
+    /// action range (TD3's 0.1); the noisy action is clipped to the bounds. Soft actions
+    /// explore by their Gumbel noise and ignore it.
+    pub action_noise: f64,
     /// Adam epsilon (TensorFlow's 1e-8).
     pub adam_eps: f64,
     /// Replay capacity (joint transitions).
@@ -131,6 +135,7 @@ impl Default for AlgoConfig {
             grad_clip: 0.5,
             p_reg: 1e-3,
             temperature: 1.0,
+            action_noise: 0.1,
             adam_eps: 1e-8,
             buffer_capacity: 1_000_000,
             warmup: 25_600,
@@ -221,8 +226,11 @@ impl AlgoConfig {
                 format!("{} is more than 1000", a.updates_per_interval),
             );
         }
-        if let Err((key, m)) = a.matd3.check() {
-            return err(&format!("algo.matd3.{key}"), m);
+        if !(a.action_noise >= 0.0 && a.action_noise.is_finite()) {
+            return err(
+                "algo.action_noise",
+                format!("{} must be a non-negative number", a.action_noise),
+            );
         }
         if let Err((key, m)) = a.matd3.check() {
             return err(&format!("algo.matd3.{key}"), m);

@@ -27,7 +27,7 @@ use crate::algo::learner::{
 };
 use crate::algo::maddpg::{ACTOR, CRITIC, MaddpgAgent};
 use crate::data::buffer::Minibatch;
-use crate::nets::{Blocks, Mlp, Stacked, gumbel_noise, gumbel_softmax_segments};
+use crate::nets::{Blocks, Mlp, Stacked, gumbel_noise, head_action};
 use crate::rng::Pcg64;
 
 /// The staged minibatches of one stacked update: per block, every agent's rows in the order
@@ -137,7 +137,7 @@ impl Learners {
             self.agents[j].as_any().is::<MaddpgAgent>()
                 && l.obs_dims[j] == l.obs_dims[0]
                 && l.act_dims[j] == l.act_dims[0]
-                && l.act_segments[j] == l.act_segments[0]
+                && l.act_heads[j] == l.act_heads[0]
                 && self.critic_inputs[j].width == self.critic_inputs[0].width
         })
     }
@@ -199,7 +199,7 @@ impl Learners {
         let (m, n, b) = (st.agents.len(), l.n_agents(), st.batch);
         let (to, ta) = (l.total_obs, l.total_act);
         let (od, ad) = (l.obs_dims[0], l.act_dims[0]);
-        let segments = &l.act_segments[0];
+        let head = &l.act_heads[0];
         let width = l.critic_width();
         let ags = &st.agents.clone();
         let inputs: Vec<_> = ags.iter().map(|&i| &self.critic_inputs[i]).collect();
@@ -248,7 +248,7 @@ impl Learners {
             .reshape([m, b, n, ad])
             .permute([2, 0, 1, 3])
             .reshape([n, m * b, ad]);
-        let a_next = gumbel_softmax_segments(logits, noise_j, cfg.temperature, segments);
+        let a_next = head_action(logits, noise_j, cfg.temperature, head);
         // back to every minibatch's joint target action [m, b, n·ad]
         let joint = a_next
             .reshape([n, m, b, ad])
@@ -301,12 +301,7 @@ impl Learners {
         );
         let actors: Vec<_> = ags.iter().map(|&i| &self.mad(i).actor).collect();
         let logits = Stacked::of(&actors, false).forward(obs);
-        let a_hat = gumbel_softmax_segments(
-            logits.clone(),
-            Tensor::from_inner(g),
-            cfg.temperature,
-            segments,
-        );
+        let a_hat = head_action(logits.clone(), Tensor::from_inner(g), cfg.temperature, head);
         let actor_pieces: Vec<&[Piece]> = inputs.iter().map(|c| &c.actor[..]).collect();
         let q_in = assemble_each(&actor_pieces, &x, |_| a_hat.clone());
         let critics: Vec<_> = ags.iter().map(|&i| &self.mad(i).critic).collect();

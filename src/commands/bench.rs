@@ -34,8 +34,7 @@ pub fn run(a: BenchArgs) -> Result<(), Error> {
         label.push_str(&format!(" --set {kv}"));
     }
     if let Some(rounds) = a.profile {
-        let report = crate::on_worker(threads, || bench::profile(&run, &label, rounds))?
-            .map_err(|d| Error::Diverged(format!("{label}: {d}")))?;
+        let report = crate::on_worker(threads, || bench::profile(&run, &label, rounds))??;
         print_report(a.json, &report, || report.table());
         return Ok(());
     }

@@ -2,7 +2,7 @@
 //! overwrite, uniform sampling with replacement, and a gather that writes a minibatch straight
 //! into the critic's input layout `[obs_0 … obs_{N−1} | act_0 … act_{N−1}]` (`mpe-spec.md` §7.2).
 
-use crate::env::EnvSpec;
+use crate::env::{ActionHead, EnvSpec};
 use crate::rng::Pcg64;
 
 /// Block layout of one joint transition.
@@ -10,8 +10,8 @@ use crate::rng::Pcg64;
 pub struct Layout {
     pub obs_dims: Vec<usize>,
     pub act_dims: Vec<usize>,
-    /// Soft-categorical segments of each agent's action.
-    pub act_segments: Vec<Vec<usize>>,
+    /// How each agent's actor output becomes its action.
+    pub act_heads: Vec<ActionHead>,
     pub obs_offsets: Vec<usize>,
     pub act_offsets: Vec<usize>,
     pub total_obs: usize,
@@ -23,7 +23,7 @@ impl Layout {
         Self {
             obs_dims: spec.obs_dims.clone(),
             act_dims: spec.act_dims.clone(),
-            act_segments: spec.act_segments.clone(),
+            act_heads: spec.act_heads.clone(),
             obs_offsets: spec.obs_offsets.clone(),
             act_offsets: spec.act_offsets.clone(),
             total_obs: spec.total_obs(),

@@ -20,9 +20,8 @@ pub struct EnvSpec {
     pub agent_names: Vec<String>,
     pub obs_dims: Vec<usize>,
     pub act_dims: Vec<usize>,
-    /// Each agent's action as soft-categorical segments (sum = its `act_dims` entry); each
-    /// segment gets its own softmax.
-    pub act_segments: Vec<Vec<usize>>,
+    /// How each agent's actor output becomes its action columns.
+    pub act_heads: Vec<ActionHead>,
     /// Start of each agent's block in a flat observation vector.
     pub obs_offsets: Vec<usize>,
     /// Start of each agent's block in a flat action vector.
@@ -34,6 +33,18 @@ pub struct EnvSpec {
     /// Per-episode metric names with their folding.
     pub metrics: Vec<(&'static str, Agg)>,
     pub max_steps: usize,
+}
+
+/// How an agent's actor output becomes its action columns.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ActionHead {
+    /// Soft categoricals, one Gumbel-softmax per segment (the segments sum to the agent's
+    /// action size): MPE's actions (the world reads the soft vector), and a Python env's
+    /// `Discrete` / `MultiDiscrete` (the env gets each segment's argmax).
+    Soft(Vec<usize>),
+    /// Every column `tanh(x)` in [−1, 1], explored with clipped Gaussian noise (the DDPG
+    /// convention): a Python env's `Box`, scaled to its bounds on the way to the env.
+    Tanh,
 }
 
 impl EnvSpec {
@@ -64,10 +75,67 @@ pub struct StepOutput<'a> {
     /// Flat f64 observations of all agents ([`EnvSpec::obs_offsets`]).
     pub observations: &'a [f64],
     pub rewards: &'a [f64],
-    /// MPE never terminates; kept for the buffer's `done` flag.
+    /// The episode ended in a terminal state (the buffer's `done` flag; MPE never terminates).
     pub terminated: bool,
-    /// The episode reached `max_steps`.
+    /// The episode was cut off (MPE: it reached `max_steps`).
     pub truncated: bool,
+}
+
+/// An environment failed (a Python env raised, or broke the contract eamarl trains on): what
+/// and where, in one line.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct EnvError(pub String);
+
+/// What the training loop and evaluation step: eamarl's particle worlds ([`Env`]) or, through
+/// the Python package, any PettingZoo parallel env. Observations, rewards and actions are flat
+/// blocks as [`EnvSpec`] lays them out; actions are what the actors output (soft vectors,
+/// tanh values), each env turning them into its own kind of action.
+pub trait Environment: Send {
+    fn spec(&self) -> &EnvSpec;
+    /// Start a new episode: `Some(seed)` re-seeds the reset RNG first, `None` continues its
+    /// stream. Returns the flat observations.
+    fn reset(&mut self, seed: Option<u64>) -> Result<&[f64], EnvError>;
+    /// Apply every agent's action (flat, [`EnvSpec::act_offsets`]) and advance one step.
+    fn step(&mut self, actions: &[f32]) -> Result<StepOutput<'_>, EnvError>;
+    /// The current flat observations.
+    fn observations(&self) -> &[f64];
+    /// Per-step metric values for the last step ([`EnvSpec::metrics`]).
+    fn step_metrics(&mut self) -> &[f64];
+    /// The reset RNG (saved in checkpoints, so that a resume redoes the same reset).
+    fn rng(&self) -> &Pcg64;
+    fn set_rng(&mut self, rng: Pcg64);
+    /// The particle world behind it, for drawing (`None`: not one of eamarl's worlds).
+    fn particles(&self) -> Option<&Env> {
+        None
+    }
+}
+
+impl Environment for Env {
+    fn spec(&self) -> &EnvSpec {
+        Env::spec(self)
+    }
+    fn reset(&mut self, seed: Option<u64>) -> Result<&[f64], EnvError> {
+        Ok(Env::reset(self, seed))
+    }
+    fn step(&mut self, actions: &[f32]) -> Result<StepOutput<'_>, EnvError> {
+        Ok(Env::step(self, actions))
+    }
+    fn observations(&self) -> &[f64] {
+        Env::observations(self)
+    }
+    fn step_metrics(&mut self) -> &[f64] {
+        Env::step_metrics(self)
+    }
+    fn rng(&self) -> &Pcg64 {
+        Env::rng(self)
+    }
+    fn set_rng(&mut self, rng: Pcg64) {
+        Env::set_rng(self, rng)
+    }
+    fn particles(&self) -> Option<&Env> {
+        Some(self)
+    }
 }
 
 /// An environment: one scenario on one world, with its own seeded reset RNG.
@@ -88,7 +156,9 @@ impl Env {
         let n = world.n_agents();
         let obs_dims: Vec<usize> = (0..n).map(|i| scenario.obs_dim(&world, i)).collect();
         let act_dims: Vec<usize> = (0..n).map(|i| world.action_dim(i)).collect();
-        let act_segments: Vec<Vec<usize>> = (0..n).map(|i| world.action_segments(i)).collect();
+        let act_heads = (0..n)
+            .map(|i| ActionHead::Soft(world.action_segments(i)))
+            .collect();
         let spec = EnvSpec {
             scenario: scenario.name().to_string(),
             agent_names: scenario.agent_names(),
@@ -96,7 +166,7 @@ impl Env {
             act_offsets: offsets(&act_dims),
             obs_dims,
             act_dims,
-            act_segments,
+            act_heads,
             groups: scenario.groups(),
             teams: scenario
                 .teams()

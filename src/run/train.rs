@@ -14,7 +14,7 @@ use crate::algo::{Learners, NonFinite, UpdateStats};
 use crate::config::{Resolved, RunConfig};
 use crate::data::buffer::{Layout, ReplayBuffer};
 use crate::data::per::Prioritized;
-use crate::env::{Env, EpisodeMetrics};
+use crate::env::{EnvError, Environment, EpisodeMetrics};
 use crate::rng::Pcg64;
 use crate::run::checkpoint::{
     self, BufferState, CheckpointError, Extras, SegmentRef, TrainState, Verified,
@@ -30,7 +30,7 @@ const STREAM_LEARN: u64 = 3;
 /// Everything a run holds in memory.
 pub struct Trainer {
     pub cfg: RunConfig,
-    pub env: Env,
+    pub env: Box<dyn Environment>,
     pub algo: Learners,
     pub buffer: ReplayBuffer,
     pub schedule: Schedule,
@@ -65,6 +65,27 @@ pub struct EpisodeResult {
     pub updates: Vec<UpdateStats>,
 }
 
+/// Why an episode stopped before its end.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Stopped {
+    /// A non-finite value in an update.
+    Diverged(Diverged),
+    /// The environment failed.
+    Env(EnvError),
+}
+
+impl From<Diverged> for Stopped {
+    fn from(d: Diverged) -> Self {
+        Stopped::Diverged(d)
+    }
+}
+
+impl From<EnvError> for Stopped {
+    fn from(e: EnvError) -> Self {
+        Stopped::Env(e)
+    }
+}
+
 /// Training stopped on a non-finite value.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Diverged {
@@ -94,9 +115,9 @@ impl std::fmt::Display for Diverged {
 
 impl Trainer {
     /// Fresh run state: env, networks, buffer, all seeded from `cfg.seed`.
-    pub fn new(run: &Resolved) -> Self {
+    pub fn new(run: &Resolved) -> Result<Self, Error> {
         let cfg = &run.cfg;
-        let env = cfg.env.make(cfg.seed);
+        let env = run.make_env(cfg.seed)?;
         let layout = Layout::new(&run.spec);
         let mut init_rng = Pcg64::derived(cfg.seed, STREAM_INIT);
         // one learner per agent (its team's, or [algo]): the table everything is built from
@@ -129,7 +150,7 @@ impl Trainer {
                 a.buffer_capacity,
             )
         });
-        Self {
+        Ok(Self {
             schedule,
             per,
             cfg: cfg.clone(),
@@ -147,7 +168,7 @@ impl Trainer {
             episode_start_rng: Pcg64::from_seed_u64(cfg.seed),
             saved_buffer: BufferState::default(),
             ep_metrics,
-        }
+        })
     }
 
     /// Whether the buffer holds enough transitions to train.
@@ -189,15 +210,16 @@ impl Trainer {
         Ok(stats)
     }
 
-    /// Run one training episode (acting, storing, updating on schedule).
-    pub fn run_episode(&mut self) -> Result<EpisodeResult, Diverged> {
+    /// Run one training episode (acting, storing, updating on schedule) until the env
+    /// terminates or truncates it.
+    pub fn run_episode(&mut self) -> Result<EpisodeResult, Stopped> {
         let mut updates = Vec::new();
         let every = self.cfg.algo.train_every;
         loop {
             self.algo
                 .act(&self.obs, false, &mut self.act_rng, &mut self.actions);
-            let out = self.env.step(&self.actions);
-            let truncated = out.truncated;
+            let out = self.env.step(&self.actions)?;
+            let ended = out.terminated || out.truncated;
             let slot = self.buffer.push(
                 &self.obs,
                 &self.actions,
@@ -214,18 +236,24 @@ impl Trainer {
             if self.warm() && self.step % every == 0 {
                 updates.extend(self.update_round()?);
             }
-            if truncated {
+            if ended {
                 break;
             }
         }
         self.episode_start_rng = self.env.rng().clone();
-        self.env.reset(None);
-        self.obs.copy_from_slice(self.env.observations());
+        self.restart_episode()?;
         self.episode += 1;
         Ok(EpisodeResult {
             metrics: self.ep_metrics.finish(),
             updates,
         })
+    }
+
+    /// Reset the env for the next episode (continuing its reset RNG).
+    pub fn restart_episode(&mut self) -> Result<(), EnvError> {
+        let obs = self.env.reset(None)?;
+        self.obs.copy_from_slice(obs);
+        Ok(())
     }
 
     /// The run state at this episode boundary (the buffer as of the last checkpoint).
@@ -297,7 +325,8 @@ impl Trainer {
     }
 
     /// Restore networks, optimisers, counters, RNG states, the replay buffer and PER
-    /// priorities from a verified checkpoint (`root` is the run's `checkpoints/`). A
+    /// priorities from a verified checkpoint (`root` is the run's `checkpoints/`); the env's
+    /// reset RNG is set to the episode's start, for [`Trainer::restart_episode`] to redo. A
     /// checkpoint without a buffer (or a config with `save_buffer = false`) starts with an
     /// empty buffer that warm-up refills.
     pub fn restore(&mut self, ckpt: &Verified, root: &Path) -> Result<(), CheckpointError> {
@@ -309,8 +338,6 @@ impl Trainer {
         self.updates = state.updates;
         self.env.set_rng(state.env_rng.clone());
         self.episode_start_rng = state.env_rng.clone();
-        self.env.reset(None);
-        self.obs.copy_from_slice(self.env.observations());
         self.act_rng = state.act_rng.clone();
         self.learn_rng = state.learn_rng.clone();
         self.algo.steps = if state.learner_steps.is_empty() {
@@ -480,12 +507,16 @@ fn resume_latest(
     let csv = run.file("metrics.csv");
     let mut skipped = 0;
     for (path, v) in run.checkpoints_verified(&cfg.cfg.setup()) {
-        let outcome = v.and_then(|v| {
-            let mut t = Trainer::new(cfg);
-            t.restore(&v, &root).map(|()| (t, v))
-        });
-        match outcome {
-            Ok((t, v)) => {
+        let restored = match v {
+            Ok(v) => {
+                let mut t = Trainer::new(cfg)?;
+                t.restore(&v, &root).map(|()| (t, v))
+            }
+            Err(e) => Err(e),
+        };
+        match restored {
+            Ok((mut t, v)) => {
+                t.restart_episode().map_err(|e| Error::Env(e.0))?;
                 eprintln!(
                     "resuming from {} (episode {}){}",
                     path.display(),
@@ -539,7 +570,7 @@ fn start_fresh(
     names: &[&str],
     final_window: usize,
 ) -> Result<Started, Error> {
-    let t = Trainer::new(cfg);
+    let t = Trainer::new(cfg)?;
     let losses = t.algo.loss_names();
     let metrics = MetricsWriter::create(&run.file("metrics.csv"), names, &losses)?;
     Ok((t, metrics, LogWindow::new(final_window, &losses), 0.0))
@@ -624,7 +655,24 @@ pub fn train(resolved: &Resolved, opts: &TrainOptions) -> Result<Summary, Error>
         }
         let r = match trainer.run_episode() {
             Ok(r) => r,
-            Err(d) => {
+            Err(Stopped::Env(e)) => {
+                bar.abandon();
+                let message = format!(
+                    "{}: episode {}: {e}; training stopped (continue from the last checkpoint with --resume)",
+                    run.path.display(),
+                    trainer.episode + 1
+                );
+                write_summary(&clock.summary(
+                    cfg,
+                    &names,
+                    &trainer,
+                    &mut window,
+                    "env error",
+                    Some(e.0),
+                ))?;
+                return Err(Error::Env(message));
+            }
+            Err(Stopped::Diverged(d)) => {
                 bar.abandon();
                 let last_good = checkpoint::list(&ckpt_root)
                     .first()

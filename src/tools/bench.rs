@@ -11,7 +11,8 @@ use crate::data::buffer::{Layout, Minibatch, ReplayBuffer};
 use crate::data::per::{PerConfig, Prioritized};
 use crate::rng::Pcg64;
 use crate::run::checkpoint;
-use crate::run::train::{Diverged, Trainer};
+use crate::env::EnvError;
+use crate::run::train::{Diverged, Stopped, Trainer};
 
 /// Medians (and all samples) of each measurement.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -161,9 +162,14 @@ fn random_actions(rng: &mut Pcg64, dims: &[usize], out: &mut [f32]) {
 /// Run every measurement for `cfg`.
 pub fn bench(run: &Resolved, label: &str, sizes: &BenchSizes) -> Result<BenchReport, Error> {
     let diverged = |d: Diverged| Error::Diverged(format!("{label}: {d}"));
+    let stopped = |s: Stopped| match s {
+        Stopped::Diverged(d) => diverged(d),
+        Stopped::Env(e) => Error::Env(format!("{label}: {e}")),
+    };
+    let env_err = |e: EnvError| Error::Env(format!("{label}: {e}"));
     let cfg = &run.cfg;
     let mut rng = Pcg64::from_seed_u64(cfg.seed);
-    let mut env = cfg.env.make(cfg.seed);
+    let mut env = cfg.env.make(cfg.seed).map_err(Error::Usage)?;
     let dims = env.spec().act_dims.clone();
     // a pool of actions, so the measurement is the simulator, not the RNG
     let pool_len = 4096;
@@ -188,7 +194,7 @@ pub fn bench(run: &Resolved, label: &str, sizes: &BenchSizes) -> Result<BenchRep
         env_rates.push(sizes.env_steps as f64 / t.elapsed().as_secs_f64());
     }
 
-    let mut tr = Trainer::new(run);
+    let mut tr = Trainer::new(run)?;
     // acting: actors + env, no learning
     let mut act_rates = Vec::new();
     let mut actions = vec![0.0f32; width];
@@ -197,18 +203,18 @@ pub fn bench(run: &Resolved, label: &str, sizes: &BenchSizes) -> Result<BenchRep
         let t = Instant::now();
         for _ in 0..sizes.acting_steps {
             tr.algo.act(&obs, false, &mut tr.act_rng, &mut actions);
-            let out = tr.env.step(&actions);
-            let truncated = out.truncated;
+            let out = tr.env.step(&actions).map_err(env_err)?;
+            let ended = out.terminated || out.truncated;
             obs.copy_from_slice(out.observations);
-            if truncated {
-                obs.copy_from_slice(tr.env.reset(None));
+            if ended {
+                obs.copy_from_slice(tr.env.reset(None).map_err(env_err)?);
             }
         }
         act_rates.push(sizes.acting_steps as f64 / t.elapsed().as_secs_f64());
     }
 
     // warm the buffer, then time update rounds
-    warm_up(&mut tr, &mut rng);
+    warm_up(&mut tr, &mut rng).map_err(env_err)?;
     tr.update_round().map_err(diverged)?; // first round allocates optimiser state
     let mut round_ms = Vec::new();
     for _ in 0..sizes.repeats {
@@ -218,14 +224,14 @@ pub fn bench(run: &Resolved, label: &str, sizes: &BenchSizes) -> Result<BenchRep
         }
         round_ms.push(1000.0 * t.elapsed().as_secs_f64() / sizes.update_rounds as f64);
     }
-    let per_1000 = training_speed(&mut tr, sizes).map_err(diverged)?;
+    let per_1000 = training_speed(&mut tr, sizes).map_err(stopped)?;
     drop(tr);
     let mut ea_cfg = cfg.clone();
     ea_cfg.algo.ea.times = 3;
     let ea_run = ea_cfg.resolve(&format!("{label} with algo.ea.times = 3"))?;
-    let mut ea = Trainer::new(&ea_run);
-    warm_up(&mut ea, &mut rng);
-    let ea_per_1000 = training_speed(&mut ea, sizes).map_err(diverged)?;
+    let mut ea = Trainer::new(&ea_run)?;
+    warm_up(&mut ea, &mut rng).map_err(env_err)?;
+    let ea_per_1000 = training_speed(&mut ea, sizes).map_err(stopped)?;
     drop(ea);
     let (uniform_us, per_us) = sampling_speed(run, sizes);
     Ok(BenchReport {
@@ -290,20 +296,22 @@ impl ProfileReport {
 
 /// Time every phase of `rounds` update rounds of a warm trainer, after timing the same number
 /// unprofiled.
-pub fn profile(run: &Resolved, label: &str, rounds: usize) -> Result<ProfileReport, Diverged> {
+pub fn profile(run: &Resolved, label: &str, rounds: usize) -> Result<ProfileReport, Error> {
     let cfg = &run.cfg;
-    let mut tr = Trainer::new(run);
-    warm_up(&mut tr, &mut Pcg64::from_seed_u64(cfg.seed));
-    tr.update_round()?; // first round allocates optimiser state
+    let diverged = |d: Diverged| Error::Diverged(format!("{label}: {d}"));
+    let mut tr = Trainer::new(run)?;
+    warm_up(&mut tr, &mut Pcg64::from_seed_u64(cfg.seed))
+        .map_err(|e| Error::Env(format!("{label}: {e}")))?;
+    tr.update_round().map_err(diverged)?; // first round allocates optimiser state
     let mut plain = Vec::new();
     for _ in 0..rounds {
         let t = Instant::now();
-        tr.update_round()?;
+        tr.update_round().map_err(diverged)?;
         plain.push(1000.0 * t.elapsed().as_secs_f64());
     }
     tr.algo.profile = Some(Default::default());
     for _ in 0..rounds {
-        tr.update_round()?;
+        tr.update_round().map_err(diverged)?;
     }
     let prof = tr.algo.profile.take().unwrap_or_default();
     let shapes = round_gemms(&tr, cfg);
@@ -403,14 +411,14 @@ fn gemm_ms(shapes: &[(usize, usize, usize)], device: &burn::tensor::Device, repe
 /// Fill `tr`'s buffer to its warm-up size with random soft actions: the update's cost does not
 /// depend on what the transitions hold, and acting with the policy would make the warm-up, not
 /// the measurement, the slow part on a device with a high cost per op (a software GPU).
-fn warm_up(tr: &mut Trainer, rng: &mut Pcg64) {
+fn warm_up(tr: &mut Trainer, rng: &mut Pcg64) -> Result<(), EnvError> {
     let dims = tr.env.spec().act_dims.clone();
     let mut actions = vec![0.0f32; dims.iter().sum()];
     let mut obs = tr.env.observations().to_vec();
     while !tr.warm() {
         random_actions(rng, &dims, &mut actions);
-        let out = tr.env.step(&actions);
-        let truncated = out.truncated;
+        let out = tr.env.step(&actions)?;
+        let ended = out.terminated || out.truncated;
         let slot = tr.buffer.push(
             &obs,
             &actions,
@@ -422,14 +430,15 @@ fn warm_up(tr: &mut Trainer, rng: &mut Pcg64) {
             p.on_push(slot);
         }
         obs.copy_from_slice(out.observations);
-        if truncated {
-            obs.copy_from_slice(tr.env.reset(None));
+        if ended {
+            obs.copy_from_slice(tr.env.reset(None)?);
         }
     }
+    Ok(())
 }
 
 /// Wall seconds per 1000 training episodes of a warm trainer.
-fn training_speed(tr: &mut Trainer, sizes: &BenchSizes) -> Result<Stat, Diverged> {
+fn training_speed(tr: &mut Trainer, sizes: &BenchSizes) -> Result<Stat, Stopped> {
     tr.run_episode()?; // the first update allocates optimiser state
     let mut per_1000 = Vec::new();
     for _ in 0..sizes.repeats {
@@ -455,7 +464,9 @@ pub fn checkpoint_cost(run: &Resolved, n: usize, repeats: usize) -> CheckpointCo
     let mut rng = Pcg64::from_seed_u64(cfg.seed);
     let (mut save_ms, mut restore_ms, mut bytes) = (Vec::new(), Vec::new(), 0);
     for r in 0..repeats {
-        let mut tr = Trainer::new(&big);
+        let Ok(mut tr) = Trainer::new(&big) else {
+            continue; // a built-in world: making it cannot fail
+        };
         let l = tr.buffer.layout().clone();
         let obs: Vec<f64> = (0..l.total_obs).map(|_| rng.next_double()).collect();
         let act: Vec<f32> = (0..l.total_act).map(|_| rng.next_f32()).collect();
@@ -474,8 +485,10 @@ pub fn checkpoint_cost(run: &Resolved, n: usize, repeats: usize) -> CheckpointCo
         if let Ok(dir) = saved {
             bytes = dir_bytes(&root);
             let t = Instant::now();
-            let ok = checkpoint::verify(&dir, &c.setup())
-                .and_then(|v| Trainer::new(&big).restore(&v, &root));
+            let ok = checkpoint::verify(&dir, &c.setup()).and_then(|v| {
+                let fresh = Trainer::new(&big).map(|mut t| t.restore(&v, &root));
+                fresh.unwrap_or(Ok(())) // a built-in world: making it cannot fail
+            });
             if ok.is_ok() {
                 restore_ms.push(1000.0 * t.elapsed().as_secs_f64());
             }

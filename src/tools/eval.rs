@@ -9,7 +9,7 @@ use crate::Error;
 use crate::algo::Learners;
 use crate::config::Resolved;
 use crate::data::buffer::Layout;
-use crate::env::{Env, EpisodeMetrics};
+use crate::env::{ActionHead, Environment, EpisodeMetrics};
 use crate::rng::Pcg64;
 use crate::run::checkpoint;
 use crate::run::metrics::{MetricValue, mean_std};
@@ -64,8 +64,22 @@ pub enum Policy {
 
 /// Write a baseline action for every agent into `out`.
 fn baseline_action(policy: Policy, layout: &Layout, rng: &mut Pcg64, out: &mut [f32]) {
-    for (i, segs) in layout.act_segments.iter().enumerate() {
+    for (i, head) in layout.act_heads.iter().enumerate() {
         let mut o = layout.act_offsets[i];
+        let segs = match head {
+            ActionHead::Soft(segs) => segs,
+            ActionHead::Tanh => {
+                // uniform in the bounds, or their midpoint
+                let block = &mut out[o..o + layout.act_dims[i]];
+                for x in block.iter_mut() {
+                    *x = match policy {
+                        Policy::Random => (2.0 * rng.next_double() - 1.0) as f32,
+                        Policy::Still | Policy::Trained => 0.0,
+                    };
+                }
+                continue;
+            }
+        };
         for &d in segs {
             let block = &mut out[o..o + d];
             match policy {
@@ -152,7 +166,7 @@ pub fn rollout(
     run: &Resolved,
     run_dir: Option<&Path>,
     e: &Episodes,
-    on_state: &mut dyn FnMut(&Env, usize) -> Result<(), Error>,
+    on_state: &mut dyn FnMut(&dyn Environment, usize) -> Result<(), Error>,
 ) -> Result<EvalReport, Error> {
     let Episodes {
         policy,
@@ -165,7 +179,7 @@ pub fn rollout(
     if episodes == 0 {
         return Err(Error::Usage("--episodes must be at least 1".into()));
     }
-    let mut env = cfg.env.make(seed);
+    let mut env = run.make_env(seed)?;
     let layout = Layout::new(env.spec());
     let mut trained = None;
     let (mut checkpoint_name, mut trained_episodes) = ("-".to_string(), 0);
@@ -177,29 +191,30 @@ pub fn rollout(
         (checkpoint_name, trained_episodes) = (t.checkpoint, t.episodes);
         trained = Some(t.learners);
     }
+    let env_err = |e: crate::env::EnvError| Error::Env(e.0);
     let mut rng = Pcg64::derived(seed, 7);
     let mut actions = vec![0.0f32; layout.total_act];
     let mut obs = env.observations().to_vec();
     let mut acc = EpisodeMetrics::new(env.spec());
     let mut rows = Vec::with_capacity(episodes);
     for episode in 0..episodes {
-        on_state(&env, episode)?;
+        on_state(env.as_ref(), episode)?;
         loop {
             match trained.as_mut() {
                 Some(algo) => algo.act(&obs, greedy, &mut rng, &mut actions),
                 None => baseline_action(policy, &layout, &mut rng, &mut actions),
             }
-            let truncated = env.step(&actions).truncated;
-            obs.copy_from_slice(env.observations());
+            let out = env.step(&actions).map_err(env_err)?;
+            let ended = out.terminated || out.truncated;
+            obs.copy_from_slice(out.observations);
             acc.add_step(env.step_metrics());
-            on_state(&env, episode)?;
-            if truncated {
+            on_state(env.as_ref(), episode)?;
+            if ended {
                 break;
             }
         }
         rows.push(acc.finish());
-        env.reset(None);
-        obs.copy_from_slice(env.observations());
+        obs.copy_from_slice(env.reset(None).map_err(env_err)?);
     }
     let names: Vec<&str> = env.spec().metrics.iter().map(|m| m.0).collect();
     Ok(EvalReport {

@@ -263,7 +263,13 @@ pub fn render(
         if scenario.is_empty() {
             scenario = env.spec().scenario.clone();
         }
-        snaps.push(snapshot(env, ep));
+        let world = env.particles().ok_or_else(|| {
+            Error::Usage(format!(
+                "{}: render draws eamarl's particle worlds; a Python env draws itself (render_mode)",
+                env.spec().scenario
+            ))
+        })?;
+        snaps.push(snapshot(world, ep));
         Ok(())
     })?;
     // one view per episode, fitting all of its states

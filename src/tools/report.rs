@@ -162,7 +162,7 @@ pub fn read_run(dir: &Path) -> Result<Option<RunData>, Error> {
             .file_name()
             .map(|s| s.to_string_lossy().to_string())
             .unwrap_or_default(),
-        scenario: cfg.env.scenario().name().to_string(),
+        scenario: cfg.env.scenario.name().to_string(),
         key: group_key(&cfg),
         columns: metric_cols.iter().map(|&k| header[k].to_string()).collect(),
         episode,

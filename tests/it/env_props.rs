@@ -13,7 +13,7 @@ use crate::common::tiny;
 #[test]
 fn identically_seeded_envs_agree_exactly() {
     let cfg = tiny("");
-    let (mut a, mut b) = (cfg.env.make(11), cfg.env.make(11));
+    let (mut a, mut b) = (cfg.env.make(11).unwrap(), cfg.env.make(11).unwrap());
     let mut rng = Pcg64::from_seed_u64(5);
     let mut act = vec![0.0f32; a.spec().total_act()];
     for _ in 0..300 {
@@ -30,7 +30,7 @@ fn identically_seeded_envs_agree_exactly() {
             b.reset(None);
         }
     }
-    let mut c = cfg.env.make(12);
+    let mut c = cfg.env.make(12).unwrap();
     assert_ne!(c.reset(Some(12)).to_vec(), a.reset(Some(11)).to_vec());
 }
 

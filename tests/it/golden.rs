@@ -74,7 +74,7 @@ fn seeded_resets_reproduce_the_recorded_initial_states() {
             (cfg.env.integrator, cfg.env.action_sign),
             (Integrator::Mpe2, ActionSign::Mpe2)
         );
-        let env = cfg.env.make(seed);
+        let env = cfg.env.make(seed).unwrap();
         let st = &d["initial"]["state"];
         // entities are the agents, then the landmarks
         let recorded = st["agents"]

@@ -4,6 +4,7 @@ use burn::tensor::activation::softmax;
 use eamarl::algo::Learners;
 use eamarl::config::{DeviceKind, RunConfig};
 use eamarl::data::buffer::Minibatch;
+use eamarl::env::ActionHead;
 use eamarl::nets::{Mlp, gumbel_noise, gumbel_softmax, upload};
 use eamarl::rng::Pcg64;
 use eamarl::run::checkpoint;
@@ -82,7 +83,7 @@ fn gumbel_softmax_gives_probability_vectors_with_the_right_mean() {
 
 /// A trainer with a warm buffer.
 pub fn warm_trainer(cfg: &RunConfig) -> Trainer {
-    let mut t = Trainer::new(&resolved(cfg));
+    let mut t = Trainer::new(&resolved(cfg)).unwrap();
     while !t.warm() {
         t.run_episode().unwrap();
     }
@@ -122,7 +123,7 @@ fn one_update_on_a_fixed_batch_lowers_the_critic_loss() {
 fn identically_seeded_training_runs_agree_exactly() {
     let cfg = tiny("");
     let run = |cfg: &RunConfig| {
-        let mut t = Trainer::new(&resolved(cfg));
+        let mut t = Trainer::new(&resolved(cfg)).unwrap();
         let metrics: Vec<Vec<f64>> = (0..12).map(|_| t.run_episode().unwrap().metrics).collect();
         assert!(t.rounds > 0, "the run must train");
         (metrics, all_params(&t.algo))
@@ -140,7 +141,7 @@ fn identically_seeded_training_runs_agree_exactly() {
 /// Plain MADDPG driven by hand, without the schedule: act, step, store, and every
 /// `train_every` steps one update per agent in index order on a fresh uniform minibatch.
 fn plain_maddpg_by_hand(cfg: &RunConfig, episodes: usize) -> (Vec<f64>, Vec<Vec<f32>>) {
-    let mut t = Trainer::new(&resolved(cfg));
+    let mut t = Trainer::new(&resolved(cfg)).unwrap();
     let l = t.algo.layout.clone();
     let mut obs = t.env.observations().to_vec();
     let mut actions = vec![0.0f32; l.total_act];
@@ -150,7 +151,7 @@ fn plain_maddpg_by_hand(cfg: &RunConfig, episodes: usize) -> (Vec<f64>, Vec<Vec<
     for _ in 0..episodes {
         loop {
             t.algo.act(&obs, false, &mut t.act_rng, &mut actions);
-            let out = t.env.step(&actions);
+            let out = t.env.step(&actions).unwrap();
             let truncated = out.truncated;
             rewards.push(out.rewards[0]);
             t.buffer.push(
@@ -174,7 +175,7 @@ fn plain_maddpg_by_hand(cfg: &RunConfig, episodes: usize) -> (Vec<f64>, Vec<Vec<
                 break;
             }
         }
-        obs.copy_from_slice(t.env.reset(None));
+        obs.copy_from_slice(t.env.reset(None).unwrap());
     }
     (rewards, all_params(&t.algo))
 }
@@ -188,7 +189,7 @@ fn ea_zero_is_plain_maddpg_bit_for_bit() {
     );
     let by_hand = plain_maddpg_by_hand(&e0, 10);
     let run = |cfg: &RunConfig| {
-        let mut t = Trainer::new(&resolved(cfg));
+        let mut t = Trainer::new(&resolved(cfg)).unwrap();
         for _ in 0..10 {
             t.run_episode().unwrap();
         }
@@ -344,7 +345,7 @@ fn every_schedule_row_trains() {
         "[algo.per]\nenabled = true\n[algo.ea]\ntimes = 1",
     ] {
         let cfg = tiny(extra);
-        let mut t = Trainer::new(&resolved(&cfg));
+        let mut t = Trainer::new(&resolved(&cfg)).unwrap();
         let mut updates = 0;
         for _ in 0..8 {
             let r = t.run_episode().unwrap();
@@ -442,16 +443,23 @@ fn world_comm_leader_acts_with_one_soft_categorical_per_segment() {
     let text = "name = \"w\"\nseed = 2\n[env]\nscenario = \"simple_world_comm\"\n[algo]\nhidden = 16\n\
                 batch_size = 32\nbuffer_capacity = 1000\nwarmup = 100\ntrain_every = 25\n";
     let cfg = RunConfig::from_toml(text, "w.toml").unwrap();
-    let mut t = Trainer::new(&resolved(&cfg));
+    let mut t = Trainer::new(&resolved(&cfg)).unwrap();
     let l = t.algo.layout.clone();
-    assert_eq!(l.act_segments[0], vec![5, 4], "the leader moves and speaks");
-    assert!(l.act_segments[1..].iter().all(|s| s == &vec![5]));
+    assert_eq!(
+        l.act_heads[0],
+        ActionHead::Soft(vec![5, 4]),
+        "the leader moves and speaks"
+    );
+    assert!(l.act_heads[1..].iter().all(|h| h == &ActionHead::Soft(vec![5])));
     let obs = t.env.observations().to_vec();
     let mut a = vec![0.0f32; l.total_act];
     for greedy in [false, true] {
         t.algo
             .act(&obs, greedy, &mut Pcg64::from_seed_u64(3), &mut a);
-        for (i, segs) in l.act_segments.iter().enumerate() {
+        for (i, head) in l.act_heads.iter().enumerate() {
+            let ActionHead::Soft(segs) = head else {
+                panic!("agent {i}: MPE actions are soft")
+            };
             let mut o = l.act_offsets[i];
             for &d in segs {
                 let sum: f32 = a[o..o + d].iter().sum();
@@ -488,7 +496,7 @@ fn world(teams: &str) -> Result<RunConfig, eamarl::config::ConfigError> {
 fn teams_get_their_own_learners() {
     // Table 3's MADDPG prey vs EA-MADDPG(E=3) predators
     let cfg = world("[teams.predators.ea]\ntimes = 3\n").unwrap();
-    let mut t = Trainer::new(&resolved(&cfg));
+    let mut t = Trainer::new(&resolved(&cfg)).unwrap();
     let spec = t.env.spec().clone();
     assert_eq!(
         spec.obs_dims,
@@ -531,7 +539,7 @@ fn teams_get_their_own_learners() {
 
     // DDPG prey: local critics; the predators keep centralised ones
     let cfg = world("[teams.prey]\nkind = \"ddpg\"\nlr = 0.01\n").unwrap();
-    let mut t = Trainer::new(&resolved(&cfg));
+    let mut t = Trainer::new(&resolved(&cfg)).unwrap();
     let width = t.algo.layout.critic_width();
     let first_layer = |i: usize| net(&t.algo, i, "critic").layers[0].weight.val().dims()[0];
     assert_eq!(first_layer(0), width);
@@ -579,7 +587,7 @@ fn bad_team_sections_name_the_key() {
 
 /// Every agent's parameters after `episodes` episodes of `cfg`.
 fn trained_params(run: &eamarl::config::Resolved, episodes: usize) -> Vec<Vec<f32>> {
-    let mut t = Trainer::new(run);
+    let mut t = Trainer::new(run).unwrap();
     for _ in 0..episodes {
         t.run_episode().unwrap();
     }
@@ -640,7 +648,7 @@ fn the_stacked_simultaneous_update_is_the_agent_by_agent_one() {
         let run = |stacked: bool| {
             let mut cfg = cfg.clone();
             cfg.algo.stacked = stacked;
-            let mut t = Trainer::new(&resolved(&cfg));
+            let mut t = Trainer::new(&resolved(&cfg)).unwrap();
             assert!(t.algo.stackable() && t.schedule.stack == stacked);
             for _ in 0..12 {
                 t.run_episode().unwrap();
@@ -695,7 +703,7 @@ fn parallel_agents_give_the_one_thread_run_bit_for_bit() {
             cfg.threads = threads;
             cfg.algo.update_order = eamarl::config::UpdateOrder::Simultaneous;
             eamarl::on_worker(threads, || {
-                let mut t = Trainer::new(&resolved(&cfg));
+                let mut t = Trainer::new(&resolved(&cfg)).unwrap();
                 assert_eq!(t.algo.parallel, threads > 1);
                 let mut losses = Vec::new();
                 for _ in 0..10 {

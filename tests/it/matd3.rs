@@ -240,7 +240,7 @@ fn matd3_checkpoint_round_trip_continues_bit_for_bit() {
     // another seed's fresh networks, then the checkpoint: the same networks and counters
     let mut other_cfg = cfg.clone();
     other_cfg.seed += 100;
-    let mut other = Trainer::new(&resolved(&other_cfg));
+    let mut other = Trainer::new(&resolved(&other_cfg)).unwrap();
     assert_ne!(all_params(&other.algo), all_params(&t.algo));
     other.restore(&v, dir.path()).unwrap();
     assert_eq!(all_params(&other.algo), all_params(&t.algo));
@@ -263,7 +263,7 @@ fn ea_needs_nothing_matd3_specific() {
     // the shuffled updates of EA-MATD3 are MATD3 updates on shuffled minibatches: per agent
     // 1 + E updates per interval, all reporting the twin-critic losses
     let cfg = tiny("kind = \"matd3\"\n[algo.ea]\ntimes = 3\n");
-    let mut t = Trainer::new(&resolved(&cfg));
+    let mut t = Trainer::new(&resolved(&cfg)).unwrap();
     let mut updates = Vec::new();
     for _ in 0..8 {
         updates.extend(t.run_episode().unwrap().updates);

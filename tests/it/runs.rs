@@ -109,7 +109,7 @@ fn final_state(run: &Path) -> (Vec<Vec<f32>>, Vec<Vec<f32>>) {
     let root = run.join("checkpoints");
     let dir = checkpoint::resolve(&root, "latest").unwrap();
     let v = checkpoint::verify(&dir, &cfg.setup()).unwrap();
-    let mut t = eamarl::run::train::Trainer::new(&resolved(&cfg));
+    let mut t = eamarl::run::train::Trainer::new(&resolved(&cfg)).unwrap();
     t.restore(&v, &root).unwrap();
     let at_end = all_params(&t.algo);
     t.update_round().unwrap();
@@ -743,7 +743,7 @@ fn replacing_a_checkpoint_of_the_same_episode_keeps_the_users_files() {
     // a resume that fell back to an older checkpoint writes the newer episodes again: the old
     // folder of that name is eamarl's and replaced, but not a file of the user's inside it
     let cfg = crate::common::tiny("");
-    let mut t = eamarl::run::train::Trainer::new(&resolved(&cfg));
+    let mut t = eamarl::run::train::Trainer::new(&resolved(&cfg)).unwrap();
     let dir = TempDir::new("replace");
     let first = t
         .checkpoint(dir.path(), 1.0, 0, Default::default())

@@ -25,6 +25,9 @@ macro_rules! registry {
         #[serde(rename_all = "snake_case")]
         pub enum ScenarioKind {
             $($kind,)*
+            /// A PettingZoo parallel env stepped from Python (`[env.python]`): made and stepped
+            /// by the Python package, never by the CLI.
+            Python,
         }
 
         /// `[env]`: the scenario, the physics options, and each scenario's parameters
@@ -47,6 +50,9 @@ macro_rules! registry {
                 #[serde(default)]
                 pub $name: $params,
             )*
+            /// The Python env of `scenario = "python"`.
+            #[serde(default, skip_serializing_if = "Option::is_none")]
+            pub python: Option<PythonEnvConfig>,
         }
 
         impl ScenarioKind {
@@ -57,6 +63,7 @@ macro_rules! registry {
             pub fn name(self) -> &'static str {
                 match self {
                     $(ScenarioKind::$kind => <$params as ScenarioParams>::NAME,)*
+                    ScenarioKind::Python => "python",
                 }
             }
 
@@ -70,6 +77,7 @@ macro_rules! registry {
             pub fn metric_label(self, column: &str) -> String {
                 match self {
                     $(ScenarioKind::$kind => <$params as ScenarioParams>::metric_label(column),)*
+                    ScenarioKind::Python => column.replace('_', " "),
                 }
             }
 
@@ -77,6 +85,7 @@ macro_rules! registry {
             pub fn team_colour(self, team: &str) -> [u8; 3] {
                 match self {
                     $(ScenarioKind::$kind => <$params as ScenarioParams>::team_colour(team),)*
+                    ScenarioKind::Python => [89, 89, 217],
                 }
             }
 
@@ -90,16 +99,19 @@ macro_rules! registry {
                 match self {
                     $(ScenarioKind::$kind => <$params as ScenarioParams>::from_mpe(args)
                         .map(|p| p.map(|p| p.build(common))),)*
+                    ScenarioKind::Python => None,
                 }
             }
         }
 
         impl EnvConfig {
-            /// The chosen scenario, built from its parameters.
-            pub fn scenario(&self) -> Box<dyn Scenario> {
+            /// The chosen scenario, built from its parameters (`Err` for a Python env, which
+            /// only the Python package makes).
+            pub fn scenario(&self) -> Result<Box<dyn Scenario>, String> {
                 let c = self.common();
                 match self.scenario {
-                    $(ScenarioKind::$kind => self.$name.build(&c),)*
+                    $(ScenarioKind::$kind => Ok(self.$name.build(&c)),)*
+                    ScenarioKind::Python => Err(PYTHON_ONLY.to_string()),
                 }
             }
 
@@ -109,6 +121,15 @@ macro_rules! registry {
                     $(ScenarioKind::$kind => self.$name.check().map_err(|(k, m)| {
                         (format!("env.{}.{k}", stringify!($name)), m)
                     }),)*
+                    ScenarioKind::Python => match &self.python {
+                        Some(p) => p.check(),
+                        None => Err((
+                            "env.python".into(),
+                            "missing: scenario = \"python\" needs an [env.python] table with \
+                             factory = \"module:function\""
+                                .into(),
+                        )),
+                    },
                 }
             }
         }
@@ -133,9 +154,56 @@ impl EnvConfig {
         }
     }
 
-    /// A fresh environment seeded with `seed`.
-    pub fn make(&self, seed: u64) -> Env {
-        Env::new(self.scenario(), self.max_steps, seed)
+    /// A fresh environment seeded with `seed` (`Err` for a Python env).
+    pub fn make(&self, seed: u64) -> Result<Env, String> {
+        Ok(Env::new(self.scenario()?, self.max_steps, seed))
+    }
+}
+
+/// Why the CLI cannot make a Python env.
+pub const PYTHON_ONLY: &str = "scenario = \"python\" is a Python env: its runs are trained, \
+     resumed and evaluated from Python (eamarl.train, eamarl.evaluate, or python -m eamarl)";
+
+/// `[env.python]`: a PettingZoo parallel env stepped through Python callbacks. The Python
+/// package fills it in from `eamarl.train(env_fn, …)`, so that the run folder says what it
+/// trained on and a resume or an evaluation can make the env again.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PythonEnvConfig {
+    /// The env's constructor as an import path, `module:attribute` (`mpe2.simple_spread_v3:parallel_env`).
+    pub factory: String,
+    /// Keyword arguments of the constructor.
+    #[serde(default, skip_serializing_if = "toml::Table::is_empty")]
+    pub kwargs: toml::Table,
+    /// Agents the user declares interchangeable (by name): EA shuffles only within these.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub groups: Vec<Vec<String>>,
+    /// Teams (name → agents), each of which may have its own learner (`[teams.<name>]`);
+    /// empty: one team, `agents`.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub teams: std::collections::BTreeMap<String, Vec<String>>,
+}
+
+impl PythonEnvConfig {
+    /// The first impossible value, as (dotted key, message): the agents' names are checked
+    /// where the env is made (only it knows them).
+    pub fn check(&self) -> Result<(), (String, String)> {
+        let ok = self
+            .factory
+            .split_once(':')
+            .is_some_and(|(m, a)| !m.trim().is_empty() && !a.trim().is_empty());
+        if !ok {
+            return Err((
+                "env.python.factory".into(),
+                format!("{:?} is not an import path like \"module:function\"", self.factory),
+            ));
+        }
+        for (k, g) in self.groups.iter().enumerate() {
+            if g.is_empty() {
+                return Err((format!("env.python.groups[{k}]"), "is empty".into()));
+            }
+        }
+        Ok(())
     }
 }
 
@@ -161,7 +229,7 @@ mod tests {
             assert_eq!(ScenarioKind::from_name(k.name()), Some(k));
             let env: EnvConfig = toml::from_str(&format!("scenario = \"{}\"", k.name())).unwrap();
             assert_eq!(env.check_params(), Ok(()));
-            assert_eq!(env.scenario().name(), k.name());
+            assert_eq!(env.scenario().unwrap().name(), k.name());
         }
         assert_eq!(
             ScenarioKind::from_name("simple_tag_v3"),
