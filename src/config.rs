@@ -15,8 +15,8 @@ pub use crate::algo::settings::{
 };
 use crate::data::augment::Groups;
 pub use crate::data::per::PerConfig;
-use crate::env::{EnvError, EnvSpec, Environment};
 pub use crate::env::scenarios::{EnvConfig, PythonEnvConfig, ScenarioKind};
+use crate::env::{EnvError, EnvSpec, Environment};
 use std::sync::Arc;
 
 /// A configuration problem: which file, which key, what is wrong.
@@ -73,9 +73,7 @@ impl Resolved {
 /// What makes a run's environment, reset with a seed: the built-in scenarios' own
 /// ([`EnvMaker::builtin`]), or the Python package's for a Python env.
 #[derive(Clone)]
-pub struct EnvMaker(
-    pub Arc<dyn Fn(u64) -> Result<Box<dyn Environment>, EnvError> + Send + Sync>,
-);
+pub struct EnvMaker(pub Arc<dyn Fn(u64) -> Result<Box<dyn Environment>, EnvError> + Send + Sync>);
 
 impl EnvMaker {
     /// The built-in scenario of `env`.
@@ -403,8 +401,19 @@ impl RunConfig {
         }
     }
 
+    /// The config as a TOML file. A Python env's `[env]` holds only what applies to it (no
+    /// built-in scenario's table, no particle-world option).
     pub fn to_toml(&self) -> String {
-        toml::to_string_pretty(self).expect("a RunConfig always serialises")
+        if self.env.scenario != ScenarioKind::Python {
+            return toml::to_string_pretty(self).expect("a RunConfig always serialises");
+        }
+        let mut v = toml::Value::try_from(self).expect("a RunConfig always serialises");
+        if let Some(env) = v.get_mut("env").and_then(|e| e.as_table_mut()) {
+            env.retain(|k, v| {
+                k == "python" || !(v.is_table() || k == "integrator" || k == "action_sign")
+            });
+        }
+        toml::to_string_pretty(&v).expect("a TOML value always serialises")
     }
 
     /// Check every value that could make the run impossible or meaningless, and build what

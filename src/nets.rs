@@ -271,7 +271,9 @@ pub fn head_action<const D: usize>(
     head: &ActionHead,
 ) -> Tensor<D> {
     match head {
-        ActionHead::Soft(segments) => gumbel_softmax_segments(logits, gumbel, temperature, segments),
+        ActionHead::Soft(segments) => {
+            gumbel_softmax_segments(logits, gumbel, temperature, segments)
+        }
         ActionHead::Tanh => tanh(logits),
     }
 }

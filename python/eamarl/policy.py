@@ -18,7 +18,10 @@ class Policy:
     `continuous` Box actions) the soft action vectors the run trained with (the softmax of
     each action segment's logits when greedy, a Gumbel-softmax sample otherwise); with
     `discrete=True`, the index of each agent's most likely action (movement, then comm word,
-    combined as mpe2's `Discrete(n)` decodes them).
+    combined as mpe2's `Discrete(n)` decodes them). For a run trained on a Python env
+    (`eamarl.train`), `act` returns that env's actions: the Discrete index (MultiDiscrete
+    indices) of each agent's largest soft entry, Box actions scaled to the bounds (with the
+    clipped Gaussian exploration noise unless greedy).
     """
 
     def __init__(self, inner: _Policy):
@@ -29,12 +32,13 @@ class Policy:
         self.run_dir = inner.run_dir
         self._obs_at = np.cumsum([0, *inner.obs_dims])
         self._segments = [list(s) for s in inner.act_segments]
-        self._act_at = np.cumsum([0, *[sum(s) for s in self._segments]])
+        self._act_at = np.cumsum([0, *inner.act_dims])
 
     @classmethod
-    def load(cls, run_dir, checkpoint: str = "latest", seed: int = 0) -> "Policy":
-        """`seed` seeds the Gumbel noise of non-greedy actions (as `eamarl eval --seed`)."""
-        return cls(_Policy.load(str(run_dir), checkpoint, int(seed)))
+    def load(cls, run_dir, checkpoint: str = "latest", seed: int = 0, env_fn=None) -> "Policy":
+        """`seed` seeds the noise of non-greedy actions (as `eamarl eval --seed`); `env_fn`
+        makes a Python-env run's env where its recorded import path cannot be imported."""
+        return cls(_Policy.load(str(run_dir), checkpoint, int(seed), env_fn))
 
     def act(self, observations: dict, greedy: bool = True, discrete: bool = False) -> dict:
         missing = [a for a in self.agents if a not in observations]
@@ -43,6 +47,8 @@ class Policy:
         flat = np.concatenate([np.asarray(observations[a], dtype=np.float64).ravel()
                                for a in self.agents])
         soft = self._p.act(flat, bool(greedy))
+        if self._p.python_env:
+            return self._p.env_actions(soft)
         out = {}
         for i, a in enumerate(self.agents):
             x = soft[self._act_at[i]:self._act_at[i + 1]]
@@ -58,6 +64,9 @@ class Policy:
         return out
 
     def env(self, render_mode: str | None = None) -> ParallelWorld:
+        if self._p.python_env:
+            raise ValueError(f"{self.run_dir} trained on a Python env: make it with its own "
+                             "constructor")
         """The run's own world as a PettingZoo parallel env (its scenario, parameters and
         physics; Box actions taking `act`'s soft vectors): what `eamarl eval` evaluates on."""
         worlds = Worlds.from_run(self.run_dir, 0)

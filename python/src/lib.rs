@@ -5,6 +5,8 @@
 //! networks are the eamarl library's (the worlds mpe2 1.1.1's bit for bit); this file only moves
 //! numbers across.
 
+mod pyenv;
+
 use std::borrow::Cow;
 use std::path::Path;
 
@@ -22,7 +24,7 @@ use eamarl::data::buffer::Layout;
 use eamarl::env::npexp::{Exp, svml_exp};
 use eamarl::env::scenario::{Common, MpeArgs, Scenario};
 use eamarl::env::world::{ActionSign, Integrator};
-use eamarl::env::{Env, EnvSpec};
+use eamarl::env::{ActionHead, Env, EnvSpec};
 use eamarl::rng::Pcg64;
 
 /// What a step returns: observations `[num_envs, obs]` float32, rewards `[num_envs, n_agents]`
@@ -46,6 +48,8 @@ enum Row<'a> {
 struct Worlds {
     envs: Vec<Env>,
     spec: EnvSpec,
+    /// Each agent's soft-categorical action segments (movement, then comm).
+    segments: Vec<Vec<usize>>,
     /// Autoreset (VecEnv): a truncated world starts its next episode at once, its last
     /// observations kept in `final_obs`.
     autoreset: bool,
@@ -89,7 +93,7 @@ fn build(module: &str, kwargs: &serde_json::Value) -> PyResult<(Box<dyn Scenario
         .map_err(|e| err(format!("uav_mbs: {e}")))?;
         cfg.check_params()
             .map_err(|(k, m)| err(format!("uav_mbs: {k}: {m}")))?;
-        return Ok((cfg.scenario(), max_steps));
+        return Ok((cfg.scenario().map_err(err)?, max_steps));
     }
     let max_steps = kwargs
         .get("max_cycles")
@@ -121,7 +125,9 @@ impl Worlds {
     fn of(envs: Vec<Env>, autoreset: bool) -> Self {
         let spec = envs[0].spec().clone();
         let d = spec.total_obs();
+        let w = &envs[0].world;
         Self {
+            segments: (0..spec.n_agents()).map(|i| w.action_segments(i)).collect(),
             final_obs: vec![0.0; envs.len() * d],
             actions64: vec![0.0; spec.total_act()],
             envs,
@@ -240,7 +246,7 @@ impl Worlds {
     #[staticmethod]
     fn from_run(run_dir: &str, seed: u64) -> PyResult<Self> {
         let run = resolve(Source::Run(Path::new(run_dir)), &Flags::default()).map_err(err)?;
-        Ok(Self::of(vec![run.cfg.env.make(seed)], false))
+        Ok(Self::of(vec![run.cfg.env.make(seed).map_err(err)?], false))
     }
 
     /// The scenario's per-step metrics of world `k` after its latest step (`metric_defs` says
@@ -284,11 +290,7 @@ impl Worlds {
     /// Per agent, its `Discrete(n)`: the product of its action segments.
     #[getter]
     fn discrete_sizes(&self) -> Vec<usize> {
-        self.spec
-            .act_segments
-            .iter()
-            .map(|s| s.iter().product())
-            .collect()
+        self.segments.iter().map(|s| s.iter().product()).collect()
     }
     #[getter]
     fn max_steps(&self) -> usize {
@@ -352,7 +354,7 @@ impl Worlds {
         for k in 0..e {
             flat.fill(0.0);
             for i in 0..n {
-                let size: usize = self.spec.act_segments[i].iter().product();
+                let size: usize = self.segments[i].iter().product();
                 let mut v = a[[k, i]];
                 if v < 0 || v as usize >= size {
                     self.actions64 = flat;
@@ -362,7 +364,7 @@ impl Worlds {
                     )));
                 }
                 let mut at = self.spec.act_offsets[i];
-                for &seg in &self.spec.act_segments[i] {
+                for &seg in &self.segments[i] {
                     flat[at + (v as usize % seg)] = 1.0;
                     v /= seg as i64;
                     at += seg;
@@ -458,6 +460,8 @@ struct Policy {
     learners: Learners,
     rng: Pcg64,
     spec: EnvSpec,
+    /// A Python-env run's action spaces (its actions go to the env as the env takes them).
+    spaces: Option<Vec<pyenv::ActSpace>>,
     #[pyo3(get)]
     checkpoint: String,
     #[pyo3(get)]
@@ -468,26 +472,64 @@ struct Policy {
 
 #[pymethods]
 impl Policy {
-    /// `Policy.load(run_dir, checkpoint="latest", seed=0)`: the run's networks from its
-    /// checkpoint `latest`, `best` or a folder name, on the run's device; `seed` seeds the
-    /// Gumbel noise of non-greedy actions as `eamarl eval --seed` does.
+    /// `Policy.load(run_dir, checkpoint="latest", seed=0, env_fn=None)`: the run's networks
+    /// from its checkpoint `latest`, `best` or a folder name, on the run's device; `seed` seeds
+    /// the noise of non-greedy actions as `eamarl eval --seed` does. A run on a Python env
+    /// makes its env once (`env_fn`, or its recorded import path) to read the action spaces.
     #[staticmethod]
-    #[pyo3(signature = (run_dir, checkpoint="latest", seed=0))]
-    fn load(run_dir: &str, checkpoint: &str, seed: u64) -> PyResult<Self> {
+    #[pyo3(signature = (run_dir, checkpoint="latest", seed=0, env_fn=None))]
+    fn load(
+        py: Python<'_>,
+        run_dir: &str,
+        checkpoint: &str,
+        seed: u64,
+        env_fn: Option<Py<PyAny>>,
+    ) -> PyResult<Self> {
         let dir = Path::new(run_dir);
-        let run = resolve(Source::Run(dir), &Flags::default()).map_err(err)?;
-        let env = run.cfg.env.make(seed);
-        let spec = env.spec().clone();
+        let failure = pyenv::Failure::default();
+        let second = env_fn.as_ref().map(|f| f.clone_ref(py));
+        let run = pyenv::resolve_run(py, dir, &Flags::default(), env_fn, &failure)?;
+        let spaces = pyenv::spaces_of(py, &run, second)?;
+        let spec = run.spec.clone();
         let t = eamarl::tools::eval::load_trained(&run, dir, checkpoint, Layout::new(&spec), seed)
-            .map_err(err)?;
+            .map_err(|e| pyenv::to_py(e, &failure))?;
         Ok(Self {
             learners: t.learners,
             rng: Pcg64::derived(seed, 7),
             spec,
+            spaces,
             checkpoint: t.checkpoint,
             trained_episodes: t.episodes,
             run_dir: run_dir.to_string(),
         })
+    }
+
+    /// Whether the run trained on a Python env (`env_actions` gives its actions).
+    #[getter]
+    fn python_env(&self) -> bool {
+        self.spaces.is_some()
+    }
+
+    /// A Python-env run's flat actor output (`act`'s) as the env's actions dict: the index of
+    /// each Discrete segment's largest entry, Box values scaled from [−1, 1] to the bounds.
+    fn env_actions<'py>(
+        &self,
+        py: Python<'py>,
+        flat: PyReadonlyArray1<'py, f32>,
+    ) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+        let spaces = self
+            .spaces
+            .as_ref()
+            .ok_or_else(|| err("env_actions: the run trained on one of eamarl's worlds"))?;
+        let flat = flat.as_slice().map_err(err)?;
+        if flat.len() != self.spec.total_act() {
+            return Err(err(format!(
+                "env_actions: {} values, the run's agents act with {}",
+                flat.len(),
+                self.spec.total_act()
+            )));
+        }
+        pyenv::env_actions(py, &self.spec, spaces, flat)
     }
 
     #[getter]
@@ -498,9 +540,21 @@ impl Policy {
     fn obs_dims(&self) -> Vec<usize> {
         self.spec.obs_dims.clone()
     }
+    /// Per agent, its soft action segments (empty for a Box action's tanh head).
     #[getter]
     fn act_segments(&self) -> Vec<Vec<usize>> {
-        self.spec.act_segments.clone()
+        self.spec
+            .act_heads
+            .iter()
+            .map(|h| match h {
+                ActionHead::Soft(s) => s.clone(),
+                ActionHead::Tanh => Vec::new(),
+            })
+            .collect()
+    }
+    #[getter]
+    fn act_dims(&self) -> Vec<usize> {
+        self.spec.act_dims.clone()
     }
 
     /// Every agent's action from the flat observations (agents in order): the softmax of its
@@ -540,6 +594,8 @@ fn _eamarl(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Worlds>()?;
     m.add_class::<Policy>()?;
     m.add_function(wrap_pyfunction!(exp_variants, m)?)?;
+    m.add_function(wrap_pyfunction!(pyenv::train, m)?)?;
+    m.add_function(wrap_pyfunction!(pyenv::evaluate, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -193,9 +193,9 @@ impl Learners {
             let g = upload(self.noise.clone(), 1, ad, &self.device);
             parts.push(match head {
                 ActionHead::Soft(_) => head_action(logits, g, self.cfg.temperature, head),
-                ActionHead::Tanh => {
-                    head_action(logits, g.clone(), 1.0, head).add(g).clamp(-1.0, 1.0)
-                }
+                ActionHead::Tanh => head_action(logits, g.clone(), 1.0, head)
+                    .add(g)
+                    .clamp(-1.0, 1.0),
             });
         }
         let all = Tensor::cat(parts, 1).into_data();

@@ -647,9 +647,14 @@ pub fn train(resolved: &Resolved, opts: &TrainOptions) -> Result<Summary, Error>
             };
             write_summary(&clock.summary(cfg, &names, &trainer, &mut window, "interrupted", None))?;
             return Err(Error::Interrupted(format!(
-                "interrupted at episode {}: checkpoint {} written; continue with: eamarl train --resume {}",
+                "interrupted at episode {}: checkpoint {} written; continue with: {} {}",
                 trainer.episode,
                 dir.display(),
+                if cfg.env.scenario == crate::config::ScenarioKind::Python {
+                    "python -m eamarl train --resume"
+                } else {
+                    "eamarl train --resume"
+                },
                 run.path.display()
             )));
         }

@@ -9,9 +9,9 @@ use crate::Error;
 use crate::config::{Resolved, RunConfig};
 use crate::data::buffer::{Layout, Minibatch, ReplayBuffer};
 use crate::data::per::{PerConfig, Prioritized};
+use crate::env::EnvError;
 use crate::rng::Pcg64;
 use crate::run::checkpoint;
-use crate::env::EnvError;
 use crate::run::train::{Diverged, Stopped, Trainer};
 
 /// Medians (and all samples) of each measurement.

@@ -93,7 +93,11 @@ fn feasible_permutations_are_group_preserving_and_uniform() {
 
     // world_comm: {leader}, {3 adversaries}, {2 prey} → 1!·3!·2! = 12
     let text = "name = \"w\"\n[env]\nscenario = \"simple_world_comm\"\n";
-    let wc = RunConfig::from_toml(text, "w.toml").unwrap().env.make(0).unwrap();
+    let wc = RunConfig::from_toml(text, "w.toml")
+        .unwrap()
+        .env
+        .make(0)
+        .unwrap();
     let g = Groups::new(wc.spec().groups.clone(), wc.spec()).unwrap();
     assert_eq!(g.n_permutations(), 12);
     let mut counts: HashMap<Vec<usize>, usize> = HashMap::new();
@@ -122,7 +126,11 @@ fn feasible_permutations_are_group_preserving_and_uniform() {
 #[test]
 fn inhomogeneous_or_broken_groups_are_rejected() {
     let text = "name = \"w\"\n[env]\nscenario = \"simple_world_comm\"\n";
-    let wc = RunConfig::from_toml(text, "w.toml").unwrap().env.make(0).unwrap();
+    let wc = RunConfig::from_toml(text, "w.toml")
+        .unwrap()
+        .env
+        .make(0)
+        .unwrap();
     let spec = wc.spec();
     // the leader has 9 action entries, the others 5
     assert!(

@@ -221,7 +221,8 @@ fn load(cfg: &RunConfig, run: &Path) -> Result<(), String> {
     let root = run.join("checkpoints");
     let (_, newest) = checkpoint::list(&root).remove(0);
     let v = checkpoint::verify(&newest, &cfg.setup()).map_err(|e| e.to_string())?;
-    Trainer::new(&resolved(cfg)).unwrap()
+    Trainer::new(&resolved(cfg))
+        .unwrap()
         .restore(&v, &root)
         .map_err(|e| e.to_string())
 }

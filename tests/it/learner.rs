@@ -450,7 +450,11 @@ fn world_comm_leader_acts_with_one_soft_categorical_per_segment() {
         ActionHead::Soft(vec![5, 4]),
         "the leader moves and speaks"
     );
-    assert!(l.act_heads[1..].iter().all(|h| h == &ActionHead::Soft(vec![5])));
+    assert!(
+        l.act_heads[1..]
+            .iter()
+            .all(|h| h == &ActionHead::Soft(vec![5]))
+    );
     let obs = t.env.observations().to_vec();
     let mut a = vec![0.0f32; l.total_act];
     for greedy in [false, true] {

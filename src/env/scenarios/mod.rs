@@ -195,7 +195,10 @@ impl PythonEnvConfig {
         if !ok {
             return Err((
                 "env.python.factory".into(),
-                format!("{:?} is not an import path like \"module:function\"", self.factory),
+                format!(
+                    "{:?} is not an import path like \"module:function\"",
+                    self.factory
+                ),
             ));
         }
         for (k, g) in self.groups.iter().enumerate() {

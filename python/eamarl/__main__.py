@@ -1,0 +1,60 @@
+"""`python -m eamarl`: what the `eamarl` CLI cannot do for a run trained on a Python env
+(`eamarl.train`): evaluate it and resume it, the env made from the run's recorded import path.
+
+    python -m eamarl eval RUN [--episodes 100] [--seed 0] [--sampled] [--checkpoint latest] [--json]
+    python -m eamarl train --resume RUN [--episodes N]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+import eamarl
+
+
+def _table(r: dict) -> str:
+    lines = [f"run {r['run']}  policy {r['policy']}  checkpoint {r['checkpoint']} "
+             f"({r['trained_episodes']} training episodes)  {r['episodes']} episodes, seed "
+             f"{r['seed']}, {'greedy' if r['greedy'] else 'stochastic'} actions",
+             f"{'metric':<20} {'mean':>14} {'std':>14}"]
+    lines += [f"{m['name']:<20} {m['mean']:>14.6f} {m['std']:>14.6f}" for m in r["metrics"]]
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m eamarl", description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="command", required=True)
+    e = sub.add_parser("eval", help="evaluate a run's checkpoint (as `eamarl eval`)")
+    e.add_argument("run")
+    e.add_argument("--checkpoint", default="latest", help="latest, best or a checkpoint folder")
+    e.add_argument("--episodes", type=int, default=100)
+    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--sampled", action="store_true", help="act with exploration noise")
+    e.add_argument("--json", action="store_true")
+    t = sub.add_parser("train", help="continue a run (as `eamarl train --resume`)")
+    t.add_argument("--resume", required=True, metavar="RUN")
+    t.add_argument("--episodes", type=int, help="train until this many episodes")
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    a = p.parse_args(argv)
+    try:
+        if a.command == "eval":
+            r = eamarl.evaluate(a.run, checkpoint=a.checkpoint, episodes=a.episodes, seed=a.seed,
+                                greedy=not a.sampled)
+            print(json.dumps(r, indent=2) if a.json else _table(r))
+        else:
+            s = eamarl.train(run_dir=a.resume, resume=True, episodes=a.episodes,
+                             progress=not a.quiet)
+            print(f"{a.resume}: {s['status']} at episode {s['episodes']}")
+    except KeyboardInterrupt as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 130
+    except (ValueError, OSError, RuntimeError, FloatingPointError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2 if isinstance(err, ValueError) else 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

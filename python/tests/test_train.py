@@ -1,0 +1,255 @@
+"""Bring your own environment: eamarl.train on PettingZoo ParallelEnvs stepped from Python."""
+
+import csv
+import functools
+import json
+import os
+import subprocess
+import sys
+
+import gymnasium
+import numpy as np
+import pytest
+from mpe2 import simple_spread_v3
+from pettingzoo import ParallelEnv
+
+import eamarl
+
+BIN = os.environ.get("EAMARL_BIN") or "eamarl"  # python/test.sh sets it
+SPREAD = [["agent_0", "agent_1", "agent_2"]]
+# small networks and batches: these runs take seconds
+FAST = {"algo.hidden": 64, "algo.batch_size": 256, "algo.lr": 0.01, "algo.warmup": 1250,
+        "train.log_every": 50, "train.save_every": 50}
+
+
+def rows(run_dir):
+    """metrics.csv without wall_s (the only column a rerun may change)."""
+    with open(os.path.join(run_dir, "metrics.csv"), newline="") as f:
+        return [{k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader(f)]
+
+
+def reward(report):
+    return {m["name"]: m["mean"] for m in report["metrics"]}["reward"]
+
+
+def test_ea3_learns_mpe2_simple_spread(tmp_path):
+    """EA(E=3) on mpe2's own simple_spread_v3, every step through PettingZoo's API: after 600
+    episodes the greedy policy is far better than the untrained one (checkpoint 50: before
+    the first update), on the same evaluation episodes."""
+    run = tmp_path / "ea3"
+    s = eamarl.train(simple_spread_v3.parallel_env, {**FAST, "algo.ea.times": 3},
+                     run_dir=run, groups=SPREAD, episodes=600, seed=1, device="flex",
+                     progress=False)
+    assert s["status"] == "finished" and s["episodes"] == 600
+    before = eamarl.evaluate(run, checkpoint="50", episodes=50, seed=3)
+    after = eamarl.evaluate(run, episodes=50, seed=3)
+    assert before["trained_episodes"] == 50 and after["trained_episodes"] == 600
+    assert reward(after) > reward(before) + 25, (reward(before), reward(after))
+    # the run folder is a normal eamarl run: it records the env, and the CLI reports it
+    text = (run / "config.toml").read_text()
+    assert 'scenario = "python"' in text and 'factory = "mpe2.simple_spread_v3:parallel_env"' in text
+    out = subprocess.run([BIN, "report", str(run)], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert "reward" in out.stdout
+
+
+def test_same_seed_same_metrics_and_exact_resume(tmp_path):
+    """The same seed gives the same metrics.csv; a run stopped at episode 100 and resumed gives
+    the uninterrupted run's rows (the env reseeded from the run's own reset RNG)."""
+    cfg = {**FAST, "algo.ea.times": 1, "algo.warmup": 500}
+    kw = dict(groups=SPREAD, seed=4, device="flex", progress=False)
+    eamarl.train(simple_spread_v3.parallel_env, cfg, run_dir=tmp_path / "a", episodes=150, **kw)
+    eamarl.train(simple_spread_v3.parallel_env, cfg, run_dir=tmp_path / "b", episodes=150, **kw)
+    assert rows(tmp_path / "a") == rows(tmp_path / "b")
+    eamarl.train(simple_spread_v3.parallel_env, cfg, run_dir=tmp_path / "c", episodes=100, **kw)
+    s = eamarl.train(run_dir=tmp_path / "c", resume=True, episodes=150, progress=False)
+    assert s["episodes"] == 150
+    assert rows(tmp_path / "c") == rows(tmp_path / "a")
+    # another seed gives other numbers
+    eamarl.train(simple_spread_v3.parallel_env, cfg, run_dir=tmp_path / "d", episodes=150,
+                 **{**kw, "seed": 5})
+    assert rows(tmp_path / "d") != rows(tmp_path / "a")
+
+
+class Reach(ParallelEnv):
+    """Each agent sees a target t in [-1.5, 1.5] and is paid -(a - t)^2 for its Box(-2, 2)
+    action a; an episode terminates after 5 steps. Optimal: a = t (reward 0)."""
+
+    metadata = {"name": "reach", "render_modes": []}
+
+    def __init__(self, n=2):
+        self.possible_agents = [f"a{i}" for i in range(n)]
+        self.agents = []
+        self.rng = np.random.default_rng(0)
+
+    def observation_space(self, agent):
+        return gymnasium.spaces.Box(-1.5, 1.5, (1,), np.float32)
+
+    def action_space(self, agent):
+        return gymnasium.spaces.Box(-2.0, 2.0, (1,), np.float32)
+
+    def _obs(self):
+        self.targets = {a: self.rng.uniform(-1.5, 1.5, 1).astype(np.float32) for a in self.agents}
+        return dict(self.targets)
+
+    def reset(self, seed=None, options=None):
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        self.agents = list(self.possible_agents)
+        self.t = 0
+        return self._obs(), {a: {} for a in self.agents}
+
+    def step(self, actions):
+        assert all(self.action_space(a).contains(actions[a]) for a in self.agents), actions
+        rew = {a: -float((actions[a][0] - self.targets[a][0]) ** 2) for a in self.agents}
+        self.t += 1
+        done = self.t >= 5
+        obs = self._obs()
+        term = {a: done for a in self.agents}
+        trunc = {a: False for a in self.agents}
+        infos = {a: {} for a in self.agents}
+        if done:
+            self.agents = []
+        return obs, rew, term, trunc, infos
+
+
+@pytest.mark.parametrize("kind", ["maddpg", "matd3"])
+def test_box_actions_learn_their_task(tmp_path, kind):
+    """Box actions through the tanh head: a toy env whose agents must output their target
+    learns it (greedy reward near 0, far above the untrained policy's), with EA over the two
+    interchangeable agents; episodes end by termination."""
+    run = tmp_path / kind
+    cfg = {"algo.kind": kind, "algo.hidden": 32, "algo.batch_size": 128, "algo.lr": 0.01,
+           "algo.warmup": 250, "algo.train_every": 10, "algo.ea.times": 1,
+           "train.log_every": 50, "train.save_every": 50, "algo.gamma": 0.5}
+    s = eamarl.train(Reach, cfg, run_dir=run, groups=[["a0", "a1"]], max_steps=10,
+                     episodes=500, seed=2, device="flex", progress=False)
+    assert s["status"] == "finished"
+    final = {m["name"]: m["mean"] for m in s["final_metrics"]}
+    assert final["length"] == 5.0  # terminated at 5 steps, not cut at max_steps = 10
+    before = eamarl.evaluate(run, checkpoint="50", episodes=40, seed=1)
+    after = eamarl.evaluate(run, episodes=40, seed=1)
+    # two agents, five steps: the untrained policy loses several units, the trained one little
+    assert reward(after) > -1.0 and reward(after) > reward(before) + 2, (before, after)
+    # the trained policy acts in the env's own Box, its actions near the targets
+    policy = eamarl.Policy.load(run)
+    env = Reach()
+    obs, _ = env.reset(seed=9)
+    act = policy.act(obs, greedy=True)
+    for a in env.agents:
+        assert env.action_space(a).contains(act[a])
+        assert abs(act[a][0] - obs[a][0]) < 0.5, (act, obs)
+
+
+class Broken(Reach):
+    """Reach with one defect, chosen by `how`."""
+
+    def __init__(self, how="nan"):
+        super().__init__()
+        self.how = how
+
+    def observation_space(self, agent):
+        if self.how == "dict":
+            return gymnasium.spaces.Dict({"x": super().observation_space(agent)})
+        if self.how == "image":
+            return gymnasium.spaces.Box(0, 255, (8, 8, 3), np.uint8)
+        return super().observation_space(agent)
+
+    def action_space(self, agent):
+        if self.how == "unbounded":
+            return gymnasium.spaces.Box(-np.inf, np.inf, (1,), np.float32)
+        return super().action_space(agent)
+
+    def step(self, actions):
+        obs, rew, term, trunc, infos = super().step(actions)
+        if self.t == 3 and self.how == "nan":
+            obs["a1"] = np.array([np.nan], np.float32)
+        if self.t == 2 and self.how == "drop":
+            del obs["a0"]
+        if self.t == 2 and self.how == "raise":
+            raise ZeroDivisionError("the env's own bug")
+        return obs, rew, term, trunc, infos
+
+
+@pytest.mark.parametrize("how, error, match", [
+    ("dict", ValueError, "agent a0: observation space Dict.* is not a Box"),
+    ("image", ValueError, r"shape \[8, 8, 3\]: eamarl trains on flat"),
+    ("unbounded", ValueError, "needs finite bounds"),
+    ("nan", ValueError, "episode 1, step 3: step gave agent a1 an observation holding NaN"),
+    ("drop", ValueError, r'episode 1, step 2: step returned observations for the agents \["a1"\]'),
+    ("raise", ZeroDivisionError, "the env's own bug"),
+])
+def test_bad_envs_raise_one_clear_exception(tmp_path, how, error, match):
+    env_fn = functools.partial(Broken, how=how)
+    with pytest.raises(error, match=match):
+        eamarl.train(env_fn, {"algo.warmup": 100, "algo.batch_size": 32}, run_dir=tmp_path / how,
+                     max_steps=10, episodes=5, progress=False)
+    if how in ("nan", "drop", "raise"):
+        # the run folder says what stopped it
+        summary = json.loads((tmp_path / how / "summary.json").read_text())
+        assert summary["status"] == "env error"
+
+
+def test_ea_needs_declared_groups(tmp_path):
+    with pytest.raises(ValueError, match=r"algo.ea.groups: no group has two members.*groups=\[\["):
+        eamarl.train(Reach, {"algo.ea.times": 3}, run_dir=tmp_path / "r", max_steps=10,
+                     episodes=5, progress=False)
+    with pytest.raises(ValueError, match='groups: no agent "b7"'):
+        eamarl.train(Reach, {"algo.ea.times": 3}, run_dir=tmp_path / "r", max_steps=10,
+                     groups=[["a0", "b7"]], episodes=5, progress=False)
+    with pytest.raises(ValueError, match="algo.lr: -1 must be a positive number"):
+        eamarl.train(Reach, {"algo.lr": -1.0}, run_dir=tmp_path / "r", max_steps=10,
+                     episodes=5, progress=False)
+
+
+def test_cli_says_a_python_run_is_evaluated_from_python(tmp_path):
+    run = tmp_path / "r"
+    eamarl.train(Reach, {"algo.warmup": 100, "algo.batch_size": 32}, run_dir=run, max_steps=10,
+                 episodes=20, progress=False)
+    out = subprocess.run([BIN, "eval", "--run", str(run)], capture_output=True, text=True)
+    assert out.returncode == 2
+    assert out.stderr.strip().count("\n") == 0, out.stderr
+    assert "env.scenario" in out.stderr and "python -m eamarl" in out.stderr
+    # ... and python -m eamarl does it, from the recorded import path
+    sys_path = os.pathsep.join([os.path.dirname(__file__), os.environ.get("PYTHONPATH", "")])
+    env = {**os.environ, "PYTHONPATH": sys_path}
+    out = subprocess.run([sys.executable, "-m", "eamarl", "eval", str(run), "--episodes", "3",
+                          "--json"], capture_output=True, text=True, env=env)
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout)["episodes"] == 3
+    out = subprocess.run([sys.executable, "-m", "eamarl", "train", "--resume", str(run),
+                          "--episodes", "30"], capture_output=True, text=True, env=env)
+    assert out.returncode == 0, out.stderr
+    assert json.loads((run / "summary.json").read_text())["episodes"] == 30
+
+
+def test_ctrl_c_stops_with_a_checkpoint_and_resumes(tmp_path):
+    """A Ctrl-C (SIGINT) during eamarl.train stops at the next episode boundary, writes a
+    checkpoint, raises KeyboardInterrupt; resuming continues from there."""
+    import signal
+    import time
+    run = tmp_path / "int"
+    script = (
+        "import signal, sys, eamarl, test_train\n"
+        "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
+        "try:\n"
+        f"    eamarl.train(test_train.Reach, {{'algo.warmup': 100, 'algo.batch_size': 32}},\n"
+        f"                 run_dir={str(run)!r}, max_steps=10, episodes=10**7, progress=False)\n"
+        "except KeyboardInterrupt as e:\n"
+        "    print(e); sys.exit(130)\n")
+    env = {**os.environ, "PYTHONPATH": os.path.dirname(__file__)}
+    child = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True,
+                             env=env)
+    deadline = time.time() + 60
+    while not (run / "metrics.csv").exists() or len(rows(run)) < 2:  # training is under way
+        assert time.time() < deadline and child.poll() is None
+        time.sleep(0.2)
+    child.send_signal(signal.SIGINT)
+    out, _ = child.communicate(timeout=60)
+    assert child.returncode == 130, out
+    assert "python -m eamarl train --resume" in out
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["status"] == "interrupted"
+    stopped = summary["episodes"]
+    s = eamarl.train(run_dir=run, resume=True, episodes=stopped + 20, progress=False)
+    assert s["status"] == "finished" and s["episodes"] == stopped + 20
