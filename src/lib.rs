@@ -45,6 +45,10 @@ pub enum Error {
     /// Training was stopped by SIGINT/SIGTERM after writing a checkpoint.
     #[error("{0}")]
     Interrupted(String),
+    /// A command handed to the Python package (a run on a Python env) exited with this code,
+    /// having said why itself.
+    #[error("python -m eamarl exited with code {0}")]
+    Exited(i32),
 }
 
 impl Error {
@@ -56,6 +60,7 @@ impl Error {
             Error::Io { .. } | Error::Failed(_) | Error::Env(_) => 1,
             Error::Diverged(_) => 3,
             Error::Interrupted(_) => 130,
+            Error::Exited(code) => *code,
             _ => 2,
         }
     }

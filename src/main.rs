@@ -32,7 +32,9 @@ fn main() -> ExitCode {
     match eamarl::commands::run(cli.command) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e}");
+            if !matches!(e, eamarl::Error::Exited(_)) {
+                eprintln!("error: {e}");
+            }
             ExitCode::from(e.exit_code() as u8)
         }
     }

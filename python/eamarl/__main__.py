@@ -1,8 +1,10 @@
 """`python -m eamarl`: what the `eamarl` CLI cannot do for a run trained on a Python env
 (`eamarl.train`): evaluate it and resume it, the env made from the run's recorded import path.
 
-    python -m eamarl eval RUN [--episodes 100] [--seed 0] [--sampled] [--checkpoint latest] [--json]
-    python -m eamarl train --resume RUN [--episodes N]
+    python -m eamarl eval RUN [--episodes 100] [--seed 0] [--greedy] [--checkpoint latest] [--json]
+    python -m eamarl train --resume RUN [--episodes N] [--device D] [--threads T] [--quiet]
+
+`eamarl eval --run RUN` and `eamarl train --resume RUN` hand such a run to this module.
 """
 
 from __future__ import annotations
@@ -31,21 +33,24 @@ def main(argv=None) -> int:
     e.add_argument("--checkpoint", default="latest", help="latest, best or a checkpoint folder")
     e.add_argument("--episodes", type=int, default=100)
     e.add_argument("--seed", type=int, default=0)
-    e.add_argument("--sampled", action="store_true", help="act with exploration noise")
+    e.add_argument("--greedy", action="store_true",
+                   help="act without exploration noise (default: sampled actions, as eamarl eval)")
     e.add_argument("--json", action="store_true")
     t = sub.add_parser("train", help="continue a run (as `eamarl train --resume`)")
     t.add_argument("--resume", required=True, metavar="RUN")
     t.add_argument("--episodes", type=int, help="train until this many episodes")
+    t.add_argument("--device", help="train on this device instead of the run's")
+    t.add_argument("--threads", type=int, help="compute threads")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     a = p.parse_args(argv)
     try:
         if a.command == "eval":
             r = eamarl.evaluate(a.run, checkpoint=a.checkpoint, episodes=a.episodes, seed=a.seed,
-                                greedy=not a.sampled)
+                                greedy=a.greedy)
             print(json.dumps(r, indent=2) if a.json else _table(r))
         else:
             s = eamarl.train(run_dir=a.resume, resume=True, episodes=a.episodes,
-                             progress=not a.quiet)
+                             device=a.device, threads=a.threads, progress=not a.quiet)
             print(f"{a.resume}: {s['status']} at episode {s['episodes']}")
     except KeyboardInterrupt as err:
         print(f"error: {err}", file=sys.stderr)

@@ -202,25 +202,33 @@ def test_ea_needs_declared_groups(tmp_path):
                      episodes=5, progress=False)
 
 
-def test_cli_says_a_python_run_is_evaluated_from_python(tmp_path):
+def test_cli_hands_a_python_run_to_the_python_package(tmp_path):
+    """`eamarl eval` / `eamarl train --resume` on a Python-env run run `python -m eamarl`, which
+    makes the env from the recorded import path; without the package they say so in one line."""
     run = tmp_path / "r"
     eamarl.train(Reach, {"algo.warmup": 100, "algo.batch_size": 32}, run_dir=run, max_steps=10,
                  episodes=20, progress=False)
-    out = subprocess.run([BIN, "eval", "--run", str(run)], capture_output=True, text=True)
-    assert out.returncode == 2
-    assert out.stderr.strip().count("\n") == 0, out.stderr
-    assert "env.scenario" in out.stderr and "python -m eamarl" in out.stderr
-    # ... and python -m eamarl does it, from the recorded import path
-    sys_path = os.pathsep.join([os.path.dirname(__file__), os.environ.get("PYTHONPATH", "")])
-    env = {**os.environ, "PYTHONPATH": sys_path}
-    out = subprocess.run([sys.executable, "-m", "eamarl", "eval", str(run), "--episodes", "3",
-                          "--json"], capture_output=True, text=True, env=env)
-    assert out.returncode == 0, out.stderr
-    assert json.loads(out.stdout)["episodes"] == 3
-    out = subprocess.run([sys.executable, "-m", "eamarl", "train", "--resume", str(run),
-                          "--episodes", "30"], capture_output=True, text=True, env=env)
+    env = {**os.environ, "PYTHONPATH": os.path.dirname(__file__), "EAMARL_PYTHON": sys.executable}
+    cli = subprocess.run([BIN, "eval", "--run", str(run), "--episodes", "3", "--seed", "2",
+                          "--greedy", "--json"], capture_output=True, text=True, env=env)
+    assert cli.returncode == 0, cli.stderr
+    report = json.loads(cli.stdout)
+    assert report["episodes"] == 3 and report["greedy"]
+    assert report == eamarl.evaluate(run, episodes=3, seed=2, greedy=True)
+    out = subprocess.run([BIN, "train", "--resume", str(run), "--episodes", "30", "--quiet"],
+                         capture_output=True, text=True, env=env)
     assert out.returncode == 0, out.stderr
     assert json.loads((run / "summary.json").read_text())["episodes"] == 30
+    # an interpreter without the package: one line, non-zero
+    bare = {**env, "EAMARL_PYTHON": "/nonexistent/python3"}
+    out = subprocess.run([BIN, "eval", "--run", str(run)], capture_output=True, text=True, env=bare)
+    assert out.returncode == 2 and out.stderr.strip().count("\n") == 0, out.stderr
+    assert "pip install ./python" in out.stderr
+    # the env's module not importable: python -m eamarl says which import failed
+    out = subprocess.run([BIN, "eval", "--run", str(run)], capture_output=True, text=True,
+                         env={**env, "PYTHONPATH": ""}, cwd=tmp_path)
+    assert out.returncode == 2, out.stderr
+    assert "cannot import" in out.stderr and "env_fn=" in out.stderr
 
 
 def test_ctrl_c_stops_with_a_checkpoint_and_resumes(tmp_path):

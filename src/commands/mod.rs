@@ -29,6 +29,54 @@ pub fn run(command: Command) -> Result<(), Error> {
     }
 }
 
+/// Whether `dir` holds a run on a Python env (`scenario = "python"`): the CLI cannot make its
+/// env, the Python package can.
+fn python_env_run(dir: &Path) -> bool {
+    crate::config::RunConfig::load(&dir.join("config.toml"))
+        .is_ok_and(|c| c.env.scenario == crate::config::ScenarioKind::Python)
+}
+
+/// Hand a command on a Python-env run to the Python package: `python -m eamarl ARGS` with the
+/// interpreter `EAMARL_PYTHON` names (default `python3`), its output and exit code passed on.
+/// While it runs this process ignores Ctrl-C, which the child handles (a checkpoint first).
+fn delegate_to_python(args: &[String]) -> Result<(), Error> {
+    let python = std::env::var("EAMARL_PYTHON").unwrap_or_else(|_| "python3".into());
+    let missing = |why: String| {
+        Error::Usage(format!(
+            "{python}: {why}; a run on a Python env is evaluated and resumed by the eamarl Python \
+             package (pip install ./python) in the Python EAMARL_PYTHON names"
+        ))
+    };
+    let probe = std::process::Command::new(&python)
+        .args([
+            "-c",
+            "import importlib.util, sys; sys.exit(importlib.util.find_spec('eamarl') is None)",
+        ])
+        .status()
+        .map_err(|e| missing(format!("cannot start it ({e})")))?;
+    if !probe.success() {
+        return Err(missing("has no eamarl package".into()));
+    }
+    let mut child = std::process::Command::new(&python)
+        .args(["-m", "eamarl"])
+        .args(args)
+        .spawn()
+        .map_err(|e| missing(format!("cannot start it ({e})")))?;
+    // SAFETY: sets one signal's disposition; the child already has its own.
+    let before = unsafe { libc::signal(libc::SIGINT, libc::SIG_IGN) };
+    let status = child.wait();
+    // SAFETY: restores what was there.
+    unsafe {
+        libc::signal(libc::SIGINT, before);
+    }
+    let status = status.map_err(|e| Error::Usage(format!("{python}: {e}")))?;
+    match status.code() {
+        Some(0) => Ok(()),
+        Some(code) => Err(Error::Exited(code)),
+        None => Err(Error::Exited(1)),
+    }
+}
+
 /// Print `report` as pretty JSON (`--json`) or as its `table`.
 fn print_report(json: bool, report: &impl serde::Serialize, table: impl FnOnce() -> String) {
     if json {

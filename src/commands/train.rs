@@ -19,6 +19,24 @@ pub fn run(a: TrainArgs) -> Result<(), Error> {
                 dir.display()
             )));
         }
+        Some(dir) if super::python_env_run(dir) => {
+            let mut args = vec![
+                "train".to_string(),
+                "--resume".into(),
+                dir.display().to_string(),
+            ];
+            if let Some(n) = a.episodes {
+                args.extend(["--episodes".to_string(), n.to_string()]);
+            }
+            if let Some(d) = a.device {
+                args.extend(["--device".to_string(), d.to_string()]);
+            }
+            if let Some(t) = a.threads {
+                args.extend(["--threads".to_string(), t.to_string()]);
+            }
+            args.extend(a.quiet.then(|| "--quiet".to_string()));
+            return super::delegate_to_python(&args);
+        }
         Some(dir) => (
             Source::Run(dir),
             dir.parent().map(|p| p.to_path_buf()).unwrap_or_default(),
