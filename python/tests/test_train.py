@@ -261,3 +261,26 @@ def test_ctrl_c_stops_with_a_checkpoint_and_resumes(tmp_path):
     stopped = summary["episodes"]
     s = eamarl.train(run_dir=run, resume=True, episodes=stopped + 20, progress=False)
     assert s["status"] == "finished" and s["episodes"] == stopped + 20
+
+
+def test_teams_get_their_own_learners(tmp_path):
+    """teams= partitions the agents; [teams.<team>] settings apply to that team's agents (here
+    MATD3 for one, MADDPG for the other), and each team's return is a metric."""
+    run = tmp_path / "teams"
+    s = eamarl.train(Reach, {"algo.warmup": 100, "algo.batch_size": 32, "train.log_every": 10,
+                             "teams.right.kind": "matd3", "teams.right.lr": 0.005},
+                     run_dir=run, teams={"left": ["a0"], "right": ["a1"]}, max_steps=10,
+                     episodes=60, progress=False)
+    names = [m["name"] for m in s["final_metrics"]]
+    assert names == ["reward", "left_reward", "right_reward", "length"]
+    header = rows(run)[0].keys()
+    assert "critic2_loss" in header and "critic_loss" in header
+    final = {m["name"]: m["mean"] for m in s["final_metrics"]}
+    assert abs(final["reward"] - final["left_reward"] - final["right_reward"]) < 1e-9
+    with pytest.raises(ValueError, match='teams: agent "a1" is in no team'):
+        eamarl.train(Reach, run_dir=tmp_path / "bad", teams={"left": ["a0"]}, max_steps=10,
+                     episodes=5, progress=False)
+    with pytest.raises(ValueError, match="teams.middle: .*has the teams left, right"):
+        eamarl.train(Reach, {"teams.middle.lr": 0.1}, run_dir=tmp_path / "bad2",
+                     teams={"left": ["a0"], "right": ["a1"]}, max_steps=10, episodes=5,
+                     progress=False)

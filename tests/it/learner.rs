@@ -722,3 +722,58 @@ fn parallel_agents_give_the_one_thread_run_bit_for_bit() {
         assert!(one == two, "{what} on {device}");
     }
 }
+
+/// A bounded (Box) head: tanh of the actor's outputs, greedy exactly that, explored with
+/// Gaussian noise of σ = `action_noise` clipped to [−1, 1]; MADDPG and MATD3 updates on it run
+/// and stay finite (the Python package's Box actions).
+#[test]
+fn tanh_heads_act_in_bounds_and_train() {
+    for kind in ["maddpg", "matd3"] {
+        let cfg = tiny(&format!("kind = \"{kind}\"\naction_noise = 0.5"));
+        let t = warm_trainer(&cfg);
+        let mut layout = t.algo.layout.clone();
+        layout.act_heads = vec![ActionHead::Tanh; layout.n_agents()];
+        let mut algo = Learners::new(
+            &cfg.algo,
+            &resolved(&cfg).learners,
+            layout.clone(),
+            &cfg.device.device(),
+            &mut Pcg64::from_seed_u64(3),
+        );
+        let obs = t.env.observations().to_vec();
+        let n = layout.total_act;
+        let (mut greedy, mut again, mut noisy) =
+            (vec![0.0f32; n], vec![0.0f32; n], vec![0.0f32; n]);
+        algo.act(&obs, true, &mut Pcg64::from_seed_u64(1), &mut greedy);
+        algo.act(&obs, true, &mut Pcg64::from_seed_u64(2), &mut again);
+        assert_eq!(greedy, again, "greedy actions draw no noise");
+        let mut spread = 0.0f64;
+        let draws = 200;
+        let mut rng = Pcg64::from_seed_u64(4);
+        for _ in 0..draws {
+            algo.act(&obs, false, &mut rng, &mut noisy);
+            assert!(noisy.iter().all(|a| (-1.0..=1.0).contains(a)), "{noisy:?}");
+            spread += noisy
+                .iter()
+                .zip(&greedy)
+                .map(|(a, g)| ((a - g) as f64).powi(2))
+                .sum::<f64>();
+        }
+        // the greedy action is tanh of the logits (inside the bounds, not a soft vector)
+        assert!(greedy.iter().all(|a| a.abs() < 1.0));
+        // clipped noise of σ = 0.5: RMS deviation a little under 0.5
+        let rms = (spread / (draws * n) as f64).sqrt();
+        assert!(rms > 0.3 && rms < 0.5, "rms {rms}");
+        let mut idx = Vec::new();
+        t.buffer
+            .sample_indices(32, &mut Pcg64::from_seed_u64(6), &mut idx);
+        let mut mb = Minibatch::default();
+        for agent in 0..layout.n_agents() {
+            t.buffer.gather(agent, &idx, None, &mut mb);
+            let s = algo
+                .update(agent, &mb, false, &mut Pcg64::from_seed_u64(7))
+                .unwrap();
+            assert!(s.losses.iter().all(|l| l.1.is_finite()), "{kind}: {s:?}");
+        }
+    }
+}
