@@ -1,9 +1,10 @@
 //! `eamarl._eamarl`: eamarl for Python. [`Worlds`]: `num_envs` copies of one scenario stepped
 //! together, numpy arrays in and out; the PettingZoo environments (`eamarl.mpe.*`,
 //! `eamarl.uav_mbs`) are one `Worlds` of one env, `eamarl.mpe.VecEnv` is many. [`Policy`]: a
-//! trained run's actors (`eamarl.Policy`). The physics, the scenarios, their seeding and the
-//! networks are the eamarl library's (the worlds mpe2 1.1.1's bit for bit); this file only moves
-//! numbers across.
+//! trained run's actors (`eamarl.Policy`). [`pyenv`]: the other direction, eamarl's trainer on
+//! any PettingZoo ParallelEnv (`eamarl.train`, `eamarl.evaluate`). The physics, the scenarios,
+//! their seeding, the trainer and the networks are the eamarl library's (the worlds mpe2
+//! 1.1.1's bit for bit); this crate only moves numbers across.
 
 mod pyenv;
 

@@ -60,6 +60,15 @@ impl ActSpace {
         }
     }
 
+    /// The actor's columns for this space.
+    fn dim(&self) -> usize {
+        match self {
+            ActSpace::Discrete { n, .. } => *n,
+            ActSpace::MultiDiscrete { nvec, .. } => nvec.iter().sum(),
+            ActSpace::Box { low, .. } => low.len(),
+        }
+    }
+
     /// The env's action from the actor's columns `a` (soft vectors or tanh values).
     fn to_env<'py>(&self, py: Python<'py>, a: &[f32]) -> PyResult<Bound<'py, PyAny>> {
         let argmax = |x: &[f32]| {
@@ -346,16 +355,7 @@ impl PyEnv {
             );
         }
         metrics.push(("length", Agg::Sum));
-        let act_dims: Vec<usize> = spaces
-            .iter()
-            .map(|s| match s.head() {
-                ActionHead::Soft(segs) => segs.iter().sum(),
-                ActionHead::Tanh => match s {
-                    ActSpace::Box { low, .. } => low.len(),
-                    _ => unreachable!("only Box spaces have a tanh head"),
-                },
-            })
-            .collect();
+        let act_dims: Vec<usize> = spaces.iter().map(ActSpace::dim).collect();
         let spec = EnvSpec {
             scenario: "python".into(),
             obs_offsets: offsets(&obs_dims),
@@ -408,9 +408,9 @@ impl PyEnv {
         let f64_ = np.getattr("float64")?;
         for i in 0..self.spec.n_agents() {
             let name = &self.spec.agent_names[i];
-            let v = d
-                .get_item(name)?
-                .expect("agent_dict checked every agent is there");
+            let v = d.get_item(name)?.ok_or_else(|| {
+                PyValueError::new_err(format!("{}: {from}: no observation of {name}", self.at()))
+            })?;
             let a = np
                 .call_method1("asarray", (v, &f64_))?
                 .call_method0("ravel")?;
@@ -513,7 +513,15 @@ impl PyEnv {
         let rew = self.agent_dict(&rew, "step", "rewards")?;
         for i in 0..self.spec.n_agents() {
             let name = &self.spec.agent_names[i];
-            let r: f64 = rew.get_item(name)?.expect("checked").extract()?;
+            let r: f64 = match rew.get_item(name)? {
+                Some(r) => r.extract()?,
+                None => {
+                    return Err(PyValueError::new_err(format!(
+                        "{}: step: no reward for {name}",
+                        self.at()
+                    )));
+                }
+            };
             if !r.is_finite() {
                 return Err(PyValueError::new_err(format!(
                     "{}: step gave agent {name} the reward {r}: eamarl needs finite rewards",
