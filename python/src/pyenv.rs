@@ -235,6 +235,31 @@ fn act_space(
     ))
 }
 
+/// The agents `list` names, as indices into `names`, each marked in `taken`: an unknown name,
+/// or an agent already taken (twice in this list, or in an earlier list of `what`), is an error.
+fn claim(
+    what: &str,
+    list: &[String],
+    names: &[String],
+    taken: &mut [bool],
+) -> PyResult<Vec<usize>> {
+    let mut out = Vec::with_capacity(list.len());
+    for a in list {
+        let i = names.iter().position(|n| n == a).ok_or_else(|| {
+            PyValueError::new_err(format!(
+                "{what}: no agent {a:?} (the env's agents are {names:?})"
+            ))
+        })?;
+        if std::mem::replace(&mut taken[i], true) {
+            return Err(PyValueError::new_err(format!(
+                "{what}: agent {a:?} is named twice (an agent belongs to one of them)"
+            )));
+        }
+        out.push(i);
+    }
+    Ok(out)
+}
+
 impl PyEnv {
     /// `factory(**kwargs)`, checked against the contract, its spec built from `cfg` (groups and
     /// teams by agent name) and `max_steps`, reset with `seed`.
@@ -275,28 +300,12 @@ impl PyEnv {
             obs_spaces.push(os);
             act_spaces.push(as_);
         }
-        let index = |what: &str, a: &str| -> PyResult<usize> {
-            names.iter().position(|n| n == a).ok_or_else(|| {
-                PyValueError::new_err(format!(
-                    "{what}: no agent {a:?} (the env's agents are {names:?})"
-                ))
-            })
-        };
         // groups: named, disjoint, each of one observation and one action space
         let mut grouped = vec![false; names.len()];
         let mut groups = Vec::new();
         for g in &cfg.groups {
-            let idx = g
-                .iter()
-                .map(|a| index("groups", a))
-                .collect::<PyResult<Vec<usize>>>()?;
+            let idx = claim("groups", g, &names, &mut grouped)?;
             for &i in &idx {
-                if std::mem::replace(&mut grouped[i], true) {
-                    return Err(PyValueError::new_err(format!(
-                        "groups: agent {:?} is in two groups (or twice in one)",
-                        names[i]
-                    )));
-                }
                 let j = idx[0];
                 for (what, s) in [("observation", &obs_spaces), ("action", &act_spaces)] {
                     if !s[i].eq(&s[j])? {
@@ -318,19 +327,7 @@ impl PyEnv {
             let mut teamed = vec![false; names.len()];
             let mut out = Vec::new();
             for (t, members) in &cfg.teams {
-                let idx = members
-                    .iter()
-                    .map(|a| index(&format!("teams.{t}"), a))
-                    .collect::<PyResult<Vec<usize>>>()?;
-                for &i in &idx {
-                    if std::mem::replace(&mut teamed[i], true) {
-                        return Err(PyValueError::new_err(format!(
-                            "teams: agent {:?} is in two teams (or twice in one)",
-                            names[i]
-                        )));
-                    }
-                }
-                out.push((t.clone(), idx));
+                out.push((t.clone(), claim("teams", members, &names, &mut teamed)?));
             }
             if let Some(i) = teamed.iter().position(|t| !t) {
                 return Err(PyValueError::new_err(format!(

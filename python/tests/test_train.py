@@ -197,6 +197,9 @@ def test_ea_needs_declared_groups(tmp_path):
     with pytest.raises(ValueError, match='groups: no agent "b7"'):
         eamarl.train(Reach, {"algo.ea.times": 3}, run_dir=tmp_path / "r", max_steps=10,
                      groups=[["a0", "b7"]], episodes=5, progress=False)
+    with pytest.raises(ValueError, match='groups: agent "a0" is named twice'):
+        eamarl.train(Reach, {"algo.ea.times": 3}, run_dir=tmp_path / "r", max_steps=10,
+                     groups=[["a0", "a1"], ["a0"]], episodes=5, progress=False)
     with pytest.raises(ValueError, match="algo.lr: -1 must be a positive number"):
         eamarl.train(Reach, {"algo.lr": -1.0}, run_dir=tmp_path / "r", max_steps=10,
                      episodes=5, progress=False)
