@@ -523,13 +523,7 @@ impl Policy {
             .as_ref()
             .ok_or_else(|| err("env_actions: the run trained on one of eamarl's worlds"))?;
         let flat = flat.as_slice().map_err(err)?;
-        if flat.len() != self.spec.total_act() {
-            return Err(err(format!(
-                "env_actions: {} values, the run's agents act with {}",
-                flat.len(),
-                self.spec.total_act()
-            )));
-        }
+        sized("env_actions", flat.len(), self.spec.total_act(), "act with")?;
         pyenv::env_actions(py, &self.spec, spaces, flat)
     }
 
@@ -567,13 +561,7 @@ impl Policy {
         greedy: bool,
     ) -> PyResult<Bound<'py, PyArray1<f32>>> {
         let obs = observations.as_slice().map_err(err)?;
-        if obs.len() != self.spec.total_obs() {
-            return Err(err(format!(
-                "observations: {} values, the run's agents observe {}",
-                obs.len(),
-                self.spec.total_obs()
-            )));
-        }
+        sized("observations", obs.len(), self.spec.total_obs(), "observe")?;
         if let Some(x) = obs.iter().find(|x| !x.is_finite()) {
             return Err(err(format!("observations: {x} is not a finite number")));
         }
@@ -581,6 +569,14 @@ impl Policy {
         self.learners.act(obs, greedy, &mut self.rng, &mut out);
         Ok(Array1::from_vec(out).into_pyarray(py))
     }
+}
+
+/// `Err` naming `what` unless it has the `want` values the run's agents `verb`.
+fn sized(what: &str, got: usize, want: usize, verb: &str) -> PyResult<()> {
+    if got == want {
+        return Ok(());
+    }
+    Err(err(format!("{what}: {got} values, the run's agents {verb} {want}")))
 }
 
 /// `(C library exp(x), SVML exp(x))`: the two `np.exp` a numpy may compute, for probing which
