@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import eamarl
+import eamarl.mpe
 from eamarl import Policy
 
 BIN = os.environ.get("EAMARL_BIN") or "eamarl"  # python/test.sh sets it
