@@ -287,3 +287,21 @@ def test_teams_get_their_own_learners(tmp_path):
         eamarl.train(Reach, {"teams.middle.lr": 0.1}, run_dir=tmp_path / "bad2",
                      teams={"left": ["a0"], "right": ["a1"]}, max_steps=10, episodes=5,
                      progress=False)
+
+
+@pytest.mark.parametrize("settings", [
+    {"algo.kind": "ddpg"},
+    {"algo.per.enabled": True},
+    {"algo.kind": "matd3", "algo.ea.times": 2},
+    {"algo.update_order": "simultaneous", "algo.stacked": True},
+])
+def test_every_learner_trains_on_a_python_env(tmp_path, settings):
+    """DDPG, PER, EA-MATD3 and the stacked simultaneous update all run on a Box-action Python
+    env (the soft-action paths are the ones the MPE tests cover)."""
+    s = eamarl.train(Reach, {"algo.warmup": 100, "algo.batch_size": 32, "algo.train_every": 5,
+                             "train.log_every": 20, **settings},
+                     run_dir=tmp_path / "r", groups=[["a0", "a1"]], max_steps=10, episodes=60,
+                     progress=False)
+    assert s["status"] == "finished" and s["update_rounds"] > 0
+    losses = [r for r in rows(tmp_path / "r") if r["critic_loss"]]
+    assert losses and all(np.isfinite(float(r["critic_loss"])) for r in losses)
