@@ -576,7 +576,9 @@ fn sized(what: &str, got: usize, want: usize, verb: &str) -> PyResult<()> {
     if got == want {
         return Ok(());
     }
-    Err(err(format!("{what}: {got} values, the run's agents {verb} {want}")))
+    Err(err(format!(
+        "{what}: {got} values, the run's agents {verb} {want}"
+    )))
 }
 
 /// `(C library exp(x), SVML exp(x))`: the two `np.exp` a numpy may compute, for probing which

@@ -323,13 +323,14 @@ pub fn cell_state(dir: &Path, cell: &Cell) -> Result<CellState, Error> {
     if !dir.exists() {
         return Ok(CellState::New);
     }
+    // first: a run being created holds its lock before its files are there
+    if crate::run::rundir::is_busy(dir) {
+        return Ok(CellState::Busy);
+    }
     if !crate::run::rundir::is_run(dir) {
         // a folder a run left while being created has run.json but no config.toml yet:
         // train refuses only what is not eamarl's, and says so
         return Ok(CellState::New);
-    }
-    if crate::run::rundir::is_busy(dir) {
-        return Ok(CellState::Busy);
     }
     let summary: Option<Summary> = fs::read_to_string(dir.join("summary.json"))
         .ok()
@@ -586,6 +587,27 @@ pub fn sweep(grid: &Grid, opts: &SweepOptions) -> Result<SweepOutcome, Error> {
                 break;
             };
             let cell = &grid.cells[k];
+            // another process may have taken (or finished) it since the scan above
+            match cell_state(&grid.dir(cell), cell)? {
+                CellState::Busy => {
+                    say(
+                        &mp,
+                        format!(
+                            "busy     {} (another process trains it; left to it)",
+                            cell.name
+                        ),
+                    );
+                    out.busy.push(cell.name.clone());
+                    finished_eps += cell.episodes as u64;
+                    continue;
+                }
+                CellState::Done { .. } => {
+                    out.skipped.push(cell.name.clone());
+                    finished_eps += cell.episodes as u64;
+                    continue;
+                }
+                _ => {}
+            }
             let log = log_path(grid, cell);
             let log_file = fs::File::create(&log).map_err(|e| Error::Io {
                 path: log.display().to_string(),

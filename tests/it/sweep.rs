@@ -688,3 +688,42 @@ fn plot_and_render_write_nontrivial_images() {
     );
     assert!(std::fs::metadata(&ugif).unwrap().len() > 5_000);
 }
+
+/// A cell another process takes after the sweep looked (a second sweep on the same grid) is
+/// left to it and reported busy, not trained or counted as done.
+#[test]
+fn a_cell_taken_after_the_scan_is_left_busy() {
+    let t = TempDir::new("sweep-busy");
+    let runs = t.path().join("runs");
+    let f = experiment(t.path(), &runs, "seeds = 2\nepisodes = 150\n");
+    let child = Command::new(env!("CARGO_BIN_EXE_eamarl"))
+        .args(["sweep", f.to_str().unwrap(), "--jobs", "1"])
+        .current_dir(root())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // while the first cell trains, "another process" takes the second: its folder and lock
+    wait_for("the first cell", || {
+        runs.join("smoke-s1").join("metrics.csv").exists()
+    });
+    let second = runs.join("smoke-s2");
+    std::fs::create_dir_all(&second).unwrap();
+    let lock = std::fs::File::create(second.join(".lock")).unwrap();
+    lock.lock().unwrap();
+    let o = child.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(err.contains("busy     smoke-s2"), "{err}");
+    assert!(!err.contains("done     smoke-s2"), "{err}");
+    let out = String::from_utf8_lossy(&o.stdout).to_string();
+    assert!(
+        out.contains("1 trained, 0 already finished, 0 failed, 0 interrupted, 1 left to"),
+        "{out}"
+    );
+    assert!(
+        !second.join("metrics.csv").exists(),
+        "the sweep trained a busy cell"
+    );
+    drop(lock);
+}
