@@ -554,13 +554,7 @@ pub fn sweep(grid: &Grid, opts: &SweepOptions) -> Result<SweepOutcome, Error> {
                 done_eps += cell.episodes as u64;
             }
             CellState::Busy => {
-                say(
-                    &mp,
-                    format!(
-                        "busy     {} (another process trains it; left to it)",
-                        cell.name
-                    ),
-                );
+                say(&mp, busy_line(&cell.name));
                 out.busy.push(cell.name.clone());
                 done_eps += cell.episodes as u64;
             }
@@ -590,13 +584,7 @@ pub fn sweep(grid: &Grid, opts: &SweepOptions) -> Result<SweepOutcome, Error> {
             // another process may have taken (or finished) it since the scan above
             match cell_state(&grid.dir(cell), cell)? {
                 CellState::Busy => {
-                    say(
-                        &mp,
-                        format!(
-                            "busy     {} (another process trains it; left to it)",
-                            cell.name
-                        ),
-                    );
+                    say(&mp, busy_line(&cell.name));
                     out.busy.push(cell.name.clone());
                     finished_eps += cell.episodes as u64;
                     continue;
@@ -722,6 +710,11 @@ pub fn sweep(grid: &Grid, opts: &SweepOptions) -> Result<SweepOutcome, Error> {
             .extend(pending.iter().map(|(k, _)| grid.cells[*k].name.clone()));
     }
     Ok(out)
+}
+
+/// The sweep's line for a cell another process is training.
+fn busy_line(name: &str) -> String {
+    format!("busy     {name} (another process trains it; left to it)")
 }
 
 /// Resource requests of an emitted Slurm array.
