@@ -305,3 +305,22 @@ def test_every_learner_trains_on_a_python_env(tmp_path, settings):
     assert s["status"] == "finished" and s["update_rounds"] > 0
     losses = [r for r in rows(tmp_path / "r") if r["critic_loss"]]
     assert losses and all(np.isfinite(float(r["critic_loss"])) for r in losses)
+
+
+def test_mpe2_with_box_actions_and_recorded_kwargs(tmp_path):
+    """mpe2's spread with continuous_actions=True (Box(0, 1, (5,)) per agent) trains through
+    the tanh head; its kwargs are recorded and used again on resume."""
+    run = tmp_path / "cont"
+    s = eamarl.train(simple_spread_v3.parallel_env, {**FAST, "algo.warmup": 500},
+                     env_kwargs={"continuous_actions": True, "N": 2}, run_dir=run,
+                     groups=[["agent_0", "agent_1"]], episodes=40, progress=False)
+    assert s["status"] == "finished" and s["update_rounds"] > 0
+    text = (run / "config.toml").read_text()
+    assert "continuous_actions = true" in text and "N = 2" in text
+    s = eamarl.train(run_dir=run, resume=True, episodes=60, progress=False)
+    assert s["episodes"] == 60
+    policy = eamarl.Policy.load(run)
+    env = simple_spread_v3.parallel_env(continuous_actions=True, N=2)
+    obs, _ = env.reset(seed=0)
+    act = policy.act(obs, greedy=False)
+    assert all(env.action_space(a).contains(act[a]) for a in env.agents)
