@@ -73,7 +73,10 @@ impl Resolved {
 /// What makes a run's environment, reset with a seed: the built-in scenarios' own
 /// ([`EnvMaker::builtin`]), or the Python package's for a Python env.
 #[derive(Clone)]
-pub struct EnvMaker(pub Arc<dyn Fn(u64) -> Result<Box<dyn Environment>, EnvError> + Send + Sync>);
+pub struct EnvMaker(pub Arc<MakeEnv>);
+
+/// The function behind an [`EnvMaker`]: a seed in, a reset environment out.
+pub type MakeEnv = dyn Fn(u64) -> Result<Box<dyn Environment>, EnvError> + Send + Sync;
 
 impl EnvMaker {
     /// The built-in scenario of `env`.

@@ -694,10 +694,10 @@ fn python_maker(
 
 /// A Python exception for `e`: the env's own exception where the env failed, else by kind.
 pub fn to_py(e: Error, failure: &Failure) -> PyErr {
-    if matches!(e, Error::Env(_)) {
-        if let Some(original) = failure.lock().unwrap_or_else(|p| p.into_inner()).take() {
-            return original;
-        }
+    if matches!(e, Error::Env(_))
+        && let Some(original) = failure.lock().unwrap_or_else(|p| p.into_inner()).take()
+    {
+        return original;
     }
     let msg = e.to_string();
     match e {
