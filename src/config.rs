@@ -328,27 +328,7 @@ impl RunConfig {
             return Self::load(path);
         }
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
-            file: file.clone(),
-            key: "(file)".into(),
-            message: format!("cannot read: {e}"),
-        })?;
-        let mut table: toml::Table = toml::from_str(&text).map_err(|e| ConfigError {
-            file: file.clone(),
-            key: "(file)".into(),
-            message: e.message().replace('\n', " "),
-        })?;
-        let mut source = file.clone();
-        for (key, value) in overrides {
-            set_dotted(&mut table, key, value.clone()).map_err(|message| ConfigError {
-                file: file.clone(),
-                key: key.clone(),
-                message,
-            })?;
-            source += &format!(" with {key} = {value}");
-        }
-        let text = toml::to_string(&table).expect("a TOML table always serialises");
-        Self::parse(&text, &source)
+        Self::with_overrides(read_table(path)?, &file, overrides)
     }
 
     /// A new run's configuration on a Python env (what `eamarl.train` trains): the config file
@@ -362,25 +342,34 @@ impl RunConfig {
         overrides: &[(String, toml::Value)],
     ) -> Result<Self, ConfigError> {
         let file = base.map_or_else(|| source.to_string(), |p| p.display().to_string());
-        let bad = |key: &str, message: String| ConfigError {
-            file: file.clone(),
-            key: key.to_string(),
-            message,
-        };
-        let mut table: toml::Table = match base {
-            Some(path) => {
-                let text = std::fs::read_to_string(path)
-                    .map_err(|e| bad("(file)", format!("cannot read: {e}")))?;
-                toml::from_str(&text).map_err(|e| bad("(file)", e.message().replace('\n', " ")))?
-            }
+        let mut table = match base {
+            Some(path) => read_table(path)?,
             None => toml::Table::new(),
         };
         table.insert("name".into(), toml::Value::String(name.to_string()));
-        let env = toml::Value::try_from(env).map_err(|e| bad("env", e.to_string()))?;
+        let env = toml::Value::try_from(env).map_err(|e| ConfigError {
+            file: file.clone(),
+            key: "env".into(),
+            message: e.to_string(),
+        })?;
         table.insert("env".into(), env);
-        let mut source = file.clone();
+        Self::with_overrides(table, &file, overrides)
+    }
+
+    /// `table` (read from `file`) with `overrides` (dotted key, TOML value) applied, parsed;
+    /// errors name `file`, with the overrides, and the key.
+    fn with_overrides(
+        mut table: toml::Table,
+        file: &str,
+        overrides: &[(String, toml::Value)],
+    ) -> Result<Self, ConfigError> {
+        let mut source = file.to_string();
         for (key, value) in overrides {
-            set_dotted(&mut table, key, value.clone()).map_err(|m| bad(key, m))?;
+            set_dotted(&mut table, key, value.clone()).map_err(|message| ConfigError {
+                file: file.to_string(),
+                key: key.clone(),
+                message,
+            })?;
             source += &format!(" with {key} = {value}");
         }
         let text = toml::to_string(&table).expect("a TOML table always serialises");
@@ -766,6 +755,17 @@ fn memory_bytes() -> u64 {
                 .and_then(|kb| kb.parse::<u64>().ok())
         })
         .map_or(1 << 40, |kb| kb * 1024)
+}
+
+/// The TOML table of the file `path`; errors name it (key `(file)`).
+fn read_table(path: &Path) -> Result<toml::Table, ConfigError> {
+    let bad = |message: String| ConfigError {
+        file: path.display().to_string(),
+        key: "(file)".into(),
+        message,
+    };
+    let text = std::fs::read_to_string(path).map_err(|e| bad(format!("cannot read: {e}")))?;
+    toml::from_str(&text).map_err(|e| bad(e.message().replace('\n', " ")))
 }
 
 /// Set `key` (dotted: `algo.ea.times`) in `table`, creating the tables on its way.

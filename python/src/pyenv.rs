@@ -28,12 +28,27 @@ use eamarl::config::{
     resolve_with,
 };
 use eamarl::env::scenario::Agg;
-use eamarl::env::{ActionHead, EnvError, EnvSpec, Environment, StepOutput};
+use eamarl::env::{ActionHead, EnvError, EnvSpec, Environment, StepOutput, offsets};
 use eamarl::rng::Pcg64;
 
 /// The Python exception that stopped a run (the env's own, or the contract break eamarl found),
 /// kept for the caller to raise once training has returned.
 pub type Failure = Arc<Mutex<Option<PyErr>>>;
+
+/// Keep `e` in `failure` unless an earlier exception is there (the first one stopped the run),
+/// and give the trainer its one line `msg`.
+fn keep(failure: &Failure, e: PyErr, msg: String) -> EnvError {
+    let mut slot = failure.lock().unwrap_or_else(|p| p.into_inner());
+    if slot.is_none() {
+        *slot = Some(e);
+    }
+    EnvError(msg)
+}
+
+/// The exception `failure` kept, taken out.
+fn kept(failure: &Failure) -> Option<PyErr> {
+    failure.lock().unwrap_or_else(|p| p.into_inner()).take()
+}
 
 /// One agent's action space, as the env takes it.
 #[derive(Clone, Debug)]
@@ -544,11 +559,7 @@ impl PyEnv {
             true => e.value(py).to_string(),
             false => format!("{}: the env raised {}", self.at(), e),
         };
-        let mut slot = self.failure.lock().unwrap_or_else(|p| p.into_inner());
-        if slot.is_none() {
-            *slot = Some(e);
-        }
-        EnvError(msg)
+        keep(&self.failure, e, msg)
     }
 }
 
@@ -558,17 +569,6 @@ impl Drop for PyEnv {
             let _ = self.env.bind(py).call_method0("close");
         });
     }
-}
-
-fn offsets(dims: &[usize]) -> Vec<usize> {
-    let mut at = 0;
-    dims.iter()
-        .map(|d| {
-            let o = at;
-            at += d;
-            o
-        })
-        .collect()
 }
 
 impl Environment for PyEnv {
@@ -682,11 +682,7 @@ fn python_maker(
                 .map(|e| Box::new(e) as Box<dyn Environment>)
                 .map_err(|e| {
                     let msg = e.value(py).to_string();
-                    let mut slot = failure.lock().unwrap_or_else(|p| p.into_inner());
-                    if slot.is_none() {
-                        *slot = Some(e);
-                    }
-                    EnvError(msg)
+                    keep(&failure, e, msg)
                 })
         })
     })))
@@ -695,7 +691,7 @@ fn python_maker(
 /// A Python exception for `e`: the env's own exception where the env failed, else by kind.
 pub fn to_py(e: Error, failure: &Failure) -> PyErr {
     if matches!(e, Error::Env(_))
-        && let Some(original) = failure.lock().unwrap_or_else(|p| p.into_inner()).take()
+        && let Some(original) = kept(failure)
     {
         return original;
     }
@@ -711,10 +707,7 @@ pub fn to_py(e: Error, failure: &Failure) -> PyErr {
 
 /// A config error, or the env's own exception when making the env failed while resolving.
 fn config_err(e: eamarl::config::ConfigError, failure: &Failure) -> PyErr {
-    match failure.lock().unwrap_or_else(|p| p.into_inner()).take() {
-        Some(original) => original,
-        None => PyValueError::new_err(e.to_string()),
-    }
+    kept(failure).unwrap_or_else(|| PyValueError::new_err(e.to_string()))
 }
 
 /// The run in `dir` resolved, with a maker for its Python env (`env_fn`, or its recorded

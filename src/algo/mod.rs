@@ -191,11 +191,11 @@ impl Learners {
                 gumbel_noise(rng, &mut self.noise);
             }
             let g = upload(self.noise.clone(), 1, ad, &self.device);
+            let a = head_action(logits, g.clone(), self.cfg.temperature, head);
             parts.push(match head {
-                ActionHead::Soft(_) => head_action(logits, g, self.cfg.temperature, head),
-                ActionHead::Tanh => head_action(logits, g.clone(), 1.0, head)
-                    .add(g)
-                    .clamp(-1.0, 1.0),
+                ActionHead::Soft(_) => a,
+                // the bounded head's noise is added to its action, not to its logits
+                ActionHead::Tanh => a.add(g).clamp(-1.0, 1.0),
             });
         }
         let all = Tensor::cat(parts, 1).into_data();

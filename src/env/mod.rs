@@ -59,7 +59,8 @@ impl EnvSpec {
     }
 }
 
-fn offsets(dims: &[usize]) -> Vec<usize> {
+/// The start of each block of sizes `dims` laid end to end (a spec's offsets).
+pub fn offsets(dims: &[usize]) -> Vec<usize> {
     dims.iter()
         .scan(0, |acc, d| {
             let o = *acc;
