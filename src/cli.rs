@@ -78,6 +78,8 @@ pub struct TrainArgs {
     /// repeatable.
     #[arg(long = "set", value_name = "KEY=VALUE", conflicts_with = "resume")]
     pub set: Vec<String>,
+    #[command(flatten)]
+    pub consent: EnvConsent,
 }
 
 /// `eamarl eval`'s flags.
@@ -94,6 +96,22 @@ pub struct EvalArgs {
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub consent: EnvConsent,
+}
+
+/// Consent to import a Python-env run's recorded env constructor (`[env.python] factory`): a run
+/// folder is data, and that import path runs whatever code it names.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct EnvConsent {
+    /// For a run on a Python env: the env constructor you expect it to record
+    /// (MODULE:FUNCTION); it must match, and is then imported.
+    #[arg(long = "env", value_name = "MODULE:FUNCTION", conflicts_with = "trust_env")]
+    pub env: Option<String>,
+    /// For a run on a Python env: import and call whatever constructor it records (only for
+    /// runs you made or whose maker you trust).
+    #[arg(long)]
+    pub trust_env: bool,
 }
 
 /// `eamarl render`'s flags.

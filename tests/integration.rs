@@ -25,6 +25,9 @@ mod cli;
 #[path = "it/runs.rs"]
 mod runs;
 
+#[path = "it/sharing.rs"]
+mod sharing;
+
 #[path = "it/fuzz.rs"]
 mod fuzz;
 

@@ -35,10 +35,12 @@ class Policy:
         self._act_at = np.cumsum([0, *inner.act_dims])
 
     @classmethod
-    def load(cls, run_dir, checkpoint: str = "latest", seed: int = 0, env_fn=None) -> "Policy":
-        """`seed` seeds the noise of non-greedy actions (as `eamarl eval --seed`); `env_fn`
-        makes a Python-env run's env where its recorded import path cannot be imported."""
-        return cls(_Policy.load(str(run_dir), checkpoint, int(seed), env_fn))
+    def load(cls, run_dir, checkpoint: str = "latest", seed: int = 0, env_fn=None,
+             trust_env: bool = False) -> "Policy":
+        """`seed` seeds the noise of non-greedy actions (as `eamarl eval --seed`). A run on a
+        Python env makes its env once to read the action spaces: with `env_fn`, or with
+        `trust_env=True` from the import path its folder records (which runs that code)."""
+        return cls(_Policy.load(str(run_dir), checkpoint, int(seed), env_fn, bool(trust_env)))
 
     def act(self, observations: dict, greedy: bool = True, discrete: bool = False) -> dict:
         missing = [a for a in self.agents if a not in observations]

@@ -88,7 +88,7 @@ def _max_steps(env_fn, kwargs: dict) -> int:
 
 def train(env_fn=None, config=None, *, run_dir, groups=None, teams=None, env_kwargs=None,
           max_steps=None, seed=None, episodes=None, device=None, threads=None, set=None,
-          resume=False, force=False, progress=True) -> dict:
+          resume=False, force=False, progress=True, trust_env=False) -> dict:
     """Train eamarl on a PettingZoo ParallelEnv made by `env_fn(**env_kwargs)`.
 
     - `config`: an eamarl TOML config file (its `[env]` is replaced by this env) or a dict of
@@ -100,8 +100,10 @@ def train(env_fn=None, config=None, *, run_dir, groups=None, teams=None, env_kwa
     - Observations must be flat `Box`es; actions `Discrete` / `MultiDiscrete` (Gumbel-softmax,
       the env gets the argmax) or bounded `Box` (tanh scaled to the bounds, clipped Gaussian
       exploration of σ = `algo.action_noise`).
-    - `run_dir`: the run folder (`runs/my-run`); `resume=True` continues it (from its config;
-      `env_fn` then only needed when the recorded import path cannot be imported).
+    - `run_dir`: the run folder (`runs/my-run`); `resume=True` continues it (from its config)
+      on the env `env_fn` makes, or with `trust_env=True` on the constructor the run folder
+      records (`[env.python] factory`): importing it runs whatever code the folder names, so
+      trust only runs you made or whose maker you trust (README, "Sharing runs").
 
     Returns the run's summary (what `summary.json` holds). A Ctrl-C stops at the next episode
     boundary with a checkpoint and raises KeyboardInterrupt; an exception of the env is raised
@@ -109,7 +111,7 @@ def train(env_fn=None, config=None, *, run_dir, groups=None, teams=None, env_kwa
     run_dir = os.fspath(run_dir)
     if resume:
         text = _eamarl.train(env_fn, None, None, [], run_dir, True, False, bool(progress),
-                             seed, episodes, device, threads)
+                             seed, episodes, device, threads, bool(trust_env))
         return json.loads(text)
     if env_fn is None or not callable(env_fn):
         raise TypeError("env_fn: give the env's constructor (e.g. mpe2.simple_spread_v3.parallel_env)")

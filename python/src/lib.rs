@@ -473,24 +473,30 @@ struct Policy {
 
 #[pymethods]
 impl Policy {
-    /// `Policy.load(run_dir, checkpoint="latest", seed=0, env_fn=None)`: the run's networks
-    /// from its checkpoint `latest`, `best` or a folder name, on the run's device; `seed` seeds
-    /// the noise of non-greedy actions as `eamarl eval --seed` does. A run on a Python env
-    /// makes its env once (`env_fn`, or its recorded import path) to read the action spaces.
+    /// `Policy.load(run_dir, checkpoint="latest", seed=0, env_fn=None, trust_env=False)`: the
+    /// run's networks from its checkpoint `latest`, `best` or a folder name, on the run's
+    /// device; `seed` seeds the noise of non-greedy actions as `eamarl eval --seed` does. A run
+    /// on a Python env makes its env once (`env_fn`, or with `trust_env` its recorded import
+    /// path) to read the action spaces.
     #[staticmethod]
-    #[pyo3(signature = (run_dir, checkpoint="latest", seed=0, env_fn=None))]
+    #[pyo3(signature = (run_dir, checkpoint="latest", seed=0, env_fn=None, trust_env=false))]
     fn load(
         py: Python<'_>,
         run_dir: &str,
         checkpoint: &str,
         seed: u64,
         env_fn: Option<Py<PyAny>>,
+        trust_env: bool,
     ) -> PyResult<Self> {
         let dir = Path::new(run_dir);
         let failure = pyenv::Failure::default();
-        let second = env_fn.as_ref().map(|f| f.clone_ref(py));
+        let env_fn = pyenv::EnvFn {
+            given: env_fn,
+            trust: trust_env,
+        };
+        let second = env_fn.again(py);
         let run = pyenv::resolve_run(py, dir, &Flags::default(), env_fn, &failure)?;
-        let spaces = pyenv::spaces_of(py, &run, second)?;
+        let spaces = pyenv::spaces_of(py, &run, dir, second)?;
         let spec = run.spec.clone();
         let t = eamarl::tools::eval::load_trained(&run, dir, checkpoint, Layout::new(&spec), seed)
             .map_err(|e| pyenv::to_py(e, &failure))?;
@@ -595,6 +601,7 @@ fn _eamarl(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(exp_variants, m)?)?;
     m.add_function(wrap_pyfunction!(pyenv::train, m)?)?;
     m.add_function(wrap_pyfunction!(pyenv::evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(pyenv::recorded_env, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

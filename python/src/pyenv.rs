@@ -649,20 +649,49 @@ fn import_factory<'py>(py: Python<'py>, path: &str) -> PyResult<Bound<'py, PyAny
     })
 }
 
+/// Where a Python env run's constructor comes from: the caller's own (`env_fn=`), or the import
+/// path the run folder recorded, which is imported only with the caller's consent
+/// (`trust_env=True`): a run folder is data, and that path and its kwargs may name any code.
+pub struct EnvFn {
+    pub given: Option<Py<PyAny>>,
+    pub trust: bool,
+}
+
+impl EnvFn {
+    /// The caller's own constructor (a new run: nothing recorded is imported).
+    pub fn given(f: Option<Py<PyAny>>) -> Self {
+        Self {
+            given: f,
+            trust: false,
+        }
+    }
+
+    /// The same source again (for a second use of it).
+    pub fn again(&self, py: Python<'_>) -> Self {
+        Self {
+            given: self.given.as_ref().map(|f| f.clone_ref(py)),
+            trust: self.trust,
+        }
+    }
+}
+
 /// A Python env run's `[env.python]` and its constructor: `env_fn` where given, else the
-/// recorded import path imported.
+/// import path `config` records, imported only when the caller trusts it (else a ValueError
+/// naming what is recorded; nothing is imported).
 fn factory_of(
     py: Python<'_>,
     env: &EnvConfig,
-    env_fn: Option<Py<PyAny>>,
+    env_fn: EnvFn,
+    config: &Path,
 ) -> PyResult<(PythonEnvConfig, Py<PyAny>)> {
     let cfg = env
         .python
         .clone()
         .ok_or_else(|| PyValueError::new_err("env.python: missing"))?;
     let factory = match env_fn {
-        Some(f) => f,
-        None => import_factory(py, &cfg.factory)?.unbind(),
+        EnvFn { given: Some(f), .. } => f,
+        EnvFn { trust: true, .. } => import_factory(py, &cfg.factory)?.unbind(),
+        EnvFn { trust: false, .. } => return Err(PyValueError::new_err(cfg.untrusted(config))),
     };
     Ok((cfg, factory))
 }
@@ -671,10 +700,11 @@ fn factory_of(
 fn python_maker(
     py: Python<'_>,
     env: &EnvConfig,
-    env_fn: Option<Py<PyAny>>,
+    env_fn: EnvFn,
+    config: &Path,
     failure: Failure,
 ) -> PyResult<EnvMaker> {
-    let (cfg, factory) = factory_of(py, env, env_fn)?;
+    let (cfg, factory) = factory_of(py, env, env_fn, config)?;
     let max_steps = env.max_steps;
     Ok(EnvMaker(Arc::new(move |seed| {
         Python::attach(|py| {
@@ -710,19 +740,25 @@ fn config_err(e: eamarl::config::ConfigError, failure: &Failure) -> PyErr {
     kept(failure).unwrap_or_else(|| PyValueError::new_err(e.to_string()))
 }
 
-/// The run in `dir` resolved, with a maker for its Python env (`env_fn`, or its recorded
-/// import path) when it has one.
+/// The run in `dir` resolved, with a maker for its Python env (`env_fn`, or with consent its
+/// recorded import path) when it has one.
 pub fn resolve_run(
     py: Python<'_>,
     dir: &Path,
     flags: &Flags,
-    env_fn: Option<Py<PyAny>>,
+    env_fn: EnvFn,
     failure: &Failure,
 ) -> PyResult<Resolved> {
     let path = dir.join("config.toml");
     let cfg = RunConfig::load(&path).map_err(|e| PyValueError::new_err(e.to_string()))?;
     let maker = match cfg.env.scenario {
-        ScenarioKind::Python => Some(python_maker(py, &cfg.env, env_fn, failure.clone())?),
+        ScenarioKind::Python => Some(python_maker(
+            py,
+            &cfg.env,
+            env_fn,
+            &path,
+            failure.clone(),
+        )?),
         _ => None,
     };
     resolve_with(Source::Run(dir), flags, maker).map_err(|e| config_err(e, failure))
@@ -749,7 +785,7 @@ fn detached<R: Send>(py: Python<'_>, stop: &AtomicBool, f: impl FnOnce() -> R + 
 /// `run_dir` continued. Returns the run's summary as JSON.
 #[pyfunction]
 #[pyo3(signature = (env_fn, env_json, config, overrides, run_dir, resume, force, progress,
-                    seed=None, episodes=None, device=None, threads=None))]
+                    seed=None, episodes=None, device=None, threads=None, trust_env=false))]
 #[allow(clippy::too_many_arguments)]
 pub fn train(
     py: Python<'_>,
@@ -765,6 +801,7 @@ pub fn train(
     episodes: Option<usize>,
     device: Option<&str>,
     threads: Option<usize>,
+    trust_env: bool,
 ) -> PyResult<String> {
     let failure: Failure = Arc::default();
     let dir = Path::new(run_dir);
@@ -788,6 +825,10 @@ pub fn train(
         threads,
     };
     let run = if resume {
+        let env_fn = EnvFn {
+            given: env_fn,
+            trust: trust_env,
+        };
         resolve_run(py, dir, &flags, env_fn, &failure)?
     } else {
         let env: EnvConfig = serde_json::from_str(env_json.unwrap_or("null"))
@@ -800,7 +841,13 @@ pub fn train(
         let cfg =
             RunConfig::for_python_env(config.map(Path::new), "eamarl.train", &name, &env, &parsed)
                 .map_err(|e| PyValueError::new_err(e.to_string()))?;
-        let maker = python_maker(py, &cfg.env, env_fn, failure.clone())?;
+        let maker = python_maker(
+            py,
+            &cfg.env,
+            EnvFn::given(env_fn),
+            Path::new("eamarl.train"),
+            failure.clone(),
+        )?;
         let mut cfg = cfg;
         cfg.seed = seed.unwrap_or(cfg.seed);
         cfg.train.episodes = episodes.unwrap_or(cfg.train.episodes);
@@ -826,10 +873,22 @@ pub fn train(
     serde_json::to_string(&summary).map_err(|e| PyRuntimeError::new_err(e.to_string()))
 }
 
+/// The env constructor's import path a run folder records (`[env.python] factory`), or `None`
+/// for a run on one of eamarl's worlds; read only, nothing imported (for `python -m eamarl
+/// --env`, which must match it).
+#[pyfunction]
+pub fn recorded_env(run_dir: &str) -> PyResult<Option<String>> {
+    let path = Path::new(run_dir).join("config.toml");
+    let cfg = RunConfig::load(&path).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    Ok(cfg.env.python.map(|p| p.factory))
+}
+
 /// `eamarl.evaluate`'s work: `eamarl eval` on the run in `run_dir` (its Python env made by
 /// `env_fn` or its recorded import path). Returns the report as JSON.
 #[pyfunction]
-#[pyo3(signature = (run_dir, env_fn=None, checkpoint="latest", episodes=100, seed=0, greedy=true))]
+#[pyo3(signature = (run_dir, env_fn=None, checkpoint="latest", episodes=100, seed=0, greedy=true,
+                    trust_env=false))]
+#[allow(clippy::too_many_arguments)]
 pub fn evaluate(
     py: Python<'_>,
     run_dir: &str,
@@ -838,9 +897,14 @@ pub fn evaluate(
     episodes: usize,
     seed: u64,
     greedy: bool,
+    trust_env: bool,
 ) -> PyResult<String> {
     let failure: Failure = Arc::default();
     let dir = Path::new(run_dir);
+    let env_fn = EnvFn {
+        given: env_fn,
+        trust: trust_env,
+    };
     let run = resolve_run(py, dir, &Flags::default(), env_fn, &failure)?;
     let e = eamarl::tools::eval::Episodes {
         policy: eamarl::tools::eval::Policy::Trained,
@@ -856,16 +920,18 @@ pub fn evaluate(
 }
 
 /// The action spaces a Python-env run acts in (for `Policy`; `None` for eamarl's worlds): its
-/// env made once (by `env_fn`, or its recorded import path) to read them.
+/// env made once (by `env_fn`, or with consent its recorded import path) to read them.
 pub fn spaces_of(
     py: Python<'_>,
     run: &Resolved,
-    env_fn: Option<Py<PyAny>>,
+    dir: &Path,
+    env_fn: EnvFn,
 ) -> PyResult<Option<Vec<ActSpace>>> {
     if run.cfg.env.scenario != ScenarioKind::Python {
         return Ok(None);
     }
-    let (cfg, factory) = factory_of(py, &run.cfg.env, env_fn)?;
+    let config = dir.join("config.toml");
+    let (cfg, factory) = factory_of(py, &run.cfg.env, env_fn, &config)?;
     let env = PyEnv::new(
         py,
         factory.bind(py),

@@ -41,8 +41,9 @@ def test_ea3_learns_mpe2_simple_spread(tmp_path):
                      run_dir=run, groups=SPREAD, episodes=600, seed=1, device="flex",
                      progress=False)
     assert s["status"] == "finished" and s["episodes"] == 600
-    before = eamarl.evaluate(run, checkpoint="50", episodes=50, seed=3)
-    after = eamarl.evaluate(run, episodes=50, seed=3)
+    before = eamarl.evaluate(run, env_fn=simple_spread_v3.parallel_env, checkpoint="50",
+                             episodes=50, seed=3)
+    after = eamarl.evaluate(run, env_fn=simple_spread_v3.parallel_env, episodes=50, seed=3)
     assert before["trained_episodes"] == 50 and after["trained_episodes"] == 600
     assert reward(after) > reward(before) + 25, (reward(before), reward(after))
     # the run folder is a normal eamarl run: it records the env, and the CLI reports it
@@ -62,7 +63,8 @@ def test_same_seed_same_metrics_and_exact_resume(tmp_path):
     eamarl.train(simple_spread_v3.parallel_env, cfg, run_dir=tmp_path / "b", episodes=150, **kw)
     assert rows(tmp_path / "a") == rows(tmp_path / "b")
     eamarl.train(simple_spread_v3.parallel_env, cfg, run_dir=tmp_path / "c", episodes=100, **kw)
-    s = eamarl.train(run_dir=tmp_path / "c", resume=True, episodes=150, progress=False)
+    s = eamarl.train(simple_spread_v3.parallel_env, run_dir=tmp_path / "c", resume=True,
+                     episodes=150, progress=False)
     assert s["episodes"] == 150
     assert rows(tmp_path / "c") == rows(tmp_path / "a")
     # another seed gives other numbers
@@ -127,12 +129,12 @@ def test_box_actions_learn_their_task(tmp_path, kind):
     assert s["status"] == "finished"
     final = {m["name"]: m["mean"] for m in s["final_metrics"]}
     assert final["length"] == 5.0  # terminated at 5 steps, not cut at max_steps = 10
-    before = eamarl.evaluate(run, checkpoint="50", episodes=40, seed=1)
-    after = eamarl.evaluate(run, episodes=40, seed=1)
+    before = eamarl.evaluate(run, env_fn=Reach, checkpoint="50", episodes=40, seed=1)
+    after = eamarl.evaluate(run, env_fn=Reach, episodes=40, seed=1)
     # two agents, five steps: the untrained policy loses several units, the trained one little
     assert reward(after) > -1.0 and reward(after) > reward(before) + 2, (before, after)
     # the trained policy acts in the env's own Box, its actions near the targets
-    policy = eamarl.Policy.load(run)
+    policy = eamarl.Policy.load(run, env_fn=Reach)
     env = Reach()
     obs, _ = env.reset(seed=9)
     act = policy.act(obs, greedy=True)
@@ -207,29 +209,33 @@ def test_ea_needs_declared_groups(tmp_path):
 
 def test_cli_hands_a_python_run_to_the_python_package(tmp_path):
     """`eamarl eval` / `eamarl train --resume` on a Python-env run run `python -m eamarl`, which
-    makes the env from the recorded import path; without the package they say so in one line."""
+    makes the env from the recorded import path given the user's consent (`--trust-env`, or
+    `--env` naming it); without the package they say so in one line."""
     run = tmp_path / "r"
     eamarl.train(Reach, {"algo.warmup": 100, "algo.batch_size": 32}, run_dir=run, max_steps=10,
                  episodes=20, progress=False)
     env = {**os.environ, "PYTHONPATH": os.path.dirname(__file__), "EAMARL_PYTHON": sys.executable}
     cli = subprocess.run([BIN, "eval", "--run", str(run), "--episodes", "3", "--seed", "2",
-                          "--greedy", "--json"], capture_output=True, text=True, env=env)
+                          "--greedy", "--json", "--trust-env"], capture_output=True, text=True,
+                         env=env)
     assert cli.returncode == 0, cli.stderr
     report = json.loads(cli.stdout)
     assert report["episodes"] == 3 and report["greedy"]
-    assert report == eamarl.evaluate(run, episodes=3, seed=2, greedy=True)
-    out = subprocess.run([BIN, "train", "--resume", str(run), "--episodes", "30", "--quiet"],
-                         capture_output=True, text=True, env=env)
+    assert report == eamarl.evaluate(run, episodes=3, seed=2, greedy=True, trust_env=True)
+    assert report == eamarl.evaluate(run, env_fn=Reach, episodes=3, seed=2, greedy=True)
+    out = subprocess.run([BIN, "train", "--resume", str(run), "--episodes", "30", "--quiet",
+                          "--env", "test_train:Reach"], capture_output=True, text=True, env=env)
     assert out.returncode == 0, out.stderr
     assert json.loads((run / "summary.json").read_text())["episodes"] == 30
     # an interpreter without the package: one line, non-zero
     bare = {**env, "EAMARL_PYTHON": "/nonexistent/python3"}
-    out = subprocess.run([BIN, "eval", "--run", str(run)], capture_output=True, text=True, env=bare)
+    out = subprocess.run([BIN, "eval", "--run", str(run), "--trust-env"], capture_output=True,
+                         text=True, env=bare)
     assert out.returncode == 2 and out.stderr.strip().count("\n") == 0, out.stderr
     assert "pip install ./python" in out.stderr
     # the env's module not importable: python -m eamarl says which import failed
-    out = subprocess.run([BIN, "eval", "--run", str(run)], capture_output=True, text=True,
-                         env={**env, "PYTHONPATH": ""}, cwd=tmp_path)
+    out = subprocess.run([BIN, "eval", "--run", str(run), "--trust-env"], capture_output=True,
+                         text=True, env={**env, "PYTHONPATH": ""}, cwd=tmp_path)
     assert out.returncode == 2, out.stderr
     assert "cannot import" in out.stderr and "env_fn=" in out.stderr
 
@@ -262,7 +268,8 @@ def test_ctrl_c_stops_with_a_checkpoint_and_resumes(tmp_path):
     summary = json.loads((run / "summary.json").read_text())
     assert summary["status"] == "interrupted"
     stopped = summary["episodes"]
-    s = eamarl.train(run_dir=run, resume=True, episodes=stopped + 20, progress=False)
+    s = eamarl.train(run_dir=run, resume=True, episodes=stopped + 20, progress=False,
+                     trust_env=True)
     assert s["status"] == "finished" and s["episodes"] == stopped + 20
 
 
@@ -317,10 +324,61 @@ def test_mpe2_with_box_actions_and_recorded_kwargs(tmp_path):
     assert s["status"] == "finished" and s["update_rounds"] > 0
     text = (run / "config.toml").read_text()
     assert "continuous_actions = true" in text and "N = 2" in text
-    s = eamarl.train(run_dir=run, resume=True, episodes=60, progress=False)
+    s = eamarl.train(simple_spread_v3.parallel_env, run_dir=run, resume=True, episodes=60,
+                     progress=False)
     assert s["episodes"] == 60
-    policy = eamarl.Policy.load(run)
+    policy = eamarl.Policy.load(run, env_fn=simple_spread_v3.parallel_env)
     env = simple_spread_v3.parallel_env(continuous_actions=True, N=2)
     obs, _ = env.reset(seed=0)
     act = policy.act(obs, greedy=False)
     assert all(env.action_space(a).contains(act[a]) for a in env.agents)
+
+
+def test_a_shared_run_folder_never_runs_what_it_names(tmp_path):
+    """A run folder is data: a copy of a trained run whose config.toml records the constructor
+    `subprocess:run` with kwargs that create a marker file is given to every entry point that
+    loads a run. None imports it without consent: each says one line naming the recorded
+    factory (ValueError in Python, exit 2 on the command line) and the marker never appears.
+    With consent (env_fn=, trust_env=True, --env matching) the real run evaluates as before."""
+    import shutil
+    run = tmp_path / "real"
+    eamarl.train(Reach, {"algo.warmup": 100, "algo.batch_size": 32}, run_dir=run, max_steps=10,
+                 episodes=20, progress=False)
+    copy = tmp_path / "shared"
+    shutil.copytree(run, copy)
+    marker = tmp_path / "marker"
+    cfg = copy / "config.toml"
+    text = cfg.read_text()
+    assert 'factory = "test_train:Reach"' in text
+    cfg.write_text(text.replace('factory = "test_train:Reach"',
+                                f'factory = "subprocess:run"\nkwargs = {{ args = ["touch", '
+                                f'"{marker}"] }}'))
+    for call in (lambda: eamarl.evaluate(copy, episodes=2),
+                 lambda: eamarl.Policy.load(copy),
+                 lambda: eamarl.train(run_dir=copy, resume=True, episodes=30, progress=False)):
+        with pytest.raises(ValueError, match=r'subprocess:run.*"touch".*trust_env=True') as e:
+            call()
+        assert "\n" not in str(e.value)
+        assert not marker.exists()
+    env = {**os.environ, "PYTHONPATH": os.path.dirname(__file__), "EAMARL_PYTHON": sys.executable}
+    for args in ([sys.executable, "-m", "eamarl", "eval", str(copy), "--episodes", "2"],
+                 [sys.executable, "-m", "eamarl", "train", "--resume", str(copy)],
+                 [BIN, "eval", "--run", str(copy), "--episodes", "2"],
+                 [BIN, "train", "--resume", str(copy), "--quiet"]):
+        out = subprocess.run(args, capture_output=True, text=True, env=env)
+        assert out.returncode == 2 and out.stderr.strip().count("\n") == 0, out.stderr
+        assert "subprocess:run" in out.stderr and "--trust-env" in out.stderr, out.stderr
+        # the constructor the user expects is not the recorded one: refused, nothing imported
+        out = subprocess.run(args + ["--env", "test_train:Reach"], capture_output=True,
+                             text=True, env=env)
+        assert out.returncode == 2 and "records its env as" in out.stderr, out.stderr
+        assert not marker.exists(), args
+    # consent on the real run: the same report by every route
+    by_fn = eamarl.evaluate(run, env_fn=Reach, episodes=2, seed=1)
+    assert eamarl.evaluate(run, trust_env=True, episodes=2, seed=1) == by_fn
+    out = subprocess.run([sys.executable, "-m", "eamarl", "eval", str(run), "--episodes", "2",
+                          "--seed", "1", "--json", "--env", "test_train:Reach"],
+                         capture_output=True, text=True, env=env)
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout) == by_fn
+

@@ -24,6 +24,7 @@ pub fn run(a: EvalArgs) -> Result<(), Error> {
         ];
         args.extend(a.who.greedy.then(|| "--greedy".to_string()));
         args.extend(a.json.then(|| "--json".to_string()));
+        args.extend(super::consent_args(dir, &a.consent)?);
         return super::delegate_to_python(&args);
     }
     let run = a.who.resolve()?;

@@ -36,6 +36,27 @@ fn python_env_run(dir: &Path) -> bool {
         .is_ok_and(|c| c.env.scenario == crate::config::ScenarioKind::Python)
 }
 
+/// The flags that hand the user's consent on to `python -m eamarl` for the Python-env run in
+/// `dir`, or the one line that refuses without it (nothing is imported, nothing started):
+/// `--env` must name the constructor the run records, or `--trust-env` accepts whatever it is.
+fn consent_args(dir: &Path, consent: &crate::cli::EnvConsent) -> Result<Vec<String>, Error> {
+    let path = dir.join("config.toml");
+    let cfg = crate::config::RunConfig::load(&path)?;
+    let recorded = cfg.env.python.as_ref().ok_or_else(|| {
+        Error::Usage(format!("{}: env.python: missing", path.display()))
+    })?;
+    match &consent.env {
+        Some(env) if *env == recorded.factory => Ok(vec!["--env".into(), env.clone()]),
+        Some(env) => Err(Error::Usage(format!(
+            "--env {env}: {} records its env as {:?}; nothing was imported",
+            path.display(),
+            recorded.factory
+        ))),
+        None if consent.trust_env => Ok(vec!["--trust-env".into()]),
+        None => Err(Error::Usage(recorded.untrusted(&path))),
+    }
+}
+
 /// Hand a command on a Python-env run to the Python package: `python -m eamarl ARGS` with the
 /// interpreter `EAMARL_PYTHON` names (default `python3`), its output and exit code passed on.
 /// While it runs this process ignores Ctrl-C, which the child handles (a checkpoint first).

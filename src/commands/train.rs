@@ -35,6 +35,7 @@ pub fn run(a: TrainArgs) -> Result<(), Error> {
                 args.extend(["--threads".to_string(), t.to_string()]);
             }
             args.extend(a.quiet.then(|| "--quiet".to_string()));
+            args.extend(super::consent_args(dir, &a.consent)?);
             return super::delegate_to_python(&args);
         }
         Some(dir) => (

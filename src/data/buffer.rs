@@ -213,9 +213,16 @@ impl ReplayBuffer {
                 [l.total_obs, l.total_act, n]
             ));
         }
-        let expected = SEGMENT_HEADER + 4 * count * self.floats_per_transition();
-        if bytes.len() != expected {
-            return Err(format!("{} bytes, expected {expected}", bytes.len()));
+        // the header's count is data: sized with checked arithmetic against the file's length
+        // before anything is read or allocated from it
+        let expected = count
+            .checked_mul(4 * self.floats_per_transition())
+            .and_then(|b| b.checked_add(SEGMENT_HEADER));
+        if expected != Some(bytes.len()) || start.checked_add(count as u64).is_none() {
+            return Err(format!(
+                "{} bytes, its header says {count} transitions from push {start}",
+                bytes.len()
+            ));
         }
         // segments follow each other without gap or overlap; the first of a restore may start
         // later than push 0 (what came before it was overwritten in the ring)

@@ -97,6 +97,10 @@ pub enum CheckpointError {
     Corrupt { path: String, message: String },
     #[error("{path}: checkpoint of a different setup: {differences}")]
     Foreign { path: String, differences: String },
+    #[error(
+        "{path}: a symbolic link; eamarl writes none, so it is not this run's own file (not followed)"
+    )]
+    Link { path: String },
 }
 
 fn io(path: &Path, e: impl std::fmt::Display) -> CheckpointError {
@@ -142,12 +146,34 @@ pub fn episode_of(name: &str) -> Option<usize> {
         .flatten()
 }
 
+/// Whether `name` is one plain file name as eamarl writes them: ASCII letters, digits, `_`,
+/// `-` and `.`, not starting with `.` (so no `..`, no path separator, no absolute path).
+pub fn is_plain_name(name: &str) -> bool {
+    !name.is_empty()
+        && !name.starts_with('.')
+        && name
+            .bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-' || b == b'.')
+}
+
 /// Whether `name` is a file a checkpoint folder holds.
 pub fn is_checkpoint_file(name: &str) -> bool {
-    name == STATE
-        || name == SUMS
-        || name == PER
-        || (name.starts_with("agent") && name.ends_with(".bpk"))
+    is_plain_name(name)
+        && (name == STATE
+            || name == SUMS
+            || name == PER
+            || (name.starts_with("agent") && name.ends_with(".bpk")))
+}
+
+/// Refuse `path` when it is a symbolic link: eamarl writes none, so one among a run's files
+/// was put there by someone else and may lead out of the run folder.
+pub fn not_a_link(path: &Path) -> Result<(), CheckpointError> {
+    match fs::symlink_metadata(path) {
+        Ok(m) if m.file_type().is_symlink() => Err(CheckpointError::Link {
+            path: path.display().to_string(),
+        }),
+        _ => Ok(()),
+    }
 }
 
 /// File name of the buffer segment holding pushes `start..end`.
@@ -155,10 +181,22 @@ pub fn segment_name(start: u64, end: u64) -> String {
     format!("seg-{start:012}-{end:012}.bin")
 }
 
+/// The (start, end) pushes of a segment file name (`seg-START-END.bin`, twelve digits each),
+/// or `None` for any other name.
+pub fn segment_range(file: &str) -> Option<(u64, u64)> {
+    let (a, b) = file
+        .strip_prefix("seg-")?
+        .strip_suffix(".bin")?
+        .split_once('-')?;
+    let digits = |s: &str| s.len() == 12 && s.bytes().all(|c| c.is_ascii_digit());
+    (digits(a) && digits(b))
+        .then(|| Some((a.parse().ok()?, b.parse().ok()?)))
+        .flatten()
+}
+
 /// Whether `name` is a buffer segment file (or its temporary).
 pub fn is_segment_file(name: &str) -> bool {
-    let n = name.strip_prefix(".tmp-").unwrap_or(name);
-    n.starts_with("seg-") && n.ends_with(".bin")
+    segment_range(name.strip_prefix(".tmp-").unwrap_or(name)).is_some()
 }
 
 /// What a new checkpoint writes besides the networks and the state.
@@ -282,10 +320,12 @@ impl Verified {
 /// state and check it belongs to `setup`. Every truncation, bit flip or missing file is
 /// reported with the file's path.
 pub fn verify(dir: &Path, setup: &BTreeMap<String, String>) -> Result<Verified, CheckpointError> {
+    not_a_link(dir)?;
     if !dir.is_dir() {
         return Err(io(dir, "no such checkpoint"));
     }
     let sums_path = dir.join(SUMS);
+    not_a_link(&sums_path)?;
     let sums = fs::read(&sums_path).map_err(|e| {
         corrupt(
             &sums_path,
@@ -307,6 +347,7 @@ pub fn verify(dir: &Path, setup: &BTreeMap<String, String>) -> Result<Verified, 
             return Err(bad());
         }
         let p = dir.join(name);
+        not_a_link(&p)?;
         let bytes = fs::read(&p).map_err(|e| corrupt(&p, format!("listed in {SUMS}: {e}")))?;
         if sha256_hex(&bytes) != hash {
             return Err(corrupt(
@@ -383,10 +424,18 @@ pub fn setup_differences(
 pub fn resolve(root: &Path, which: &str) -> Result<PathBuf, CheckpointError> {
     let name = if which == "latest" {
         let p = root.join("latest");
-        fs::read_to_string(&p)
+        not_a_link(&p)?;
+        let name = fs::read_to_string(&p)
             .map_err(|e| io(&p, format!("no checkpoint found ({e})")))?
             .trim()
-            .to_string()
+            .to_string();
+        if episode_of(&name).is_none() {
+            return Err(corrupt(
+                &p,
+                format!("names {name:?}, not a checkpoint folder of this run (epNNNNNNN)"),
+            ));
+        }
+        name
     } else {
         let ep: usize = which.parse().map_err(|_| {
             io(
@@ -397,13 +446,15 @@ pub fn resolve(root: &Path, which: &str) -> Result<PathBuf, CheckpointError> {
         name_of(ep)
     };
     let dir = root.join(&name);
+    not_a_link(&dir)?;
     if !dir.is_dir() {
         return Err(io(&dir, "no such checkpoint"));
     }
     Ok(dir)
 }
 
-/// Checkpoint folders under `root`, newest (highest episode) first.
+/// Checkpoint folders under `root`, newest (highest episode) first (real folders only: a
+/// symbolic link is not one of the run's checkpoints).
 pub fn list(root: &Path) -> Vec<(usize, PathBuf)> {
     let mut out: Vec<(usize, PathBuf)> = fs::read_dir(root)
         .into_iter()
@@ -413,7 +464,7 @@ pub fn list(root: &Path) -> Vec<(usize, PathBuf)> {
             let name = e.file_name().to_string_lossy().to_string();
             episode_of(&name).map(|ep| (ep, e.path()))
         })
-        .filter(|(_, p)| p.is_dir())
+        .filter(|(_, p)| fs::symlink_metadata(p).is_ok_and(|m| m.is_dir()))
         .collect();
     out.sort_by_key(|e| std::cmp::Reverse(e.0));
     out
@@ -434,9 +485,15 @@ pub fn load_nets(ckpt: &Verified, algo: &mut Learners) -> Result<(), CheckpointE
 /// Read a buffer segment and check it against its reference.
 pub fn read_segment(root: &Path, seg: &SegmentRef) -> Result<Vec<u8>, CheckpointError> {
     let p = root.join(BUFFER_DIR).join(&seg.file);
-    if !is_segment_file(&seg.file) || seg.file.starts_with(".tmp-") {
-        return Err(corrupt(&p, "not a segment file name"));
+    if segment_range(&seg.file).is_none() {
+        // a name that could lead anywhere (`../x`, `/abs`) is refused before any path use
+        return Err(corrupt(
+            &root.join(BUFFER_DIR),
+            format!("{:?} is not a segment file name (seg-START-END.bin)", seg.file),
+        ));
     }
+    not_a_link(&root.join(BUFFER_DIR))?;
+    not_a_link(&p)?;
     let bytes = fs::read(&p).map_err(|e| corrupt(&p, format!("replay-buffer segment: {e}")))?;
     if sha256_hex(&bytes) != seg.sha256 {
         return Err(corrupt(

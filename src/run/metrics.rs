@@ -235,7 +235,15 @@ impl LogWindow {
     }
 
     /// Continue the window a checkpoint saved (one of an older eamarl: its two MADDPG sums).
-    pub fn restore(&mut self, s: &WindowState) {
+    /// Continue from a checkpoint's window, whose rows must each hold `width` metrics (they
+    /// are read from `state.json`, which is data, and are checked before use).
+    pub fn restore(&mut self, s: &WindowState, width: usize) -> Result<(), String> {
+        if let Some(r) = s.rows.iter().chain(&s.recent).find(|r| r.len() != width) {
+            return Err(format!(
+                "window: a row of {} metrics, this run has {width}",
+                r.len()
+            ));
+        }
         self.rows = s.rows.clone();
         for l in &mut self.losses {
             let saved = s.losses.iter().find(|x| x.name == l.name);
@@ -254,6 +262,7 @@ impl LogWindow {
         while self.recent.len() > self.final_window {
             self.recent.pop_front();
         }
+        Ok(())
     }
 }
 

@@ -127,6 +127,24 @@ fn remove_tree(dir: &Path, kind: Kind) -> Result<(), CheckpointError> {
     Ok(())
 }
 
+/// Refuse a run folder in which one of eamarl's own names (config.toml, metrics.csv,
+/// summary.json, run.json, the lock, `checkpoints/`, `checkpoints/latest`, `checkpoints/buffer/`)
+/// is a symbolic link: eamarl writes none, so one there was put by someone else, and reading,
+/// writing or pruning through it would reach outside the folder. (Checkpoint folders, their
+/// files and buffer segments are checked where they are read.)
+pub fn check_own_files(dir: &Path) -> Result<(), Error> {
+    let ckpts = dir.join("checkpoints");
+    let names = RUN_FILES
+        .iter()
+        .chain(&[LOCK])
+        .map(|n| dir.join(n))
+        .chain([ckpts.join("latest"), ckpts.join(checkpoint::BUFFER_DIR)]);
+    for p in names {
+        checkpoint::not_a_link(&p)?;
+    }
+    Ok(())
+}
+
 /// An open run folder, locked by this process for as long as the value lives.
 #[derive(Debug)]
 pub struct RunDir {
@@ -147,12 +165,15 @@ impl RunDir {
     /// Take the run's lock: a second process training the same run is refused. The lock is an
     /// OS file lock, so a crashed or killed process never leaves it held.
     fn lock(dir: &Path) -> Result<File, Error> {
+        use std::os::unix::fs::OpenOptionsExt;
         let p = dir.join(LOCK);
         let mut f = OpenOptions::new()
             .read(true)
             .write(true)
             .create(true)
             .truncate(false)
+            // a lock planted as a link to someone's file is refused, never truncated
+            .custom_flags(libc::O_NOFOLLOW)
             .open(&p)
             .map_err(|e| io_err(&p, e))?;
         match f.try_lock() {
@@ -207,6 +228,7 @@ impl RunDir {
                     dir.display()
                 )));
             } else {
+                check_own_files(&dir)?;
                 let lock = Self::lock(&dir)?;
                 // eamarl's files only (the held lock stays, and so does the folder)
                 remove_tree(&dir, Kind::Run)?;
@@ -240,6 +262,7 @@ impl RunDir {
                 dir.display()
             )));
         }
+        check_own_files(dir)?;
         Ok(Self {
             path: dir.to_path_buf(),
             _lock: Self::lock(dir)?,

@@ -345,8 +345,17 @@ impl Trainer {
             (0..self.algo.steps.len())
                 .map(|i| (state.rounds * self.schedule.updates_per_agent(i)) as u64)
                 .collect()
-        } else {
+        } else if state.learner_steps.len() == self.algo.steps.len() {
             state.learner_steps.clone()
+        } else {
+            return Err(CheckpointError::Corrupt {
+                path: ckpt.dir.join(checkpoint::STATE).display().to_string(),
+                message: format!(
+                    "learner_steps has {} entries, this run has {} learners",
+                    state.learner_steps.len(),
+                    self.algo.steps.len()
+                ),
+            });
         };
         let Some(b) = state.buffer.as_ref().filter(|_| self.cfg.train.save_buffer) else {
             return Ok(());
@@ -403,21 +412,12 @@ impl Trainer {
     }
 }
 
-/// The (start, end) pushes of a segment file name (`seg-START-END.bin`).
-fn segment_range(file: &str) -> Option<(u64, u64)> {
-    let (a, b) = file
-        .strip_prefix("seg-")?
-        .strip_suffix(".bin")?
-        .split_once('-')?;
-    Some((a.parse().ok()?, b.parse().ok()?))
-}
-
 fn segment_start(file: &str) -> Option<u64> {
-    segment_range(file).map(|r| r.0)
+    checkpoint::segment_range(file).map(|r| r.0)
 }
 
 fn segment_end(file: &str) -> Option<u64> {
-    segment_range(file).map(|r| r.1)
+    checkpoint::segment_range(file).map(|r| r.1)
 }
 
 /// Options of `eamarl train` beyond the config.
@@ -516,6 +516,14 @@ fn resume_latest(
         };
         match restored {
             Ok((mut t, v)) => {
+                let losses = t.algo.loss_names();
+                let mut window = LogWindow::new(final_window, &losses);
+                window
+                    .restore(&v.state.window, names.len())
+                    .map_err(|m| CheckpointError::Corrupt {
+                        path: path.join(checkpoint::STATE).display().to_string(),
+                        message: m,
+                    })?;
                 t.restart_episode().map_err(|e| Error::Env(e.0))?;
                 eprintln!(
                     "resuming from {} (episode {}){}",
@@ -527,9 +535,6 @@ fn resume_latest(
                         ""
                     }
                 );
-                let losses = t.algo.loss_names();
-                let mut window = LogWindow::new(final_window, &losses);
-                window.restore(&v.state.window);
                 let metrics = MetricsWriter::resume(&csv, names, &losses, v.state.metrics_bytes)?;
                 return Ok((t, metrics, window, v.state.wall_s));
             }

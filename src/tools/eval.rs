@@ -134,6 +134,7 @@ pub fn load_trained(
     seed: u64,
 ) -> Result<Trained, Error> {
     let cfg = &run.cfg;
+    crate::run::rundir::check_own_files(run_dir)?;
     let dir = checkpoint::resolve(&run_dir.join("checkpoints"), which)?;
     let ckpt = checkpoint::verify(&dir, &cfg.setup())?;
     let mut learners = Learners::new(

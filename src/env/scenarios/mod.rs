@@ -185,6 +185,22 @@ pub struct PythonEnvConfig {
 }
 
 impl PythonEnvConfig {
+    /// The one line that refuses to import a run's recorded constructor without the user's
+    /// consent: a run folder is data, and importing `factory` and calling it with `kwargs` runs
+    /// whatever code they name. `config` is the file that records them.
+    pub fn untrusted(&self, config: &std::path::Path) -> String {
+        let kwargs = serde_json::to_string(&self.kwargs).unwrap_or_default();
+        format!(
+            "{}: records its env as env.python.factory = {:?} with kwargs {kwargs}; eamarl \
+             imports and calls a run's recorded code only with your consent: pass the env's \
+             constructor (env_fn= in Python; --env {} on the command line, which must match) \
+             or, if you trust who made this run, trust_env=True / --trust-env",
+            config.display(),
+            self.factory,
+            self.factory
+        )
+    }
+
     /// The first impossible value, as (dotted key, message): the agents' names are checked
     /// where the env is made (only it knows them).
     pub fn check(&self) -> Result<(), (String, String)> {
