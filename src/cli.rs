@@ -339,9 +339,22 @@ pub struct RunsArgs {
     /// With --sweep: the sweep was scaled to its first N seeds.
     #[arg(long, requires = "sweep")]
     pub seeds: Option<usize>,
+    /// Read each run's evaluation episodes (eval.csv: exploration off, train.eval_every)
+    /// instead of its training episodes (metrics.csv).
+    #[arg(long)]
+    pub eval: bool,
 }
 
 impl RunsArgs {
+    /// The curves to read: evaluation with `--eval`, else training.
+    pub fn curves(&self) -> crate::tools::report::Curves {
+        if self.eval {
+            crate::tools::report::Curves::Evaluation
+        } else {
+            crate::tools::report::Curves::Training
+        }
+    }
+
     /// The run folders to read: the arguments, or the existing runs of the sweep's grid.
     pub fn dirs(&self) -> Result<Vec<PathBuf>, crate::Error> {
         let Some(file) = &self.sweep else {

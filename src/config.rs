@@ -192,6 +192,16 @@ pub struct TrainConfig {
     /// Persist the replay buffer with each checkpoint (incrementally), so `--resume` continues
     /// exactly; false: resume refills the buffer by warm-up.
     pub save_buffer: bool,
+    /// Evaluate every K training episodes, and at the end: `eval_episodes` episodes with
+    /// exploration off on an env of their own, one `eval.csv` row each; 0: no evaluation.
+    pub eval_every: usize,
+    /// Episodes per evaluation (the same episodes every time: those of `eval_seed`).
+    pub eval_episodes: usize,
+    /// Evaluate with exploration off (softmax mode, tanh without noise); false: sampled
+    /// actions, from the evaluation seed's own noise stream.
+    pub eval_greedy: bool,
+    /// Seed of the evaluation episodes (`eamarl eval --seed`); unset: the run's seed + 1000.
+    pub eval_seed: Option<u64>,
 }
 
 impl Default for TrainConfig {
@@ -202,6 +212,10 @@ impl Default for TrainConfig {
             save_every: 5000,
             keep_checkpoints: None,
             save_buffer: true,
+            eval_every: 0,
+            eval_episodes: 10,
+            eval_greedy: true,
+            eval_seed: None,
         }
     }
 }
@@ -733,6 +747,12 @@ impl TrainConfig {
             if v == 0 {
                 return Err((format!("train.{key}"), "must be at least 1".into()));
             }
+        }
+        if t.eval_every > 0 && t.eval_episodes == 0 {
+            return Err((
+                "train.eval_episodes".into(),
+                "must be at least 1 when train.eval_every is on".into(),
+            ));
         }
         if t.keep_checkpoints == Some(0) {
             return Err((

@@ -28,6 +28,9 @@ mod runs;
 #[path = "it/sharing.rs"]
 mod sharing;
 
+#[path = "it/evaluation.rs"]
+mod evaluation;
+
 #[path = "it/fuzz.rs"]
 mod fuzz;
 

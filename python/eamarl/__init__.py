@@ -11,6 +11,6 @@ _os.environ.setdefault("MATMUL_NUM_THREADS", "1")
 
 from eamarl._eamarl import __version__  # noqa: E402
 from eamarl.policy import Policy  # noqa: E402
-from eamarl.train import evaluate, train  # noqa: E402
+from eamarl.train import eval_csv, evaluate, metrics_csv, train  # noqa: E402
 
-__all__ = ["Policy", "evaluate", "train", "__version__"]
+__all__ = ["Policy", "eval_csv", "evaluate", "metrics_csv", "train", "__version__"]

@@ -135,16 +135,28 @@ def train(env_fn=None, config=None, *, run_dir, groups=None, teams=None, env_kwa
 
 
 def evaluate(run_dir, *, env_fn=None, checkpoint: str = "latest", episodes: int = 100,
-             seed: int = 0, greedy: bool = True) -> dict:
-    """`eamarl eval` of a run (a Python-env run's env made by `env_fn` or its recorded import
-    path): the report as a dict, `metrics` a list of {name, mean, std}."""
+             seed: int = 0, greedy: bool = True, trust_env: bool = False) -> dict:
+    """`eamarl eval` of a run (a Python-env run's env made by `env_fn`, or with
+    `trust_env=True` by its recorded import path): the report as a dict, `metrics` a list of
+    {name, mean, std}."""
     text = _eamarl.evaluate(os.fspath(run_dir), env_fn, checkpoint, int(episodes), int(seed),
-                            bool(greedy))
+                            bool(greedy), bool(trust_env))
     return json.loads(text)
 
 
 def metrics_csv(run_dir) -> list[dict]:
-    """A run's metrics.csv as a list of rows (column → float)."""
+    """A run's metrics.csv as a list of rows (column → float; an empty cell is NaN)."""
+    return _read_csv(Path(run_dir) / "metrics.csv")
+
+
+def eval_csv(run_dir) -> list[dict]:
+    """A run's eval.csv (evaluation while training, `train.eval_every`) as a list of rows:
+    episode, step, wall_s, each metric's mean and its `<metric>_std` over the episodes."""
+    return _read_csv(Path(run_dir) / "eval.csv")
+
+
+def _read_csv(path) -> list[dict]:
     import csv
-    with open(Path(run_dir) / "metrics.csv", newline="") as f:
-        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+    with open(path, newline="") as f:
+        return [{k: float(v) if v != "" else math.nan for k, v in row.items()}
+                for row in csv.DictReader(f)]

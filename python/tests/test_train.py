@@ -377,8 +377,29 @@ def test_a_shared_run_folder_never_runs_what_it_names(tmp_path):
     by_fn = eamarl.evaluate(run, env_fn=Reach, episodes=2, seed=1)
     assert eamarl.evaluate(run, trust_env=True, episodes=2, seed=1) == by_fn
     out = subprocess.run([sys.executable, "-m", "eamarl", "eval", str(run), "--episodes", "2",
-                          "--seed", "1", "--json", "--env", "test_train:Reach"],
+                          "--seed", "1", "--greedy", "--json", "--env", "test_train:Reach"],
                          capture_output=True, text=True, env=env)
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stdout) == by_fn
 
+
+def test_evaluation_while_training_on_a_python_env(tmp_path):
+    """`train.eval_every` on a Python env: eval.csv has a row every K episodes (greedy, on envs
+    of its own), training's metrics.csv is the same as without it, and a row equals
+    eamarl.evaluate of that checkpoint with the evaluation seed."""
+    cfg = {"algo.warmup": 100, "algo.batch_size": 32, "train.log_every": 10,
+           "train.save_every": 20}
+    kw = dict(groups=[["a0", "a1"]], max_steps=10, episodes=40, seed=3, progress=False)
+    eamarl.train(Reach, cfg, run_dir=tmp_path / "off", **kw)
+    ev = {**cfg, "train.eval_every": 10, "train.eval_episodes": 4, "train.eval_seed": 11}
+    eamarl.train(Reach, ev, run_dir=tmp_path / "on", **kw)
+    assert rows(tmp_path / "on") == rows(tmp_path / "off")
+    assert not (tmp_path / "off" / "eval.csv").exists()
+    table = eamarl.eval_csv(tmp_path / "on")
+    assert [r["episode"] for r in table] == [10, 20, 30, 40]
+    for row in table[1::2]:  # the checkpoints: 20 and 40
+        report = eamarl.evaluate(tmp_path / "on", env_fn=Reach, checkpoint=str(int(row["episode"])),
+                                 episodes=4, seed=11, greedy=True)
+        for m in report["metrics"]:
+            assert f"{m['mean']:.6f}" == f"{row[m['name']]:.6f}", (m, row)
+            assert f"{m['std']:.6f}" == f"{row[m['name'] + '_std']:.6f}", (m, row)

@@ -7,12 +7,13 @@ use crate::cli::PlotArgs;
 pub fn run(a: PlotArgs) -> Result<(), Error> {
     refuse_existing(&a.out, a.force)?;
     let dirs = a.runs.dirs()?;
-    let groups = crate::tools::report::group(crate::tools::report::read_runs(&dirs)?);
+    let groups = crate::tools::report::group(crate::tools::report::read_runs(&dirs, a.runs.curves())?);
     let opts = crate::tools::plot::PlotOptions {
         metrics: a.metric,
         x: a.x,
         band: a.band,
         title: a.title,
+        evaluation: a.runs.eval,
         panel: (a.panel_width, a.panel_height),
     };
     let (w, h) = crate::tools::plot::plot(&groups, &opts, &a.out)?;

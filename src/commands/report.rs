@@ -14,7 +14,7 @@ pub fn run(a: ReportArgs) -> Result<(), Error> {
         refuse_existing(path, a.force)?;
     }
     let dirs = a.runs.dirs()?;
-    let groups = report::group(report::read_runs(&dirs)?);
+    let groups = report::group(report::read_runs(&dirs, a.runs.curves())?);
     let opts = ReportOptions {
         window,
         at: a.at,
@@ -26,6 +26,12 @@ pub fn run(a: ReportArgs) -> Result<(), Error> {
     };
     let r = report::report(&groups, &opts)?;
     print!("{}", r.markdown());
+    if a.runs.eval {
+        println!(
+            "\nValues: each run's eval.csv (evaluation episodes with exploration off, every \
+             train.eval_every training episodes), not its training episodes."
+        );
+    }
     if let Some(path) = &a.csv {
         write_output(path, &r.csv())?;
         eprintln!("wrote {}", path.display());

@@ -77,6 +77,9 @@ pub struct TrainState {
     pub learn_rng: Pcg64,
     /// Length of `metrics.csv` when this checkpoint was taken.
     pub metrics_bytes: u64,
+    /// Length of `eval.csv` then (runs that evaluate while training).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eval_bytes: Option<u64>,
     pub window: WindowState,
     /// Updates each agent's learner has done (MATD3's policy delay counts them); empty in
     /// checkpoints of an older eamarl, where they follow from `rounds`.

@@ -1,5 +1,6 @@
 //! A run: the training loop, its folder, checkpoints and metrics.
 pub mod checkpoint;
+pub mod evaluation;
 pub mod metrics;
 pub mod rundir;
 pub mod train;

@@ -27,9 +27,10 @@ pub const LOCK: &str = ".lock";
 /// The temporary name `config.toml` is written under.
 pub const CONFIG_TMP: &str = ".config.toml.tmp";
 /// Files (and folders) directly in a run folder that eamarl writes.
-const RUN_FILES: [&str; 6] = [
+const RUN_FILES: [&str; 7] = [
     "config.toml",
     "metrics.csv",
+    crate::run::evaluation::EVAL_CSV,
     "summary.json",
     MARKER,
     CONFIG_TMP,

@@ -19,6 +19,7 @@ use crate::rng::Pcg64;
 use crate::run::checkpoint::{
     self, BufferState, CheckpointError, Extras, SegmentRef, TrainState, Verified,
 };
+use crate::run::evaluation::Evaluator;
 use crate::run::metrics::{LogWindow, MetricsWriter, Summary, WindowState, mean_std};
 use crate::run::rundir::RunDir;
 
@@ -51,6 +52,9 @@ pub struct Trainer {
     episode_start_rng: Pcg64,
     /// The persisted part of the replay buffer, as of the last checkpoint.
     saved_buffer: BufferState,
+    /// Length of `eval.csv` now, for runs that evaluate while training (the loop keeps it;
+    /// each checkpoint saves it, a restore sets it).
+    pub eval_bytes: Option<u64>,
     obs: Vec<f64>,
     actions: Vec<f32>,
     ep_metrics: EpisodeMetrics,
@@ -167,6 +171,7 @@ impl Trainer {
             updates: 0,
             episode_start_rng: Pcg64::from_seed_u64(cfg.seed),
             saved_buffer: BufferState::default(),
+            eval_bytes: None,
             ep_metrics,
         })
     }
@@ -270,6 +275,7 @@ impl Trainer {
             act_rng: self.act_rng.clone(),
             learn_rng: self.learn_rng.clone(),
             metrics_bytes,
+            eval_bytes: self.eval_bytes,
             window,
             learner_steps: self.algo.steps.clone(),
             buffer: self
@@ -333,6 +339,7 @@ impl Trainer {
         let state = &ckpt.state;
         checkpoint::load_nets(ckpt, &mut self.algo)?;
         self.episode = state.episode;
+        self.eval_bytes = state.eval_bytes;
         self.step = state.step;
         self.rounds = state.rounds;
         self.updates = state.updates;
@@ -623,6 +630,7 @@ pub fn train(resolved: &Resolved, opts: &TrainOptions) -> Result<Summary, Error>
     if opts.resume {
         write_config(&run, cfg)?;
     }
+    let mut evaluator = Evaluator::open(resolved, &run.path, trainer.eval_bytes)?;
     let reward_col = names.iter().position(|n| n.contains("reward")).unwrap_or(0);
     let bar = progress_bar(opts.progress, total, trainer.episode);
     let mut clock = Clock::new(wall_offset);
@@ -648,6 +656,7 @@ pub fn train(resolved: &Resolved, opts: &TrainOptions) -> Result<Summary, Error>
                 ckpt_root.join(checkpoint::name_of(trainer.episode))
             } else {
                 metrics.sync()?;
+                evaluator.as_ref().map(Evaluator::sync).transpose()?;
                 trainer.checkpoint(&ckpt_root, wall, metrics.bytes(), window.state())?
             };
             write_summary(&clock.summary(cfg, &names, &trainer, &mut window, "interrupted", None))?;
@@ -713,8 +722,13 @@ pub fn train(resolved: &Resolved, opts: &TrainOptions) -> Result<Summary, Error>
             let (means, losses) = window.take_row(&names);
             metrics.row(ep, trainer.step, wall, &means, &losses)?;
         }
+        if let Some(ev) = evaluator.as_mut().filter(|e| e.due(ep, total)) {
+            ev.evaluate(resolved, &mut trainer.algo, ep, trainer.step, wall)?;
+            trainer.eval_bytes = Some(ev.bytes());
+        }
         if ep % cfg.train.save_every == 0 || ep == total {
             metrics.sync()?;
+            evaluator.as_ref().map(Evaluator::sync).transpose()?;
             trainer.checkpoint(&ckpt_root, wall, metrics.bytes(), window.state())?;
             run.prune(cfg.train.keep_checkpoints, &cfg.setup())?;
             last_saved = ep;
@@ -723,8 +737,12 @@ pub fn train(resolved: &Resolved, opts: &TrainOptions) -> Result<Summary, Error>
             let dt = last_bar.0.elapsed().as_secs_f64().max(1e-9);
             let sps = (trainer.step - last_bar.1) as f64 / dt;
             let rew = window.last().map_or(f64::NAN, |m| m[reward_col]);
+            let evaluated = evaluator.as_ref().and_then(|e| e.last.as_ref());
+            let eval = evaluated.map_or(String::new(), |(at, v)| {
+                format!(" | eval {:.3} (ep {at})", v[reward_col].mean)
+            });
             bar.set_message(format!(
-                "| {sps:.0} steps/s | {} {rew:.3}",
+                "| {sps:.0} steps/s | {} {rew:.3}{eval}",
                 names[reward_col]
             ));
             last_bar = (Instant::now(), trainer.step);

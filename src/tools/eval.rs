@@ -9,7 +9,7 @@ use crate::Error;
 use crate::algo::Learners;
 use crate::config::Resolved;
 use crate::data::buffer::Layout;
-use crate::env::{ActionHead, Environment, EpisodeMetrics};
+use crate::env::{ActionHead, Environment};
 use crate::rng::Pcg64;
 use crate::run::checkpoint;
 use crate::run::metrics::{MetricValue, mean_std};
@@ -192,31 +192,16 @@ pub fn rollout(
         (checkpoint_name, trained_episodes) = (t.checkpoint, t.episodes);
         trained = Some(t.learners);
     }
-    let env_err = |e: crate::env::EnvError| Error::Env(e.0);
-    let mut rng = Pcg64::derived(seed, 7);
-    let mut actions = vec![0.0f32; layout.total_act];
-    let mut obs = env.observations().to_vec();
-    let mut acc = EpisodeMetrics::new(env.spec());
-    let mut rows = Vec::with_capacity(episodes);
-    for episode in 0..episodes {
-        on_state(env.as_ref(), episode)?;
-        loop {
-            match trained.as_mut() {
-                Some(algo) => algo.act(&obs, greedy, &mut rng, &mut actions),
-                None => baseline_action(policy, &layout, &mut rng, &mut actions),
-            }
-            let out = env.step(&actions).map_err(env_err)?;
-            let ended = out.terminated || out.truncated;
-            obs.copy_from_slice(out.observations);
-            acc.add_step(env.step_metrics());
-            on_state(env.as_ref(), episode)?;
-            if ended {
-                break;
-            }
-        }
-        rows.push(acc.finish());
-        obs.copy_from_slice(env.reset(None).map_err(env_err)?);
-    }
+    let mut rng = Pcg64::derived(seed, crate::run::evaluation::STREAM_EVAL_ACT);
+    let rows = crate::run::evaluation::play(
+        env.as_mut(),
+        episodes,
+        &mut |obs, out| match trained.as_mut() {
+            Some(algo) => algo.act(obs, greedy, &mut rng, out),
+            None => baseline_action(policy, &layout, &mut rng, out),
+        },
+        on_state,
+    )?;
     let names: Vec<&str> = env.spec().metrics.iter().map(|m| m.0).collect();
     Ok(EvalReport {
         run: run_dir.map_or_else(|| cfg.name.clone(), |d| d.display().to_string()),

@@ -39,6 +39,8 @@ pub struct PlotOptions {
     pub x: XAxis,
     pub band: Band,
     pub title: Option<String>,
+    /// The curves are evaluation episodes (`eval.csv`): the default title says so.
+    pub evaluation: bool,
     /// Width and height of one panel, in pixels.
     pub panel: (u32, u32),
 }
@@ -205,7 +207,12 @@ fn draw<DB: DrawingBackend>(
             seeds.iter().max().copied().unwrap_or(0),
         );
         format!(
-            "{scenario}: mean over {} seeds, band {}",
+            "{scenario}{}: mean over {} seeds, band {}",
+            if o.evaluation {
+                " (evaluation episodes)"
+            } else {
+                ""
+            },
             if lo == hi {
                 lo.to_string()
             } else {

@@ -96,11 +96,41 @@ fn group_key(cfg: &RunConfig) -> String {
     c.to_toml()
 }
 
-/// Read one run folder (config.toml, metrics.csv and, if there, summary.json); None for a
-/// run that has no metrics row yet (just started).
-pub fn read_run(dir: &Path) -> Result<Option<RunData>, Error> {
+/// Which curves of a run to read: its training episodes (`metrics.csv`, what the paper's tables
+/// use) or its evaluation episodes (`eval.csv`, `[train] eval_every`: exploration off).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Curves {
+    #[default]
+    Training,
+    Evaluation,
+}
+
+impl Curves {
+    /// The run folder's file of these curves.
+    pub fn file(self) -> &'static str {
+        match self {
+            Curves::Training => "metrics.csv",
+            Curves::Evaluation => crate::run::evaluation::EVAL_CSV,
+        }
+    }
+
+    /// Whether `column` of the file is a value to report (not a loss, not a spread).
+    fn is_value(self, column: &str) -> bool {
+        match self {
+            Curves::Training => !column.ends_with("_loss"),
+            Curves::Evaluation => !column.ends_with("_std"),
+        }
+    }
+}
+
+/// Read one run folder (config.toml, the curves' CSV and, if there, summary.json); None for
+/// a run that has no row yet (just started, or no `eval.csv`: it does not evaluate).
+pub fn read_run(dir: &Path, curves: Curves) -> Result<Option<RunData>, Error> {
     let cfg = RunConfig::load(&dir.join("config.toml"))?;
-    let csv_path = dir.join("metrics.csv");
+    let csv_path = dir.join(curves.file());
+    if curves == Curves::Evaluation && !csv_path.exists() {
+        return Ok(None);
+    }
     let text = std::fs::read_to_string(&csv_path).map_err(|e| io(&csv_path, e))?;
     let mut lines = text.lines();
     let header: Vec<&str> = lines
@@ -109,10 +139,14 @@ pub fn read_run(dir: &Path) -> Result<Option<RunData>, Error> {
         .split(',')
         .collect();
     if header.len() < 4 || header[0] != "episode" || header[2] != "wall_s" {
-        return Err(bad(&csv_path, "header", "not an eamarl metrics.csv"));
+        return Err(bad(
+            &csv_path,
+            "header",
+            &format!("not an eamarl {}", curves.file()),
+        ));
     }
     let metric_cols: Vec<usize> = (3..header.len())
-        .filter(|&k| !header[k].ends_with("_loss"))
+        .filter(|&k| curves.is_value(header[k]))
         .collect();
     let mut episode = vec![];
     let mut wall_s = vec![];
@@ -677,8 +711,9 @@ impl Report {
     }
 }
 
-/// The run folders of `args` (skipping, with a line on stderr, what is not a run), read.
-pub fn read_runs(args: &[PathBuf]) -> Result<Vec<RunData>, Error> {
+/// The run folders of `args` (skipping, with a line on stderr, what is not a run), their
+/// `curves` read.
+pub fn read_runs(args: &[PathBuf], curves: Curves) -> Result<Vec<RunData>, Error> {
     let (dirs, skipped): (Vec<&PathBuf>, Vec<&PathBuf>) =
         args.iter().partition(|r| crate::run::rundir::is_run(r));
     if dirs.is_empty() {
@@ -695,15 +730,21 @@ pub fn read_runs(args: &[PathBuf]) -> Result<Vec<RunData>, Error> {
     // a run that has just started (a sweep in progress) has no row yet: not an error
     let mut runs = vec![];
     for d in dirs {
-        match read_run(d)? {
+        match read_run(d, curves)? {
             Some(r) => runs.push(r),
-            None => eprintln!("skipping {}: no metrics row yet", d.display()),
+            None => eprintln!("skipping {}: no {} row yet", d.display(), curves.file()),
         }
     }
     if runs.is_empty() {
-        return Err(Error::Usage(
-            "no run among the arguments has a metrics row yet".into(),
-        ));
+        return Err(Error::Usage(format!(
+            "no run among the arguments has a {} row yet{}",
+            curves.file(),
+            if curves == Curves::Evaluation {
+                " (runs evaluate while training with train.eval_every = K)"
+            } else {
+                ""
+            }
+        )));
     }
     Ok(runs)
 }
