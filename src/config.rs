@@ -472,6 +472,7 @@ impl RunConfig {
         check_buffer_memory(&spec, self.algo.buffer_capacity).map_err(at)?;
         // every agent's learner ([algo], or its team's section): EA, PER, lr
         let learners = self.learners_of(&spec, file)?;
+        crate::algo::check_capabilities(&self.algo, &spec.act_heads, &learners).map_err(at)?;
         check_stacking(&self.algo, &spec, &learners).map_err(at)?;
         Ok(Resolved {
             spec,
@@ -698,9 +699,6 @@ fn check_stacking(
         return Ok(());
     }
     let err = |m: String| Err(("algo.stacked".to_string(), m));
-    if learners.iter().any(|l| l.kind == AlgoKind::Matd3) {
-        return err("MATD3 agents do not stack (the stacked update is MADDPG's and DDPG's)".into());
-    }
     if a.update_order != UpdateOrder::Simultaneous {
         return err(
             "needs algo.update_order = \"simultaneous\" (the reference order updates the agents \

@@ -53,11 +53,106 @@ impl AlgoKind {
         }
     }
 
+    /// What this kind supports: declared here, next to its registry line, and checked once by
+    /// capability (never by name) when a config is resolved ([`check_capabilities`]).
+    pub fn capabilities(self) -> Capabilities {
+        let all = Capabilities {
+            centralised: true,
+            stackable: true,
+            gives_td: true,
+            soft_heads: true,
+            tanh_heads: true,
+        };
+        match self {
+            AlgoKind::Maddpg => all,
+            AlgoKind::Ddpg => Capabilities {
+                centralised: false,
+                ..all
+            },
+            AlgoKind::Matd3 => Capabilities {
+                stackable: false,
+                ..all
+            },
+        }
+    }
+
     /// Whether this kind's critics read every agent's observation and action (centralised) or
     /// only the agent's own (local: DDPG).
     pub fn centralised(self) -> bool {
-        !matches!(self, AlgoKind::Ddpg)
+        self.capabilities().centralised
     }
+
+    /// The kind as configs name it (`kind = "maddpg"`).
+    pub fn name(self) -> String {
+        toml::Value::try_from(self)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_string))
+            .unwrap_or_else(|| format!("{self:?}"))
+    }
+}
+
+/// What a learner kind supports ([`AlgoKind::capabilities`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Capabilities {
+    /// Its critics read every agent's observations and actions (else the agent's own only).
+    pub centralised: bool,
+    /// Its agents' updates of a slot can run as one batched update (`algo.stacked`).
+    pub stackable: bool,
+    /// It returns |δ| per sample when asked, for PER's priorities (`per.enabled`).
+    pub gives_td: bool,
+    /// It acts with soft (categorical) heads: MPE's soft actions, Discrete envs.
+    pub soft_heads: bool,
+    /// It acts with bounded tanh heads: Box envs.
+    pub tanh_heads: bool,
+}
+
+/// The first setting some agent's learner asks for that its kind does not support, as (dotted
+/// key, message): each learner's capabilities against the env's action heads, PER, and
+/// `algo.stacked`.
+pub fn check_capabilities(
+    a: &AlgoConfig,
+    heads: &[ActionHead],
+    learners: &[Learner],
+) -> Result<(), (String, String)> {
+    check_capabilities_with(|k| k.capabilities(), a, heads, learners)
+}
+
+/// [`check_capabilities`] with the capabilities `caps` gives each kind (tests declare others).
+pub fn check_capabilities_with(
+    caps: impl Fn(AlgoKind) -> Capabilities,
+    a: &AlgoConfig,
+    heads: &[ActionHead],
+    learners: &[Learner],
+) -> Result<(), (String, String)> {
+    let several = learners.iter().any(|l| l.team != learners[0].team);
+    let key = |l: &Learner, k: &str| {
+        if several {
+            format!("teams.{}.{k}", l.team)
+        } else {
+            format!("algo.{k}")
+        }
+    };
+    for (i, (l, head)) in learners.iter().zip(heads).enumerate() {
+        let c = caps(l.kind);
+        let kind = l.kind.name();
+        let (ok, what) = match head {
+            ActionHead::Soft(_) => (c.soft_heads, "soft (categorical)"),
+            ActionHead::Tanh => (c.tanh_heads, "bounded (tanh)"),
+        };
+        if !ok {
+            let m = format!("{kind} cannot act with agent {i}'s {what} action");
+            return Err((key(l, "kind"), m));
+        }
+        if l.per.enabled && !c.gives_td {
+            let m = format!("{kind} gives no |δ| per sample, which PER's priorities need");
+            return Err((key(l, "per.enabled"), m));
+        }
+        if a.stacked && !c.stackable {
+            let m = format!("{kind} agents do not stack (their learner is not stackable)");
+            return Err(("algo.stacked".into(), m));
+        }
+    }
+    Ok(())
 }
 
 /// The staged updates of one slot of an interval ([`Learners::stage`], then

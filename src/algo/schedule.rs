@@ -115,15 +115,23 @@ impl Schedule {
         self.slot.stacked =
             self.stack && self.order == UpdateOrder::Simultaneous && algo.stackable();
         for (k, agents) in slots {
+            let mut wanted = Vec::with_capacity(agents.len());
             for &i in &agents {
                 let want_td = self.prepare(k, i, algo, buffer, per.as_deref(), betas[i], rng);
                 algo.stage(&mut self.slot, i, &self.scratch[i].mb, want_td, rng);
+                wanted.push(want_td);
             }
             let done = algo
                 .update_slot(&mut self.slot)
                 .map_err(|(s, e)| (stats.len() + s, e))?;
-            for (&i, u) in agents.iter().zip(done) {
-                if let (false, Some(p)) = (u.td_abs.is_empty(), per.as_deref_mut()) {
+            for ((&i, u), want_td) in agents.iter().zip(done).zip(wanted) {
+                if let (true, Some(p)) = (want_td, per.as_deref_mut()) {
+                    // config::resolve let PER on only for kinds declaring gives_td
+                    assert!(
+                        !u.td_abs.is_empty(),
+                        "agent {i}'s learner was asked for |δ| and returned none: its kind must \
+                         not declare gives_td"
+                    );
                     p.update(i, &self.scratch[i].idx, &u.td_abs);
                 }
                 stats.push(u);

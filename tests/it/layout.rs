@@ -147,3 +147,17 @@ fn main_parses_dispatches_and_maps_errors() {
         "main dispatches to the commands"
     );
 }
+
+#[test]
+fn no_module_outside_algo_names_a_learner_kind() {
+    // capabilities are declared by the learner (algo::AlgoKind::capabilities) and checked by
+    // capability: a new kind needs no branch elsewhere
+    for (m, code) in modules() {
+        if m == "algo" || m.starts_with("algo::") {
+            continue;
+        }
+        for kind in ["AlgoKind::Maddpg", "AlgoKind::Ddpg", "AlgoKind::Matd3"] {
+            assert!(!code.contains(kind), "{m} names {kind}");
+        }
+    }
+}

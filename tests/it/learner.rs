@@ -777,3 +777,37 @@ fn tanh_heads_act_in_bounds_and_train() {
         }
     }
 }
+
+#[test]
+fn capabilities_are_checked_by_capability_not_by_name() {
+    use eamarl::algo::{Capabilities, check_capabilities_with};
+    use eamarl::algo::settings::AlgoKind;
+    // the declarations: DDPG's critic is local, MATD3 does not stack
+    assert!(!AlgoKind::Ddpg.capabilities().centralised && AlgoKind::Maddpg.centralised());
+    assert!(!AlgoKind::Matd3.capabilities().stackable && AlgoKind::Maddpg.capabilities().stackable);
+    let e = RunConfig::from_toml(
+        "name = \"m\"\n[env]\nscenario = \"simple_spread\"\n[algo]\nkind = \"matd3\"\n\
+         update_order = \"simultaneous\"\nstacked = true\n",
+        "m.toml",
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("algo.stacked") && e.contains("matd3 agents do not stack"), "{e}");
+    // a kind declaring less is refused by what it lacks, whatever its name
+    let run = resolved(&tiny("[algo.per]\nenabled = true\n"));
+    let (a, heads, learners) = (&run.cfg.algo, &run.spec.act_heads, &run.learners);
+    let all = |_| AlgoKind::Maddpg.capabilities();
+    assert_eq!(check_capabilities_with(all, a, heads, learners), Ok(()));
+    let no_td = |_| Capabilities {
+        gives_td: false,
+        ..AlgoKind::Maddpg.capabilities()
+    };
+    let (key, m) = check_capabilities_with(no_td, a, heads, learners).unwrap_err();
+    assert!(key == "algo.per.enabled" && m.contains("maddpg gives no |δ|"), "{key}: {m}");
+    let no_soft = |_| Capabilities {
+        soft_heads: false,
+        ..AlgoKind::Maddpg.capabilities()
+    };
+    let (key, m) = check_capabilities_with(no_soft, a, heads, learners).unwrap_err();
+    assert!(key == "algo.kind" && m.contains("agent 0's soft (categorical) action"), "{key}: {m}");
+}
