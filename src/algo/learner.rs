@@ -42,8 +42,17 @@ pub trait AgentLearner: Send {
     /// Fill `out` with the extra noise, from `rng`, after the Gumbel noise.
     fn draw_noise(&self, _rng: &mut Pcg64, _out: &mut [f32]) {}
 
-    /// The plain-device actor it acts with.
-    fn acting(&self) -> &Mlp;
+    /// The agent's action for one observation row `obs` (`[1, obs_dim]`, plain device) as a
+    /// `[1, act_dim]` tensor: exploring with the learner's own noise, drawn from `rng`, or
+    /// greedy (exploration off: what evaluation acts with).
+    fn act(
+        &self,
+        obs: Tensor<2>,
+        head: &ActionHead,
+        greedy: bool,
+        rng: &mut Pcg64,
+        cfg: &AlgoConfig,
+    ) -> Tensor<2>;
 
     /// Its target actor (the other agents' updates read it for their target actions).
     fn target_actor(&self) -> &Mlp;

@@ -28,6 +28,9 @@ use crate::algo::learner::{
     AgentLearner, NewAgent, NonFinite, Profile, Update, UpdateStats, adam, finite, mark,
 };
 use crate::nets::{Mlp, head_action};
+use crate::algo::settings::AlgoConfig;
+use crate::algo::steps::deterministic_act;
+use crate::env::ActionHead;
 use crate::rng::Pcg64;
 
 /// One MADDPG agent's networks and optimisers.
@@ -192,8 +195,15 @@ impl AgentLearner for MaddpgAgent {
         &[CRITIC.column, ACTOR.column]
     }
 
-    fn acting(&self) -> &Mlp {
-        &self.acting
+    fn act(
+        &self,
+        obs: Tensor<2>,
+        head: &ActionHead,
+        greedy: bool,
+        rng: &mut Pcg64,
+        cfg: &AlgoConfig,
+    ) -> Tensor<2> {
+        deterministic_act(&self.acting, obs, head, greedy, rng, cfg)
     }
 
     fn target_actor(&self) -> &Mlp {

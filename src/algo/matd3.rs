@@ -31,9 +31,13 @@ use crate::algo::maddpg::{
 };
 use crate::algo::settings::Matd3Config;
 use crate::nets::{Mlp, normal_noise};
+use crate::algo::settings::AlgoConfig;
+use crate::algo::steps::deterministic_act;
+use crate::env::ActionHead;
 use crate::rng::Pcg64;
 use burn::module::Module;
 use burn::optim::ModuleOptimizer;
+use burn::tensor::Tensor;
 
 const CRITIC2: Role = Role {
     column: "critic2_loss",
@@ -103,8 +107,15 @@ impl AgentLearner for Matd3Agent {
         normal_noise(rng, out);
     }
 
-    fn acting(&self) -> &Mlp {
-        &self.acting
+    fn act(
+        &self,
+        obs: Tensor<2>,
+        head: &ActionHead,
+        greedy: bool,
+        rng: &mut Pcg64,
+        cfg: &AlgoConfig,
+    ) -> Tensor<2> {
+        deterministic_act(&self.acting, obs, head, greedy, rng, cfg)
     }
 
     fn target_actor(&self) -> &Mlp {

@@ -16,6 +16,7 @@
 //! algo/maddpg.rs    MADDPG (DDPG: the same with a local critic)
 //! algo/matd3.rs     MATD3: twin centralised critics, target smoothing, delayed policy
 //! algo/stacked.rs   optional fast path: every MADDPG agent of a slot in one batched update
+//! algo/steps.rs     steps several learners share, written once (a deterministic actor's act)
 //! algo/schedule.rs  intervals, EA-times, update orders
 //! ```
 
@@ -26,6 +27,7 @@ pub mod matd3;
 pub mod schedule;
 pub mod settings;
 pub mod stacked;
+pub mod steps;
 
 use std::path::{Path, PathBuf};
 
@@ -35,7 +37,7 @@ use burn::tensor::{Device, Tensor};
 use crate::algo::settings::{AlgoConfig, AlgoKind, Learner};
 use crate::data::buffer::{Layout, Minibatch};
 use crate::env::ActionHead;
-use crate::nets::{Blocks, Mlp, gumbel_noise, head_action, normal_noise, upload};
+use crate::nets::{Blocks, Mlp, gumbel_noise, upload};
 use crate::rng::Pcg64;
 use critic::CriticInput;
 use learner::mark;
@@ -193,8 +195,6 @@ pub struct Learners {
     pub critic_inputs: Vec<CriticInput>,
     /// Per agent: updates done (checkpointed: MATD3's policy delay counts them).
     pub steps: Vec<u64>,
-    /// Scratch for Gumbel noise.
-    noise: Vec<f32>,
     /// Time per phase of the updates, when measuring (`eamarl bench --profile`).
     pub profile: Option<Profile>,
     /// Run the agents' updates of a slot as parallel tasks on the current rayon pool
@@ -239,7 +239,6 @@ impl Learners {
             agents,
             critic_inputs,
             steps: vec![0; n],
-            noise: Vec::new(),
             profile: None,
             parallel: false,
         }
@@ -264,34 +263,16 @@ impl Learners {
     }
 
     /// Actions for every agent from the flat observation `obs`, written into `out` (the flat
-    /// action vector): for a soft head a fresh Gumbel-softmax sample (as the reference acts),
-    /// or the softmax mode when `greedy`; for a bounded head `tanh μ(o)`, plus Gaussian noise of
-    /// σ = `action_noise` clipped to [−1, 1] unless `greedy` (the DDPG convention).
+    /// action vector): each agent's learner acts ([`AgentLearner::act`]: exploring with its own
+    /// noise, drawn from `rng` in agent order, or greedy).
     pub fn act(&mut self, obs: &[f64], greedy: bool, rng: &mut Pcg64, out: &mut [f32]) {
         let l = &self.layout;
         let mut parts = Vec::with_capacity(l.n_agents());
         for (i, agent) in self.agents.iter().enumerate() {
-            let (oo, od, ad) = (l.obs_offsets[i], l.obs_dims[i], l.act_dims[i]);
+            let (oo, od) = (l.obs_offsets[i], l.obs_dims[i]);
             let o: Vec<f32> = obs[oo..oo + od].iter().map(|&x| x as f32).collect();
-            let logits = agent.acting().forward(upload(o, 1, od, &self.device));
-            self.noise.resize(ad, 0.0);
-            let head = &l.act_heads[i];
-            if greedy {
-                self.noise.iter_mut().for_each(|g| *g = 0.0);
-            } else if *head == ActionHead::Tanh {
-                normal_noise(rng, &mut self.noise);
-                let sigma = self.cfg.action_noise as f32;
-                self.noise.iter_mut().for_each(|g| *g *= sigma);
-            } else {
-                gumbel_noise(rng, &mut self.noise);
-            }
-            let g = upload(self.noise.clone(), 1, ad, &self.device);
-            let a = head_action(logits, g.clone(), self.cfg.temperature, head);
-            parts.push(match head {
-                ActionHead::Soft(_) => a,
-                // the bounded head's noise is added to its action, not to its logits
-                ActionHead::Tanh => a.add(g).clamp(-1.0, 1.0),
-            });
+            let o = upload(o, 1, od, &self.device);
+            parts.push(agent.act(o, &l.act_heads[i], greedy, rng, &self.cfg));
         }
         let all = Tensor::cat(parts, 1).into_data();
         out.copy_from_slice(all.as_slice::<f32>().expect("f32 actions"));
