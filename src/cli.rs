@@ -106,7 +106,11 @@ pub struct EvalArgs {
 pub struct EnvConsent {
     /// For a run on a Python env: the env constructor you expect it to record
     /// (MODULE:FUNCTION); it must match, and is then imported.
-    #[arg(long = "env", value_name = "MODULE:FUNCTION", conflicts_with = "trust_env")]
+    #[arg(
+        long = "env",
+        value_name = "MODULE:FUNCTION",
+        conflicts_with = "trust_env"
+    )]
     pub env: Option<String>,
     /// For a run on a Python env: import and call whatever constructor it records (only for
     /// runs you made or whose maker you trust).

@@ -27,10 +27,10 @@ use crate::algo::critic::assemble;
 use crate::algo::learner::{
     AgentLearner, NewAgent, NonFinite, Profile, Update, UpdateStats, adam, finite, mark,
 };
-use crate::nets::{Mlp, head_action};
 use crate::algo::settings::AlgoConfig;
 use crate::algo::steps::deterministic_act;
 use crate::env::ActionHead;
+use crate::nets::{Mlp, head_action};
 use crate::rng::Pcg64;
 
 /// One MADDPG agent's networks and optimisers.

@@ -29,11 +29,11 @@ use crate::algo::learner::{
 use crate::algo::maddpg::{
     ACTOR, CRITIC, Role, actor_loss, adam_step, critic_loss, read_back, target_y,
 };
-use crate::algo::settings::Matd3Config;
-use crate::nets::{Mlp, normal_noise};
 use crate::algo::settings::AlgoConfig;
+use crate::algo::settings::Matd3Config;
 use crate::algo::steps::deterministic_act;
 use crate::env::ActionHead;
+use crate::nets::{Mlp, normal_noise};
 use crate::rng::Pcg64;
 use burn::module::Module;
 use burn::optim::ModuleOptimizer;

@@ -42,9 +42,11 @@ fn python_env_run(dir: &Path) -> bool {
 fn consent_args(dir: &Path, consent: &crate::cli::EnvConsent) -> Result<Vec<String>, Error> {
     let path = dir.join("config.toml");
     let cfg = crate::config::RunConfig::load(&path)?;
-    let recorded = cfg.env.python.as_ref().ok_or_else(|| {
-        Error::Usage(format!("{}: env.python: missing", path.display()))
-    })?;
+    let recorded = cfg
+        .env
+        .python
+        .as_ref()
+        .ok_or_else(|| Error::Usage(format!("{}: env.python: missing", path.display())))?;
     match &consent.env {
         Some(env) if *env == recorded.factory => Ok(vec!["--env".into(), env.clone()]),
         Some(env) => Err(Error::Usage(format!(

@@ -7,7 +7,8 @@ use crate::cli::PlotArgs;
 pub fn run(a: PlotArgs) -> Result<(), Error> {
     refuse_existing(&a.out, a.force)?;
     let dirs = a.runs.dirs()?;
-    let groups = crate::tools::report::group(crate::tools::report::read_runs(&dirs, a.runs.curves())?);
+    let groups =
+        crate::tools::report::group(crate::tools::report::read_runs(&dirs, a.runs.curves())?);
     let opts = crate::tools::plot::PlotOptions {
         metrics: a.metric,
         x: a.x,

@@ -492,7 +492,10 @@ pub fn read_segment(root: &Path, seg: &SegmentRef) -> Result<Vec<u8>, Checkpoint
         // a name that could lead anywhere (`../x`, `/abs`) is refused before any path use
         return Err(corrupt(
             &root.join(BUFFER_DIR),
-            format!("{:?} is not a segment file name (seg-START-END.bin)", seg.file),
+            format!(
+                "{:?} is not a segment file name (seg-START-END.bin)",
+                seg.file
+            ),
         ));
     }
     not_a_link(&root.join(BUFFER_DIR))?;

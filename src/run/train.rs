@@ -525,12 +525,12 @@ fn resume_latest(
             Ok((mut t, v)) => {
                 let losses = t.algo.loss_names();
                 let mut window = LogWindow::new(final_window, &losses);
-                window
-                    .restore(&v.state.window, names.len())
-                    .map_err(|m| CheckpointError::Corrupt {
+                window.restore(&v.state.window, names.len()).map_err(|m| {
+                    CheckpointError::Corrupt {
                         path: path.join(checkpoint::STATE).display().to_string(),
                         message: m,
-                    })?;
+                    }
+                })?;
                 t.restart_episode().map_err(|e| Error::Env(e.0))?;
                 eprintln!(
                     "resuming from {} (episode {}){}",

@@ -112,3 +112,13 @@ pub fn resolved(cfg: &RunConfig) -> eamarl::config::Resolved {
         .resolve("test config")
         .unwrap_or_else(|e| panic!("{e}"))
 }
+
+/// `eamarl train --resume DIR [--episodes N] --quiet`.
+pub fn resume(dir: &Path, episodes: Option<&str>) -> Output {
+    let d = dir.to_str().unwrap();
+    let mut args = vec!["train", "--resume", d, "--quiet"];
+    if let Some(n) = episodes {
+        args.extend(["--episodes", n]);
+    }
+    eamarl(&args)
+}

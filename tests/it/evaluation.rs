@@ -3,7 +3,9 @@
 
 use std::path::Path;
 
-use crate::common::{TempDir, assert_clean_error, eamarl, eamarl_ok, stderr, train_smoke_for};
+use crate::common::{
+    TempDir, assert_clean_error, eamarl, eamarl_ok, resume, stderr, train_smoke_for,
+};
 
 /// The rows of a CSV without its `wall_s` column (the only one a rerun may change).
 fn without_wall(p: &Path) -> Vec<String> {
@@ -27,14 +29,19 @@ const EVAL: [&str; 6] = [
     "train.eval_seed=5",
 ];
 
+/// Train the smoke config for `episodes` as run `name` under `runs`, evaluating ([`EVAL`]).
+fn train_evaluating(runs: &str, name: &str, episodes: &str) {
+    let mut args = vec!["--name", name];
+    args.extend(EVAL);
+    train_smoke_for(runs, episodes, &args);
+}
+
 #[test]
 fn training_metrics_are_the_same_with_evaluation_on_or_off() {
     let runs = TempDir::new("eval-onoff");
     let r = runs.path().to_str().unwrap();
     train_smoke_for(r, "40", &["--name", "off"]);
-    let mut on = vec!["--name", "on"];
-    on.extend(EVAL);
-    train_smoke_for(r, "40", &on);
+    train_evaluating(r, "on", "40");
     let (off, on) = (runs.path().join("off"), runs.path().join("on"));
     assert_eq!(
         without_wall(&off.join("metrics.csv")),
@@ -53,16 +60,17 @@ fn training_metrics_are_the_same_with_evaluation_on_or_off() {
     assert_eq!(episodes, ["10", "20", "30", "40"]);
     // the same M episodes every time: before any update (episode 10: warm-up is 256 steps)
     // and after, the greedy policy's numbers differ
-    assert_ne!(rows[1].split_once(',').unwrap().1, rows[4].split_once(',').unwrap().1);
+    assert_ne!(
+        rows[1].split_once(',').unwrap().1,
+        rows[4].split_once(',').unwrap().1
+    );
 }
 
 #[test]
 fn an_evaluation_row_is_eamarl_eval_of_that_checkpoint() {
     let runs = TempDir::new("eval-row");
     let r = runs.path().to_str().unwrap();
-    let mut args = vec!["--name", "ev"];
-    args.extend(EVAL);
-    train_smoke_for(r, "40", &args);
+    train_evaluating(r, "ev", "40");
     let dir = runs.path().join("ev");
     let csv = std::fs::read_to_string(dir.join("eval.csv")).unwrap();
     let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
@@ -98,8 +106,16 @@ fn an_evaluation_row_is_eamarl_eval_of_that_checkpoint() {
                 .iter()
                 .position(|h| *h == format!("{name}_std"))
                 .unwrap();
-            assert_eq!(row[k], format!("{:.6}", m["mean"].as_f64().unwrap()), "{name}");
-            assert_eq!(row[s], format!("{:.6}", m["std"].as_f64().unwrap()), "{name}");
+            assert_eq!(
+                row[k],
+                format!("{:.6}", m["mean"].as_f64().unwrap()),
+                "{name}"
+            );
+            assert_eq!(
+                row[s],
+                format!("{:.6}", m["std"].as_f64().unwrap()),
+                "{name}"
+            );
         }
     }
 }
@@ -108,26 +124,16 @@ fn an_evaluation_row_is_eamarl_eval_of_that_checkpoint() {
 fn a_resumed_run_continues_eval_csv_exactly() {
     let runs = TempDir::new("eval-resume");
     let r = runs.path().to_str().unwrap();
-    let mut whole = vec!["--name", "whole"];
-    whole.extend(EVAL);
-    train_smoke_for(r, "40", &whole);
+    train_evaluating(r, "whole", "40");
     // the same run stopped at 20, with an evaluation row written after its last checkpoint
     // (a kill between the two), then resumed to 40
-    let mut part = vec!["--name", "part"];
-    part.extend(EVAL);
-    train_smoke_for(r, "20", &part);
+    train_evaluating(r, "part", "20");
     let dir = runs.path().join("part");
     let mut text = std::fs::read_to_string(dir.join("eval.csv")).unwrap();
     text += "30,750,9.0,1,1,1,0,0,0\n";
     std::fs::write(dir.join("eval.csv"), text).unwrap();
-    eamarl_ok(&[
-        "train",
-        "--resume",
-        dir.to_str().unwrap(),
-        "--episodes",
-        "40",
-        "--quiet",
-    ]);
+    let o = resume(&dir, Some("40"));
+    assert!(o.status.success(), "{}", stderr(&o));
     let whole = runs.path().join("whole");
     assert_eq!(
         without_wall(&dir.join("eval.csv")),
@@ -139,14 +145,7 @@ fn a_resumed_run_continues_eval_csv_exactly() {
     );
     // an eval.csv shorter than its checkpoint says (edited): refused, naming it
     std::fs::write(dir.join("eval.csv"), "episode\n").unwrap();
-    let o = eamarl(&[
-        "train",
-        "--resume",
-        dir.to_str().unwrap(),
-        "--episodes",
-        "60",
-        "--quiet",
-    ]);
+    let o = resume(&dir, Some("60"));
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("eval.csv"), "{}", stderr(&o));
 }
@@ -185,19 +184,29 @@ fn bad_evaluation_settings_are_one_line_errors() {
 /// eval.csv of reward `eval` at episodes 10..=40.
 fn hand_run(dir: &Path, seed: u64, train: [f64; 4], eval: [f64; 4]) {
     std::fs::create_dir_all(dir).unwrap();
-    let mut cfg = eamarl::config::RunConfig::load(&crate::common::root().join("configs/smoke.toml"))
-        .unwrap();
+    let mut cfg =
+        eamarl::config::RunConfig::load(&crate::common::root().join("configs/smoke.toml")).unwrap();
     cfg.seed = seed;
     std::fs::write(dir.join("config.toml"), cfg.to_toml()).unwrap();
-    std::fs::write(dir.join("run.json"), "{\"eamarl_run\": 1, \"created_by\": \"test\"}").unwrap();
-    let mut m = String::from("episode,step,wall_s,distance,collision,reward,critic_loss,actor_loss\n");
+    std::fs::write(
+        dir.join("run.json"),
+        "{\"eamarl_run\": 1, \"created_by\": \"test\"}",
+    )
+    .unwrap();
+    let mut m =
+        String::from("episode,step,wall_s,distance,collision,reward,critic_loss,actor_loss\n");
     let mut e = String::from(
         "episode,step,wall_s,distance,collision,reward,distance_std,collision_std,reward_std\n",
     );
     for k in 0..4 {
         let ep = 10 * (k + 1);
         m += &format!("{ep},{},{}.0,0.5,1.0,{},,\n", ep * 25, k + 1, train[k]);
-        e += &format!("{ep},{},{}.0,0.4,0.0,{},0.1,0.0,0.5\n", ep * 25, k + 1, eval[k]);
+        e += &format!(
+            "{ep},{},{}.0,0.4,0.0,{},0.1,0.0,0.5\n",
+            ep * 25,
+            k + 1,
+            eval[k]
+        );
     }
     std::fs::write(dir.join("metrics.csv"), m).unwrap();
     std::fs::write(dir.join("eval.csv"), e).unwrap();
@@ -242,5 +251,8 @@ fn report_and_plot_read_evaluation_curves() {
     assert_eq!(o.status.code(), Some(2));
     let e = stderr(&o);
     let last = e.trim().lines().last().unwrap();
-    assert!(last.contains("eval.csv") && last.contains("train.eval_every"), "{e}");
+    assert!(
+        last.contains("eval.csv") && last.contains("train.eval_every"),
+        "{e}"
+    );
 }

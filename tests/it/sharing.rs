@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use crate::common::{TempDir, assert_clean_error, eamarl, root, stderr, train_smoke_for};
+use crate::common::{TempDir, assert_clean_error, eamarl, resume, root, stderr, train_smoke_for};
 use eamarl::run::checkpoint::sha256_hex;
 
 /// A trained smoke run (40 episodes, checkpoints at 20 and 40) in a fresh temp folder.
@@ -72,7 +72,13 @@ fn a_recorded_python_factory_is_never_imported_without_consent() {
         let o = eamarl_with_python(&python, &args);
         assert_clean_error(
             &o,
-            &["subprocess:run", "touch", "--trust-env", "--env", "config.toml"],
+            &[
+                "subprocess:run",
+                "touch",
+                "--trust-env",
+                "--env",
+                "config.toml",
+            ],
         );
         assert!(!marker.exists() && !started.exists(), "{args:?} ran code");
         // naming another constructor than the recorded one is no consent
@@ -128,12 +134,16 @@ fn segment_names_that_leave_the_run_folder_are_refused() {
     let outside = runs.path().join("outside.bin");
     std::fs::write(&outside, b"the user's own file").unwrap();
     let abs = outside.display().to_string();
-    for name in ["../../../outside.bin", abs.as_str(), "seg-/../../../outside.bin"] {
+    for name in [
+        "../../../outside.bin",
+        abs.as_str(),
+        "seg-/../../../outside.bin",
+    ] {
         // the newest checkpoint names a segment outside; the older one (20) is still valid
         reseal(&dir.join("checkpoints/ep0000040"), |s| {
             s["buffer"]["segments"][0]["file"] = name.into();
         });
-        let o = eamarl(&["train", "--resume", dir.to_str().unwrap(), "--quiet"]);
+        let o = resume(&dir, None);
         let e = stderr(&o);
         assert!(o.status.success(), "{e}");
         assert!(
@@ -157,7 +167,7 @@ fn oversized_counts_in_a_checkpoint_are_errors_not_allocations() {
     reseal(&dir.join("checkpoints/ep0000040"), |s| {
         s["buffer"]["pushed"] = 1_000_000_000_000_000_000u64.into();
     });
-    let o = eamarl(&["train", "--resume", d, "--quiet"]);
+    let o = resume(d.as_ref(), None);
     let e = stderr(&o);
     assert!(e.contains("the state says 1000000000000000000"), "{e}");
     // a segment whose header claims 2^60 transitions (the state resealed to its checksum):
@@ -177,18 +187,21 @@ fn oversized_counts_in_a_checkpoint_are_errors_not_allocations() {
             s["buffer"]["segments"][0]["sha256"] = sha.clone().into();
         });
     }
-    let o = eamarl(&["train", "--resume", d, "--quiet"]);
+    let o = resume(d.as_ref(), None);
     let e = stderr(&o);
     assert_eq!(o.status.code(), Some(2), "{e}");
     assert!(e.contains("no valid checkpoint"), "{e}");
-    assert!(e.contains("its header says 1152921504606846976 transitions"), "{e}");
+    assert!(
+        e.contains("its header says 1152921504606846976 transitions"),
+        "{e}"
+    );
     assert!(!e.contains("panicked"), "{e}");
     // a window row of the wrong width (rows are data): refused, not indexed out of bounds
     let (_runs, dir) = trained();
     reseal(&dir.join("checkpoints/ep0000040"), |s| {
         s["window"]["recent"][0] = serde_json::json!([1.0]);
     });
-    let o = eamarl(&["train", "--resume", dir.to_str().unwrap(), "--quiet"]);
+    let o = resume(&dir, None);
     assert_clean_error(&o, &["a row of 1 metrics"]);
 }
 
@@ -205,7 +218,14 @@ fn links_out_of_a_run_folder_are_refused_and_nothing_outside_is_touched() {
         std::fs::remove_file(&p).unwrap();
         symlink(&outside, &p).unwrap();
         for args in [
-            vec!["train", "--resume", dir.to_str().unwrap(), "--episodes", "60", "--quiet"],
+            vec![
+                "train",
+                "--resume",
+                dir.to_str().unwrap(),
+                "--episodes",
+                "60",
+                "--quiet",
+            ],
             vec!["eval", "--run", dir.to_str().unwrap(), "--episodes", "1"],
         ] {
             let o = eamarl(&args);
@@ -227,17 +247,17 @@ fn links_out_of_a_run_folder_are_refused_and_nothing_outside_is_touched() {
     symlink(&theirs, dir.join("checkpoints/ep0000010")).unwrap();
     let cfg = dir.join("config.toml");
     let text = std::fs::read_to_string(&cfg).unwrap();
-    std::fs::write(&cfg, text.replace("[train]\n", "[train]\nkeep_checkpoints = 1\n")).unwrap();
-    let o = eamarl(&[
-        "train",
-        "--resume",
-        dir.to_str().unwrap(),
-        "--episodes",
-        "60",
-        "--quiet",
-    ]);
+    std::fs::write(
+        &cfg,
+        text.replace("[train]\n", "[train]\nkeep_checkpoints = 1\n"),
+    )
+    .unwrap();
+    let o = resume(&dir, Some("60"));
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(!dir.join("checkpoints/ep0000020").exists(), "pruning did not run");
+    assert!(
+        !dir.join("checkpoints/ep0000020").exists(),
+        "pruning did not run"
+    );
     for f in &files {
         assert!(theirs.join(f).is_file(), "{f:?} removed");
     }
@@ -247,7 +267,7 @@ fn links_out_of_a_run_folder_are_refused_and_nothing_outside_is_touched() {
     std::fs::rename(dir.join("checkpoints/buffer"), &elsewhere).unwrap();
     symlink(&elsewhere, dir.join("checkpoints/buffer")).unwrap();
     let before = std::fs::read_dir(&elsewhere).unwrap().count();
-    let o = eamarl(&["train", "--resume", dir.to_str().unwrap(), "--quiet"]);
+    let o = resume(&dir, None);
     assert_clean_error(&o, &["checkpoints/buffer", "symbolic link"]);
     assert_eq!(std::fs::read_dir(&elsewhere).unwrap().count(), before);
 }
