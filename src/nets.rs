@@ -274,8 +274,33 @@ pub fn head_action<const D: usize>(
         ActionHead::Soft(segments) => {
             gumbel_softmax_segments(logits, gumbel, temperature, segments)
         }
+        ActionHead::Hard(segments) => straight_through(
+            gumbel_softmax_segments(logits, gumbel, temperature, segments),
+            segments,
+        ),
         ActionHead::Tanh => tanh(logits),
     }
+}
+
+/// Straight-through one-hots of soft categoricals: per segment the one-hot of its largest
+/// entry in the forward pass, the soft values' gradient in the backward pass
+/// (`soft + (hard − soft).detach()`).
+///
+/// # Shapes
+/// `soft: [.., actions]` → `[.., actions]`.
+pub fn straight_through<const D: usize>(soft: Tensor<D>, segments: &[usize]) -> Tensor<D> {
+    let mut start = 0;
+    let hard = segments
+        .iter()
+        .map(|&d| {
+            let seg = soft.clone().narrow(D - 1, start, d);
+            start += d;
+            let top = seg.clone().max_dim(D - 1).expand(seg.shape());
+            seg.greater_equal(top).float()
+        })
+        .collect();
+    let hard = Tensor::cat(hard, D - 1);
+    soft.clone().add(hard.sub(soft).detach())
 }
 
 /// A host buffer uploaded as one tensor and cut back into its blocks in the order they were

@@ -548,7 +548,7 @@ impl Policy {
             .act_heads
             .iter()
             .map(|h| match h {
-                ActionHead::Soft(s) => s.clone(),
+                ActionHead::Soft(s) | ActionHead::Hard(s) => s.clone(),
                 ActionHead::Tanh => Vec::new(),
             })
             .collect()

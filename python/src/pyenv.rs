@@ -69,8 +69,8 @@ pub enum ActSpace {
 impl ActSpace {
     fn head(&self) -> ActionHead {
         match self {
-            ActSpace::Discrete { n, .. } => ActionHead::Soft(vec![*n]),
-            ActSpace::MultiDiscrete { nvec, .. } => ActionHead::Soft(nvec.clone()),
+            ActSpace::Discrete { n, .. } => ActionHead::Hard(vec![*n]),
+            ActSpace::MultiDiscrete { nvec, .. } => ActionHead::Hard(nvec.clone()),
             ActSpace::Box { .. } => ActionHead::Tanh,
         }
     }
@@ -752,13 +752,7 @@ pub fn resolve_run(
     let path = dir.join("config.toml");
     let cfg = RunConfig::load(&path).map_err(|e| PyValueError::new_err(e.to_string()))?;
     let maker = match cfg.env.scenario {
-        ScenarioKind::Python => Some(python_maker(
-            py,
-            &cfg.env,
-            env_fn,
-            &path,
-            failure.clone(),
-        )?),
+        ScenarioKind::Python => Some(python_maker(py, &cfg.env, env_fn, &path, failure.clone())?),
         _ => None,
     };
     resolve_with(Source::Run(dir), flags, maker).map_err(|e| config_err(e, failure))

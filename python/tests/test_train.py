@@ -403,3 +403,58 @@ def test_evaluation_while_training_on_a_python_env(tmp_path):
         for m in report["metrics"]:
             assert f"{m['mean']:.6f}" == f"{row[m['name']]:.6f}", (m, row)
             assert f"{m['std']:.6f}" == f"{row[m['name'] + '_std']:.6f}", (m, row)
+
+
+class Pick(ParallelEnv):
+    """Each agent picks one of three actions (Discrete(3)); its reward is 1 for action 2, else
+    0; the observation is constant; 4 steps an episode."""
+
+    metadata = {"name": "pick", "render_modes": []}
+
+    def __init__(self):
+        self.possible_agents = ["p0", "p1"]
+        self.agents = []
+
+    def observation_space(self, agent):
+        return gymnasium.spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+    def action_space(self, agent):
+        return gymnasium.spaces.Discrete(3)
+
+    def reset(self, seed=None, options=None):
+        self.agents = list(self.possible_agents)
+        self.t = 0
+        return {a: np.array([0.5, -0.5], np.float32) for a in self.agents}, {a: {} for a in self.agents}
+
+    def step(self, actions):
+        rew = {a: float(actions[a] == 2) for a in self.agents}
+        self.t += 1
+        done = self.t >= 4
+        obs = {a: np.array([0.5, -0.5], np.float32) for a in self.agents}
+        out = (obs, rew, {a: done for a in self.agents}, {a: False for a in self.agents},
+               {a: {} for a in self.agents})
+        if done:
+            self.agents = []
+        return out
+
+
+def test_discrete_envs_store_the_executed_action(tmp_path):
+    """A Discrete env's transitions hold the action the env executed (the one-hot of the
+    Gumbel-max choice), not the soft sample: in the persisted replay buffer every stored action
+    is a one-hot and each reward is 1 exactly where the one-hot picks action 2."""
+    run = tmp_path / "pick"
+    eamarl.train(Pick, {"algo.warmup": 40, "algo.batch_size": 16, "algo.train_every": 4,
+                        "train.log_every": 5, "train.save_every": 20},
+                 run_dir=run, max_steps=4, episodes=20, seed=1, progress=False)
+    seg = sorted((run / "checkpoints" / "buffer").glob("seg-*.bin"))[0].read_bytes()
+    assert seg[:8] == b"EAMARLB1"
+    count = int.from_bytes(seg[16:24], "little")
+    obs_w, act_w, n = (int.from_bytes(seg[24 + 4 * k:28 + 4 * k], "little") for k in range(3))
+    assert (count, act_w, n) == (80, 6, 2)
+    body = np.frombuffer(seg[36:], dtype="<f4")
+    at = count * obs_w
+    act = body[at:at + count * act_w].reshape(count, 2, 3)
+    rew = body[at + count * act_w:at + count * (act_w + n)].reshape(count, 2)
+    assert set(np.unique(act)) == {0.0, 1.0} and (act.sum(axis=2) == 1).all()
+    assert (rew == (act[:, :, 2] == 1)).all()
+    assert 0 < rew.mean() < 1  # it explored: both kinds of choice are in the buffer

@@ -122,7 +122,7 @@ impl Update<'_> {
             (Some(s), ActionHead::Tanh) => head_action(logits, gumbel, self.cfg.temperature, head)
                 .add(s)
                 .clamp(-1.0, 1.0),
-            (Some(s), ActionHead::Soft(_)) => {
+            (Some(s), ActionHead::Soft(_) | ActionHead::Hard(_)) => {
                 head_action(logits.add(s), gumbel, self.cfg.temperature, head)
             }
             (None, _) => head_action(logits, gumbel, self.cfg.temperature, head),

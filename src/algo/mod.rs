@@ -138,7 +138,7 @@ pub fn check_capabilities_with(
         let c = caps(l.kind);
         let kind = l.kind.name();
         let (ok, what) = match head {
-            ActionHead::Soft(_) => (c.soft_heads, "soft (categorical)"),
+            ActionHead::Soft(_) | ActionHead::Hard(_) => (c.soft_heads, "soft (categorical)"),
             ActionHead::Tanh => (c.tanh_heads, "bounded (tanh)"),
         };
         if !ok {

@@ -10,7 +10,8 @@ use crate::rng::Pcg64;
 
 /// A deterministic actor's action for one observation row `obs` (`[1, obs_dim]`, plain device):
 /// for a soft head a Gumbel-softmax sample `softmax((μ(o) + g) / T)` per segment (as the
-/// reference acts), or the softmax mode when `greedy`; for a bounded head `tanh μ(o)`, plus
+/// reference acts), or the softmax mode when `greedy`; for a hard head the one-hot of that
+/// sample's (the mode's) largest entry; for a bounded head `tanh μ(o)`, plus
 /// Gaussian noise of σ = `action_noise` clipped to [−1, 1] unless `greedy` (the DDPG
 /// convention). Its `act_dim` noise values are drawn from `rng` (none when greedy).
 pub fn deterministic_act(
@@ -37,7 +38,7 @@ pub fn deterministic_act(
     let g = upload(noise, 1, ad, &device);
     let a = head_action(logits, g.clone(), cfg.temperature, head);
     match head {
-        ActionHead::Soft(_) => a,
+        ActionHead::Soft(_) | ActionHead::Hard(_) => a,
         // the bounded head's noise is added to its action, not to its logits
         ActionHead::Tanh => a.add(g).clamp(-1.0, 1.0),
     }

@@ -39,9 +39,13 @@ pub struct EnvSpec {
 #[derive(Clone, Debug, PartialEq)]
 pub enum ActionHead {
     /// Soft categoricals, one Gumbel-softmax per segment (the segments sum to the agent's
-    /// action size): MPE's actions (the world reads the soft vector), and a Python env's
-    /// `Discrete` / `MultiDiscrete` (the env gets each segment's argmax).
+    /// action size): MPE's actions (the world reads and executes the soft vector).
     Soft(Vec<usize>),
+    /// Categoricals executed as one choice per segment: a Python env's `Discrete` /
+    /// `MultiDiscrete`. The action is the one-hot of each segment's Gumbel-max sample (its
+    /// argmax when greedy), which is what the env executes and what the buffer stores; the
+    /// actor's gradient flows through the soft sample (straight-through Gumbel-softmax).
+    Hard(Vec<usize>),
     /// Every column `tanh(x)` in [−1, 1], explored with clipped Gaussian noise (the DDPG
     /// convention): a Python env's `Box`, scaled to its bounds on the way to the env.
     Tanh,

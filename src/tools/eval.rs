@@ -67,7 +67,7 @@ fn baseline_action(policy: Policy, layout: &Layout, rng: &mut Pcg64, out: &mut [
     for (i, head) in layout.act_heads.iter().enumerate() {
         let mut o = layout.act_offsets[i];
         let segs = match head {
-            ActionHead::Soft(segs) => segs,
+            ActionHead::Soft(segs) | ActionHead::Hard(segs) => segs,
             ActionHead::Tanh => {
                 // uniform in the bounds, or their midpoint
                 let block = &mut out[o..o + layout.act_dims[i]];

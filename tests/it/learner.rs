@@ -780,8 +780,8 @@ fn tanh_heads_act_in_bounds_and_train() {
 
 #[test]
 fn capabilities_are_checked_by_capability_not_by_name() {
-    use eamarl::algo::{Capabilities, check_capabilities_with};
     use eamarl::algo::settings::AlgoKind;
+    use eamarl::algo::{Capabilities, check_capabilities_with};
     // the declarations: DDPG's critic is local, MATD3 does not stack
     assert!(!AlgoKind::Ddpg.capabilities().centralised && AlgoKind::Maddpg.centralised());
     assert!(!AlgoKind::Matd3.capabilities().stackable && AlgoKind::Maddpg.capabilities().stackable);
@@ -792,7 +792,10 @@ fn capabilities_are_checked_by_capability_not_by_name() {
     )
     .unwrap_err()
     .to_string();
-    assert!(e.contains("algo.stacked") && e.contains("matd3 agents do not stack"), "{e}");
+    assert!(
+        e.contains("algo.stacked") && e.contains("matd3 agents do not stack"),
+        "{e}"
+    );
     // a kind declaring less is refused by what it lacks, whatever its name
     let run = resolved(&tiny("[algo.per]\nenabled = true\n"));
     let (a, heads, learners) = (&run.cfg.algo, &run.spec.act_heads, &run.learners);
@@ -803,11 +806,63 @@ fn capabilities_are_checked_by_capability_not_by_name() {
         ..AlgoKind::Maddpg.capabilities()
     };
     let (key, m) = check_capabilities_with(no_td, a, heads, learners).unwrap_err();
-    assert!(key == "algo.per.enabled" && m.contains("maddpg gives no |δ|"), "{key}: {m}");
+    assert!(
+        key == "algo.per.enabled" && m.contains("maddpg gives no |δ|"),
+        "{key}: {m}"
+    );
     let no_soft = |_| Capabilities {
         soft_heads: false,
         ..AlgoKind::Maddpg.capabilities()
     };
     let (key, m) = check_capabilities_with(no_soft, a, heads, learners).unwrap_err();
-    assert!(key == "algo.kind" && m.contains("agent 0's soft (categorical) action"), "{key}: {m}");
+    assert!(
+        key == "algo.kind" && m.contains("agent 0's soft (categorical) action"),
+        "{key}: {m}"
+    );
+}
+
+#[test]
+fn hard_heads_act_with_one_hots_and_pass_the_soft_gradient() {
+    use burn::tensor::{Device, Tensor, TensorData};
+    use eamarl::nets::{gumbel_softmax_segments, head_action, straight_through};
+    let dev = Device::flex().autodiff();
+    let segments = [3, 4];
+    let x = vec![
+        0.3f32, -1.0, 2.0, 0.5, 0.1, -0.2, 1.5, -0.7, 0.9, 0.2, 0.0, 3.0, -1.0, 0.4,
+    ];
+    let leaf = || Tensor::<2>::from_data(TensorData::new(x.clone(), [2, 7]), &dev).require_grad();
+    let zeros = Tensor::<2>::zeros([2, 7], &dev);
+    let w = Tensor::<2>::from_data(
+        TensorData::new(
+            (0..14).map(|k| k as f32 * 0.1 - 0.5).collect::<Vec<_>>(),
+            [2, 7],
+        ),
+        &dev,
+    );
+    // forward: each segment's one-hot of its largest entry (the executed action)
+    let (a, b) = (leaf(), leaf());
+    let hard = head_action(
+        a.clone(),
+        zeros.clone(),
+        1.0,
+        &ActionHead::Hard(segments.to_vec()),
+    );
+    let v: Vec<f32> = hard.clone().into_data().try_to_vec().unwrap();
+    assert_eq!(v, [0., 0., 1., 0., 0., 0., 1., 0., 1., 0., 0., 1., 0., 0.]);
+    // backward: the gradient of the soft sample
+    let soft = gumbel_softmax_segments(b.clone(), zeros.clone(), 1.0, &segments);
+    let ga = hard.mul(w.clone()).sum().backward();
+    let gb = soft.clone().mul(w.clone()).sum().backward();
+    let ga: Vec<f32> = a.grad(&ga).unwrap().into_data().try_to_vec().unwrap();
+    let gb: Vec<f32> = b.grad(&gb).unwrap().into_data().try_to_vec().unwrap();
+    assert!(ga.iter().any(|g| g.abs() > 1e-3), "{ga:?}");
+    for (x, y) in ga.iter().zip(&gb) {
+        assert!((x - y).abs() < 1e-6, "{ga:?} vs {gb:?}");
+    }
+    // on a single segment too
+    let one = straight_through(
+        Tensor::<2>::from_data(TensorData::new(vec![0.2f32, 0.5, 0.3], [1, 3]), &dev),
+        &[3],
+    );
+    assert_eq!(one.into_data().try_to_vec::<f32>().unwrap(), [0., 1., 0.]);
 }
