@@ -7,8 +7,9 @@
 //! `MultiDiscrete` or bounded `Box` action space; every reset and step returns a dict entry for
 //! every agent (eamarl's transitions are joint); observations and rewards are finite. An
 //! episode ends when any agent terminates or is truncated, or after `env.max_steps` steps;
-//! the stored `done` is "some agent terminated". Each reset seeds the env with a number drawn
-//! from the run's own reset RNG, so a run and its resume see the same episodes.
+//! each agent's stored `done` is its own termination (the others still bootstrap). Each reset
+//! seeds the env with a number drawn from the run's own reset RNG, so a run and its resume see
+//! the same episodes.
 
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -166,6 +167,8 @@ pub struct PyEnv {
     rng: Pcg64,
     obs: Vec<f64>,
     rewards: Vec<f64>,
+    /// Per agent: its `terminations` entry of the last step.
+    terminated: Vec<bool>,
     metric_step: Vec<f64>,
     /// Steps in this episode, and episodes started (for error messages).
     t: usize,
@@ -386,6 +389,7 @@ impl PyEnv {
             env: env.unbind(),
             obs: vec![0.0; spec.total_obs()],
             rewards: vec![0.0; n],
+            terminated: vec![false; n],
             metric_step: vec![0.0; spec.metrics.len()],
             n_teams: spec.teams.len(),
             spec,
@@ -504,8 +508,9 @@ impl PyEnv {
         self.read_obs(py, &obs, "reset")
     }
 
-    /// One step; returns (any agent terminated, any agent truncated).
-    fn step_py(&mut self, py: Python<'_>, actions: &[f32]) -> PyResult<(bool, bool)> {
+    /// One step (each agent's termination into `terminated`); returns whether the episode was
+    /// truncated (any agent's truncation, or `max_steps`).
+    fn step_py(&mut self, py: Python<'_>, actions: &[f32]) -> PyResult<bool> {
         let act = env_actions(py, &self.spec, &self.spaces, actions)?;
         self.t += 1;
         let out = self.env.bind(py).call_method1("step", (act,))?;
@@ -542,15 +547,21 @@ impl PyEnv {
             }
             self.rewards[i] = r;
         }
-        let mut flags = [false; 2];
-        for (k, what) in ["terminations", "truncations"].into_iter().enumerate() {
-            let v = t.get_item(2 + k)?;
-            let d = self.agent_dict(&v, "step", what)?;
-            for (_, f) in d.iter() {
-                flags[k] |= f.is_truthy()?;
-            }
+        let term = t.get_item(2)?;
+        let term = self.agent_dict(&term, "step", "terminations")?;
+        for i in 0..self.spec.n_agents() {
+            let name = &self.spec.agent_names[i];
+            self.terminated[i] = match term.get_item(name)? {
+                Some(f) => f.is_truthy()?,
+                None => false,
+            };
         }
-        Ok((flags[0], flags[1] || self.t >= self.spec.max_steps))
+        let trunc = t.get_item(3)?;
+        let mut truncated = self.t >= self.spec.max_steps;
+        for (_, f) in self.agent_dict(&trunc, "step", "truncations")?.iter() {
+            truncated |= f.is_truthy()?;
+        }
+        Ok(truncated)
     }
 
     /// `Err` for the trainer, the Python exception kept for the caller to raise.
@@ -582,12 +593,12 @@ impl Environment for PyEnv {
     }
 
     fn step(&mut self, actions: &[f32]) -> Result<StepOutput<'_>, EnvError> {
-        let (terminated, truncated) =
+        let truncated =
             Python::attach(|py| self.step_py(py, actions).map_err(|e| self.fail(py, e)))?;
         Ok(StepOutput {
             observations: &self.obs,
             rewards: &self.rewards,
-            terminated,
+            terminated: &self.terminated,
             truncated,
         })
     }

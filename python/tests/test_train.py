@@ -458,3 +458,29 @@ def test_discrete_envs_store_the_executed_action(tmp_path):
     assert set(np.unique(act)) == {0.0, 1.0} and (act.sum(axis=2) == 1).all()
     assert (rew == (act[:, :, 2] == 1)).all()
     assert 0 < rew.mean() < 1  # it explored: both kinds of choice are in the buffer
+
+
+class PickStop(Pick):
+    """Pick, where agent p0 terminates at its third step and p1 never does."""
+
+    def step(self, actions):
+        obs, rew, _, trunc, infos = super().step(actions)
+        self.agents = [] if self.t >= 3 else self.agents
+        return obs, rew, {"p0": self.t >= 3, "p1": False}, trunc, infos
+
+
+def test_one_agents_termination_does_not_cut_the_others_bootstrap(tmp_path):
+    """Per-agent termination: the episode ends when p0 terminates (step 3), and the stored done
+    is each agent's own: 1 for p0 on that last transition, 0 for p1 (its value still
+    bootstraps)."""
+    run = tmp_path / "stop"
+    eamarl.train(PickStop, {"algo.warmup": 30, "algo.batch_size": 16, "algo.train_every": 3,
+                            "train.log_every": 5, "train.save_every": 20},
+                 run_dir=run, max_steps=10, episodes=20, seed=2, progress=False)
+    seg = sorted((run / "checkpoints" / "buffer").glob("seg-*.bin"))[0].read_bytes()
+    count = int.from_bytes(seg[16:24], "little")
+    assert count == 60  # 20 episodes of 3 steps
+    body = np.frombuffer(seg[36:], dtype="<f4")
+    done = body[-count * 2:].reshape(count, 2)
+    last = np.arange(count) % 3 == 2
+    assert (done[last] == [1.0, 0.0]).all() and (done[~last] == 0.0).all()

@@ -114,7 +114,7 @@ impl ReplayBuffer {
         act: &[f32],
         rew: &[f64],
         next_obs: &[f64],
-        done: bool,
+        done: &[bool],
     ) -> usize {
         let (to, ta, n) = (
             self.layout.total_obs,
@@ -134,7 +134,8 @@ impl ReplayBuffer {
         }
         self.done[k * n..(k + 1) * n]
             .iter_mut()
-            .for_each(|d| *d = f32::from(u8::from(done)));
+            .zip(done)
+            .for_each(|(d, &t)| *d = f32::from(u8::from(t)));
         self.next = (k + 1) % self.capacity;
         self.len = (self.len + 1).min(self.capacity);
         self.pushed += 1;

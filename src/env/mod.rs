@@ -80,10 +80,19 @@ pub struct StepOutput<'a> {
     /// Flat f64 observations of all agents ([`EnvSpec::obs_offsets`]).
     pub observations: &'a [f64],
     pub rewards: &'a [f64],
-    /// The episode ended in a terminal state (the buffer's `done` flag; MPE never terminates).
-    pub terminated: bool,
+    /// Per agent: it reached a terminal state (its `done` in the buffer: its value is not
+    /// bootstrapped past this step; MPE never terminates). The episode ends when any agent
+    /// terminates, and the others' transitions still bootstrap.
+    pub terminated: &'a [bool],
     /// The episode was cut off (MPE: it reached `max_steps`).
     pub truncated: bool,
+}
+
+impl StepOutput<'_> {
+    /// Whether the episode ends here: some agent terminated, or it was truncated.
+    pub fn ended(&self) -> bool {
+        self.truncated || self.terminated.iter().any(|&t| t)
+    }
 }
 
 /// An environment failed (a Python env raised, or broke the contract eamarl trains on): what
@@ -151,6 +160,8 @@ pub struct Env {
     rng: Pcg64,
     obs: Vec<f64>,
     rewards: Vec<f64>,
+    /// No agent of a particle world ever terminates.
+    never_terminated: Vec<bool>,
     metric_step: Vec<f64>,
     t: usize,
 }
@@ -184,6 +195,7 @@ impl Env {
         let mut env = Self {
             obs: vec![0.0; spec.total_obs()],
             rewards: vec![0.0; n],
+            never_terminated: vec![false; n],
             metric_step: vec![0.0; spec.metrics.len()],
             scenario,
             world,
@@ -267,7 +279,7 @@ impl Env {
         StepOutput {
             observations: &self.obs,
             rewards: &self.rewards,
-            terminated: false,
+            terminated: &self.never_terminated,
             truncated: self.t >= self.spec.max_steps,
         }
     }

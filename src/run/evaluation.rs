@@ -48,7 +48,7 @@ pub fn play(
         loop {
             act(&obs, &mut actions);
             let out = env.step(&actions).map_err(env_err)?;
-            let ended = out.terminated || out.truncated;
+            let ended = out.ended();
             obs.copy_from_slice(out.observations);
             acc.add_step(env.step_metrics());
             on_state(&*env, episode)?;

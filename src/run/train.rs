@@ -224,7 +224,7 @@ impl Trainer {
             self.algo
                 .act(&self.obs, false, &mut self.act_rng, &mut self.actions);
             let out = self.env.step(&self.actions)?;
-            let ended = out.terminated || out.truncated;
+            let ended = out.ended();
             let slot = self.buffer.push(
                 &self.obs,
                 &self.actions,

@@ -204,7 +204,7 @@ pub fn bench(run: &Resolved, label: &str, sizes: &BenchSizes) -> Result<BenchRep
         for _ in 0..sizes.acting_steps {
             tr.algo.act(&obs, false, &mut tr.act_rng, &mut actions);
             let out = tr.env.step(&actions).map_err(env_err)?;
-            let ended = out.terminated || out.truncated;
+            let ended = out.ended();
             obs.copy_from_slice(out.observations);
             if ended {
                 obs.copy_from_slice(tr.env.reset(None).map_err(env_err)?);
@@ -418,7 +418,7 @@ fn warm_up(tr: &mut Trainer, rng: &mut Pcg64) -> Result<(), EnvError> {
     while !tr.warm() {
         random_actions(rng, &dims, &mut actions);
         let out = tr.env.step(&actions)?;
-        let ended = out.terminated || out.truncated;
+        let ended = out.ended();
         let slot = tr.buffer.push(
             &obs,
             &actions,
@@ -470,9 +470,9 @@ pub fn checkpoint_cost(run: &Resolved, n: usize, repeats: usize) -> CheckpointCo
         let l = tr.buffer.layout().clone();
         let obs: Vec<f64> = (0..l.total_obs).map(|_| rng.next_double()).collect();
         let act: Vec<f32> = (0..l.total_act).map(|_| rng.next_f32()).collect();
-        let rew = vec![0.5; l.n_agents()];
+        let (rew, done) = (vec![0.5; l.n_agents()], vec![false; l.n_agents()]);
         for _ in 0..n {
-            let k = tr.buffer.push(&obs, &act, &rew, &obs, false);
+            let k = tr.buffer.push(&obs, &act, &rew, &obs, &done);
             if let Some(p) = tr.per.as_mut() {
                 p.on_push(k);
             }
@@ -531,9 +531,9 @@ fn sampling_speed(run: &Resolved, sizes: &BenchSizes) -> (Stat, Stat) {
     let mut rng = Pcg64::from_seed_u64(cfg.seed);
     let obs: Vec<f64> = (0..layout.total_obs).map(|_| rng.next_double()).collect();
     let act: Vec<f32> = (0..layout.total_act).map(|_| rng.next_f32()).collect();
-    let rew = vec![0.0; n];
+    let (rew, done) = (vec![0.0; n], vec![false; n]);
     for _ in 0..sizes.sample_slots {
-        let k = buf.push(&obs, &act, &rew, &obs, false);
+        let k = buf.push(&obs, &act, &rew, &obs, &done);
         per.on_push(k);
     }
     let all: Vec<usize> = (0..sizes.sample_slots).collect();

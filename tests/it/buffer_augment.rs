@@ -29,7 +29,9 @@ fn push_numbered(buf: &mut ReplayBuffer, t: usize) {
     let next: Vec<f64> = (0..l.total_obs).map(|k| -((t * 1000 + k) as f64)).collect();
     let act: Vec<f32> = (0..l.total_act).map(|k| (t * 100 + k) as f32).collect();
     let rew: Vec<f64> = (0..l.n_agents()).map(|i| (t * 10 + i) as f64).collect();
-    buf.push(&obs, &act, &rew, &next, false);
+    // per-agent terminations: agent i terminated in transition t when (t + i) % 3 == 0
+    let done: Vec<bool> = (0..l.n_agents()).map(|i| (t + i) % 3 == 0).collect();
+    buf.push(&obs, &act, &rew, &next, &done);
 }
 
 #[test]
@@ -47,7 +49,10 @@ fn buffer_wraps_around_and_keeps_the_newest() {
         assert_eq!(next[1], -((t * 1000 + 1) as f32));
         assert_eq!(act[2], (t * 100 + 2) as f32);
         assert_eq!(rew[1], (t * 10 + 1) as f32);
-        assert_eq!(done, &[0.0; 3]);
+        let expected: Vec<f32> = (0..3)
+            .map(|i| f32::from(u8::from((t + i) % 3 == 0)))
+            .collect();
+        assert_eq!(done, &expected[..]);
     }
 }
 
