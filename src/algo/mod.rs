@@ -484,7 +484,10 @@ impl Learners {
             }
             for (name, optim) in a.optims_mut() {
                 let p = file(name);
-                *optim = adam(&self.cfg).load(p.clone()).map_err(named(&p))?;
+                // the state loads into the optimiser as its learner built it (its settings,
+                // whatever they are), not into a new default one
+                let built = std::mem::replace(optim, adam(&self.cfg));
+                *optim = built.load(p.clone()).map_err(named(&p))?;
             }
             a.loaded();
         }

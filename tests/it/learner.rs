@@ -866,3 +866,38 @@ fn hard_heads_act_with_one_hots_and_pass_the_soft_gradient() {
     );
     assert_eq!(one.into_data().try_to_vec::<f32>().unwrap(), [0., 1., 0.]);
 }
+
+#[test]
+fn optimisers_are_restored_as_their_learner_built_them() {
+    // a learner whose optimisers have other settings than [algo]'s Adam (here: epsilon 0.5,
+    // no clipping) resumes with those settings, so the updates after a checkpoint round trip
+    // equal the uninterrupted run's
+    use burn::optim::AdamConfig;
+    let built = || AdamConfig::new().with_epsilon(0.5).init();
+    let with_built = |t: &mut Trainer| {
+        for a in t.algo.agents.iter_mut() {
+            for (_, o) in a.optims_mut() {
+                *o = built();
+            }
+        }
+    };
+    let cfg = tiny("");
+    let mut t = Trainer::new(&resolved(&cfg)).unwrap();
+    with_built(&mut t);
+    while !t.warm() {
+        t.run_episode().unwrap();
+    }
+    t.update_round().unwrap();
+    let dir = TempDir::new("optim-built");
+    let saved = t
+        .checkpoint(dir.path(), 1.0, 0, Default::default())
+        .unwrap();
+    let v = checkpoint::verify(&saved, &cfg.setup()).unwrap();
+    let mut other = Trainer::new(&resolved(&cfg)).unwrap();
+    with_built(&mut other);
+    other.restore(&v, dir.path()).unwrap();
+    for _ in 0..2 {
+        assert_eq!(t.update_round().unwrap(), other.update_round().unwrap());
+    }
+    assert_eq!(all_params(&other.algo), all_params(&t.algo));
+}
