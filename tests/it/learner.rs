@@ -901,3 +901,36 @@ fn optimisers_are_restored_as_their_learner_built_them() {
     }
     assert_eq!(all_params(&other.algo), all_params(&t.algo));
 }
+
+#[test]
+fn parallel_agents_are_bit_identical_at_real_sizes() {
+    // the paper's sizes (hidden 128, batch 1024) on flex, where the matrix products are large
+    // enough to be split: T = 2 must still give the one-thread run, for MADDPG and MATD3
+    for kind in ["maddpg", "matd3"] {
+        let text = format!(
+            "name = \"big\"\nseed = 5\ndevice = \"flex\"\n[env]\nscenario = \"simple_spread\"\n\
+             [algo]\nkind = \"{kind}\"\nhidden = 128\nbatch_size = 1024\nbuffer_capacity = 2000\n\
+             warmup = 1024\ntrain_every = 100\nupdate_order = \"simultaneous\"\n[algo.ea]\ntimes = 1\n"
+        );
+        let run = |threads: usize| {
+            let mut cfg = RunConfig::from_toml(&text, "big.toml").unwrap();
+            cfg.threads = threads;
+            eamarl::on_worker(threads, || {
+                let mut t = Trainer::new(&resolved(&cfg)).unwrap();
+                assert_eq!(t.algo.parallel, threads > 1);
+                let mut losses = Vec::new();
+                for _ in 0..48 {
+                    losses.extend(t.run_episode().unwrap().updates);
+                }
+                assert!(t.rounds >= 2, "{kind}: {} rounds", t.rounds);
+                (losses, all_params(&t.algo))
+            })
+            .unwrap()
+        };
+        let (one, two) = (run(1), run(2));
+        assert!(
+            one == two,
+            "{kind}: T = 2 differs from T = 1 at hidden 128, batch 1024"
+        );
+    }
+}
