@@ -154,30 +154,30 @@ fn a_resumed_run_continues_eval_csv_exactly() {
 fn bad_evaluation_settings_are_one_line_errors() {
     let runs = TempDir::new("eval-bad");
     let r = runs.path().to_str().unwrap();
-    let o = eamarl(&[
-        "train",
-        "--config",
-        "configs/smoke.toml",
-        "--runs",
-        r,
-        "--set",
-        "train.eval_every=5",
-        "--set",
-        "train.eval_episodes=0",
-        "--quiet",
-    ]);
-    assert_clean_error(&o, &["train.eval_episodes", "at least 1"]);
-    let o = eamarl(&[
-        "train",
-        "--config",
-        "configs/smoke.toml",
-        "--runs",
-        r,
-        "--set",
-        "train.eval_every=-1",
-        "--quiet",
-    ]);
-    assert_clean_error(&o, &["train.eval_every"]);
+    for (sets, needles) in [
+        (
+            ["train.eval_every=5", "train.eval_episodes=0"],
+            ["train.eval_episodes", "at least 1"],
+        ),
+        (
+            ["train.eval_every=-1", "train.eval_seed=3"],
+            ["train.eval_every", "-1"],
+        ),
+    ] {
+        let o = eamarl(&[
+            "train",
+            "--config",
+            "configs/smoke.toml",
+            "--runs",
+            r,
+            "--set",
+            sets[0],
+            "--set",
+            sets[1],
+            "--quiet",
+        ]);
+        assert_clean_error(&o, &needles);
+    }
 }
 
 /// A hand-made run folder: the smoke config, a training metrics.csv of reward `train` and an
