@@ -209,6 +209,37 @@ pub fn normal_noise(rng: &mut Pcg64, out: &mut [f32]) {
     }
 }
 
+/// What kind of noise a column of a noise block holds ([`fill_noise`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Noise {
+    /// Standard Gumbel: one draw ([`gumbel_noise`]).
+    Gumbel,
+    /// Standard normal: two draws, `√(−2 ln u₁)·cos 2πu₂` (the cosine half of
+    /// [`normal_noise`]'s pair, so each value is drawn on its own).
+    Normal,
+}
+
+/// Fill the row-major block `out` (`[rows, kinds.len()]`) row by row, column `c` with noise of
+/// kind `kinds[c]`. All-Gumbel columns give exactly [`gumbel_noise`] over the block.
+pub fn fill_noise(rng: &mut Pcg64, out: &mut [f32], kinds: &[Noise]) {
+    if kinds.iter().all(|k| *k == Noise::Gumbel) {
+        return gumbel_noise(rng, out);
+    }
+    for row in out.chunks_mut(kinds.len()) {
+        for (v, k) in row.iter_mut().zip(kinds) {
+            *v = match k {
+                Noise::Gumbel => gumbel_of(rng.next_u64() >> 12),
+                Noise::Normal => {
+                    let u1 =
+                        ((rng.next_u64() >> 12) as f64 + 0.5) * (1.0 / 4_503_599_627_370_496.0);
+                    let u2 = rng.next_double();
+                    ((-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()) as f32
+                }
+            };
+        }
+    }
+}
+
 /// Gumbel-softmax sample `softmax((logits + g) / temperature)` over the last dimension.
 ///
 /// # Shapes

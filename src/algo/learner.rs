@@ -1,21 +1,33 @@
-//! The learner seam: what one agent's learner is ([`AgentLearner`]), what an update hands it
-//! ([`Update`]) and gives back ([`UpdateStats`]: named losses), and what every update shares
-//! (its one upload's blocks, the non-finite guard, the profile, Adam as openai/maddpg).
+//! The learner seam: what a learner is ([`AgentLearner`]: one agent's, or a team's), what an
+//! update hands it ([`Update`]) and gives back ([`UpdateStats`]: named losses), what it offers
+//! other agents' critics ([`Offer`]: its next action), what it saves ([`Saved`]: any module,
+//! scalar or optimiser by name), and what every update shares (its one upload's blocks, the
+//! non-finite guard, the profile, Adam as openai/maddpg).
+
+use std::path::Path;
 
 use burn::grad_clipping::GradientClippingConfig;
+use burn::module::{Module, Param};
 use burn::optim::{AdamConfig, ModuleOptimizer};
-use burn::tensor::{Device, Tensor};
+use burn::store::RecordError;
+use burn::tensor::{Device, Tensor, TensorData};
 
 use crate::algo::critic::CriticInput;
 use crate::algo::settings::AlgoConfig;
 use crate::data::buffer::Layout;
 use crate::env::ActionHead;
-use crate::nets::{Mlp, head_action};
+use crate::nets::{Mlp, Noise, head_action};
 use crate::rng::Pcg64;
 
-/// What a learner's constructor gets: agent `i`'s shapes and its learner settings.
+/// What a learner's constructor gets: the shapes of the agent it learns for (a team learner:
+/// its team's first agent, the others' in `layout`) and its learner settings.
 pub struct NewAgent<'a> {
     pub cfg: &'a AlgoConfig,
+    /// The agent (a team learner: its team's first agent).
+    pub agent: usize,
+    /// Every agent it learns for, in agent order: `[agent]`, or the team's agents.
+    pub members: &'a [usize],
+    pub layout: &'a Layout,
     pub obs_dim: usize,
     pub act_dim: usize,
     /// The columns its critic reads.
@@ -28,25 +40,44 @@ pub struct NewAgent<'a> {
     pub train_device: &'a Device,
 }
 
-/// One agent's learning rule: its networks, optimisers and update.
+/// A learning rule: one agent's (MADDPG, MATD3, MASAC) or a team's (QMIX: one joint update
+/// for all the team's agents), with its networks, optimisers, noise, acting and update.
+///
+/// The noise of an update is drawn at staging, in this order, from the run's RNG: the noise
+/// of every agent's offered next action, row by row ([`AgentLearner::next_noise`] of each
+/// agent's learner gives its columns' kind), then the updated learner's actor noise
+/// ([`AgentLearner::actor_noise`]), then its extra noise ([`AgentLearner::draw_noise`]).
 pub trait AgentLearner: Send {
     /// The losses [`AgentLearner::update`] reports, in column order (`metrics.csv`).
     fn loss_names(&self) -> &'static [&'static str];
 
-    /// Noise columns per sample its update needs besides the Gumbel noise that every update
-    /// draws (MATD3: its target smoothing noise); drawn by [`AgentLearner::draw_noise`].
+    /// Noise columns per sample its update needs besides the offered next actions' and the
+    /// actor's (MATD3: its target smoothing noise); drawn by [`AgentLearner::draw_noise`].
     fn extra_noise(&self, _act_dim: usize) -> usize {
         0
     }
 
-    /// Fill `out` with the extra noise, from `rng`, after the Gumbel noise.
+    /// Fill `out` with the extra noise, from `rng`, after the actor's noise.
     fn draw_noise(&self, _rng: &mut Pcg64, _out: &mut [f32]) {}
 
-    /// The agent's action for one observation row `obs` (`[1, obs_dim]`, plain device) as a
-    /// `[1, act_dim]` tensor: exploring with the learner's own noise, drawn from `rng`, or
-    /// greedy (exploration off: what evaluation acts with).
+    /// The noise agent `agent`'s offered next action reads ([`Offer::next_action`]), one value
+    /// per action column: Gumbel unless the learner samples otherwise.
+    fn next_noise(&self, _agent: usize) -> Noise {
+        Noise::Gumbel
+    }
+
+    /// The noise of its actor step's fresh action, one value per action column.
+    fn actor_noise(&self) -> Noise {
+        Noise::Gumbel
+    }
+
+    /// Agent `agent`'s action (one of the agents it learns for) for one observation row `obs`
+    /// (`[1, obs_dim]`, plain device) as a `[1, act_dim]` tensor: exploring with the
+    /// learner's own noise, drawn from `rng`, or greedy (exploration off: what evaluation acts
+    /// with).
     fn act(
         &self,
+        agent: usize,
         obs: Tensor<2>,
         head: &ActionHead,
         greedy: bool,
@@ -54,8 +85,10 @@ pub trait AgentLearner: Send {
         cfg: &AlgoConfig,
     ) -> Tensor<2>;
 
-    /// Its target actor (the other agents' updates read it for their target actions).
-    fn target_actor(&self) -> &Mlp;
+    /// The next action agent `agent` offers the other agents' critics (MADDPG: its target
+    /// actor's; MASAC: a sample of its current policy; QMIX: its target Q's greedy action), as
+    /// an owned snapshot that the slot's updates read while this learner is updated.
+    fn offer(&self, agent: usize) -> Box<dyn Offer>;
 
     /// The online steps of one update (its target networks stay as they are).
     fn update(
@@ -68,14 +101,14 @@ pub trait AgentLearner: Send {
     /// it only after the updates that earned it).
     fn soft_update(&mut self, tau: f64);
 
-    /// Its networks by checkpoint name (online first, then targets).
-    fn nets(&self) -> Vec<(&'static str, &Mlp)>;
-    fn nets_mut(&mut self) -> Vec<(&'static str, &mut Mlp)>;
-    /// Its optimisers by checkpoint name.
-    fn optims(&self) -> Vec<(&'static str, &ModuleOptimizer)>;
-    fn optims_mut(&mut self) -> Vec<(&'static str, &mut ModuleOptimizer)>;
+    /// Everything it saves in a checkpoint, by name, in file order: its modules (networks,
+    /// mixers, scalars such as log α; online first, then targets), then its optimisers. A
+    /// checkpoint loads into these same objects, so optimisers resume as the learner built
+    /// them.
+    fn records(&self) -> Vec<(&'static str, &dyn Saved)>;
+    fn records_mut(&mut self) -> Vec<(&'static str, &mut dyn Saved)>;
 
-    /// After its networks were loaded: refresh what is derived from them (the acting copy).
+    /// After its records were loaded: refresh what is derived from them (the acting copy).
     fn loaded(&mut self);
 
     /// Its Adam learning rate.
@@ -101,23 +134,49 @@ pub struct Update<'a> {
     /// Return |δ| per sample (PER priorities).
     pub want_td: bool,
     pub inputs: UpdateInputs<2>,
-    /// Every other agent's target actor (`None` at `agent`: the learner has its own).
-    pub targets: Vec<Option<&'a Mlp>>,
+    /// The next action every other agent offers ([`AgentLearner::offer`]; `None` at
+    /// `agent`: the learner computes its own).
+    pub targets: Vec<Option<&'a dyn Offer>>,
 }
 
 impl Update<'_> {
-    /// Agent j's target action `a'_j = softmax(μ'_j(o'_j) + g'_j)` per action segment, from
-    /// the update's Gumbel noise (`tanh μ'_j(o'_j)` for a bounded head); `own` is the updated
-    /// agent's target actor, `smooth` extra noise (MATD3): added to the logits of a soft head,
-    /// to the action of a bounded one (clipped back to [−1, 1], as TD3).
-    pub fn target_action(&self, j: usize, own: &Mlp, smooth: Option<Tensor<2>>) -> Tensor<2> {
+    /// Agent j's next observations `o'_j` (`[batch, obs_dim_j]`).
+    pub fn next_obs(&self, j: usize) -> Tensor<2> {
         let (l, b) = (self.layout, self.batch);
         let (o, d) = (l.obs_offsets[j], l.obs_dims[j]);
+        self.inputs.next.clone().slice([0..b, o..o + d])
+    }
+
+    /// The noise drawn for agent j's next action (its columns of the noise block).
+    pub fn next_noise(&self, j: usize) -> Tensor<2> {
+        let (l, b) = (self.layout, self.batch);
         let (a, k) = (l.act_offsets[j], l.act_dims[j]);
-        let net = self.targets[j].unwrap_or(own);
-        let logits = net.forward(self.inputs.next.clone().slice([0..b, o..o + d]));
-        let gumbel = self.inputs.noise.clone().slice([0..b, a..a + k]);
-        let head = &l.act_heads[j];
+        self.inputs.noise.clone().slice([0..b, a..a + k])
+    }
+
+    /// The next action agent j (not the updated agent) offers, from the update's noise.
+    pub fn offered(&self, j: usize) -> Tensor<2> {
+        let offer = self.targets[j].expect("the updated agent computes its own next action");
+        offer.next_action(
+            self.next_obs(j),
+            self.next_noise(j),
+            &self.layout.act_heads[j],
+            self.cfg,
+        )
+    }
+
+    /// Agent j's target action `a'_j = softmax(μ'_j(o'_j) + g'_j)` per action segment, from
+    /// the update's Gumbel noise (`tanh μ'_j(o'_j)` for a bounded head): the next action j
+    /// offers, or for the updated agent its target actor `own`'s, with `smooth` extra noise
+    /// (MATD3): added to the logits of a soft head, to the action of a bounded one (clipped
+    /// back to [−1, 1], as TD3).
+    pub fn target_action(&self, j: usize, own: &Mlp, smooth: Option<Tensor<2>>) -> Tensor<2> {
+        if j != self.agent {
+            return self.offered(j);
+        }
+        let logits = own.forward(self.next_obs(j));
+        let gumbel = self.next_noise(j);
+        let head = &self.layout.act_heads[j];
         match (smooth, head) {
             (Some(s), ActionHead::Tanh) => head_action(logits, gumbel, self.cfg.temperature, head)
                 .add(s)
@@ -127,6 +186,155 @@ impl Update<'_> {
             }
             (None, _) => head_action(logits, gumbel, self.cfg.temperature, head),
         }
+    }
+}
+
+/// The next action an agent offers other agents' critics, as a snapshot of the networks it
+/// reads (cheap: parameters are shared, not copied).
+pub trait Offer: Send + Sync {
+    /// The action for next-observation rows `obs` (`[batch, obs_dim]`, plain device) with the
+    /// noise drawn for it (`[batch, act_dim]`, [`AgentLearner::draw_next_noise`]).
+    fn next_action(
+        &self,
+        obs: Tensor<2>,
+        noise: Tensor<2>,
+        head: &ActionHead,
+        cfg: &AlgoConfig,
+    ) -> Tensor<2>;
+}
+
+/// A deterministic target actor offers `softmax(μ'(o') + g)` per segment (`tanh μ'(o')` for
+/// a bounded head): MADDPG's target actions.
+impl Offer for Mlp {
+    fn next_action(
+        &self,
+        obs: Tensor<2>,
+        noise: Tensor<2>,
+        head: &ActionHead,
+        cfg: &AlgoConfig,
+    ) -> Tensor<2> {
+        head_action(self.forward(obs), noise, cfg.temperature, head)
+    }
+}
+
+/// Something a learner saves in a checkpoint and loads back in place (a module, a scalar, an
+/// optimiser): one burnpack file each.
+pub trait Saved: Send {
+    fn save_to(&self, path: &Path) -> Result<(), RecordError>;
+    /// Load into this object as built (an optimiser keeps its settings; a module its device).
+    fn load_from(&mut self, path: &Path) -> Result<(), RecordError>;
+    /// Every parameter value in order (none for an optimiser), for comparisons.
+    fn flat_params(&self) -> Vec<f32>;
+    fn as_any(&self) -> &dyn std::any::Any;
+    fn as_any_mut(&mut self) -> &mut dyn std::any::Any;
+}
+
+/// [`Saved`] for modules: `saved_module!(Mlp, Scalar)`.
+#[macro_export]
+macro_rules! saved_module {
+    ($($t:ty),*) => {$(
+        impl $crate::algo::learner::Saved for $t {
+            fn save_to(&self, path: &std::path::Path) -> Result<(), burn::store::RecordError> {
+                burn::module::Module::save_file(self.clone(), path)
+            }
+            fn load_from(
+                &mut self,
+                path: &std::path::Path,
+            ) -> Result<(), burn::store::RecordError> {
+                *self = burn::module::Module::try_load_file(self.clone(), path)?;
+                Ok(())
+            }
+            fn flat_params(&self) -> Vec<f32> {
+                $crate::algo::learner::flat_module(self)
+            }
+            fn as_any(&self) -> &dyn std::any::Any {
+                self
+            }
+            fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
+                self
+            }
+        }
+    )*};
+}
+
+saved_module!(Mlp, Scalar);
+
+impl Saved for ModuleOptimizer {
+    fn save_to(&self, path: &Path) -> Result<(), RecordError> {
+        self.save(path)
+    }
+    fn load_from(&mut self, path: &Path) -> Result<(), RecordError> {
+        *self = self.clone().load(path)?;
+        Ok(())
+    }
+    fn flat_params(&self) -> Vec<f32> {
+        Vec::new()
+    }
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
+    }
+    fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
+        self
+    }
+}
+
+/// A learner's [`AgentLearner::records`] and `records_mut` from one list of
+/// `"checkpoint name" => field`, in file order.
+#[macro_export]
+macro_rules! records {
+    ($($name:literal => $field:ident),* $(,)?) => {
+        fn records(&self) -> Vec<(&'static str, &dyn $crate::algo::learner::Saved)> {
+            vec![$(($name, &self.$field)),*]
+        }
+        fn records_mut(
+            &mut self,
+        ) -> Vec<(&'static str, &mut dyn $crate::algo::learner::Saved)> {
+            vec![$(($name, &mut self.$field)),*]
+        }
+    };
+}
+
+/// Every float parameter of `m`, in visiting order, flattened.
+pub fn flat_module<M: Module>(m: &M) -> Vec<f32> {
+    struct Collect(Vec<f32>);
+    impl burn::module::ModuleVisitor for Collect {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            let v = param
+                .val()
+                .into_data()
+                .try_to_vec::<f32>()
+                .expect("f32 params");
+            self.0.extend(v);
+        }
+    }
+    let mut c = Collect(Vec::new());
+    m.visit(&mut c);
+    c.0
+}
+
+/// One learned scalar (MASAC's log α) as a module, so that Adam steps it and a checkpoint
+/// saves it like any network.
+#[derive(Module, Debug)]
+pub struct Scalar {
+    pub value: Param<Tensor<1>>,
+}
+
+impl Scalar {
+    pub fn new(v: f64, device: &Device) -> Self {
+        let t = Tensor::from_data(TensorData::new(vec![v as f32], [1]), device);
+        Self {
+            value: Param::from_tensor(t),
+        }
+    }
+
+    /// The value as a `[1]` tensor (on the module's device, with its gradient).
+    pub fn get(&self) -> Tensor<1> {
+        self.value.val()
+    }
+
+    /// The value on the host.
+    pub fn host(&self) -> f32 {
+        self.value.val().into_data().as_slice::<f32>().expect("f32")[0]
     }
 }
 

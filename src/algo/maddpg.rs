@@ -16,21 +16,24 @@
 //! DDPG is the same with a local critic Q_i(o_i, a_i): which columns a critic reads is data
 //! ([`CriticInput`](crate::algo::critic::CriticInput)), fixed per agent at start-up from its
 //! learner (its team's `kind`). The update only sees a minibatch: whoever gathers it (plain
-//! sampling, the shuffle trick, PER) does not change the math. The steps written here (the
-//! critic's loss, an Adam step, the actor's loss, the read-back) are MATD3's too.
+//! sampling, the shuffle trick, PER) does not change the math. Its steps (the critic's loss,
+//! an Adam step, the actor's loss, the read-back) are written once in
+//! [`crate::algo::steps`], where MATD3 and MASAC call them too.
 
 use burn::module::Module;
-use burn::optim::{GradientsParams, ModuleOptimizer};
-use burn::tensor::{Device, Tensor};
+use burn::optim::ModuleOptimizer;
+use burn::tensor::Tensor;
 
 use crate::algo::critic::assemble;
 use crate::algo::learner::{
-    AgentLearner, NewAgent, NonFinite, Profile, Update, UpdateStats, adam, finite, mark,
+    AgentLearner, NewAgent, NonFinite, Offer, Profile, Update, UpdateStats, adam, mark,
 };
 use crate::algo::settings::AlgoConfig;
-use crate::algo::steps::deterministic_act;
+use crate::algo::steps::{
+    ACTOR, CRITIC, actor_loss, adam_step, critic_loss, deterministic_act, read_back, target_y,
+};
 use crate::env::ActionHead;
-use crate::nets::{Mlp, head_action};
+use crate::nets::Mlp;
 use crate::rng::Pcg64;
 
 /// One MADDPG agent's networks and optimisers.
@@ -72,124 +75,6 @@ impl MaddpgAgent {
     }
 }
 
-/// The names of one network's checks in the read-back and of its loss column.
-pub(crate) struct Role {
-    pub column: &'static str,
-    pub loss: &'static str,
-    pub grad: &'static str,
-    pub params: &'static str,
-}
-
-pub(crate) const CRITIC: Role = Role {
-    column: "critic_loss",
-    loss: "critic loss",
-    grad: "critic gradient norm",
-    params: "critic parameters",
-};
-pub(crate) const ACTOR: Role = Role {
-    column: "actor_loss",
-    loss: "actor loss",
-    grad: "actor gradient norm",
-    params: "actor parameters",
-};
-
-/// Step 1's target `y = r + γ(1 − d)·q_next`, on the plain device.
-pub(crate) fn target_y(u: &Update<'_>, q_next: Tensor<2>) -> Tensor<2> {
-    let i = &u.inputs;
-    i.rew
-        .clone()
-        .add(i.not_done.clone().mul(q_next).mul_scalar(u.cfg.gamma))
-}
-
-/// Step 2's loss `L_Q = mean w·(Q(o, a) − y)²` (w = 1 without PER) of `critic` on the replay
-/// columns, and |δ| per sample when the update wants them.
-pub(crate) fn critic_loss(
-    u: &Update<'_>,
-    critic: &Mlp,
-    y: Tensor<2>,
-) -> (Tensor<1>, Option<Tensor<1>>) {
-    let x = assemble(&u.input.replay, &u.inputs.x, |_| {
-        unreachable!("replay pieces only")
-    });
-    let td = critic.forward(x).sub(Tensor::from_inner(y));
-    let td_abs = u
-        .want_td
-        .then(|| td.clone().inner().abs().reshape([u.batch]));
-    let sq = td.square();
-    let loss = match &u.inputs.w {
-        Some(w) => sq.mul(Tensor::from_inner(w.clone())).mean(),
-        None => sq.mean(),
-    };
-    (loss, td_abs)
-}
-
-/// Step 3's loss: `â_i = softmax(μ_i(o_i) + g)` (`tanh μ_i(o_i)` for a bounded head) in agent i's action slot (replay actions
-/// elsewhere) through `critic` with its parameters frozen,
-/// `L_π = −mean Q(o, a_0..â_i..a_{N−1}) + p_reg·mean μ_i(o_i)²`.
-pub(crate) fn actor_loss(u: &Update<'_>, actor: &Mlp, critic: &Mlp) -> Tensor<1> {
-    let (l, i, b) = (u.layout, u.agent, u.batch);
-    let (oo, od) = (l.obs_offsets[i], l.obs_dims[i]);
-    let x = &u.inputs.x;
-    let logits = actor.forward(x.clone().slice([0..b, oo..oo + od]));
-    let g = Tensor::from_inner(u.inputs.g.clone());
-    let a_hat = head_action(logits.clone(), g, u.cfg.temperature, &l.act_heads[i]);
-    let q_in = assemble(&u.input.actor, x, |_| a_hat.clone());
-    let q = critic.clone().no_grad().forward(q_in);
-    let p_reg = logits.square().mean().mul_scalar(u.cfg.p_reg);
-    q.mean().neg().add(p_reg)
-}
-
-/// An Adam step of `net` on `loss` (gradients of `net` only), the two halves charged to the
-/// profile's `phases`. Returns `[loss, squared gradient norm, parameter sum]`, the checks the
-/// read-back looks at.
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn adam_step(
-    net: &mut Mlp,
-    optim: &mut ModuleOptimizer,
-    lr: f64,
-    loss: Tensor<1>,
-    prof: &mut Option<Profile>,
-    device: &Device,
-    phases: [&'static str; 3],
-) -> [Tensor<1>; 3] {
-    let value = loss.clone().inner();
-    mark(prof, Some(phases[0]), device);
-    let grads = GradientsParams::from_grads(loss.backward(), &*net);
-    let grad_sq = net.grad_sq_norm(&grads);
-    mark(prof, Some(phases[1]), device);
-    *net = optim.step(lr, net.clone(), grads);
-    let sum = net.param_sum();
-    mark(prof, Some(phases[2]), device);
-    [value, grad_sq, sum]
-}
-
-/// The update's one read-back: every role's checks (in the order the values arose), then |δ|.
-/// `Err` names the first non-finite value; otherwise the losses by column name.
-pub(crate) fn read_back(
-    u: &Update<'_>,
-    roles: Vec<(&Role, [Tensor<1>; 3])>,
-    td_abs: Option<Tensor<1>>,
-    prof: &mut Option<Profile>,
-) -> Result<UpdateStats, NonFinite> {
-    let names: Vec<&Role> = roles.iter().map(|r| r.0).collect();
-    let mut parts: Vec<Tensor<1>> = roles.into_iter().flat_map(|r| r.1).collect();
-    parts.extend(td_abs);
-    let back = Tensor::cat(parts, 0).into_data();
-    let v = back.as_slice::<f32>().expect("f32 read-back");
-    mark(prof, Some("read-back"), u.device);
-    let i = u.agent;
-    let mut losses = Vec::with_capacity(names.len());
-    for (k, r) in names.iter().enumerate() {
-        losses.push((r.column, finite(i, r.loss, v[3 * k])?));
-        finite(i, r.grad, v[3 * k + 1].sqrt())?;
-        finite(i, r.params, v[3 * k + 2])?;
-    }
-    Ok(UpdateStats {
-        losses,
-        td_abs: v[3 * names.len()..].to_vec(),
-    })
-}
-
 impl AgentLearner for MaddpgAgent {
     fn loss_names(&self) -> &'static [&'static str] {
         &[CRITIC.column, ACTOR.column]
@@ -197,6 +82,7 @@ impl AgentLearner for MaddpgAgent {
 
     fn act(
         &self,
+        _agent: usize,
         obs: Tensor<2>,
         head: &ActionHead,
         greedy: bool,
@@ -206,8 +92,9 @@ impl AgentLearner for MaddpgAgent {
         deterministic_act(&self.acting, obs, head, greedy, rng, cfg)
     }
 
-    fn target_actor(&self) -> &Mlp {
-        &self.target_actor
+    /// Its target actor's action (the snapshot shares the parameters).
+    fn offer(&self, _agent: usize) -> Box<dyn Offer> {
+        Box::new(self.target_actor.clone())
     }
 
     fn update(
@@ -258,37 +145,14 @@ impl AgentLearner for MaddpgAgent {
         self.target_critic = self.target_critic.clone().polyak_from(&self.critic, tau);
     }
 
-    fn nets(&self) -> Vec<(&'static str, &Mlp)> {
-        vec![
-            ("actor", &self.actor),
-            ("critic", &self.critic),
-            ("target_actor", &self.target_actor),
-            ("target_critic", &self.target_critic),
-        ]
-    }
-
-    fn nets_mut(&mut self) -> Vec<(&'static str, &mut Mlp)> {
-        vec![
-            ("actor", &mut self.actor),
-            ("critic", &mut self.critic),
-            ("target_actor", &mut self.target_actor),
-            ("target_critic", &mut self.target_critic),
-        ]
-    }
-
-    fn optims(&self) -> Vec<(&'static str, &ModuleOptimizer)> {
-        vec![
-            ("actor_optim", &self.actor_optim),
-            ("critic_optim", &self.critic_optim),
-        ]
-    }
-
-    fn optims_mut(&mut self) -> Vec<(&'static str, &mut ModuleOptimizer)> {
-        vec![
-            ("actor_optim", &mut self.actor_optim),
-            ("critic_optim", &mut self.critic_optim),
-        ]
-    }
+    crate::records!(
+        "actor" => actor,
+        "critic" => critic,
+        "target_actor" => target_actor,
+        "target_critic" => target_critic,
+        "actor_optim" => actor_optim,
+        "critic_optim" => critic_optim,
+    );
 
     fn loaded(&mut self) {
         self.acting = self.actor.valid();

@@ -19,19 +19,18 @@
 //! the smoothed action stays a valid soft action, and the clip keeps it near the policy's
 //! own. The Gumbel noise of MADDPG's target stays (it is part of what the policy is).
 //!
-//! Everything else is MADDPG's (the steps are shared with [`crate::algo::maddpg`]); EA needs
+//! Everything else is MADDPG's (the steps are shared, in [`crate::algo::steps`]); EA needs
 //! nothing here: it shuffles the minibatch before the update sees it.
 
 use crate::algo::critic::assemble;
 use crate::algo::learner::{
-    AgentLearner, NewAgent, NonFinite, Profile, Update, UpdateStats, adam, mark,
-};
-use crate::algo::maddpg::{
-    ACTOR, CRITIC, Role, actor_loss, adam_step, critic_loss, read_back, target_y,
+    AgentLearner, NewAgent, NonFinite, Offer, Profile, Update, UpdateStats, adam, mark,
 };
 use crate::algo::settings::AlgoConfig;
 use crate::algo::settings::Matd3Config;
-use crate::algo::steps::deterministic_act;
+use crate::algo::steps::{
+    ACTOR, CRITIC, Role, actor_loss, adam_step, critic_loss, deterministic_act, read_back, target_y,
+};
 use crate::env::ActionHead;
 use crate::nets::{Mlp, normal_noise};
 use crate::rng::Pcg64;
@@ -109,6 +108,7 @@ impl AgentLearner for Matd3Agent {
 
     fn act(
         &self,
+        _agent: usize,
         obs: Tensor<2>,
         head: &ActionHead,
         greedy: bool,
@@ -118,8 +118,9 @@ impl AgentLearner for Matd3Agent {
         deterministic_act(&self.acting, obs, head, greedy, rng, cfg)
     }
 
-    fn target_actor(&self) -> &Mlp {
-        &self.target_actor
+    /// Its target actor's action (the snapshot shares the parameters).
+    fn offer(&self, _agent: usize) -> Box<dyn Offer> {
+        Box::new(self.target_actor.clone())
     }
 
     fn update(
@@ -199,43 +200,17 @@ impl AgentLearner for Matd3Agent {
         self.target_critic2 = self.target_critic2.clone().polyak_from(&self.critic2, tau);
     }
 
-    fn nets(&self) -> Vec<(&'static str, &Mlp)> {
-        vec![
-            ("actor", &self.actor),
-            ("critic", &self.critic),
-            ("critic2", &self.critic2),
-            ("target_actor", &self.target_actor),
-            ("target_critic", &self.target_critic),
-            ("target_critic2", &self.target_critic2),
-        ]
-    }
-
-    fn nets_mut(&mut self) -> Vec<(&'static str, &mut Mlp)> {
-        vec![
-            ("actor", &mut self.actor),
-            ("critic", &mut self.critic),
-            ("critic2", &mut self.critic2),
-            ("target_actor", &mut self.target_actor),
-            ("target_critic", &mut self.target_critic),
-            ("target_critic2", &mut self.target_critic2),
-        ]
-    }
-
-    fn optims(&self) -> Vec<(&'static str, &ModuleOptimizer)> {
-        vec![
-            ("actor_optim", &self.actor_optim),
-            ("critic_optim", &self.critic_optim),
-            ("critic2_optim", &self.critic2_optim),
-        ]
-    }
-
-    fn optims_mut(&mut self) -> Vec<(&'static str, &mut ModuleOptimizer)> {
-        vec![
-            ("actor_optim", &mut self.actor_optim),
-            ("critic_optim", &mut self.critic_optim),
-            ("critic2_optim", &mut self.critic2_optim),
-        ]
-    }
+    crate::records!(
+        "actor" => actor,
+        "critic" => critic,
+        "critic2" => critic2,
+        "target_actor" => target_actor,
+        "target_critic" => target_critic,
+        "target_critic2" => target_critic2,
+        "actor_optim" => actor_optim,
+        "critic_optim" => critic_optim,
+        "critic2_optim" => critic2_optim,
+    );
 
     fn loaded(&mut self) {
         self.acting = self.actor.valid();

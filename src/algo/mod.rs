@@ -31,18 +31,18 @@ pub mod steps;
 
 use std::path::{Path, PathBuf};
 
-use burn::module::Module;
 use burn::tensor::{Device, Tensor};
 
 use crate::algo::settings::{AlgoConfig, AlgoKind, Learner};
 use crate::data::buffer::{Layout, Minibatch};
 use crate::env::ActionHead;
-use crate::nets::{Blocks, Mlp, gumbel_noise, upload};
+use crate::nets::{Blocks, Noise, fill_noise, upload};
 use crate::rng::Pcg64;
 use critic::CriticInput;
 use learner::mark;
 pub use learner::{
-    AgentLearner, NewAgent, NonFinite, Profile, Update, UpdateInputs, UpdateStats, adam,
+    AgentLearner, NewAgent, NonFinite, Offer, Profile, Saved, Scalar, Update, UpdateInputs,
+    UpdateStats, adam,
 };
 
 impl AlgoKind {
@@ -64,6 +64,8 @@ impl AlgoKind {
             gives_td: true,
             soft_heads: true,
             tanh_heads: true,
+            segments: true,
+            team: false,
         };
         match self {
             AlgoKind::Maddpg => all,
@@ -106,6 +108,11 @@ pub struct Capabilities {
     pub soft_heads: bool,
     /// It acts with bounded tanh heads: Box envs.
     pub tanh_heads: bool,
+    /// Its categorical heads may have several segments (world_comm's leader, MultiDiscrete);
+    /// else one categorical per agent.
+    pub segments: bool,
+    /// One learner for all the agents of a team (one joint update), not one per agent.
+    pub team: bool,
 }
 
 /// The first setting some agent's learner asks for that its kind does not support, as (dotted
@@ -143,6 +150,16 @@ pub fn check_capabilities_with(
         };
         if !ok {
             let m = format!("{kind} cannot act with agent {i}'s {what} action");
+            return Err((key(l, "kind"), m));
+        }
+        if let ActionHead::Soft(s) | ActionHead::Hard(s) = head
+            && s.len() > 1
+            && !c.segments
+        {
+            let m = format!(
+                "{kind} acts with one categorical per agent; agent {i}'s action has {} segments",
+                s.len()
+            );
             return Err((key(l, "kind"), m));
         }
         if l.per.enabled && !c.gives_td {
@@ -189,11 +206,18 @@ pub struct Learners {
     pub device: Device,
     /// Autodiff device (online networks).
     pub train_device: Device,
-    /// One learner per agent, in agent order (its team's kind).
+    /// The learners in order of their first agent: one per agent, or one for a whole team
+    /// when its kind is a team learner (with per-agent learners only, learner i is agent i's).
     pub agents: Vec<Box<dyn AgentLearner>>,
+    /// Per agent: the index of its learner in `agents`.
+    pub owner: Vec<usize>,
+    /// Per learner: the agents it learns for, in agent order (the first one updates).
+    pub members: Vec<Vec<usize>>,
+    /// Per learner: its checkpoint files' prefix (`agent{i}`, a team learner `team_{name}`).
+    prefixes: Vec<String>,
     /// Per agent: the columns its critic reads (from its learner's kind).
     pub critic_inputs: Vec<CriticInput>,
-    /// Per agent: updates done (checkpointed: MATD3's policy delay counts them).
+    /// Per learner: updates done (checkpointed: MATD3's policy delay counts them).
     pub steps: Vec<u64>,
     /// Time per phase of the updates, when measuring (`eamarl bench --profile`).
     pub profile: Option<Profile>,
@@ -217,10 +241,35 @@ impl Learners {
         let critic_inputs: Vec<CriticInput> = (0..n)
             .map(|i| CriticInput::of(learners[i].kind.centralised(), &layout, i))
             .collect();
-        let agents = (0..n)
-            .map(|i| {
+        // a team learner takes every agent of its team; any other kind one agent
+        let (mut owner, mut members, mut prefixes) = (vec![0; n], Vec::<Vec<usize>>::new(), vec![]);
+        for i in 0..n {
+            let l = &learners[i];
+            let team = l.kind.capabilities().team;
+            let joined = (0..i).find(|&j| team && learners[j].team == l.team);
+            match joined {
+                Some(j) => owner[i] = owner[j],
+                None => {
+                    owner[i] = members.len();
+                    members.push(Vec::new());
+                    prefixes.push(if team {
+                        format!("team_{}", l.team)
+                    } else {
+                        format!("agent{i}")
+                    });
+                }
+            }
+            members[owner[i]].push(i);
+        }
+        let agents = members
+            .iter()
+            .map(|m| {
+                let i = m[0];
                 let new = NewAgent {
                     cfg,
+                    agent: i,
+                    members: m,
+                    layout: &layout,
                     obs_dim: layout.obs_dims[i],
                     act_dim: layout.act_dims[i],
                     critic_width: critic_inputs[i].width,
@@ -231,17 +280,38 @@ impl Learners {
                 learners[i].kind.learner(&new, rng)
             })
             .collect();
+        let n_learners = members.len();
         Self {
             cfg: cfg.clone(),
             layout,
             device,
             train_device,
             agents,
+            owner,
+            members,
+            prefixes,
             critic_inputs,
-            steps: vec![0; n],
+            steps: vec![0; n_learners],
             profile: None,
             parallel: false,
         }
+    }
+
+    /// Agent i's learner.
+    pub fn learner(&self, i: usize) -> &dyn AgentLearner {
+        self.agents[self.owner[i]].as_ref()
+    }
+
+    /// Whether agent i runs updates: it is its learner's first agent (a team learner's other
+    /// agents are trained by its one joint update).
+    pub fn leads(&self, i: usize) -> bool {
+        self.members[self.owner[i]][0] == i
+    }
+
+    /// The agents whose rewards agent i's updates learn from: `[i]`, or a team learner's team
+    /// (its minibatch reward is their sum).
+    pub fn rewarded(&self, i: usize) -> &[usize] {
+        &self.members[self.owner[i]]
     }
 
     /// The loss columns of every agent's learner, each name once, in first-seen order.
@@ -268,11 +338,12 @@ impl Learners {
     pub fn act(&mut self, obs: &[f64], greedy: bool, rng: &mut Pcg64, out: &mut [f32]) {
         let l = &self.layout;
         let mut parts = Vec::with_capacity(l.n_agents());
-        for (i, agent) in self.agents.iter().enumerate() {
+        for i in 0..l.n_agents() {
             let (oo, od) = (l.obs_offsets[i], l.obs_dims[i]);
             let o: Vec<f32> = obs[oo..oo + od].iter().map(|&x| x as f32).collect();
             let o = upload(o, 1, od, &self.device);
-            parts.push(agent.act(o, &l.act_heads[i], greedy, rng, &self.cfg));
+            let learner = &self.agents[self.owner[i]];
+            parts.push(learner.act(i, o, &l.act_heads[i], greedy, rng, &self.cfg));
         }
         let all = Tensor::cat(parts, 1).into_data();
         out.copy_from_slice(all.as_slice::<f32>().expect("f32 actions"));
@@ -295,7 +366,7 @@ impl Learners {
     /// Agent i's soft target update (its learner decides whether it is due).
     pub fn polyak(&mut self, i: usize) {
         mark(&mut self.profile, None, &self.device);
-        self.agents[i].soft_update(self.cfg.tau);
+        self.agents[self.owner[i]].soft_update(self.cfg.tau);
         mark(&mut self.profile, Some("polyak"), &self.device);
     }
 
@@ -326,9 +397,9 @@ impl Learners {
     }
 
     /// Stage update `k` of agent `i` for [`Learners::update_slot`]: its minibatch and the
-    /// noise the update draws from `rng` now (the target actions' Gumbel noise for every
-    /// agent, then the actor's, then the learner's extra noise), so that the draws are in
-    /// staging order whichever implementation runs the slot.
+    /// noise the update draws from `rng` now (the noise of every agent's offered next action,
+    /// then the actor's, then the learner's extra noise: see [`AgentLearner`]), so that the
+    /// draws are in staging order whichever implementation runs the slot.
     pub fn stage(
         &mut self,
         slot: &mut Slot,
@@ -344,7 +415,8 @@ impl Learners {
         let l = &self.layout;
         let b = mb.batch;
         let (ta, ad) = (l.total_act, l.act_dims[i]);
-        let extra = self.agents[i].extra_noise(ad);
+        let learner = &self.agents[self.owner[i]];
+        let extra = learner.extra_noise(ad);
         if slot.hosts.len() == slot.staged.len() {
             slot.hosts.push(Vec::new());
         }
@@ -358,11 +430,18 @@ impl Learners {
         host.extend(mb.done.iter().map(|d| 1.0 - d));
         let noise_at = host.len();
         host.resize(noise_at + b * (ta + ad), 0.0);
-        gumbel_noise(rng, &mut host[noise_at..]);
+        let mut kinds: Vec<Noise> = Vec::with_capacity(ta);
+        for j in 0..l.n_agents() {
+            let k = self.agents[self.owner[j]].next_noise(j);
+            kinds.extend(std::iter::repeat_n(k, l.act_dims[j]));
+        }
+        let (next, actor) = host[noise_at..].split_at_mut(b * ta);
+        fill_noise(rng, next, &kinds);
+        fill_noise(rng, actor, &vec![learner.actor_noise(); ad]);
         if extra > 0 {
             let at = host.len();
             host.resize(at + b * extra, 0.0);
-            self.agents[i].draw_noise(rng, &mut host[at..]);
+            learner.draw_noise(rng, &mut host[at..]);
         }
         host.extend_from_slice(&mb.weights);
         slot.staged.push(Staged {
@@ -384,11 +463,9 @@ impl Learners {
             return self.update_stacked(&mut slot.stack);
         }
         let staged = std::mem::take(&mut slot.staged);
-        // the target actors as the slot starts (cheap copies: the parameters are shared)
-        let targets: Vec<Mlp> = self
-            .agents
-            .iter()
-            .map(|a| a.target_actor().clone())
+        // every agent's offered next action as the slot starts (cheap copies of its networks)
+        let targets: Vec<Box<dyn Offer>> = (0..self.layout.n_agents())
+            .map(|j| self.agents[self.owner[j]].offer(j))
             .collect();
         let shared = Shared {
             cfg: &self.cfg,
@@ -403,7 +480,7 @@ impl Learners {
                 use rayon::prelude::*;
                 let mut jobs: Vec<Option<(usize, &Staged, &[f32])>> = vec![None; self.agents.len()];
                 for (n, s) in staged.iter().enumerate() {
-                    jobs[s.agent] = Some((n, s, &slot.hosts[n][..]));
+                    jobs[self.owner[s.agent]] = Some((n, s, &slot.hosts[n][..]));
                 }
                 let mut done: Vec<(usize, Result<UpdateStats, NonFinite>)> = self
                     .agents
@@ -424,8 +501,8 @@ impl Learners {
                 let mut prof = self.profile.take();
                 let mut out = Vec::with_capacity(staged.len());
                 for (n, s) in staged.iter().enumerate() {
-                    let agent = self.agents[s.agent].as_mut();
-                    let step = &mut self.steps[s.agent];
+                    let agent = self.agents[self.owner[s.agent]].as_mut();
+                    let step = &mut self.steps[self.owner[s.agent]];
                     let r = run_one(agent, step, &shared, s, &slot.hosts[n], &mut prof);
                     let failed = r.is_err();
                     out.push(r);
@@ -446,48 +523,34 @@ impl Learners {
     /// The files [`Learners::save`] writes, in order.
     pub fn file_names(&self) -> Vec<String> {
         let mut out = Vec::new();
-        for (i, a) in self.agents.iter().enumerate() {
-            let nets = a.nets().into_iter().map(|(n, _)| n);
-            let optims = a.optims().into_iter().map(|(n, _)| n);
-            out.extend(nets.chain(optims).map(|n| file_name(i, n)));
+        for (a, prefix) in self.agents.iter().zip(&self.prefixes) {
+            out.extend(a.records().into_iter().map(|(n, _)| file_name(prefix, n)));
         }
         out
     }
 
-    /// Write every network and optimiser of every agent as burnpack files into `dir`
-    /// (`agent{i}_{actor,critic,…}.bpk`, `agent{i}_*_optim.bpk`).
+    /// Write every learner's records (networks, scalars, optimisers) as burnpack files into
+    /// `dir` (`agent{i}_{actor,critic,…}.bpk`, `agent{i}_*_optim.bpk`; a team learner's
+    /// `team_{name}_*.bpk`).
     pub fn save(&self, dir: &Path) -> Result<(), burn::store::RecordError> {
-        for (i, a) in self.agents.iter().enumerate() {
-            let file = |name: &str| dir.join(file_name(i, name));
-            for (name, net) in a.nets() {
-                net.clone().save_file(file(name))?;
-            }
-            for (name, optim) in a.optims() {
-                optim.save(file(name))?;
+        for (a, prefix) in self.agents.iter().zip(&self.prefixes) {
+            for (name, record) in a.records() {
+                record.save_to(&dir.join(file_name(prefix, name)))?;
             }
         }
         Ok(())
     }
 
-    /// Load what [`Learners::save`] wrote, into networks of the same shapes. The error names
-    /// the file that failed.
+    /// Load what [`Learners::save`] wrote into the learners' own records (networks of the same
+    /// shapes; optimisers as their learner built them, whatever their settings). The error
+    /// names the file that failed.
     pub fn load(&mut self, dir: &Path) -> Result<(), (String, burn::store::RecordError)> {
-        for (i, a) in self.agents.iter_mut().enumerate() {
-            let file = |name: &str| -> PathBuf { dir.join(file_name(i, name)) };
-            let named = |p: &PathBuf| {
-                let p = p.display().to_string();
-                move |e| (p, e)
-            };
-            for (name, net) in a.nets_mut() {
-                let p = file(name);
-                *net = net.clone().try_load_file(p.clone()).map_err(named(&p))?;
-            }
-            for (name, optim) in a.optims_mut() {
-                let p = file(name);
-                // the state loads into the optimiser as its learner built it (its settings,
-                // whatever they are), not into a new default one
-                let built = std::mem::replace(optim, adam(&self.cfg));
-                *optim = built.load(p.clone()).map_err(named(&p))?;
+        for (a, prefix) in self.agents.iter_mut().zip(&self.prefixes) {
+            for (name, record) in a.records_mut() {
+                let p: PathBuf = dir.join(file_name(prefix, name));
+                record
+                    .load_from(&p)
+                    .map_err(|e| (p.display().to_string(), e))?;
             }
             a.loaded();
         }
@@ -501,8 +564,8 @@ struct Shared<'a> {
     layout: &'a Layout,
     inputs: &'a [CriticInput],
     device: &'a Device,
-    /// Every agent's target actor as the slot started.
-    targets: &'a [Mlp],
+    /// Every agent's offered next action as the slot started.
+    targets: &'a [Box<dyn Offer>],
 }
 
 /// One staged update of one agent: the upload, the agent's learner, its update count.
@@ -526,7 +589,7 @@ fn run_one(
     );
     mark(prof, Some("upload"), sh.device);
     let targets = (0..sh.targets.len())
-        .map(|j| (j != i).then(|| &sh.targets[j]))
+        .map(|j| (j != i).then(|| &*sh.targets[j]))
         .collect();
     let u = Update {
         agent: i,
@@ -545,7 +608,7 @@ fn run_one(
     out
 }
 
-/// The checkpoint file of agent `i`'s network or optimiser `name`.
-fn file_name(i: usize, name: &str) -> String {
-    format!("agent{i}_{name}.bpk")
+/// The checkpoint file of a learner's record `name` (`prefix`: `agent{i}` or `team_{name}`).
+fn file_name(prefix: &str, name: &str) -> String {
+    format!("{prefix}_{name}.bpk")
 }

@@ -36,6 +36,9 @@ pub struct Schedule {
     /// Under the simultaneous order, run each slot's updates as one stacked update (when the
     /// agents' networks stack; `algo.stacked`): the same math as agent by agent.
     pub stack: bool,
+    /// Per agent: whether it runs updates ([`Learners::leads`]; all do unless a team learner
+    /// trains some through another's update). Set from the learners when they are built.
+    pub leads: Vec<bool>,
     /// The staged updates of the slot being run.
     slot: Slot,
     /// Per agent: its minibatch indices, σ slots and gathered minibatch, kept across its
@@ -61,6 +64,7 @@ impl Schedule {
     ) -> Self {
         let scratch = agents.iter().map(|_| Scratch::default()).collect();
         Self {
+            leads: vec![true; agents.len()],
             updates_per_interval,
             repeat_minibatch,
             agents,
@@ -72,8 +76,12 @@ impl Schedule {
         }
     }
 
-    /// Updates of agent `i` per interval.
+    /// Updates of agent `i` per interval (none for the agents a team learner trains through
+    /// its first agent's update: [`Schedule::leads`]).
     pub fn updates_per_agent(&self, i: usize) -> usize {
+        if !self.leads[i] {
+            return 0;
+        }
         self.updates_per_interval + self.agents[i].0.times
     }
 
@@ -168,7 +176,7 @@ impl Schedule {
             if k == 0 || !self.repeat_minibatch {
                 sc.sample(self.batch, i, buffer, prio, beta, rng);
             }
-            buffer.gather(i, &sc.idx, None, &mut sc.mb);
+            buffer.gather_team(algo.rewarded(i), &sc.idx, None, &mut sc.mb);
             algo.profile_mark(Some("sample + gather"));
             return *uses_per;
         }
@@ -183,7 +191,7 @@ impl Schedule {
             rng,
             &mut sc.slots,
         );
-        buffer.gather(i, &sc.idx, Some(&sc.slots), &mut sc.mb);
+        buffer.gather_team(algo.rewarded(i), &sc.idx, Some(&sc.slots), &mut sc.mb);
         algo.profile_mark(Some("sample + shuffle + gather"));
         false
     }

@@ -25,7 +25,8 @@ use crate::algo::critic::{Piece, assemble};
 use crate::algo::learner::{
     AgentLearner, NonFinite, Profile, UpdateInputs, UpdateStats, finite, mark,
 };
-use crate::algo::maddpg::{ACTOR, CRITIC, MaddpgAgent};
+use crate::algo::maddpg::MaddpgAgent;
+use crate::algo::steps::{ACTOR, CRITIC};
 use crate::data::buffer::Minibatch;
 use crate::nets::{Blocks, Mlp, Stacked, gumbel_noise, head_action};
 use crate::rng::Pcg64;
@@ -241,7 +242,7 @@ impl Learners {
                 .collect(),
             0,
         );
-        let target_actors: Vec<_> = self.agents.iter().map(|a| a.target_actor()).collect();
+        let target_actors: Vec<&Mlp> = (0..n).map(|j| &self.mad(j).target_actor).collect();
         let logits = Stacked::of(&target_actors, false).forward(obs_next);
         // agent j's noise of every minibatch: noise[s, r, j·ad..] → [j, s·b + r, ·]
         let noise_j = noise

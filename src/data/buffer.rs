@@ -287,6 +287,20 @@ impl ReplayBuffer {
         slots: Option<&[usize]>,
         out: &mut Minibatch,
     ) {
+        self.gather_team(&[agent], idx, slots, out)
+    }
+
+    /// [`ReplayBuffer::gather`] for a learner of the agents `team` (one joint update: QMIX):
+    /// the reward is the sum of their rewards (in `team`'s order; one agent's is its own
+    /// exactly), terminated when every one of them terminated. A σ that permutes agents within
+    /// the team leaves both as they are.
+    pub fn gather_team(
+        &self,
+        team: &[usize],
+        idx: &[usize],
+        slots: Option<&[usize]>,
+        out: &mut Minibatch,
+    ) {
         let l = &self.layout;
         let n = l.n_agents();
         let (to, ta, w) = (l.total_obs, l.total_act, l.critic_width());
@@ -311,9 +325,16 @@ impl ReplayBuffer {
                 let s_act = &self.act[k * ta + ao_src..k * ta + ao_src + ad];
                 crow[to + ao_dst..to + ao_dst + ad].copy_from_slice(s_act);
             }
-            let a = src(agent);
-            out.rew[row] = self.rew[k * n + a];
-            out.done[row] = self.done[k * n + a];
+            let (first, rest) = team.split_first().expect("a learner has an agent");
+            let a = src(*first);
+            let (mut rew, mut done) = (self.rew[k * n + a], self.done[k * n + a]);
+            for &j in rest {
+                let a = src(j);
+                rew += self.rew[k * n + a];
+                done = done.min(self.done[k * n + a]);
+            }
+            out.rew[row] = rew;
+            out.done[row] = done;
         }
     }
 

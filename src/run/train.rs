@@ -148,6 +148,7 @@ impl Trainer {
             a.update_order,
         );
         schedule.stack = a.stacked;
+        schedule.leads = (0..layout.n_agents()).map(|i| algo.leads(i)).collect();
         let per = learners.iter().any(|l| l.per.enabled).then(|| {
             Prioritized::new(
                 learners.iter().map(|l| l.per.clone()).collect(),
@@ -348,9 +349,13 @@ impl Trainer {
         self.act_rng = state.act_rng.clone();
         self.learn_rng = state.learn_rng.clone();
         self.algo.steps = if state.learner_steps.is_empty() {
-            // an older checkpoint: every round, agent i did updates_per_agent(i) updates
+            // an older checkpoint: every round, learner k did its first agent's
+            // updates_per_agent updates
             (0..self.algo.steps.len())
-                .map(|i| (state.rounds * self.schedule.updates_per_agent(i)) as u64)
+                .map(|k| {
+                    let i = self.algo.members[k][0];
+                    (state.rounds * self.schedule.updates_per_agent(i)) as u64
+                })
                 .collect()
         } else if state.learner_steps.len() == self.algo.steps.len() {
             state.learner_steps.clone()

@@ -15,18 +15,28 @@ use crate::common::{TempDir, resolved, tiny};
 pub fn all_params(algo: &Learners) -> Vec<Vec<f32>> {
     algo.agents
         .iter()
-        .flat_map(|a| a.nets().into_iter().map(|(_, n)| n.flat_params()))
+        .flat_map(|a| a.records().into_iter().map(|(_, n)| n.flat_params()))
+        .filter(|p| !p.is_empty())
         .collect()
 }
 
 /// Agent i's network `name` (its checkpoint name).
 pub fn net<'a>(algo: &'a Learners, i: usize, name: &str) -> &'a Mlp {
     algo.agents[i]
-        .nets()
+        .records()
         .into_iter()
         .find(|(n, _)| *n == name)
+        .and_then(|(_, r)| r.as_any().downcast_ref::<Mlp>())
         .unwrap_or_else(|| panic!("agent {i} has no network {name}"))
-        .1
+}
+
+/// Learner k's optimisers, in record order.
+pub fn optims_mut(algo: &mut Learners, k: usize) -> Vec<&mut burn::optim::ModuleOptimizer> {
+    algo.agents[k]
+        .records_mut()
+        .into_iter()
+        .filter_map(|(_, r)| r.as_any_mut().downcast_mut())
+        .collect()
 }
 
 #[test]
@@ -253,11 +263,8 @@ fn the_update_reports_the_losses_of_its_equations() {
     let mut mb = Minibatch::default();
     t.buffer.gather(i, &idx, None, &mut mb);
     let b = mb.batch;
-    let target_actors: Vec<Vec<f32>> = t
-        .algo
-        .agents
-        .iter()
-        .map(|a| a.target_actor().flat_params())
+    let target_actors: Vec<Vec<f32>> = (0..t.algo.agents.len())
+        .map(|j| net(&t.algo, j, "target_actor").flat_params())
         .collect();
     let target_critic = net(&t.algo, i, "target_critic").flat_params();
     let critic_before = net(&t.algo, i, "critic").flat_params();
@@ -420,7 +427,7 @@ fn a_reloaded_checkpoint_acts_and_trains_identically() {
         &mut Pcg64::from_seed_u64(999),
     );
     checkpoint::load_nets(&saved, &mut fresh).unwrap();
-    *fresh.agents[0].optims_mut()[0].1 = eamarl::algo::adam(&cfg.algo);
+    *optims_mut(&mut fresh, 0)[0] = eamarl::algo::adam(&cfg.algo);
     t.buffer.gather(0, &idx, None, &mut mb);
     let mut reference = Learners::new(
         &cfg.algo,
@@ -875,8 +882,8 @@ fn optimisers_are_restored_as_their_learner_built_them() {
     use burn::optim::AdamConfig;
     let built = || AdamConfig::new().with_epsilon(0.5).init();
     let with_built = |t: &mut Trainer| {
-        for a in t.algo.agents.iter_mut() {
-            for (_, o) in a.optims_mut() {
+        for k in 0..t.algo.agents.len() {
+            for o in optims_mut(&mut t.algo, k) {
                 *o = built();
             }
         }

@@ -53,7 +53,7 @@ fn host_target(algo: &Learners, i: usize, mb: &Minibatch, rng: &Pcg64, h: usize)
                 l.act_dims[j],
             );
             let x: Vec<f64> = next[oo..oo + od].iter().map(|&v| v as f64).collect();
-            let ta_j = algo.agents[j].target_actor().flat_params();
+            let ta_j = crate::learner::net(algo, j, "target_actor").flat_params();
             let logits = host_mlp(&ta_j, &[od, h, h, ad], &x);
             let z: Vec<f64> = (0..ad)
                 .map(|k| {
