@@ -36,7 +36,7 @@ pub use crate::device::DeviceKind;
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TeamConfig {
-    /// `maddpg`, `ddpg` or `matd3`.
+    /// `maddpg`, `ddpg`, `matd3`, `masac`, `qmix` or `vdn`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub kind: Option<AlgoKind>,
     /// Adam learning rate.

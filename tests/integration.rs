@@ -19,6 +19,12 @@ mod learner;
 #[path = "it/matd3.rs"]
 mod matd3;
 
+#[path = "it/masac.rs"]
+mod masac;
+
+#[path = "it/qmix.rs"]
+mod qmix;
+
 #[path = "it/cli.rs"]
 mod cli;
 

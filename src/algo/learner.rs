@@ -71,6 +71,10 @@ pub trait AgentLearner: Send {
         Noise::Gumbel
     }
 
+    /// Before acting: the environment steps trained so far, for an exploration schedule
+    /// (QMIX's ε anneal).
+    fn at_env_step(&mut self, _steps: u64) {}
+
     /// Agent `agent`'s action (one of the agents it learns for) for one observation row `obs`
     /// (`[1, obs_dim]`, plain device) as a `[1, act_dim]` tensor: exploring with the
     /// learner's own noise, drawn from `rng`, or greedy (exploration off: what evaluation acts

@@ -15,6 +15,8 @@
 //! algo/critic.rs    which columns a critic reads (centralised or local), assembled per update
 //! algo/maddpg.rs    MADDPG (DDPG: the same with a local critic)
 //! algo/matd3.rs     MATD3: twin centralised critics, target smoothing, delayed policy
+//! algo/masac.rs     MASAC: soft actor-critic, twin centralised critics, learned α
+//! algo/qmix.rs      QMIX and VDN: a team's Q-networks and mixer, one joint update
 //! algo/stacked.rs   optional fast path: every MADDPG agent of a slot in one batched update
 //! algo/steps.rs     steps several learners share, written once (a deterministic actor's act)
 //! algo/schedule.rs  intervals, EA-times, update orders
@@ -23,7 +25,9 @@
 pub mod critic;
 pub mod learner;
 pub mod maddpg;
+pub mod masac;
 pub mod matd3;
+pub mod qmix;
 pub mod schedule;
 pub mod settings;
 pub mod stacked;
@@ -52,6 +56,9 @@ impl AlgoKind {
         match self {
             AlgoKind::Maddpg | AlgoKind::Ddpg => Box::new(maddpg::MaddpgAgent::new(a, rng)),
             AlgoKind::Matd3 => Box::new(matd3::Matd3Agent::new(a, rng)),
+            AlgoKind::Masac => Box::new(masac::MasacAgent::new(a, rng)),
+            AlgoKind::Qmix => Box::new(qmix::QmixTeam::new(a, true, rng)),
+            AlgoKind::Vdn => Box::new(qmix::QmixTeam::new(a, false, rng)),
         }
     }
 
@@ -75,6 +82,19 @@ impl AlgoKind {
             },
             AlgoKind::Matd3 => Capabilities {
                 stackable: false,
+                ..all
+            },
+            AlgoKind::Masac => Capabilities {
+                stackable: false,
+                segments: false,
+                ..all
+            },
+            AlgoKind::Qmix | AlgoKind::Vdn => Capabilities {
+                centralised: false,
+                stackable: false,
+                tanh_heads: false,
+                segments: false,
+                team: true,
                 ..all
             },
         }
@@ -221,6 +241,9 @@ pub struct Learners {
     pub steps: Vec<u64>,
     /// Time per phase of the updates, when measuring (`eamarl bench --profile`).
     pub profile: Option<Profile>,
+    /// Environment steps trained so far, as the learners' exploration schedules read them
+    /// ([`AgentLearner::at_env_step`]; the trainer sets it before acting).
+    pub env_steps: u64,
     /// Run the agents' updates of a slot as parallel tasks on the current rayon pool
     /// (`threads > 1` under the simultaneous order): the same results as one after another.
     pub parallel: bool,
@@ -292,6 +315,7 @@ impl Learners {
             prefixes,
             critic_inputs,
             steps: vec![0; n_learners],
+            env_steps: 0,
             profile: None,
             parallel: false,
         }
@@ -336,6 +360,9 @@ impl Learners {
     /// action vector): each agent's learner acts ([`AgentLearner::act`]: exploring with its own
     /// noise, drawn from `rng` in agent order, or greedy).
     pub fn act(&mut self, obs: &[f64], greedy: bool, rng: &mut Pcg64, out: &mut [f32]) {
+        for a in self.agents.iter_mut() {
+            a.at_env_step(self.env_steps);
+        }
         let l = &self.layout;
         let mut parts = Vec::with_capacity(l.n_agents());
         for i in 0..l.n_agents() {

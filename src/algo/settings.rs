@@ -16,6 +16,12 @@ pub enum AlgoKind {
     Ddpg,
     /// MATD3: twin centralised critics, target smoothing, delayed actor and targets.
     Matd3,
+    /// MASAC: soft actor-critic per agent, twin centralised critics, learned temperature.
+    Masac,
+    /// QMIX: per-agent Q-networks mixed monotonically on the state; one learner per team.
+    Qmix,
+    /// VDN: QMIX with the sum as its mixer.
+    Vdn,
 }
 
 /// Which minibatch the E extra updates permute.
@@ -63,8 +69,8 @@ impl Default for EaConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AlgoConfig {
-    /// `maddpg` (centralised critic), `ddpg` (local critic) or `matd3` (twin centralised
-    /// critics).
+    /// `maddpg` (centralised critic), `ddpg` (local critic), `matd3` (twin centralised
+    /// critics), `masac` (soft actor-critic), `qmix` or `vdn` (a team's Q-networks, mixed).
     pub kind: AlgoKind,
     /// Width of both hidden layers of every actor and critic.
     pub hidden: usize,
@@ -112,6 +118,10 @@ pub struct AlgoConfig {
     pub stacked: bool,
     /// MATD3's settings (used by agents whose learner is `matd3`).
     pub matd3: Matd3Config,
+    /// MASAC's settings (`masac` learners).
+    pub masac: MasacConfig,
+    /// QMIX's and VDN's settings (`qmix`, `vdn` learners).
+    pub qmix: QmixConfig,
 }
 
 /// The order of the agents' updates within an interval (see [`crate::algo::schedule`]).
@@ -147,6 +157,8 @@ impl Default for AlgoConfig {
             update_order: UpdateOrder::Reference,
             stacked: false,
             matd3: Matd3Config::default(),
+            masac: MasacConfig::default(),
+            qmix: QmixConfig::default(),
         }
     }
 }
@@ -235,6 +247,12 @@ impl AlgoConfig {
         if let Err((key, m)) = a.matd3.check() {
             return err(&format!("algo.matd3.{key}"), m);
         }
+        if let Err((key, m)) = a.masac.check() {
+            return err(&format!("algo.masac.{key}"), m);
+        }
+        if let Err((key, m)) = a.qmix.check() {
+            return err(&format!("algo.qmix.{key}"), m);
+        }
         Ok(())
     }
 }
@@ -276,6 +294,96 @@ impl Matd3Config {
         ] {
             if !(v >= 0.0 && v.is_finite()) {
                 return Err((key, format!("{v} must be a non-negative number")));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// MASAC's settings (`[algo.masac]`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MasacConfig {
+    /// α at the start (log α is what Adam steps). 0.1, not SAC's 1: spread's rewards are
+    /// O(1) per step, so α = 1 weighs the entropy bonus (up to ln 5 per step) like the whole
+    /// reward, and Adam's steps of `lr` on log α take thousands of episodes to bring it down
+    /// (measured: α = 0.43 after 5,000 episodes from 1, against 0.061 from 0.1, and a greedy
+    /// return of −3.65 against −3.09).
+    pub alpha_init: f64,
+    /// A categorical head's target entropy as a fraction of its maximum ln|A| (a bounded
+    /// head's is −dim(A)).
+    pub entropy_fraction: f64,
+}
+
+impl Default for MasacConfig {
+    fn default() -> Self {
+        Self {
+            alpha_init: 0.1,
+            entropy_fraction: 0.5,
+        }
+    }
+}
+
+impl MasacConfig {
+    /// The first impossible value, as (key under `algo.masac`, message).
+    pub fn check(&self) -> Result<(), (&'static str, String)> {
+        if !(self.alpha_init > 0.0 && self.alpha_init.is_finite()) {
+            let m = format!("{} must be a positive number", self.alpha_init);
+            return Err(("alpha_init", m));
+        }
+        if !(0.0..1.0).contains(&self.entropy_fraction) {
+            let m = format!("{} is outside [0, 1)", self.entropy_fraction);
+            return Err(("entropy_fraction", m));
+        }
+        Ok(())
+    }
+}
+
+/// QMIX's and VDN's settings (`[algo.qmix]`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct QmixConfig {
+    /// ε of ε-greedy acting at the start of training.
+    pub epsilon_start: f64,
+    /// ε after the anneal, and from then on.
+    pub epsilon_finish: f64,
+    /// Environment steps over which ε falls linearly from start to finish.
+    pub epsilon_anneal_steps: usize,
+    /// Width of the mixer's hidden layer (QMIX's `mixing_embed_dim`).
+    pub mixing_embed: usize,
+    /// Width of the hypernetworks' hidden layer (`hypernet_embed`).
+    pub hypernet_embed: usize,
+}
+
+impl Default for QmixConfig {
+    fn default() -> Self {
+        Self {
+            epsilon_start: 1.0,
+            epsilon_finish: 0.05,
+            epsilon_anneal_steps: 50_000,
+            mixing_embed: 32,
+            hypernet_embed: 64,
+        }
+    }
+}
+
+impl QmixConfig {
+    /// The first impossible value, as (key under `algo.qmix`, message).
+    pub fn check(&self) -> Result<(), (&'static str, String)> {
+        for (key, v) in [
+            ("epsilon_start", self.epsilon_start),
+            ("epsilon_finish", self.epsilon_finish),
+        ] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err((key, format!("{v} is outside [0, 1]")));
+            }
+        }
+        for (key, v) in [
+            ("mixing_embed", self.mixing_embed),
+            ("hypernet_embed", self.hypernet_embed),
+        ] {
+            if !(1..=4096).contains(&v) {
+                return Err((key, format!("{v} is outside 1..=4096")));
             }
         }
         Ok(())

@@ -222,6 +222,7 @@ impl Trainer {
         let mut updates = Vec::new();
         let every = self.cfg.algo.train_every;
         loop {
+            self.algo.env_steps = self.step as u64;
             self.algo
                 .act(&self.obs, false, &mut self.act_rng, &mut self.actions);
             let out = self.env.step(&self.actions)?;

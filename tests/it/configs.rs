@@ -65,6 +65,7 @@ fn every_experiment_file_expands() {
         ("ablation", 5 * 10),
         ("update_order", 2 * 2 * 10),
         ("matd3", 4 * 10),
+        ("learners", 10 * 10), // MADDPG, MATD3, MASAC, QMIX, VDN, each with and without EA
         ("smoke", 2 * 2),
     ];
     for (name, n) in cells {

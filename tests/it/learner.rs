@@ -826,6 +826,30 @@ fn capabilities_are_checked_by_capability_not_by_name() {
         key == "algo.kind" && m.contains("agent 0's soft (categorical) action"),
         "{key}: {m}"
     );
+    // one categorical per agent: world_comm's leader (move + say) is refused, per team
+    for kind in ["masac", "qmix", "vdn"] {
+        let text = format!(
+            "name = \"w\"\n[env]\nscenario = \"simple_world_comm\"\n[teams.predators]\nkind = \"{kind}\"\n"
+        );
+        let e = RunConfig::from_toml(&text, "w.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("w.toml")
+                && e.contains("teams.predators.kind")
+                && e.contains(&format!("{kind} acts with one categorical per agent"))
+                && e.contains("agent 0's action has 2 segments"),
+            "{e}"
+        );
+    }
+    // the prey (one categorical each) may be a QMIX team against MADDPG predators
+    let text =
+        "name = \"w\"\n[env]\nscenario = \"simple_world_comm\"\n[teams.prey]\nkind = \"qmix\"\n";
+    let run = resolved(&RunConfig::from_toml(text, "w.toml").unwrap());
+    let t = eamarl::run::train::Trainer::new(&run).unwrap();
+    let n = t.algo.layout.n_agents();
+    assert_eq!(t.algo.agents.len(), n - 1, "the two prey share one learner");
+    assert_eq!(t.algo.rewarded(n - 2), &[n - 2, n - 1]);
 }
 
 #[test]

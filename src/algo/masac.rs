@@ -1,0 +1,460 @@
+//! MASAC: soft actor-critic (Haarnoja et al. 2018) per agent, with the learned temperature of
+//! "Soft Actor-Critic Algorithms and Applications" (Haarnoja et al. 2018b), twin centralised
+//! critics as MATD3's, and the other agents' next actions from their *current* policies.
+//!
+//! Per agent i: a policy π_i(·|o_i), critics Q_i1, Q_i2 over every agent's observation and
+//! action, their targets Q'_i1, Q'_i2 (initialised as copies, pulled in by polyak averaging),
+//! and log α_i. One update of agent i on a minibatch (o, a, r_i, o', d_i), with α = exp log α_i
+//! as the update starts:
+//!
+//! ```text
+//! bounded (tanh-Gaussian) heads, π_i = tanh N(μ_i(o_i), σ_i(o_i)), log σ clamped to [−20, 2]:
+//! 1. target:  a'_j ~ π_j(o'_j) for every agent (j ≠ i: the action j offers),
+//!             y = r_i + γ(1 − d_i)·(min(Q'_i1, Q'_i2)(o', a') − α·log π_i(a'_i|o'_i))
+//! 2. critics: L_Qk = mean w·(Q_ik(o, a) − y)², k = 1, 2            → an Adam step on each
+//! 3. actor:   â_i = tanh(μ_i + σ_i·ε) (reparameterised), replay actions elsewhere,
+//!             L_π = mean(α·log π_i(â_i|o_i) − min(Q_i1, Q_i2)(o, a_0..â_i..a_{N−1}))
+//! 4. α:       L_α = −mean(α·(log π_i(â_i|o_i) + H̄))  (log π held fixed) → an Adam step on log α
+//! 5. targets: Q'_ik ← (1 − τ)Q'_ik + τQ_ik.
+//!   log π(a|o) = Σ_c [log N(u_c; μ_c, σ_c) − log(1 − a_c² + 1e−6)],  u = μ + σε, a = tanh u.
+//!
+//! categorical heads (MPE's movement, a Discrete env): discrete SAC (Christodoulou 2019),
+//! π_i = softmax(ℓ_i(o_i)), the agent executes the one-hot of a sample (the buffer stores it),
+//! and its own action is integrated out exactly instead of sampled (e_k: the k-th one-hot):
+//! 1. V'(o') = Σ_k π_i(k|o'_i)·(min(Q'_i1, Q'_i2)(o', a'_{−i}, e_k) − α·log π_i(k|o'_i)),
+//!    y = r_i + γ(1 − d_i)·V'(o')
+//! 3. L_π = mean Σ_k π_i(k|o_i)·(α·log π_i(k|o_i) − min(Q_i1, Q_i2)(o, a_{−i}, e_k))
+//! 4. L_α = −mean(α·(Σ_k π_i(k|o_i) log π_i(k|o_i) + H̄))
+//! ```
+//!
+//! Why discrete SAC and not a relaxed (Gumbel-softmax) policy: the relaxed sample's density on
+//! the simplex is not the categorical's, so its entropy has no closed form and a sampled
+//! estimate is noisy; the categorical's entropy and the expectation over its 5 actions are
+//! exact and cheap (5 critic rows per sample). MPE executes a one-hot exactly as mpe2's
+//! discrete mode does, so the critic sees what was executed.
+//!
+//! Target entropy H̄: −dim(A) for a bounded head (the applications paper's rule); for a
+//! categorical head `masac.entropy_fraction`·ln|A| (default 0.5). Christodoulou's 0.98·ln|A|
+//! asks the policy to stay within 2 % of uniform entropy: in spread an agent that must commit
+//! to one landmark then moves nearly at random; half of the maximum leaves it room to commit
+//! while α still keeps it from collapsing early.
+
+use burn::module::Module;
+use burn::optim::{GradientsParams, ModuleOptimizer};
+use burn::tensor::activation::{log_softmax, softmax};
+use burn::tensor::{Device, Tensor, TensorData};
+
+use crate::algo::critic::assemble;
+use crate::algo::learner::{
+    AgentLearner, NewAgent, NonFinite, Offer, Profile, Scalar, Update, UpdateStats, adam, mark,
+};
+use crate::algo::settings::AlgoConfig;
+use crate::algo::steps::{ACTOR, CRITIC, Role, adam_step, critic_loss, read_back, target_y};
+use crate::env::ActionHead;
+use crate::nets::{Mlp, Noise, gumbel_noise, normal_noise, upload};
+use crate::rng::Pcg64;
+
+const CRITIC2: Role = Role {
+    column: "critic2_loss",
+    loss: "critic 2 loss",
+    grad: "critic 2 gradient norm",
+    params: "critic 2 parameters",
+};
+
+/// The temperature's role: its column holds α after the step (the number worth watching).
+const ALPHA: Role = Role {
+    column: "alpha",
+    loss: "alpha",
+    grad: "alpha gradient norm",
+    params: "log alpha",
+};
+
+/// Bounds of a Gaussian policy's log σ (Haarnoja et al.'s implementation).
+const LOG_STD: (f64, f64) = (-20.0, 2.0);
+/// Keeps `log(1 − tanh²)` finite at the bounds (the SAC paper's ε).
+const TANH_EPS: f64 = 1e-6;
+
+/// One MASAC agent's networks, temperature and optimisers.
+pub struct MasacAgent {
+    /// Policy network on the autodiff device: logits (categorical) or `[μ | log σ]` (bounded).
+    pub actor: Mlp,
+    pub critic: Mlp,
+    pub critic2: Mlp,
+    pub target_critic: Mlp,
+    pub target_critic2: Mlp,
+    /// log α, on the autodiff device.
+    pub log_alpha: Scalar,
+    /// A plain-device copy of the policy for acting and offering, refreshed after each step.
+    pub acting: Mlp,
+    pub actor_optim: ModuleOptimizer,
+    pub critic_optim: ModuleOptimizer,
+    pub critic2_optim: ModuleOptimizer,
+    pub alpha_optim: ModuleOptimizer,
+    pub lr: f64,
+    /// Its action head and the entropy H̄ its temperature aims at.
+    pub head: ActionHead,
+    pub act_dim: usize,
+    pub target_entropy: f64,
+}
+
+impl MasacAgent {
+    /// Fresh networks drawn from `rng`: policy, critic 1, critic 2; the target critics start
+    /// as copies of the critics.
+    pub fn new(a: &NewAgent<'_>, rng: &mut Pcg64) -> Self {
+        let (h, td, d) = (a.cfg.hidden, a.train_device, a.device);
+        let head = a.layout.act_heads[a.agent].clone();
+        let ad = a.act_dim;
+        let out = if head == ActionHead::Tanh { 2 * ad } else { ad };
+        let actor = Mlp::new(&[a.obs_dim, h, h, out], rng, td);
+        let critic_shape = [a.critic_width, h, h, 1];
+        let critic = Mlp::new(&critic_shape, rng, td);
+        let critic2 = Mlp::new(&critic_shape, rng, td);
+        // a target starts equal to its critic (τ = 1), keeping parameter ids of its own
+        let copy =
+            |c: &Mlp| Mlp::new(&critic_shape, &mut Pcg64::from_seed_u64(0), d).polyak_from(c, 1.0);
+        let s = &a.cfg.masac;
+        let target_entropy = match head {
+            ActionHead::Tanh => -(ad as f64),
+            ActionHead::Soft(_) | ActionHead::Hard(_) => s.entropy_fraction * (ad as f64).ln(),
+        };
+        Self {
+            acting: actor.valid(),
+            target_critic: copy(&critic),
+            target_critic2: copy(&critic2),
+            actor,
+            critic,
+            critic2,
+            log_alpha: Scalar::new(s.alpha_init.ln(), td),
+            actor_optim: adam(a.cfg),
+            critic_optim: adam(a.cfg),
+            critic2_optim: adam(a.cfg),
+            alpha_optim: adam(a.cfg),
+            lr: a.lr,
+            head,
+            act_dim: ad,
+            target_entropy,
+        }
+    }
+}
+
+/// A policy's sample for given noise, as it acts and as it offers its next action: the one-hot
+/// of `argmax(ℓ + g)` (a Gumbel-max categorical sample) or `tanh(μ + σε)`, with log π of it.
+struct Policy {
+    net: Mlp,
+    tanh: bool,
+}
+
+impl Policy {
+    /// `(a, log π(a|o))` for observation rows `obs` and noise `noise` (`[b, act_dim]`).
+    fn sample(&self, obs: Tensor<2>, noise: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
+        let out = self.net.forward(obs);
+        if self.tanh {
+            return tanh_gaussian(out, noise);
+        }
+        let logp = log_softmax(out.clone(), 1);
+        let z = out.add(noise);
+        let top = z.clone().max_dim(1).expand(z.shape());
+        let a = z.greater_equal(top).float();
+        let lp = logp.mul(a.clone()).sum_dim(1);
+        (a, lp)
+    }
+}
+
+impl Offer for Policy {
+    fn next_action(
+        &self,
+        obs: Tensor<2>,
+        noise: Tensor<2>,
+        _head: &ActionHead,
+        _cfg: &AlgoConfig,
+    ) -> Tensor<2> {
+        self.sample(obs, noise).0
+    }
+}
+
+/// The tanh-Gaussian sample `a = tanh(μ + σε)` of a policy's outputs `[μ | log σ]` and its
+/// log-probability with the log-det correction, `[b, 1]`.
+fn tanh_gaussian(out: Tensor<2>, eps: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
+    let [b, w] = out.dims();
+    let ad = w / 2;
+    let mu = out.clone().slice([0..b, 0..ad]);
+    let log_std = out.slice([0..b, ad..w]).clamp(LOG_STD.0, LOG_STD.1);
+    let u = mu.add(log_std.clone().exp().mul(eps.clone()));
+    let a = u.tanh();
+    // log N(u; μ, σ) = −ε²/2 − log σ − ln(2π)/2, per column
+    let half_ln_2pi = 0.5 * (2.0 * std::f64::consts::PI).ln();
+    let log_n = eps
+        .square()
+        .mul_scalar(-0.5)
+        .sub(log_std)
+        .sub_scalar(half_ln_2pi);
+    let det = a.clone().square().neg().add_scalar(1.0 + TANH_EPS).log();
+    (a, log_n.sub(det).sum_dim(1))
+}
+
+/// The `[b, k]` one-hot rows `e_c` of column `c`, on `device`.
+fn one_hot(b: usize, k: usize, c: usize, device: &Device) -> Tensor<2> {
+    let mut v = vec![0.0f32; b * k];
+    v.iter_mut().skip(c).step_by(k).for_each(|x| *x = 1.0);
+    Tensor::from_data(TensorData::new(v, [b, k]), device)
+}
+
+impl MasacAgent {
+    fn tanh(&self) -> bool {
+        self.head == ActionHead::Tanh
+    }
+
+    /// The acting copy as a sampling policy.
+    fn policy(&self) -> Policy {
+        Policy {
+            net: self.acting.clone(),
+            tanh: self.tanh(),
+        }
+    }
+}
+
+/// `min(Q1, Q2)` over the own action's every choice: `[b, k]`, column c the critics' minimum
+/// with agent i's action `e_c` in `pieces` (other columns from `x` or `others`).
+fn min_q_per_choice<const AUTODIFF: bool>(
+    u: &Update<'_>,
+    pieces: &[crate::algo::critic::Piece],
+    x: &Tensor<2>,
+    others: &dyn Fn(usize) -> Tensor<2>,
+    critics: [&Mlp; 2],
+) -> Tensor<2> {
+    let (i, b) = (u.agent, u.batch);
+    let k = u.layout.act_dims[i];
+    let cols: Vec<Tensor<2>> = (0..k)
+        .map(|c| {
+            let e = one_hot(b, k, c, u.device);
+            let e = if AUTODIFF { Tensor::from_inner(e) } else { e };
+            let q_in = assemble(pieces, x, |j| if j == i { e.clone() } else { others(j) });
+            let q1 = critics[0].forward(q_in.clone());
+            let q2 = critics[1].forward(q_in);
+            let m = q1.min_pair(q2);
+            if AUTODIFF { m.inner() } else { m }
+        })
+        .collect();
+    Tensor::cat(cols, 1)
+}
+
+impl AgentLearner for MasacAgent {
+    fn loss_names(&self) -> &'static [&'static str] {
+        &[CRITIC.column, CRITIC2.column, ACTOR.column, ALPHA.column]
+    }
+
+    /// Its own next action and its actor step sample with Gaussian noise when bounded.
+    fn next_noise(&self, _agent: usize) -> Noise {
+        if self.tanh() {
+            Noise::Normal
+        } else {
+            Noise::Gumbel
+        }
+    }
+
+    fn actor_noise(&self) -> Noise {
+        self.next_noise(0)
+    }
+
+    /// A sample of the policy (the one-hot of a Gumbel-max draw, or `tanh(μ + σε)`); greedy:
+    /// the most likely choice, or `tanh μ`.
+    fn act(
+        &self,
+        _agent: usize,
+        obs: Tensor<2>,
+        _head: &ActionHead,
+        greedy: bool,
+        rng: &mut Pcg64,
+        _cfg: &AlgoConfig,
+    ) -> Tensor<2> {
+        let device = obs.device();
+        let ad = self.act_dim;
+        // greedy: zero noise, so the sample is the most likely choice, or tanh μ
+        let mut noise = vec![0.0f32; ad];
+        if !greedy {
+            if self.tanh() {
+                normal_noise(rng, &mut noise);
+            } else {
+                gumbel_noise(rng, &mut noise);
+            }
+        }
+        self.policy().sample(obs, upload(noise, 1, ad, &device)).0
+    }
+
+    /// A sample of its current policy (not a target one: SAC's next actions are the current
+    /// policy's).
+    fn offer(&self, _agent: usize) -> Box<dyn Offer> {
+        Box::new(self.policy())
+    }
+
+    fn update(
+        &mut self,
+        u: Update<'_>,
+        prof: &mut Option<Profile>,
+    ) -> Result<UpdateStats, NonFinite> {
+        let (dev, i, b) = (u.device, u.agent, u.batch);
+        let alpha = self.log_alpha.get().inner().exp(); // [1], plain device
+        let alpha_b = || alpha.clone().unsqueeze_dim::<2>(0).expand([b, 1]);
+        // the other agents' offered next actions, once for every use below
+        let offered: Vec<Option<Tensor<2>>> = (0..u.layout.n_agents())
+            .map(|j| (j != i && u.input.target_agents().contains(&j)).then(|| u.offered(j)))
+            .collect();
+        let others = |j: usize| offered[j].clone().expect("an offered next action");
+
+        // --- 1. target y = r + γ(1 − d)·soft V'(o')
+        let next_i = u.next_obs(i);
+        let v_next = if self.tanh() {
+            let (a_next, logp) = tanh_gaussian(self.acting.forward(next_i), u.next_noise(i));
+            let q_in = assemble(&u.input.target, &u.inputs.next, |j| {
+                if j == i { a_next.clone() } else { others(j) }
+            });
+            let q = self
+                .target_critic
+                .forward(q_in.clone())
+                .min_pair(self.target_critic2.forward(q_in));
+            q.sub(logp.mul(alpha_b()))
+        } else {
+            let logits = self.acting.forward(next_i);
+            let (p, logp) = (softmax(logits.clone(), 1), log_softmax(logits, 1));
+            let critics = [&self.target_critic, &self.target_critic2];
+            let q =
+                min_q_per_choice::<false>(&u, &u.input.target, &u.inputs.next, &others, critics);
+            let k = p.dims()[1];
+            p.mul(q.sub(logp.mul(alpha_b().expand([b, k])))).sum_dim(1)
+        };
+        mark(prof, Some("target actions"), dev);
+        let y = target_y(&u, v_next);
+        mark(prof, Some("target Q"), dev);
+
+        // --- 2. both critics regress to the same y
+        let (loss, td_abs) = critic_loss(&u, &self.critic, y.clone());
+        let c1 = adam_step(
+            &mut self.critic,
+            &mut self.critic_optim,
+            self.lr,
+            loss,
+            prof,
+            dev,
+            ["critic forward", "critic backward", "critic step"],
+        );
+        let (loss, _) = critic_loss(&u, &self.critic2, y);
+        let c2 = adam_step(
+            &mut self.critic2,
+            &mut self.critic2_optim,
+            self.lr,
+            loss,
+            prof,
+            dev,
+            ["critic 2 forward", "critic 2 backward", "critic 2 step"],
+        );
+
+        // --- 3. actor step through the updated critics (their parameters take no gradient)
+        let l = u.layout;
+        let (oo, od) = (l.obs_offsets[i], l.obs_dims[i]);
+        let x = &u.inputs.x;
+        let out = self.actor.forward(x.clone().slice([0..b, oo..oo + od]));
+        let alpha_ad = Tensor::from_inner(alpha_b());
+        let (loss, entropy_term) = if self.tanh() {
+            let g = Tensor::from_inner(u.inputs.g.clone());
+            let (a_hat, logp) = tanh_gaussian(out, g);
+            let q_in = assemble(&u.input.actor, x, |_| a_hat.clone());
+            let q1 = self.critic.clone().no_grad().forward(q_in.clone());
+            let q2 = self.critic2.clone().no_grad().forward(q_in);
+            let loss = logp.clone().mul(alpha_ad).sub(q1.min_pair(q2)).mean();
+            (loss, logp.inner())
+        } else {
+            let (p, logp) = (softmax(out.clone(), 1), log_softmax(out, 1));
+            let (q1, q2) = (
+                self.critic.clone().no_grad(),
+                self.critic2.clone().no_grad(),
+            );
+            let replay = |_: usize| -> Tensor<2> { unreachable!("the actor pieces are replay") };
+            let q = min_q_per_choice::<true>(&u, &u.input.actor, x, &replay, [&q1, &q2]);
+            let k = p.dims()[1];
+            let inner = logp
+                .clone()
+                .mul(alpha_ad.expand([b, k]))
+                .sub(Tensor::from_inner(q));
+            let loss = p.clone().mul(inner).sum_dim(1).mean();
+            (loss, p.inner().mul(logp.inner()).sum_dim(1))
+        };
+        let actor = adam_step(
+            &mut self.actor,
+            &mut self.actor_optim,
+            self.lr,
+            loss,
+            prof,
+            dev,
+            ["actor forward", "actor backward", "actor step"],
+        );
+        self.acting = self.actor.valid();
+
+        // --- 4. temperature step: L_α = −mean(α·(log π + H̄)), log π held fixed
+        let gap = Tensor::from_inner(entropy_term.add_scalar(self.target_entropy));
+        let a_now = self
+            .log_alpha
+            .get()
+            .exp()
+            .unsqueeze_dim::<2>(0)
+            .expand([b, 1]);
+        let loss = a_now.mul(gap).mean().neg();
+        let grads = GradientsParams::from_grads(loss.backward(), &self.log_alpha);
+        let grad_sq = grads
+            .get::<1>(self.log_alpha.value.id)
+            .map(|g| g.square().sum())
+            .unwrap_or_else(|| Tensor::zeros([1], dev));
+        self.log_alpha = self
+            .alpha_optim
+            .step(self.lr, self.log_alpha.clone(), grads);
+        let la = self.log_alpha.get().inner();
+        let alpha_role = [la.clone().exp(), grad_sq, la];
+        mark(prof, Some("alpha step"), dev);
+
+        read_back(
+            &u,
+            vec![
+                (&CRITIC, c1),
+                (&CRITIC2, c2),
+                (&ACTOR, actor),
+                (&ALPHA, alpha_role),
+            ],
+            td_abs,
+            prof,
+        )
+    }
+
+    /// Step 5: Q'_ik ← (1 − τ)Q'_ik + τQ_ik.
+    fn soft_update(&mut self, tau: f64) {
+        self.target_critic = self.target_critic.clone().polyak_from(&self.critic, tau);
+        self.target_critic2 = self.target_critic2.clone().polyak_from(&self.critic2, tau);
+    }
+
+    crate::records!(
+        "actor" => actor,
+        "critic" => critic,
+        "critic2" => critic2,
+        "target_critic" => target_critic,
+        "target_critic2" => target_critic2,
+        "log_alpha" => log_alpha,
+        "actor_optim" => actor_optim,
+        "critic_optim" => critic_optim,
+        "critic2_optim" => critic2_optim,
+        "alpha_optim" => alpha_optim,
+    );
+
+    fn loaded(&mut self) {
+        self.acting = self.actor.valid();
+    }
+
+    fn lr(&self) -> f64 {
+        self.lr
+    }
+
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
+    }
+
+    fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
+        self
+    }
+}

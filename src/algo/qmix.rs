@@ -1,0 +1,359 @@
+//! QMIX (Rashid et al. 2018) and VDN (Sunehag et al. 2018, QMIX with the sum as its mixer, as
+//! DDPG is MADDPG with a local critic): one learner for a cooperative team, one joint update.
+//!
+//! Per team agent j a Q-network Q_j(o_j) → one value per discrete action, their target copies,
+//! and (QMIX) a mixer whose weights are made by hypernetworks from the state s (the
+//! concatenated observations of every agent). One update on a minibatch (o, a, r, o', d),
+//! r = the sum of the team's rewards, d = every team agent terminated:
+//!
+//! ```text
+//! 1. target:  a*_j = argmax_k Q_j(o'_j, k)                     (double Q: the online nets pick)
+//!             y = r + γ(1 − d)·Q'_tot(Q'_0(o'_0, a*_0) … Q'_n(o'_n, a*_n); s')
+//! 2. loss:    L = mean w·(Q_tot(Q_0(o_0, a_0) … ; s) − y)²     → one Adam step on every Q_j
+//!                                                                and the mixer together
+//! 3. targets: every target network ← (1 − τ)·target + τ·online (polyak, every update)
+//!
+//! mixer (QMIX): W1 = |h_w1(s)| [n, m], b1 = h_b1(s) [m], Wf = |h_wf(s)| [m, 1], V = h_v(s),
+//!               Q_tot = elu(q·W1 + b1)·Wf + V       (VDN: Q_tot = Σ_j q_j)
+//! ```
+//!
+//! The absolute values make ∂Q_tot/∂q_j ≥ 0 (monotonic mixing), so each agent's greedy action
+//! on its own Q_j is the team's greedy joint action. h_w1 and h_wf have one hidden layer of
+//! `hypernet_embed` (EPyMARL's `hypernet_layers = 2`), h_v one of m = `mixing_embed`.
+//!
+//! Acting: ε-greedy on Q_j(o_j), ε falling linearly from `epsilon_start` to `epsilon_finish`
+//! over `epsilon_anneal_steps` environment steps of training; greedy: argmax. The action is
+//! the choice's one-hot (MPE's discrete action, as mpe2's discrete mode; a Discrete env's
+//! choice), and the buffer stores it. Targets are polyak-averaged with the run's τ after every
+//! update, as every other eamarl learner's, rather than copied every N updates.
+//!
+//! EA needs nothing here: the shuffle σ permutes the team's homogeneous agents inside the joint
+//! transition, their observations, actions and next observations together, so the state (their
+//! concatenation) is permuted with them; r and d are sums and minima over the team, which σ
+//! leaves alone. The shuffled row is the transition the world gives when those interchangeable
+//! agents swap labels, and Q_tot sees each agent's Q with its own observation and the state in
+//! the same labelling: a valid transition for the mixer.
+
+use burn::module::Module;
+use burn::optim::{GradientsParams, ModuleOptimizer};
+use burn::tensor::activation::elu;
+use burn::tensor::{Device, Tensor};
+
+use crate::algo::learner::{
+    AgentLearner, NewAgent, NonFinite, Offer, Profile, Update, UpdateStats, adam, mark,
+};
+use crate::algo::settings::{AlgoConfig, QmixConfig};
+use crate::algo::steps::{Role, read_back, target_y};
+use crate::env::ActionHead;
+use crate::nets::Mlp;
+use crate::rng::Pcg64;
+
+const Q: Role = Role {
+    column: "q_loss",
+    loss: "Q loss",
+    grad: "Q gradient norm",
+    params: "Q parameters",
+};
+
+/// QMIX's mixer: the hypernetworks that make its weights from the state.
+#[derive(Module, Debug)]
+pub struct Mixer {
+    /// s → W1 `[n · m]` (abs taken).
+    pub w1: Mlp,
+    /// s → b1 `[m]`.
+    pub b1: Mlp,
+    /// s → Wf `[m]` (abs taken).
+    pub w_final: Mlp,
+    /// s → V `[1]`.
+    pub v: Mlp,
+}
+
+impl Mixer {
+    fn new(state: usize, n: usize, c: &QmixConfig, rng: &mut Pcg64, device: &Device) -> Self {
+        let (m, he) = (c.mixing_embed, c.hypernet_embed);
+        Self {
+            w1: Mlp::new(&[state, he, n * m], rng, device),
+            b1: Mlp::new(&[state, m], rng, device),
+            w_final: Mlp::new(&[state, he, m], rng, device),
+            v: Mlp::new(&[state, m, 1], rng, device),
+        }
+    }
+
+    /// # Shapes
+    /// `q: [b, n]` (each agent's chosen Q), `s: [b, state]` → `[b, 1]`.
+    pub fn forward(&self, q: Tensor<2>, s: Tensor<2>) -> Tensor<2> {
+        let [b, n] = q.dims();
+        let w1 = self.w1.forward(s.clone()).abs();
+        let m = w1.dims()[1] / n;
+        let w1 = w1.reshape([b, n, m]);
+        let b1 = self.b1.forward(s.clone()).reshape([b, 1, m]);
+        let hidden = elu(q.reshape([b, 1, n]).matmul(w1).add(b1), 1.0);
+        let wf = self.w_final.forward(s.clone()).abs().reshape([b, m, 1]);
+        let v = self.v.forward(s).reshape([b, 1, 1]);
+        hidden.matmul(wf).add(v).reshape([b, 1])
+    }
+
+    fn nets(&self) -> [&Mlp; 4] {
+        [&self.w1, &self.b1, &self.w_final, &self.v]
+    }
+}
+
+/// The team's Q-networks (agent order) and mixer (`None`: VDN's sum): one module, so one
+/// optimiser steps all of it on one loss.
+#[derive(Module, Debug)]
+pub struct QNets {
+    pub qs: Vec<Mlp>,
+    pub mixer: Option<Mixer>,
+}
+
+crate::saved_module!(QNets);
+
+impl QNets {
+    /// `Q_tot` of the chosen Qs `q` (`[b, n]`) in state `s`.
+    pub fn mix(&self, q: Tensor<2>, s: Tensor<2>) -> Tensor<2> {
+        match &self.mixer {
+            Some(m) => m.forward(q, s),
+            None => q.sum_dim(1),
+        }
+    }
+
+    fn nets(&self) -> Vec<&Mlp> {
+        let mut out: Vec<&Mlp> = self.qs.iter().collect();
+        out.extend(self.mixer.iter().flat_map(|m| m.nets()));
+        out
+    }
+
+    /// `θ' ← (1 − τ)θ' + τθ` for every network.
+    fn polyak_from(self, online: &QNets, tau: f64) -> QNets {
+        let qs = self
+            .qs
+            .into_iter()
+            .zip(&online.qs)
+            .map(|(t, o)| t.polyak_from(o, tau))
+            .collect();
+        let mixer = match (self.mixer, &online.mixer) {
+            (Some(t), Some(o)) => Some(Mixer {
+                w1: t.w1.polyak_from(&o.w1, tau),
+                b1: t.b1.polyak_from(&o.b1, tau),
+                w_final: t.w_final.polyak_from(&o.w_final, tau),
+                v: t.v.polyak_from(&o.v, tau),
+            }),
+            (t, _) => t,
+        };
+        QNets { qs, mixer }
+    }
+}
+
+/// A team's QMIX (or VDN) learner.
+pub struct QmixTeam {
+    /// The team's agents, in agent order (`qs[k]` is agent `members[k]`'s).
+    pub members: Vec<usize>,
+    /// Online networks, on the autodiff device.
+    pub online: QNets,
+    /// Target networks, on the plain device.
+    pub target: QNets,
+    /// Plain-device copies of the online Q-networks, for acting and the double-Q choice.
+    pub acting: Vec<Mlp>,
+    pub optim: ModuleOptimizer,
+    pub lr: f64,
+    pub settings: QmixConfig,
+    /// ε now (set from the environment steps trained, before acting).
+    epsilon: f64,
+}
+
+impl QmixTeam {
+    /// Fresh networks drawn from `rng`: each agent's Q-network, the mixer (QMIX), then the
+    /// same again for the targets. VDN is the kind without a `mixer`.
+    pub fn new(a: &NewAgent<'_>, mixer: bool, rng: &mut Pcg64) -> Self {
+        let (h, l, c) = (a.cfg.hidden, a.layout, &a.cfg.qmix);
+        let build = |rng: &mut Pcg64, device: &Device| QNets {
+            qs: a
+                .members
+                .iter()
+                .map(|&j| Mlp::new(&[l.obs_dims[j], h, h, l.act_dims[j]], rng, device))
+                .collect(),
+            mixer: mixer.then(|| Mixer::new(l.total_obs, a.members.len(), c, rng, device)),
+        };
+        let online = build(rng, a.train_device);
+        let target = build(rng, a.device);
+        Self {
+            members: a.members.to_vec(),
+            acting: online.qs.iter().map(|q| q.valid()).collect(),
+            online,
+            target,
+            optim: adam(a.cfg),
+            lr: a.lr,
+            settings: c.clone(),
+            epsilon: c.epsilon_start,
+        }
+    }
+
+    fn slot(&self, agent: usize) -> usize {
+        self.members
+            .iter()
+            .position(|&j| j == agent)
+            .expect("an agent of the team")
+    }
+}
+
+/// The one-hot of each row's largest entry (`[b, k]`).
+fn greedy_one_hot(q: Tensor<2>) -> Tensor<2> {
+    let top = q.clone().max_dim(1).expand(q.shape());
+    q.greater_equal(top).float()
+}
+
+/// A target Q-network offers its greedy action (another team's critic reads it).
+struct Greedy(Mlp);
+
+impl Offer for Greedy {
+    fn next_action(
+        &self,
+        obs: Tensor<2>,
+        _noise: Tensor<2>,
+        _head: &ActionHead,
+        _cfg: &AlgoConfig,
+    ) -> Tensor<2> {
+        greedy_one_hot(self.0.forward(obs))
+    }
+}
+
+impl AgentLearner for QmixTeam {
+    fn loss_names(&self) -> &'static [&'static str] {
+        &[Q.column]
+    }
+
+    /// ε(t) = max(finish, start − (start − finish)·t / anneal).
+    fn at_env_step(&mut self, steps: u64) {
+        let s = &self.settings;
+        let frac = (steps as f64 / s.epsilon_anneal_steps.max(1) as f64).min(1.0);
+        self.epsilon = s.epsilon_start + (s.epsilon_finish - s.epsilon_start) * frac;
+    }
+
+    /// ε-greedy: with probability ε a uniform choice (two draws: the coin, the choice), else
+    /// (and when `greedy`) the argmax of Q_j(o_j) (one draw: the coin); the choice's one-hot.
+    fn act(
+        &self,
+        agent: usize,
+        obs: Tensor<2>,
+        _head: &ActionHead,
+        greedy: bool,
+        rng: &mut Pcg64,
+        _cfg: &AlgoConfig,
+    ) -> Tensor<2> {
+        let device = obs.device();
+        let q = self.acting[self.slot(agent)].forward(obs);
+        let k = q.dims()[1];
+        let explore = !greedy && rng.next_double() < self.epsilon;
+        let choice = if explore {
+            rng.below(k as u64) as usize
+        } else {
+            let v = q.into_data();
+            let v = v.as_slice::<f32>().expect("f32 Q");
+            (0..k).fold(0, |best, c| if v[c] > v[best] { c } else { best })
+        };
+        let mut one = vec![0.0f32; k];
+        one[choice] = 1.0;
+        crate::nets::upload(one, 1, k, &device)
+    }
+
+    fn offer(&self, agent: usize) -> Box<dyn Offer> {
+        Box::new(Greedy(self.target.qs[self.slot(agent)].clone()))
+    }
+
+    fn update(
+        &mut self,
+        u: Update<'_>,
+        prof: &mut Option<Profile>,
+    ) -> Result<UpdateStats, NonFinite> {
+        let (dev, b, l) = (u.device, u.batch, u.layout);
+        let to = l.total_obs;
+        // --- 1. target: the online nets choose a*_j, the target nets value it (double Q)
+        let q_next: Vec<Tensor<2>> = self
+            .members
+            .iter()
+            .enumerate()
+            .map(|(k, &j)| {
+                let o = u.next_obs(j);
+                let pick = greedy_one_hot(self.acting[k].forward(o.clone()));
+                self.target.qs[k].forward(o).mul(pick).sum_dim(1)
+            })
+            .collect();
+        let s_next = u.inputs.next.clone();
+        let y = target_y(&u, self.target.mix(Tensor::cat(q_next, 1), s_next));
+        mark(prof, Some("target Q"), dev);
+
+        // --- 2. joint TD loss through the mixer: L = mean w·(Q_tot(q(o, a); s) − y)²
+        let x = &u.inputs.x;
+        let chosen: Vec<Tensor<2>> = self
+            .members
+            .iter()
+            .enumerate()
+            .map(|(k, &j)| {
+                let (oo, od) = (l.obs_offsets[j], l.obs_dims[j]);
+                let (ao, ad) = (to + l.act_offsets[j], l.act_dims[j]);
+                let q = self.online.qs[k].forward(x.clone().slice([0..b, oo..oo + od]));
+                q.mul(x.clone().slice([0..b, ao..ao + ad])).sum_dim(1)
+            })
+            .collect();
+        let s = x.clone().slice([0..b, 0..to]);
+        let td = self
+            .online
+            .mix(Tensor::cat(chosen, 1), s)
+            .sub(Tensor::from_inner(y));
+        let td_abs = u.want_td.then(|| td.clone().inner().abs().reshape([b]));
+        let sq = td.square();
+        let loss = match &u.inputs.w {
+            Some(w) => sq.mul(Tensor::from_inner(w.clone())).mean(),
+            None => sq.mean(),
+        };
+        let value = loss.clone().inner();
+        mark(prof, Some("Q forward"), dev);
+        let grads = GradientsParams::from_grads(loss.backward(), &self.online);
+        let nets = self.online.nets();
+        let grad_sq = Tensor::cat(nets.iter().map(|n| n.grad_sq_norm(&grads)).collect(), 0).sum();
+        mark(prof, Some("Q backward"), dev);
+        self.online = self.optim.step(self.lr, self.online.clone(), grads);
+        let sum = Tensor::cat(
+            self.online.nets().iter().map(|n| n.param_sum()).collect(),
+            0,
+        )
+        .sum();
+        self.acting = self.online.qs.iter().map(|q| q.valid()).collect();
+        mark(prof, Some("Q step"), dev);
+        read_back(&u, vec![(&Q, [value, grad_sq, sum])], td_abs, prof)
+    }
+
+    /// Step 3: every target network ← (1 − τ)·target + τ·online.
+    fn soft_update(&mut self, tau: f64) {
+        let t = std::mem::replace(
+            &mut self.target,
+            QNets {
+                qs: Vec::new(),
+                mixer: None,
+            },
+        );
+        self.target = t.polyak_from(&self.online, tau);
+    }
+
+    crate::records!(
+        "q" => online,
+        "target_q" => target,
+        "optim" => optim,
+    );
+
+    fn loaded(&mut self) {
+        self.acting = self.online.qs.iter().map(|q| q.valid()).collect();
+    }
+
+    fn lr(&self) -> f64 {
+        self.lr
+    }
+
+    fn as_any(&self) -> &dyn std::any::Any {
+        self
+    }
+
+    fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
+        self
+    }
+}

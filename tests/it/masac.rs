@@ -1,0 +1,193 @@
+//! The MASAC learner (discrete SAC on MPE's movement): one update against its equations
+//! recomputed on the host (the soft target with the other agents' offered actions, both
+//! critics, the actor's expectation, α's step), and its acting.
+
+use eamarl::algo::Learners;
+use eamarl::algo::masac::MasacAgent;
+use eamarl::data::buffer::Minibatch;
+use eamarl::nets::gumbel_noise;
+use eamarl::rng::Pcg64;
+
+use crate::common::{resolved, tiny};
+use crate::learner::{host_mlp, host_softmax, net, warm_trainer};
+
+fn masac(algo: &Learners, i: usize) -> &MasacAgent {
+    algo.agents[i]
+        .as_any()
+        .downcast_ref()
+        .expect("a MASAC agent")
+}
+
+fn close(a: f64, b: f32) -> bool {
+    (a - b as f64).abs() <= 1e-4 * (1.0 + a.abs())
+}
+
+#[test]
+fn masac_update_follows_its_equations() {
+    let mut cfg = tiny("kind = \"masac\"\n");
+    cfg.algo.batch_size = 8;
+    let t = warm_trainer(&cfg);
+    // fresh learners (no update yet: α = alpha_init, a first Adam step), the warm buffer
+    let mut algo = Learners::new(
+        &cfg.algo,
+        &resolved(&cfg).learners,
+        t.algo.layout.clone(),
+        &cfg.device.device(),
+        &mut Pcg64::from_seed_u64(5),
+    );
+    let (h, i) = (cfg.algo.hidden, 1);
+    let l = algo.layout.clone();
+    let (n, to, ta, w) = (l.n_agents(), l.total_obs, l.total_act, l.critic_width());
+    let (oo, od, ao, ad) = (
+        l.obs_offsets[i],
+        l.obs_dims[i],
+        l.act_offsets[i],
+        l.act_dims[i],
+    );
+    let mut idx = Vec::new();
+    t.buffer
+        .sample_indices(8, &mut Pcg64::from_seed_u64(4), &mut idx);
+    let mut mb = Minibatch::default();
+    t.buffer.gather(i, &idx, None, &mut mb);
+    let b = mb.batch;
+    let p = |algo: &Learners, j: usize, name: &str| net(algo, j, name).flat_params();
+    let actors: Vec<Vec<f32>> = (0..n).map(|j| p(&algo, j, "actor")).collect();
+    let (tq1, tq2) = (p(&algo, i, "target_critic"), p(&algo, i, "target_critic2"));
+    let (q1, q2) = (p(&algo, i, "critic"), p(&algo, i, "critic2"));
+    let log_alpha = masac(&algo, i).log_alpha.host() as f64;
+    let alpha = log_alpha.exp();
+    assert!((alpha - cfg.algo.masac.alpha_init).abs() < 1e-7, "α starts at alpha_init");
+    let h_target = masac(&algo, i).target_entropy;
+    assert!((h_target - 0.5 * (ad as f64).ln()).abs() < 1e-12);
+
+    // the noise, as staged: every agent's offered next action (Gumbel), then the actor's
+    let rng = Pcg64::from_seed_u64(11);
+    let mut r = rng.clone();
+    let mut g_next = vec![0.0f32; b * ta];
+    gumbel_noise(&mut r, &mut g_next);
+    let f = |v: &[f32]| -> Vec<f64> { v.iter().map(|&x| x as f64).collect() };
+    let crit = |p: &[f32], x: &[f64]| host_mlp(p, &[w, h, h, 1], x)[0];
+    let one_hot = |k: usize| -> Vec<f64> { (0..ad).map(|c| (c == k) as u8 as f64).collect() };
+    // 1. y = r + γ(1 − d)·Σ_k π(k|o')·(min Q'(o', a'_{−i}, e_k) − α log π(k|o'))
+    let mut y = Vec::new();
+    for row in 0..b {
+        let next = f(&mb.next_obs[row * to..(row + 1) * to]);
+        let mut q_in = next.clone();
+        for j in 0..n {
+            let (oj, dj, aj, kj) = (
+                l.obs_offsets[j],
+                l.obs_dims[j],
+                l.act_offsets[j],
+                l.act_dims[j],
+            );
+            if j == i {
+                q_in.extend(vec![0.0; kj]); // filled per choice below
+                continue;
+            }
+            // the other agent's offered action: the one-hot of argmax(ℓ_j(o'_j) + g)
+            let logits = host_mlp(&actors[j], &[dj, h, h, kj], &next[oj..oj + dj]);
+            let z: Vec<f64> = (0..kj)
+                .map(|k| logits[k] + g_next[row * ta + aj + k] as f64)
+                .collect();
+            let best = (0..kj).fold(0, |a, c| if z[c] > z[a] { c } else { a });
+            q_in.extend((0..kj).map(|c| (c == best) as u8 as f64));
+        }
+        let logits = host_mlp(&actors[i], &[od, h, h, ad], &next[oo..oo + od]);
+        let pi = host_softmax(&logits);
+        let v: f64 = (0..ad)
+            .map(|k| {
+                q_in[to + ao..to + ao + ad].copy_from_slice(&one_hot(k));
+                let q = crit(&tq1, &q_in).min(crit(&tq2, &q_in));
+                pi[k] * (q - alpha * pi[k].ln())
+            })
+            .sum();
+        y.push(mb.rew[row] as f64 + cfg.algo.gamma * (1.0 - mb.done[row] as f64) * v);
+    }
+    let critic_loss = |p: &[f32]| -> f64 {
+        (0..b)
+            .map(|row| (crit(p, &f(&mb.critic_in[row * w..(row + 1) * w])) - y[row]).powi(2))
+            .sum::<f64>()
+            / b as f64
+    };
+
+    let stats = algo.update(i, &mb, true, &mut rng.clone()).unwrap();
+    let (want1, want2) = (critic_loss(&q1), critic_loss(&q2));
+    let got1 = stats.loss("critic_loss").unwrap();
+    let got2 = stats.loss("critic2_loss").unwrap();
+    assert!(close(want1, got1), "critic 1: {want1} vs {got1}");
+    assert!(close(want2, got2), "critic 2: {want2} vs {got2}");
+    // |δ| (PER) is critic 1's
+    let td0 = crit(&q1, &f(&mb.critic_in[..w])) - y[0];
+    assert!((td0.abs() - stats.td_abs[0] as f64).abs() < 1e-4 * (1.0 + td0.abs()));
+
+    // 3. L_π = mean Σ_k π(k|o)·(α log π(k|o) − min Q⁺(o, a_{−i}, e_k)), the updated critics
+    let (q1n, q2n) = (p(&algo, i, "critic"), p(&algo, i, "critic2"));
+    let (mut actor_loss, mut neg_entropy) = (0.0, 0.0);
+    for row in 0..b {
+        let mut x = f(&mb.critic_in[row * w..(row + 1) * w]);
+        let logits = host_mlp(&actors[i], &[od, h, h, ad], &x[oo..oo + od]);
+        let pi = host_softmax(&logits);
+        for k in 0..ad {
+            x[to + ao..to + ao + ad].copy_from_slice(&one_hot(k));
+            let q = crit(&q1n, &x).min(crit(&q2n, &x));
+            actor_loss += pi[k] * (alpha * pi[k].ln() - q) / b as f64;
+            neg_entropy += pi[k] * pi[k].ln() / b as f64;
+        }
+    }
+    let got = stats.loss("actor_loss").unwrap();
+    assert!(close(actor_loss, got), "actor: {actor_loss} vs {got}");
+
+    // 4. dL_α/dlog α = −α·(Σπ log π + H̄): Adam's first step moves log α by lr against its sign
+    let grad = -alpha * (neg_entropy + h_target);
+    let want_alpha = (log_alpha - cfg.algo.lr * grad.signum()).exp();
+    let got = stats.loss("alpha").unwrap();
+    assert!(
+        (want_alpha - got as f64).abs() < 1e-5,
+        "α after its first step: {want_alpha} vs {got} (gradient {grad})"
+    );
+    assert_eq!(masac(&algo, i).log_alpha.host().exp(), got);
+}
+
+#[test]
+fn masac_acts_with_one_hot_samples_and_greedily_with_the_mode() {
+    let cfg = tiny("kind = \"masac\"\n");
+    let mut t = warm_trainer(&cfg);
+    let l = t.algo.layout.clone();
+    let obs = vec![0.25f64; l.total_obs];
+    let mut out = vec![0.0f32; l.total_act];
+    let mut seen = std::collections::HashSet::new();
+    let mut rng = Pcg64::from_seed_u64(9);
+    for _ in 0..200 {
+        t.algo.act(&obs, false, &mut rng, &mut out);
+        for j in 0..l.n_agents() {
+            let a = &out[l.act_offsets[j]..l.act_offsets[j] + l.act_dims[j]];
+            assert_eq!(a.iter().filter(|&&v| v == 1.0).count(), 1, "{a:?}");
+            assert_eq!(a.iter().filter(|&&v| v == 0.0).count(), a.len() - 1);
+            seen.insert((j, a.iter().position(|&v| v == 1.0).unwrap()));
+        }
+    }
+    assert!(
+        seen.len() > l.n_agents(),
+        "exploring samples several choices"
+    );
+    // greedy: always the policy's most likely choice, no draw
+    let before = rng.clone();
+    t.algo.act(&obs, true, &mut rng, &mut out);
+    assert_eq!(rng, before, "greedy acting draws nothing");
+    let h = cfg.algo.hidden;
+    for j in 0..l.n_agents() {
+        let (oo, od, ao, ad) = (
+            l.obs_offsets[j],
+            l.obs_dims[j],
+            l.act_offsets[j],
+            l.act_dims[j],
+        );
+        let logits = host_mlp(
+            &net(&t.algo, j, "actor").flat_params(),
+            &[od, h, h, ad],
+            &obs[oo..oo + od],
+        );
+        let best = (0..ad).fold(0, |a, c| if logits[c] > logits[a] { c } else { a });
+        assert_eq!(out[ao + best], 1.0, "agent {j}");
+    }
+}
