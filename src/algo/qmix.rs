@@ -36,7 +36,7 @@
 
 use burn::module::Module;
 use burn::optim::{GradientsParams, ModuleOptimizer};
-use burn::tensor::activation::elu;
+use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
 
 use crate::algo::learner::{
@@ -54,6 +54,13 @@ const Q: Role = Role {
     grad: "Q gradient norm",
     params: "Q parameters",
 };
+
+/// `elu(x) = x` for x > 0, `eˣ − 1` otherwise, as `relu(x) + e^min(x, 0) − 1`: the same values
+/// as burn's `elu`, whose gradient is NaN where `eˣ` overflows in the branch it masks out
+/// (`0·∞`); here no branch overflows.
+fn elu<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    relu(x.clone()).add(x.clamp_max(0.0).exp().sub_scalar(1.0))
+}
 
 /// QMIX's mixer: the hypernetworks that make its weights from the state.
 #[derive(Module, Debug)]
@@ -87,7 +94,7 @@ impl Mixer {
         let m = w1.dims()[1] / n;
         let w1 = w1.reshape([b, n, m]);
         let b1 = self.b1.forward(s.clone()).reshape([b, 1, m]);
-        let hidden = elu(q.reshape([b, 1, n]).matmul(w1).add(b1), 1.0);
+        let hidden = elu(q.reshape([b, 1, n]).matmul(w1).add(b1));
         let wf = self.w_final.forward(s.clone()).abs().reshape([b, m, 1]);
         let v = self.v.forward(s).reshape([b, 1, 1]);
         hidden.matmul(wf).add(v).reshape([b, 1])

@@ -378,7 +378,13 @@ fn every_schedule_row_trains() {
 
 #[test]
 fn a_reloaded_checkpoint_acts_and_trains_identically() {
-    let cfg = tiny("");
+    for kind in ["maddpg", "masac", "qmix"] {
+        reloaded_checkpoint_acts_and_trains_identically(kind);
+    }
+}
+
+fn reloaded_checkpoint_acts_and_trains_identically(kind: &str) {
+    let cfg = tiny(&format!("kind = \"{kind}\"\n"));
     let mut t = warm_trainer(&cfg);
     for _ in 0..3 {
         t.update_round().unwrap();
@@ -411,13 +417,15 @@ fn a_reloaded_checkpoint_acts_and_trains_identically() {
     t.buffer
         .sample_indices(32, &mut Pcg64::from_seed_u64(6), &mut idx);
     let mut mb = Minibatch::default();
-    for agent in 0..3 {
-        t.buffer.gather(agent, &idx, None, &mut mb);
+    let leaders: Vec<usize> = (0..3).filter(|&i| t.algo.leads(i)).collect();
+    for agent in leaders {
+        let team = t.algo.rewarded(agent).to_vec();
+        t.buffer.gather_team(&team, &idx, None, &mut mb);
         let s1 = t.algo.update(agent, &mb, false, &mut rng.clone()).unwrap();
         let s2 = other.update(agent, &mb, false, &mut rng.clone()).unwrap();
-        assert_eq!(s1, s2);
+        assert_eq!(s1, s2, "{kind}");
     }
-    assert_eq!(all_params(&other), all_params(&t.algo));
+    assert_eq!(all_params(&other), all_params(&t.algo), "{kind}");
     // a fresh optimiser would not give the same step
     let mut fresh = Learners::new(
         &cfg.algo,
@@ -428,7 +436,8 @@ fn a_reloaded_checkpoint_acts_and_trains_identically() {
     );
     checkpoint::load_nets(&saved, &mut fresh).unwrap();
     *optims_mut(&mut fresh, 0)[0] = eamarl::algo::adam(&cfg.algo);
-    t.buffer.gather(0, &idx, None, &mut mb);
+    let team = t.algo.rewarded(0).to_vec();
+    t.buffer.gather_team(&team, &idx, None, &mut mb);
     let mut reference = Learners::new(
         &cfg.algo,
         &resolved(&cfg).learners,
@@ -439,10 +448,7 @@ fn a_reloaded_checkpoint_acts_and_trains_identically() {
     checkpoint::load_nets(&saved, &mut reference).unwrap();
     fresh.update(0, &mb, false, &mut rng.clone()).unwrap();
     reference.update(0, &mb, false, &mut rng.clone()).unwrap();
-    assert_ne!(
-        net(&fresh, 0, "actor").flat_params(),
-        net(&reference, 0, "actor").flat_params()
-    );
+    assert_ne!(all_params(&fresh), all_params(&reference), "{kind}");
 }
 
 #[test]
@@ -936,8 +942,9 @@ fn optimisers_are_restored_as_their_learner_built_them() {
 #[test]
 fn parallel_agents_are_bit_identical_at_real_sizes() {
     // the paper's sizes (hidden 128, batch 1024) on flex, where the matrix products are large
-    // enough to be split: T = 2 must still give the one-thread run, for MADDPG and MATD3
-    for kind in ["maddpg", "matd3"] {
+    // enough to be split: T = 2 must still give the one-thread run, for MADDPG, MATD3 and
+    // MASAC
+    for kind in ["maddpg", "matd3", "masac"] {
         let text = format!(
             "name = \"big\"\nseed = 5\ndevice = \"flex\"\n[env]\nscenario = \"simple_spread\"\n\
              [algo]\nkind = \"{kind}\"\nhidden = 128\nbatch_size = 1024\nbuffer_capacity = 2000\n\

@@ -56,7 +56,10 @@ fn masac_update_follows_its_equations() {
     let (q1, q2) = (p(&algo, i, "critic"), p(&algo, i, "critic2"));
     let log_alpha = masac(&algo, i).log_alpha.host() as f64;
     let alpha = log_alpha.exp();
-    assert!((alpha - cfg.algo.masac.alpha_init).abs() < 1e-7, "α starts at alpha_init");
+    assert!(
+        (alpha - cfg.algo.masac.alpha_init).abs() < 1e-7,
+        "α starts at alpha_init"
+    );
     let h_target = masac(&algo, i).target_entropy;
     assert!((h_target - 0.5 * (ad as f64).ln()).abs() < 1e-12);
 

@@ -211,3 +211,27 @@ fn qmix_acts_epsilon_greedily_with_an_annealed_epsilon() {
     assert!(out.iter().all(|&v| v == 0.0 || v == 1.0));
     assert_eq!(out.iter().sum::<f32>(), l.n_agents() as f32);
 }
+
+#[test]
+fn the_mixer_has_finite_gradients_where_its_hidden_layer_is_large() {
+    // burn's elu computes eˣ in the branch it masks out, so a large positive pre-activation
+    // (eˣ = ∞) gave a NaN gradient (0·∞) and stopped EA3-QMIX at update 4459 of a real run
+    use burn::optim::GradientsParams;
+    let cfg = tiny("kind = \"qmix\"\n");
+    let t = warm_trainer(&cfg);
+    let online = &team(&t.algo).online;
+    let mixer = online.mixer.as_ref().unwrap();
+    let dev = cfg.device.device().autodiff();
+    let (b, n, st) = (4, 3, t.algo.layout.total_obs);
+    let q = Tensor::<2>::from_data(TensorData::new(vec![200.0f32; b * n], [b, n]), &dev);
+    let s = Tensor::<2>::from_data(TensorData::new(vec![1.0f32; b * st], [b, st]), &dev);
+    let loss = mixer.forward(q, s).mean();
+    let grads = GradientsParams::from_grads(loss.backward(), online);
+    let g = mixer
+        .w1
+        .grad_sq_norm(&grads)
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap()[0];
+    assert!(g.is_finite(), "{g}");
+}

@@ -250,16 +250,23 @@ fn sigkill_at_random_points_then_resume_reproduces_the_run() {
             "[algo.per]\nenabled = true\nanneal_episodes = 120\n",
         ),
         ("matd3.toml", "[algo.ea]\ntimes = 1\n"),
+        ("masac.toml", "[algo.ea]\ntimes = 1\n"),
         ("world.toml", "[teams.prey.ea]\ntimes = 2\n"),
+        // QMIX prey (one team learner, α-free but ε-annealed) against MADDPG predators
+        (
+            "world_qmix.toml",
+            "[algo.qmix]\nepsilon_anneal_steps = 1000\n[teams.prey]\nkind = \"qmix\"\n[teams.prey.ea]\ntimes = 1\n[teams.prey.per]\nenabled = true\nanneal_episodes = 120\n",
+        ),
     ]
     .into_iter()
     .enumerate()
     {
         let cfg = match file {
-            "world.toml" => world_resume_config(dir.path(), file, extra, 60),
-            "matd3.toml" => {
+            "world.toml" | "world_qmix.toml" => world_resume_config(dir.path(), file, extra, 60),
+            "matd3.toml" | "masac.toml" => {
+                let kind = file.trim_end_matches(".toml");
                 let base = std::fs::read_to_string(root().join("configs/smoke.toml")).unwrap();
-                let base = base.replace("kind = \"maddpg\"", "kind = \"matd3\"");
+                let base = base.replace("kind = \"maddpg\"", &format!("kind = \"{kind}\""));
                 resume_config_of(&base, dir.path(), file, extra, 120)
             }
             _ => resume_config(dir.path(), file, extra, 120),
