@@ -115,7 +115,7 @@ class Reach(ParallelEnv):
         return obs, rew, term, trunc, infos
 
 
-@pytest.mark.parametrize("kind", ["maddpg", "matd3"])
+@pytest.mark.parametrize("kind", ["maddpg", "matd3", "masac"])
 def test_box_actions_learn_their_task(tmp_path, kind):
     """Box actions through the tanh head: a toy env whose agents must output their target
     learns it (greedy reward near 0, far above the untrained policy's), with EA over the two
@@ -484,3 +484,28 @@ def test_one_agents_termination_does_not_cut_the_others_bootstrap(tmp_path):
     done = body[-count * 2:].reshape(count, 2)
     last = np.arange(count) % 3 == 2
     assert (done[last] == [1.0, 0.0]).all() and (done[~last] == 0.0).all()
+
+
+@pytest.mark.parametrize("kind", ["masac", "qmix", "vdn"])
+def test_the_new_learners_learn_a_discrete_task(tmp_path, kind):
+    """MASAC (discrete SAC), QMIX and VDN (one team learner for p0 and p1) with EA(E=1) on a
+    Discrete(3) env: the greedy policy picks the rewarded action (8 = 2 agents x 4 steps), far
+    above the untrained one; eval.csv holds the greedy evaluations made while training."""
+    run = tmp_path / kind
+    cfg = {"algo.kind": kind, "algo.hidden": 32, "algo.batch_size": 64, "algo.lr": 0.01,
+           "algo.warmup": 100, "algo.train_every": 4, "algo.ea.times": 1, "algo.gamma": 0.5,
+           "algo.qmix.epsilon_anneal_steps": 300, "algo.masac.alpha_lr": 0.001,
+           "train.log_every": 20, "train.save_every": 20,
+           "train.eval_every": 50, "train.eval_episodes": 4}
+    s = eamarl.train(Pick, cfg, run_dir=run, groups=[["p0", "p1"]], max_steps=4, episodes=200,
+                     seed=1, progress=False)
+    assert s["status"] == "finished" and s["update_rounds"] > 0
+    before = eamarl.evaluate(run, env_fn=Pick, checkpoint="20", episodes=10, seed=1)
+    after = eamarl.evaluate(run, env_fn=Pick, episodes=10, seed=1)
+    assert reward(after) == 8.0 and reward(before) < 8.0, (before, after)
+    evals = eamarl.eval_csv(run)
+    assert [r["episode"] for r in evals] == [50, 100, 150, 200]
+    assert evals[-1]["reward"] == 8.0
+    policy = eamarl.Policy.load(run, env_fn=Pick)
+    act = policy.act({a: np.array([0.5, -0.5], np.float32) for a in ["p0", "p1"]}, greedy=True)
+    assert act == {"p0": 2, "p1": 2}

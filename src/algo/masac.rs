@@ -49,17 +49,12 @@ use crate::algo::learner::{
     AgentLearner, NewAgent, NonFinite, Offer, Profile, Scalar, Update, UpdateStats, adam, mark,
 };
 use crate::algo::settings::AlgoConfig;
-use crate::algo::steps::{ACTOR, CRITIC, Role, adam_step, critic_loss, read_back, target_y};
+use crate::algo::steps::{
+    ACTOR, CRITIC, CRITIC2, Role, adam_step, read_back, target_y, twin_critic_steps,
+};
 use crate::env::ActionHead;
 use crate::nets::{Mlp, Noise, gumbel_noise, normal_noise, upload};
 use crate::rng::Pcg64;
-
-const CRITIC2: Role = Role {
-    column: "critic2_loss",
-    loss: "critic 2 loss",
-    grad: "critic 2 gradient norm",
-    params: "critic 2 parameters",
-};
 
 /// The temperature's role: its column holds α after the step (the number worth watching).
 const ALPHA: Role = Role {
@@ -91,6 +86,8 @@ pub struct MasacAgent {
     pub critic2_optim: ModuleOptimizer,
     pub alpha_optim: ModuleOptimizer,
     pub lr: f64,
+    /// Adam learning rate of log α.
+    pub alpha_lr: f64,
     /// Its action head and the entropy H̄ its temperature aims at.
     pub head: ActionHead,
     pub act_dim: usize,
@@ -130,6 +127,7 @@ impl MasacAgent {
             critic2_optim: adam(a.cfg),
             alpha_optim: adam(a.cfg),
             lr: a.lr,
+            alpha_lr: s.alpha_lr.unwrap_or(a.lr),
             head,
             act_dim: ad,
             target_entropy,
@@ -327,25 +325,13 @@ impl AgentLearner for MasacAgent {
         mark(prof, Some("target Q"), dev);
 
         // --- 2. both critics regress to the same y
-        let (loss, td_abs) = critic_loss(&u, &self.critic, y.clone());
-        let c1 = adam_step(
-            &mut self.critic,
-            &mut self.critic_optim,
+        let ([c1, c2], td_abs) = twin_critic_steps(
+            &u,
+            [&mut self.critic, &mut self.critic2],
+            [&mut self.critic_optim, &mut self.critic2_optim],
             self.lr,
-            loss,
+            y,
             prof,
-            dev,
-            ["critic forward", "critic backward", "critic step"],
-        );
-        let (loss, _) = critic_loss(&u, &self.critic2, y);
-        let c2 = adam_step(
-            &mut self.critic2,
-            &mut self.critic2_optim,
-            self.lr,
-            loss,
-            prof,
-            dev,
-            ["critic 2 forward", "critic 2 backward", "critic 2 step"],
         );
 
         // --- 3. actor step through the updated critics (their parameters take no gradient)
@@ -405,7 +391,7 @@ impl AgentLearner for MasacAgent {
             .unwrap_or_else(|| Tensor::zeros([1], dev));
         self.log_alpha = self
             .alpha_optim
-            .step(self.lr, self.log_alpha.clone(), grads);
+            .step(self.alpha_lr, self.log_alpha.clone(), grads);
         let la = self.log_alpha.get().inner();
         let alpha_role = [la.clone().exp(), grad_sq, la];
         mark(prof, Some("alpha step"), dev);

@@ -29,7 +29,8 @@ use crate::algo::learner::{
 use crate::algo::settings::AlgoConfig;
 use crate::algo::settings::Matd3Config;
 use crate::algo::steps::{
-    ACTOR, CRITIC, Role, actor_loss, adam_step, critic_loss, deterministic_act, read_back, target_y,
+    ACTOR, CRITIC, CRITIC2, actor_loss, adam_step, deterministic_act, read_back, target_y,
+    twin_critic_steps,
 };
 use crate::env::ActionHead;
 use crate::nets::{Mlp, normal_noise};
@@ -37,13 +38,6 @@ use crate::rng::Pcg64;
 use burn::module::Module;
 use burn::optim::ModuleOptimizer;
 use burn::tensor::Tensor;
-
-const CRITIC2: Role = Role {
-    column: "critic2_loss",
-    loss: "critic 2 loss",
-    grad: "critic 2 gradient norm",
-    params: "critic 2 parameters",
-};
 
 /// One MATD3 agent's networks and optimisers.
 pub struct Matd3Agent {
@@ -149,25 +143,13 @@ impl AgentLearner for Matd3Agent {
         mark(prof, Some("target Q"), dev);
 
         // --- 2. both critics regress to the same y
-        let (loss, td_abs) = critic_loss(&u, &self.critic, y.clone());
-        let c1 = adam_step(
-            &mut self.critic,
-            &mut self.critic_optim,
+        let ([c1, c2], td_abs) = twin_critic_steps(
+            &u,
+            [&mut self.critic, &mut self.critic2],
+            [&mut self.critic_optim, &mut self.critic2_optim],
             self.lr,
-            loss,
+            y,
             prof,
-            dev,
-            ["critic forward", "critic backward", "critic step"],
-        );
-        let (loss, _) = critic_loss(&u, &self.critic2, y);
-        let c2 = adam_step(
-            &mut self.critic2,
-            &mut self.critic2_optim,
-            self.lr,
-            loss,
-            prof,
-            dev,
-            ["critic 2 forward", "critic 2 backward", "critic 2 step"],
         );
         let mut roles = vec![(&CRITIC, c1), (&CRITIC2, c2)];
 

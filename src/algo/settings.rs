@@ -313,6 +313,9 @@ pub struct MasacConfig {
     /// A categorical head's target entropy as a fraction of its maximum ln|A| (a bounded
     /// head's is −dim(A)).
     pub entropy_fraction: f64,
+    /// Adam learning rate of log α (unset: the learner's `lr`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub alpha_lr: Option<f64>,
 }
 
 impl Default for MasacConfig {
@@ -320,6 +323,7 @@ impl Default for MasacConfig {
         Self {
             alpha_init: 0.1,
             entropy_fraction: 0.5,
+            alpha_lr: None,
         }
     }
 }
@@ -330,6 +334,11 @@ impl MasacConfig {
         if !(self.alpha_init > 0.0 && self.alpha_init.is_finite()) {
             let m = format!("{} must be a positive number", self.alpha_init);
             return Err(("alpha_init", m));
+        }
+        if let Some(lr) = self.alpha_lr
+            && !(lr > 0.0 && lr.is_finite())
+        {
+            return Err(("alpha_lr", format!("{lr} must be a positive number")));
         }
         if !(0.0..1.0).contains(&self.entropy_fraction) {
             let m = format!("{} is outside [0, 1)", self.entropy_fraction);

@@ -165,3 +165,31 @@ pub(crate) fn read_back(
         td_abs: v[3 * names.len()..].to_vec(),
     })
 }
+
+pub(crate) const CRITIC2: Role = Role {
+    column: "critic2_loss",
+    loss: "critic 2 loss",
+    grad: "critic 2 gradient norm",
+    params: "critic 2 parameters",
+};
+
+/// Twin critics (MATD3, MASAC) regress to the same `y`: step 2's loss and an Adam step for
+/// critic 1, then for critic 2. Returns both critics' checks and critic 1's |δ| (PER).
+pub(crate) fn twin_critic_steps(
+    u: &Update<'_>,
+    critics: [&mut Mlp; 2],
+    optims: [&mut ModuleOptimizer; 2],
+    lr: f64,
+    y: Tensor<2>,
+    prof: &mut Option<Profile>,
+) -> ([[Tensor<1>; 3]; 2], Option<Tensor<1>>) {
+    let [q1, q2] = critics;
+    let [o1, o2] = optims;
+    let (loss, td_abs) = critic_loss(u, q1, y.clone());
+    let phases = ["critic forward", "critic backward", "critic step"];
+    let c1 = adam_step(q1, o1, lr, loss, prof, u.device, phases);
+    let (loss, _) = critic_loss(u, q2, y);
+    let phases = ["critic 2 forward", "critic 2 backward", "critic 2 step"];
+    let c2 = adam_step(q2, o2, lr, loss, prof, u.device, phases);
+    ([c1, c2], td_abs)
+}
