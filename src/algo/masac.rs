@@ -57,7 +57,7 @@ use crate::nets::{Mlp, Noise, gumbel_noise, normal_noise, upload};
 use crate::rng::Pcg64;
 
 /// The temperature's role: its column holds α after the step (the number worth watching).
-const ALPHA: Role = Role {
+pub(crate) const ALPHA: Role = Role {
     column: "alpha",
     loss: "alpha",
     grad: "alpha gradient norm",

@@ -115,6 +115,12 @@ impl AlgoKind {
     }
 }
 
+/// Whether `column` of metrics.csv is a learner's (a loss, or MASAC's α), not a scenario
+/// metric: what `report` and `plot` leave out of the values they compare.
+pub fn is_learner_column(column: &str) -> bool {
+    column.ends_with("_loss") || column == masac::ALPHA.column
+}
+
 /// What a learner kind supports ([`AlgoKind::capabilities`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Capabilities {

@@ -117,7 +117,7 @@ impl Curves {
     /// Whether `column` of the file is a value to report (not a loss, not a spread).
     fn is_value(self, column: &str) -> bool {
         match self {
-            Curves::Training => !column.ends_with("_loss"),
+            Curves::Training => !crate::algo::is_learner_column(column),
             Curves::Evaluation => !column.ends_with("_std"),
         }
     }

@@ -194,3 +194,17 @@ fn masac_acts_with_one_hot_samples_and_greedily_with_the_mode() {
         assert_eq!(out[ao + best], 1.0, "agent {j}");
     }
 }
+
+#[test]
+fn report_tells_masacs_alpha_from_the_scenarios_metrics() {
+    // metrics.csv of a MASAC run ends with critic_loss, critic2_loss, actor_loss, alpha: the
+    // learner's columns, which report and plot leave out of the values they compare
+    let cfg = tiny("kind = \"masac\"\n");
+    let t = warm_trainer(&cfg);
+    for c in t.algo.loss_names() {
+        assert!(eamarl::algo::is_learner_column(c), "{c}");
+    }
+    for (m, _) in &resolved(&cfg).spec.metrics {
+        assert!(!eamarl::algo::is_learner_column(m), "{m}");
+    }
+}
