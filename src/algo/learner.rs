@@ -298,6 +298,19 @@ macro_rules! records {
     };
 }
 
+/// A learner's `as_any` and `as_any_mut` (for fast paths and tests that know its type).
+#[macro_export]
+macro_rules! learner_as_any {
+    () => {
+        fn as_any(&self) -> &dyn std::any::Any {
+            self
+        }
+        fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
+            self
+        }
+    };
+}
+
 /// Every float parameter of `m`, in visiting order, flattened.
 pub fn flat_module<M: Module>(m: &M) -> Vec<f32> {
     struct Collect(Vec<f32>);

@@ -202,11 +202,5 @@ impl AgentLearner for Matd3Agent {
         self.lr
     }
 
-    fn as_any(&self) -> &dyn std::any::Any {
-        self
-    }
-
-    fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
-        self
-    }
+    crate::learner_as_any!();
 }

@@ -356,11 +356,5 @@ impl AgentLearner for QmixTeam {
         self.lr
     }
 
-    fn as_any(&self) -> &dyn std::any::Any {
-        self
-    }
-
-    fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
-        self
-    }
+    crate::learner_as_any!();
 }
