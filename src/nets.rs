@@ -326,12 +326,21 @@ pub fn straight_through<const D: usize>(soft: Tensor<D>, segments: &[usize]) -> 
         .map(|&d| {
             let seg = soft.clone().narrow(D - 1, start, d);
             start += d;
-            let top = seg.clone().max_dim(D - 1).expand(seg.shape());
-            seg.greater_equal(top).float()
+            one_hot_of_max(seg)
         })
         .collect();
     let hard = Tensor::cat(hard, D - 1);
     soft.clone().add(hard.sub(soft).detach())
+}
+
+/// The one-hot of each row's largest entry over the last dimension (a greedy or Gumbel-max
+/// choice as an action).
+///
+/// # Shapes
+/// `x: [.., k]` → `[.., k]`.
+pub fn one_hot_of_max<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    let top = x.clone().max_dim(D - 1).expand(x.shape());
+    x.greater_equal(top).float()
 }
 
 /// A host buffer uploaded as one tensor and cut back into its blocks in the order they were

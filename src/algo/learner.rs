@@ -197,7 +197,7 @@ impl Update<'_> {
 /// reads (cheap: parameters are shared, not copied).
 pub trait Offer: Send + Sync {
     /// The action for next-observation rows `obs` (`[batch, obs_dim]`, plain device) with the
-    /// noise drawn for it (`[batch, act_dim]`, [`AgentLearner::draw_next_noise`]).
+    /// noise drawn for it (`[batch, act_dim]`, of the kind [`AgentLearner::next_noise`] gives).
     fn next_action(
         &self,
         obs: Tensor<2>,

@@ -53,7 +53,7 @@ use crate::algo::steps::{
     ACTOR, CRITIC, CRITIC2, Role, adam_step, read_back, target_y, twin_critic_steps,
 };
 use crate::env::ActionHead;
-use crate::nets::{Mlp, Noise, gumbel_noise, normal_noise, upload};
+use crate::nets::{Mlp, Noise, gumbel_noise, normal_noise, one_hot_of_max, upload};
 use crate::rng::Pcg64;
 
 /// The temperature's role: its column holds α after the step (the number worth watching).
@@ -150,9 +150,7 @@ impl Policy {
             return tanh_gaussian(out, noise);
         }
         let logp = log_softmax(out.clone(), 1);
-        let z = out.add(noise);
-        let top = z.clone().max_dim(1).expand(z.shape());
-        let a = z.greater_equal(top).float();
+        let a = one_hot_of_max(out.add(noise));
         let lp = logp.mul(a.clone()).sum_dim(1);
         (a, lp)
     }

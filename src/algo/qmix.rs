@@ -45,7 +45,7 @@ use crate::algo::learner::{
 use crate::algo::settings::{AlgoConfig, QmixConfig};
 use crate::algo::steps::{Role, read_back, target_y};
 use crate::env::ActionHead;
-use crate::nets::Mlp;
+use crate::nets::{Mlp, one_hot_of_max};
 use crate::rng::Pcg64;
 
 const Q: Role = Role {
@@ -203,12 +203,6 @@ impl QmixTeam {
     }
 }
 
-/// The one-hot of each row's largest entry (`[b, k]`).
-fn greedy_one_hot(q: Tensor<2>) -> Tensor<2> {
-    let top = q.clone().max_dim(1).expand(q.shape());
-    q.greater_equal(top).float()
-}
-
 /// A target Q-network offers its greedy action (another team's critic reads it).
 struct Greedy(Mlp);
 
@@ -220,7 +214,7 @@ impl Offer for Greedy {
         _head: &ActionHead,
         _cfg: &AlgoConfig,
     ) -> Tensor<2> {
-        greedy_one_hot(self.0.forward(obs))
+        one_hot_of_max(self.0.forward(obs))
     }
 }
 
@@ -281,7 +275,7 @@ impl AgentLearner for QmixTeam {
             .enumerate()
             .map(|(k, &j)| {
                 let o = u.next_obs(j);
-                let pick = greedy_one_hot(self.acting[k].forward(o.clone()));
+                let pick = one_hot_of_max(self.acting[k].forward(o.clone()));
                 self.target.qs[k].forward(o).mul(pick).sum_dim(1)
             })
             .collect();
@@ -332,14 +326,7 @@ impl AgentLearner for QmixTeam {
 
     /// Step 3: every target network ← (1 − τ)·target + τ·online.
     fn soft_update(&mut self, tau: f64) {
-        let t = std::mem::replace(
-            &mut self.target,
-            QNets {
-                qs: Vec::new(),
-                mixer: None,
-            },
-        );
-        self.target = t.polyak_from(&self.online, tau);
+        self.target = self.target.clone().polyak_from(&self.online, tau);
     }
 
     crate::records!(
