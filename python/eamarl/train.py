@@ -86,8 +86,8 @@ def _max_steps(env_fn, kwargs: dict) -> int:
                      "pass max_steps= (eamarl ends an episode there if the env has not)")
 
 
-def train(env_fn=None, config=None, *, run_dir, groups=None, teams=None, env_kwargs=None,
-          max_steps=None, seed=None, episodes=None, device=None, threads=None, set=None,
+def train(env_fn=None, config=None, *, run_dir, groups=None, teams=None, competitive=None,
+          env_kwargs=None, max_steps=None, seed=None, episodes=None, device=None, threads=None, set=None,
           resume=False, force=False, progress=True, trust_env=False) -> dict:
     """Train eamarl on a PettingZoo ParallelEnv made by `env_fn(**env_kwargs)`.
 
@@ -97,6 +97,9 @@ def train(env_fn=None, config=None, *, run_dir, groups=None, teams=None, env_kwa
       EA's shuffle permutes only within them, and EA refuses to run without one of two or more.
     - `teams`: `{team: [agents]}`, each team may get its own learner (`[teams.<team>]` in the
       config); default one team, `agents`.
+    - `competitive`: the teams whose agents compete with each other (two players of a game in
+      the one default team): PettingZoo does not say, so you do. QMIX and VDN, which train a
+      team on its summed reward, refuse them; per-agent learners take them.
     - Observations must be flat `Box`es; actions `Discrete` / `MultiDiscrete` (Gumbel-softmax,
       the env gets the argmax) or bounded `Box` (tanh scaled to the bounds, clipped Gaussian
       exploration of σ = `algo.action_noise`).
@@ -127,6 +130,8 @@ def train(env_fn=None, config=None, *, run_dir, groups=None, teams=None, env_kwa
         python["groups"] = [[str(a) for a in g] for g in groups]
     if teams is not None:
         python["teams"] = {str(t): [str(a) for a in m] for t, m in teams.items()}
+    if competitive is not None:
+        python["competitive"] = [str(t) for t in competitive]
     env = {"scenario": "python", "max_steps": int(max_steps), "python": python}
     base = None if config is None or isinstance(config, dict) else os.fspath(config)
     text = _eamarl.train(env_fn, json.dumps(env), base, _overrides(config, set), run_dir,

@@ -20,10 +20,10 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
 use eamarl::algo::Learners;
-use eamarl::config::{EnvConfig, Flags, ScenarioKind, Source, resolve};
+use eamarl::config::{Flags, ScenarioKind, Source, resolve};
 use eamarl::data::buffer::Layout;
 use eamarl::env::npexp::{Exp, svml_exp};
-use eamarl::env::scenario::{Common, MpeArgs, Scenario};
+use eamarl::env::scenario::{Common, Scenario};
 use eamarl::env::world::{ActionSign, Integrator};
 use eamarl::env::{ActionHead, Env, EnvSpec};
 use eamarl::rng::Pcg64;
@@ -77,25 +77,6 @@ fn err(e: impl std::fmt::Display) -> PyErr {
 fn build(module: &str, kwargs: &serde_json::Value) -> PyResult<(Box<dyn Scenario>, usize)> {
     let kind = ScenarioKind::from_name(module)
         .ok_or_else(|| err(format!("{module}: not one of eamarl's scenarios")))?;
-    if kind == ScenarioKind::UavMbs {
-        let max_steps = kwargs
-            .get("max_cycles")
-            .and_then(|v| v.as_u64())
-            .unwrap_or(25) as usize;
-        let mut params = kwargs.clone();
-        if let Some(m) = params.as_object_mut() {
-            m.remove("max_cycles");
-        }
-        let cfg: EnvConfig = serde_json::from_value(serde_json::json!({
-            "scenario": "uav_mbs",
-            "max_steps": max_steps,
-            "uav_mbs": params,
-        }))
-        .map_err(|e| err(format!("uav_mbs: {e}")))?;
-        cfg.check_params()
-            .map_err(|(k, m)| err(format!("uav_mbs: {k}: {m}")))?;
-        return Ok((cfg.scenario().map_err(err)?, max_steps));
-    }
     let max_steps = kwargs
         .get("max_cycles")
         .and_then(|v| v.as_u64())
@@ -106,13 +87,9 @@ fn build(module: &str, kwargs: &serde_json::Value) -> PyResult<(Box<dyn Scenario
         action_sign: ActionSign::Mpe2,
         max_steps,
     };
-    let args = MpeArgs {
-        kwargs,
-        original: false,
-    };
     let scenario = kind
-        .from_mpe(&args, &common)
-        .ok_or_else(|| err(format!("{module}: not an mpe2 scenario")))?
+        .from_python(kwargs, &common)
+        .ok_or_else(|| err(format!("{module}: not one of the Python package's scenarios")))?
         .map_err(|(k, m)| {
             err(format!(
                 "{module}: {}: {m}",

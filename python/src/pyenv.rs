@@ -355,6 +355,17 @@ impl PyEnv {
             }
             out
         };
+        let mut cooperative = vec![true; teams.len()];
+        for t in &cfg.competitive {
+            let Some(k) = teams.iter().position(|(name, _)| name == t) else {
+                let known: Vec<&str> = teams.iter().map(|(name, _)| name.as_str()).collect();
+                return Err(PyValueError::new_err(format!(
+                    "competitive: {t:?} is not a team (the teams are {})",
+                    known.join(", ")
+                )));
+            };
+            cooperative[k] = false;
+        }
         let mut team_of = vec![0; names.len()];
         for (k, (_, members)) in teams.iter().enumerate() {
             for &i in members {
@@ -381,6 +392,7 @@ impl PyEnv {
             act_dims,
             groups,
             teams,
+            cooperative,
             metrics,
             max_steps,
         };

@@ -509,3 +509,20 @@ def test_the_new_learners_learn_a_discrete_task(tmp_path, kind):
     policy = eamarl.Policy.load(run, env_fn=Pick)
     act = policy.act({a: np.array([0.5, -0.5], np.float32) for a in ["p0", "p1"]}, greedy=True)
     assert act == {"p0": 2, "p1": 2}
+
+
+def test_a_team_learner_refuses_a_competitive_team(tmp_path):
+    """competitive=[team] says the team's agents compete: QMIX refuses it with one line naming
+    the key, MADDPG trains it; a name that is not a team is refused."""
+    with pytest.raises(ValueError, match=r"algo\.kind.*qmix trains team agents on its summed "
+                                         r"reward, but its agents compete"):
+        eamarl.train(Pick, {"algo.kind": "qmix"}, run_dir=tmp_path / "q", competitive=["agents"],
+                     max_steps=4, episodes=2, progress=False)
+    assert not (tmp_path / "q" / "metrics.csv").exists()
+    with pytest.raises(ValueError, match=r"competitive: \"players\" is not a team \(the teams "
+                                         r"are agents\)"):
+        eamarl.train(Pick, {"algo.kind": "maddpg"}, run_dir=tmp_path / "n",
+                     competitive=["players"], max_steps=4, episodes=2, progress=False)
+    s = eamarl.train(Pick, {"algo.kind": "maddpg", "algo.warmup": 4}, run_dir=tmp_path / "m",
+                     competitive=["agents"], max_steps=4, episodes=2, progress=False)
+    assert s["status"] == "finished"

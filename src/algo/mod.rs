@@ -39,7 +39,7 @@ use burn::tensor::{Device, Tensor};
 
 use crate::algo::settings::{AlgoConfig, AlgoKind, Learner};
 use crate::data::buffer::{Layout, Minibatch};
-use crate::env::ActionHead;
+use crate::env::{ActionHead, EnvSpec};
 use crate::nets::{Blocks, Noise, fill_noise, upload};
 use crate::rng::Pcg64;
 use critic::CriticInput;
@@ -142,21 +142,21 @@ pub struct Capabilities {
 }
 
 /// The first setting some agent's learner asks for that its kind does not support, as (dotted
-/// key, message): each learner's capabilities against the env's action heads, PER, and
-/// `algo.stacked`.
+/// key, message): each learner's capabilities against the env's action heads and teams, PER,
+/// and `algo.stacked`.
 pub fn check_capabilities(
     a: &AlgoConfig,
-    heads: &[ActionHead],
+    spec: &EnvSpec,
     learners: &[Learner],
 ) -> Result<(), (String, String)> {
-    check_capabilities_with(|k| k.capabilities(), a, heads, learners)
+    check_capabilities_with(|k| k.capabilities(), a, spec, learners)
 }
 
 /// [`check_capabilities`] with the capabilities `caps` gives each kind (tests declare others).
 pub fn check_capabilities_with(
     caps: impl Fn(AlgoKind) -> Capabilities,
     a: &AlgoConfig,
-    heads: &[ActionHead],
+    spec: &EnvSpec,
     learners: &[Learner],
 ) -> Result<(), (String, String)> {
     let several = learners.iter().any(|l| l.team != learners[0].team);
@@ -167,9 +167,18 @@ pub fn check_capabilities_with(
             format!("algo.{k}")
         }
     };
-    for (i, (l, head)) in learners.iter().zip(heads).enumerate() {
+    for (i, (l, head)) in learners.iter().zip(&spec.act_heads).enumerate() {
         let c = caps(l.kind);
         let kind = l.kind.name();
+        let team = spec.teams.iter().position(|(t, _)| *t == l.team);
+        if c.team && team.is_some_and(|k| !spec.cooperative[k]) {
+            let m = format!(
+                "{kind} trains team {} on its summed reward, but its agents compete \
+                 (env.python.competitive): give them per-agent learners (maddpg, masac, …)",
+                l.team
+            );
+            return Err((key(l, "kind"), m));
+        }
         let (ok, what) = match head {
             ActionHead::Soft(_) | ActionHead::Hard(_) => (c.soft_heads, "soft (categorical)"),
             ActionHead::Tanh => (c.tanh_heads, "bounded (tanh)"),

@@ -30,6 +30,10 @@ pub struct EnvSpec {
     pub groups: Vec<Vec<usize>>,
     /// Teams (name, members), each of which may have its own learner.
     pub teams: Vec<(String, Vec<usize>)>,
+    /// Per team (as `teams`): its agents pursue one goal, so a team learner (QMIX, VDN) may
+    /// train them on their summed reward. False for a team whose agents compete (the two
+    /// players of a game put in one team); a team learner refuses such a team.
+    pub cooperative: Vec<bool>,
     /// Per-episode metric names with their folding.
     pub metrics: Vec<(&'static str, Agg)>,
     pub max_steps: usize,
@@ -189,6 +193,9 @@ impl Env {
                 .into_iter()
                 .map(|(t, m)| (t.to_string(), m))
                 .collect(),
+            // every team of an MPE scenario pursues one goal: spread's agents cover the
+            // landmarks together, tag's predators catch and its prey flee as sides
+            cooperative: vec![true; scenario.teams().len()],
             metrics: scenario.metric_defs().to_vec(),
             max_steps,
         };

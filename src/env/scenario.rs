@@ -47,10 +47,17 @@ pub trait Scenario: Send + Sync {
     fn metric_defs(&self) -> &'static [(&'static str, Agg)];
     /// Per-step metric values for the current state and the rewards just computed.
     fn step_metrics(&self, world: &World, rewards: &[f64], out: &mut [f64]);
-    /// The scenario itself, for tools that set per-episode state a trace records (the
-    /// conformance check sets simple_adversary's goal).
-    fn as_any_mut(&mut self) -> Option<&mut dyn std::any::Any> {
-        None
+    /// Restore the per-episode state a reset drew but a golden trace does not record (a
+    /// goal, a key) from the agents' recorded first observations (`obs[i]`: agent i's f64
+    /// observation right after the reset), for the conformance check. Scenarios without such
+    /// state have nothing to restore.
+    fn restore_hidden(&mut self, _world: &World, _obs: &[Vec<f64>]) -> Result<(), String> {
+        Ok(())
+    }
+    /// The colour (RGB) and opacity a drawing gives landmark `l` (0-based among the
+    /// landmarks): MPE's dark grey unless the scenario colours its landmarks.
+    fn landmark_colour(&self, _world: &World, _l: usize) -> ([u8; 3], f64) {
+        ([64, 64, 64], 1.0)
     }
     /// What a drawing of the state shows beyond the world's bodies (`eamarl render`).
     fn overlay(&self) -> Overlay {
@@ -83,6 +90,15 @@ pub trait ScenarioParams:
     /// (a golden trace's `env.kwargs`); `None` for a scenario that is not an MPE one.
     fn from_mpe(_args: &MpeArgs<'_>) -> Option<Result<Self, (String, String)>> {
         None
+    }
+    /// The parameters of the Python package's module of this scenario made with `kwargs`
+    /// (`eamarl.mpe.<module>`, `eamarl.uav_mbs`: the constructor's arguments but
+    /// `max_cycles`); default: mpe2's constructor arguments ([`ScenarioParams::from_mpe`]).
+    fn from_python(kwargs: &serde_json::Value) -> Option<Result<Self, (String, String)>> {
+        Self::from_mpe(&MpeArgs {
+            kwargs,
+            original: false,
+        })
     }
     /// How the tables and figures call the metric column `column` (default: its name with
     /// spaces).
@@ -184,6 +200,16 @@ pub fn place_uniform(
         e.pos = [rng.uniform(lo, hi), rng.uniform(lo, hi)];
         e.vel = [0.0; 2];
     }
+}
+
+/// The landmark (0-based) at exactly `rel` from entity `from` (`landmark − from`, as an
+/// observation writes it): how a scenario finds a hidden goal in a recorded observation.
+pub fn landmark_at(world: &World, from: usize, rel: &[f64]) -> Option<usize> {
+    let me = world.entities[from].pos;
+    world
+        .landmarks()
+        .iter()
+        .position(|l| l.pos[0] - me[0] == rel[0] && l.pos[1] - me[1] == rel[1])
 }
 
 /// Distance from entity `target` to the nearest entity among `among`.

@@ -8,7 +8,6 @@ use serde_json::Value;
 use crate::env::Env;
 use crate::env::scenario::{Common, MpeArgs, Scenario};
 use crate::env::scenarios::ScenarioKind;
-use crate::env::scenarios::simple_adversary::SimpleAdversary;
 use crate::env::world::{ActionSign, Integrator};
 
 /// Absolute tolerance on forces, states, observations and benchmark values.
@@ -102,19 +101,23 @@ impl Trace<'_> {
             .as_f64()
             .ok_or_else(|| self.err(path, "not a number"))
     }
+    /// A number, or the numbers of a nested array (benchmark data may be a tuple of arrays), in
+    /// order; `{}` (a scenario without benchmark data) is none.
     fn vec(&self, v: &Value, path: &str) -> Result<Vec<f64>, TraceError> {
-        let a = self.get(v, path)?;
-        let arr = match a {
-            Value::Array(a) => a.clone(),
-            Value::Number(_) => vec![a.clone()],
-            _ => return Err(self.err(path, "not a number array")),
-        };
-        arr.iter()
-            .map(|x| {
-                x.as_f64()
-                    .ok_or_else(|| self.err(path, "not a number array"))
-            })
-            .collect()
+        fn flat(v: &Value, out: &mut Vec<f64>) -> bool {
+            match v {
+                Value::Number(x) => x.as_f64().map(|x| out.push(x)).is_some(),
+                Value::Array(a) => a.iter().all(|x| flat(x, out)),
+                Value::Object(o) => o.is_empty(),
+                _ => false,
+            }
+        }
+        let mut out = vec![];
+        if flat(self.get(v, path)?, &mut out) {
+            Ok(out)
+        } else {
+            Err(self.err(path, "not a number array"))
+        }
     }
     fn usize(&self, v: &Value, path: &str) -> Result<usize, TraceError> {
         self.get(v, path)?
@@ -306,31 +309,16 @@ pub fn check_file(path: &Path) -> Result<Report, TraceError> {
     let mut flags_ok = true;
     let initial = t.get(&d, "initial.state")?;
     load_state(&mut env, initial, "initial.state")?;
-    if env.spec().scenario == "simple_adversary" {
-        // the goal is not recorded: it is the landmark a good agent's first observation
-        // (goal − own position) points at
-        let obs = t.vec(&d, &format!("initial.obs_f64.{}", names[1]))?;
-        let me = env.world.entities[1].pos;
-        let n = env.world.n_agents();
-        let goal = (0..n_lm)
-            .find(|&l| {
-                let p = env.world.entities[n + l].pos;
-                p[0] - me[0] == obs[0] && p[1] - me[1] == obs[1]
-            })
-            .ok_or_else(|| {
-                t.err(
-                    "initial.obs_f64",
-                    "no landmark is where the good agent's goal observation points",
-                )
-            })?;
-        if let Some(adv) = env
-            .scenario_mut()
-            .as_any_mut()
-            .and_then(|s| s.downcast_mut::<SimpleAdversary>())
-        {
-            adv.goal = goal;
-        }
-    }
+    // what the reset drew that the trace does not record (a goal, a key): the scenario
+    // finds it in the recorded first observations
+    let first: Vec<Vec<f64>> = names
+        .iter()
+        .map(|name| t.vec(&d, &format!("initial.obs_f64.{name}")))
+        .collect::<Result<_, _>>()?;
+    let world = env.world.clone();
+    env.scenario_mut()
+        .restore_hidden(&world, &first)
+        .map_err(|m| t.err("initial.obs_f64", &m))?;
     env.observe();
     for (i, name) in names.iter().enumerate() {
         dev(

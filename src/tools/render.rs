@@ -52,14 +52,10 @@ fn snapshot(env: &Env, episode: usize) -> Snapshot {
     let mut landmarks: Vec<Body> = world
         .landmarks()
         .iter()
-        .map(|e| {
-            let (colour, alpha) = if e.name.starts_with("forest") {
-                (RGBColor(153, 230, 153), 0.55)
-            } else if e.name.starts_with("food") {
-                (RGBColor(38, 38, 166), 1.0)
-            } else {
-                (RGBColor(64, 64, 64), 1.0)
-            };
+        .enumerate()
+        .map(|(l, e)| {
+            let ([r, g, b], alpha) = env.scenario().landmark_colour(world, l);
+            let colour = RGBColor(r, g, b);
             Body {
                 pos: e.pos,
                 size: e.size,

@@ -1,5 +1,7 @@
 //! Golden MPE traces: our world reproduces every number of every file in tests/golden/.
 
+use eamarl::env::scenario::{Common, MpeArgs};
+use eamarl::env::scenarios::ScenarioKind;
 use eamarl::env::world::{ActionSign, Integrator};
 use eamarl::tools::conformance::check_file;
 
@@ -38,43 +40,20 @@ fn seeded_resets_reproduce_the_recorded_initial_states() {
         }
         let module = d["env"]["module"].as_str().unwrap();
         let seed = d["env"]["reset_seed"].as_u64().unwrap();
-        let kw = &d["env"]["kwargs"];
-        let table = if module.contains("spread") {
-            format!(
-                "scenario = \"simple_spread\"\n[env.simple_spread]\nn_agents = {}\n",
-                kw["N"]
-            )
-        } else if module.contains("simple_tag") {
-            format!(
-                "scenario = \"simple_tag\"\n[env.simple_tag]\nnum_good = {}\nnum_adversaries = {}\nnum_obstacles = {}\n",
-                kw["num_good"], kw["num_adversaries"], kw["num_obstacles"]
-            )
-        } else if module.contains("simple_adversary") {
-            format!(
-                "scenario = \"simple_adversary\"\n[env.simple_adversary]\nn_good = {}\n",
-                kw["N"]
-            )
-        } else {
-            let mut t = "scenario = \"simple_world_comm\"\n[env.simple_world_comm]\n".to_string();
-            for k in [
-                "num_good",
-                "num_adversaries",
-                "num_obstacles",
-                "num_food",
-                "num_forests",
-            ] {
-                t += &format!("{k} = {}\n", kw[k]);
-            }
-            t
+        // the scenario builds itself from mpe2's constructor arguments (no scenario named here)
+        let name = module.rsplit('.').next().unwrap();
+        let kind = ScenarioKind::from_name(name).unwrap_or_else(|| panic!("{module}"));
+        let common = Common {
+            integrator: Integrator::Mpe2,
+            action_sign: ActionSign::Mpe2,
+            max_steps: 25,
         };
-        let text =
-            format!("name = \"x\"\n[env]\nintegrator = \"mpe2\"\naction_sign = \"mpe2\"\n{table}");
-        let cfg = eamarl::config::RunConfig::from_toml(&text, "x.toml").unwrap();
-        assert_eq!(
-            (cfg.env.integrator, cfg.env.action_sign),
-            (Integrator::Mpe2, ActionSign::Mpe2)
-        );
-        let env = cfg.env.make(seed).unwrap();
+        let args = MpeArgs {
+            kwargs: &d["env"]["kwargs"],
+            original: false,
+        };
+        let scenario = kind.from_mpe(&args, &common).unwrap().unwrap();
+        let env = eamarl::env::Env::new(scenario, 25, seed);
         let st = &d["initial"]["state"];
         // entities are the agents, then the landmarks
         let recorded = st["agents"]
@@ -96,7 +75,7 @@ fn seeded_resets_reproduce_the_recorded_initial_states() {
                 f.display()
             );
         }
-        // and the observations (simple_adversary's: the goal drawn first, too)
+        // and the observations (a hidden goal drawn first, too)
         for (i, name) in d["agent_order"].as_array().unwrap().iter().enumerate() {
             let want: Vec<f64> = d["initial"]["obs_f64"][name.as_str().unwrap()]
                 .as_array()
@@ -132,7 +111,7 @@ fn an_unsupported_scenario_is_a_clear_error() {
     let src = root().join("tests/golden/simple_spread_v3_seed0.json");
     let mut d: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(src).unwrap()).unwrap();
-    d["env"]["module"] = serde_json::json!("mpe2.simple_crypto_v3");
+    d["env"]["module"] = serde_json::json!("mpe2.simple_football_v1");
     let p = dir.path().join("tag.json");
     std::fs::write(&p, serde_json::to_string(&d).unwrap()).unwrap();
     let e = check_file(&p).unwrap_err().to_string();

@@ -811,7 +811,7 @@ fn capabilities_are_checked_by_capability_not_by_name() {
     );
     // a kind declaring less is refused by what it lacks, whatever its name
     let run = resolved(&tiny("[algo.per]\nenabled = true\n"));
-    let (a, heads, learners) = (&run.cfg.algo, &run.spec.act_heads, &run.learners);
+    let (a, heads, learners) = (&run.cfg.algo, &run.spec, &run.learners);
     let all = |_| AlgoKind::Maddpg.capabilities();
     assert_eq!(check_capabilities_with(all, a, heads, learners), Ok(()));
     let no_td = |_| Capabilities {
@@ -856,6 +856,30 @@ fn capabilities_are_checked_by_capability_not_by_name() {
     let n = t.algo.layout.n_agents();
     assert_eq!(t.algo.agents.len(), n - 1, "the two prey share one learner");
     assert_eq!(t.algo.rewarded(n - 2), &[n - 2, n - 1]);
+    // a team whose agents compete (an env declares it: env.python.competitive) is refused
+    // to a team learner, by that capability, and allowed to per-agent learners
+    for (kind, refused) in [("qmix", true), ("vdn", true), ("maddpg", false)] {
+        let text = format!(
+            "name = \"s\"\n[env]\nscenario = \"simple_spread\"\n[algo]\nkind = \"{kind}\"\n"
+        );
+        let run = resolved(&RunConfig::from_toml(&text, "s.toml").unwrap());
+        let caps = |k: AlgoKind| k.capabilities();
+        assert_eq!(check_capabilities_with(caps, &run.cfg.algo, &run.spec, &run.learners), Ok(()));
+        let mut spec = run.spec.clone();
+        spec.cooperative = vec![false];
+        let r = check_capabilities_with(caps, &run.cfg.algo, &spec, &run.learners);
+        if refused {
+            let (key, m) = r.unwrap_err();
+            assert!(
+                key == "algo.kind"
+                    && m.contains(&format!("{kind} trains team agents on its summed reward"))
+                    && m.contains("its agents compete"),
+                "{key}: {m}"
+            );
+        } else {
+            assert_eq!(r, Ok(()));
+        }
+    }
 }
 
 #[test]

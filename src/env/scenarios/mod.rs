@@ -67,9 +67,14 @@ macro_rules! registry {
                 }
             }
 
-            /// The scenario called `name` (an mpe2 module's `_v3` suffix allowed).
+            /// The scenario called `name` (an mpe2 module's version suffix, `_v3`, allowed).
             pub fn from_name(name: &str) -> Option<Self> {
-                let name = name.trim_end_matches("_v3");
+                let name = match name.rsplit_once("_v") {
+                    Some((base, v)) if !v.is_empty() && v.bytes().all(|b| b.is_ascii_digit()) => {
+                        base
+                    }
+                    _ => name,
+                };
                 Self::ALL.iter().copied().find(|k| k.name() == name)
             }
 
@@ -99,6 +104,23 @@ macro_rules! registry {
                 match self {
                     $(ScenarioKind::$kind => <$params as ScenarioParams>::from_mpe(args)
                         .map(|p| p.map(|p| p.build(common))),)*
+                    ScenarioKind::Python => None,
+                }
+            }
+
+            /// The scenario the Python package's module makes with `kwargs` (its constructor's
+            /// arguments; `None`: the Python package has no module of it).
+            pub fn from_python(
+                self,
+                kwargs: &serde_json::Value,
+                common: &Common,
+            ) -> Option<Result<Box<dyn Scenario>, (String, String)>> {
+                match self {
+                    $(ScenarioKind::$kind => <$params as ScenarioParams>::from_python(kwargs)
+                        .map(|p| p.and_then(|p| {
+                            p.check()?;
+                            Ok(p.build(common))
+                        })),)*
                     ScenarioKind::Python => None,
                 }
             }
@@ -182,6 +204,11 @@ pub struct PythonEnvConfig {
     /// empty: one team, `agents`.
     #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
     pub teams: std::collections::BTreeMap<String, Vec<String>>,
+    /// Teams whose agents compete with each other (the players of a two-player game in the
+    /// one default team, `agents`): PettingZoo does not say, so the user does. A team learner
+    /// (QMIX, VDN), which trains a team on its summed reward, refuses them.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub competitive: Vec<String>,
 }
 
 impl PythonEnvConfig {

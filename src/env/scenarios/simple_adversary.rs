@@ -6,7 +6,8 @@
 //! rewarded for being near the goal. No contact forces: nobody collides.
 
 use crate::env::scenario::{
-    Agg, Common, MpeArgs, Scenario, ScenarioParams, place_uniform, predator_prey_colour, put_rel,
+    Agg, Common, MpeArgs, Scenario, ScenarioParams, landmark_at, place_uniform, predator_prey_colour,
+    put_rel,
 };
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
@@ -226,7 +227,11 @@ impl Scenario for SimpleAdversary {
         out[3] = rewards[0];
     }
 
-    fn as_any_mut(&mut self) -> Option<&mut dyn std::any::Any> {
-        Some(self)
+    /// The goal: the landmark a good agent's first observation (goal − own position) points
+    /// at.
+    fn restore_hidden(&mut self, world: &World, obs: &[Vec<f64>]) -> Result<(), String> {
+        self.goal = landmark_at(world, 1, &obs[1][..2])
+            .ok_or("no landmark is where the good agent's goal observation points")?;
+        Ok(())
     }
 }

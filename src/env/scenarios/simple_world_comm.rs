@@ -182,6 +182,18 @@ impl Scenario for SimpleWorldComm {
         "simple_world_comm"
     }
 
+    /// Obstacles dark grey, food blue, forests translucent green (MPE's colours).
+    fn landmark_colour(&self, world: &World, l: usize) -> ([u8; 3], f64) {
+        let e = world.n_agents() + l;
+        if self.forests().contains(&e) {
+            ([153, 230, 153], 0.55)
+        } else if self.food().contains(&e) {
+            ([38, 38, 166], 1.0)
+        } else {
+            ([64, 64, 64], 1.0)
+        }
+    }
+
     fn make_world(&self) -> World {
         let names = self.agent_names();
         let agents = (0..self.n_agents())

@@ -95,6 +95,16 @@ impl ScenarioParams for UavParams {
         Ok(())
     }
 
+    /// `eamarl.uav_mbs`'s arguments: `[env.uav_mbs]`'s keys (and `max_cycles`, the episode
+    /// length, which is not a parameter).
+    fn from_python(kwargs: &serde_json::Value) -> Option<Result<Self, (String, String)>> {
+        let mut params = kwargs.clone();
+        if let Some(m) = params.as_object_mut() {
+            m.remove("max_cycles");
+        }
+        Some(serde_json::from_value(params).map_err(|e| ("kwargs".into(), e.to_string())))
+    }
+
     fn build(&self, c: &Common) -> Box<dyn Scenario> {
         Box::new(UavMbs::new(
             self.clone(),
