@@ -10,7 +10,9 @@ import eamarl.mpe
 import eamarl.uav_mbs
 from eamarl.mpe import VecEnv
 
-MPE = ["simple_spread_v3", "simple_tag_v3", "simple_world_comm_v3", "simple_adversary_v3"]
+MPE = ["simple_spread_v3", "simple_tag_v3", "simple_world_comm_v3", "simple_adversary_v3",
+       "simple_v3", "simple_push_v3", "simple_reference_v3", "simple_speaker_listener_v4",
+       "simple_crypto_v3"]
 MODULES = [importlib.import_module(f"eamarl.mpe.{m}") for m in MPE] + [eamarl.uav_mbs]
 IDS = MPE + ["uav_mbs"]
 
@@ -21,6 +23,11 @@ VARIANTS = {
     "simple_world_comm_v3": [{}, {"num_good": 3, "num_adversaries": 3, "num_food": 3,
                                   "num_forests": 1, "num_obstacles": 2}],
     "simple_adversary_v3": [{}, {"N": 3, "max_cycles": 30}],
+    "simple_v3": [{}, {"max_cycles": 30}],
+    "simple_push_v3": [{}, {"max_cycles": 30}],
+    "simple_reference_v3": [{}, {"local_ratio": 0.25, "max_cycles": 30}],
+    "simple_speaker_listener_v4": [{}, {"max_cycles": 30}],
+    "simple_crypto_v3": [{}, {"max_cycles": 30}],
 }
 
 

@@ -212,6 +212,20 @@ pub fn landmark_at(world: &World, from: usize, rel: &[f64]) -> Option<usize> {
         .position(|l| l.pos[0] - me[0] == rel[0] && l.pos[1] - me[1] == rel[1])
 }
 
+/// `Σ (a − b)²` over the two axes of entities `a` and `b`, as numpy sums a 2-vector
+/// (`np.sum(np.square(a − b))`).
+#[inline]
+pub fn sq_dist(world: &World, a: usize, b: usize) -> f64 {
+    let (p, q) = (world.entities[a].pos, world.entities[b].pos);
+    let d = [p[0] - q[0], p[1] - q[1]];
+    d[0] * d[0] + d[1] * d[1]
+}
+
+/// An MPE colour (RGB in [0, 1]) as a drawing's bytes.
+pub fn rgb(c: [f64; 3]) -> [u8; 3] {
+    c.map(|x| (x.clamp(0.0, 1.0) * 255.0).round() as u8)
+}
+
 /// Distance from entity `target` to the nearest entity among `among`.
 #[inline]
 pub fn min_dist(world: &World, target: usize, among: impl IntoIterator<Item = usize>) -> f64 {

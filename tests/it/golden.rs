@@ -20,7 +20,7 @@ fn golden_files() -> Vec<std::path::PathBuf> {
 #[test]
 fn every_golden_trace_is_reproduced_bit_for_bit() {
     let files = golden_files();
-    assert!(files.len() >= 8, "golden traces missing: {files:?}");
+    assert!(files.len() >= 27, "golden traces missing: {files:?}");
     for f in files {
         let r = check_file(&f).unwrap_or_else(|e| panic!("{e}"));
         assert!(r.passed(), "{}", r.line());

@@ -12,8 +12,8 @@ from eamarl._eamarl import Worlds
 
 
 class VecEnv:
-    """`num_envs` worlds of one scenario (`"simple_spread_v3"`, `"simple_tag_v3"`,
-    `"simple_world_comm_v3"`, `"simple_adversary_v3"` or `"uav_mbs"`, with that module's
+    """`num_envs` worlds of one scenario (an `eamarl.mpe` module's name such as
+    `"simple_spread_v3"`, or `"uav_mbs"`, with that module's
     keyword arguments), stepped together in Rust.
 
     - `reset(seed=None)` → observations `[num_envs, n_agents, max_obs_dim]` float32. World k is

@@ -6,7 +6,12 @@
 //! `[env]` ([`EnvConfig`]), and something config, conformance, report and render can ask for.
 //! Adding a scenario is its file plus its line.
 
+pub mod simple;
 pub mod simple_adversary;
+pub mod simple_crypto;
+pub mod simple_push;
+pub mod simple_reference;
+pub mod simple_speaker_listener;
 pub mod simple_spread;
 pub mod simple_tag;
 pub mod simple_world_comm;
@@ -164,6 +169,11 @@ registry! {
     UavMbs => uav_mbs: uav_mbs::UavParams,
     SimpleTag => simple_tag: simple_tag::TagParams,
     SimpleAdversary => simple_adversary: simple_adversary::AdversaryParams,
+    Simple => simple: simple::SimpleParams,
+    SimplePush => simple_push: simple_push::PushParams,
+    SimpleReference => simple_reference: simple_reference::ReferenceParams,
+    SimpleSpeakerListener => simple_speaker_listener: simple_speaker_listener::SpeakerListenerParams,
+    SimpleCrypto => simple_crypto: simple_crypto::CryptoParams,
 }
 
 impl EnvConfig {
@@ -281,6 +291,10 @@ mod tests {
             ScenarioKind::from_name("simple_tag_v3"),
             Some(ScenarioKind::SimpleTag)
         );
-        assert_eq!(ScenarioKind::from_name("simple_push"), None);
+        assert_eq!(
+            ScenarioKind::from_name("simple_speaker_listener_v4"),
+            Some(ScenarioKind::SimpleSpeakerListener)
+        );
+        assert_eq!(ScenarioKind::from_name("simple_football"), None);
     }
 }

@@ -7,7 +7,7 @@
 
 use crate::env::scenario::{
     Agg, Common, MpeArgs, Scenario, ScenarioParams, landmark_at, place_uniform, predator_prey_colour,
-    put_rel,
+    put_rel, sq_dist,
 };
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
@@ -93,13 +93,6 @@ impl SimpleAdversary {
     fn goal_entity(&self) -> usize {
         self.n_agents() + self.goal
     }
-
-    /// `Σ (a − b)²` over the two axes, as numpy sums a 2-vector.
-    fn sq_dist(world: &World, a: usize, b: usize) -> f64 {
-        let (p, q) = (world.entities[a].pos, world.entities[b].pos);
-        let d = [p[0] - q[0], p[1] - q[1]];
-        d[0] * d[0] + d[1] * d[1]
-    }
 }
 
 impl Scenario for SimpleAdversary {
@@ -173,11 +166,11 @@ impl Scenario for SimpleAdversary {
 
     fn rewards(&self, world: &World, out: &mut [f64]) {
         let g = self.goal_entity();
-        let adv_d2 = Self::sq_dist(world, 0, g);
+        let adv_d2 = sq_dist(world, 0, g);
         // good agents: −min over good of ‖g − goal‖ + Σ over adversaries of ‖adv − goal‖
         let adv_rew = 0.0 + adv_d2.sqrt();
         let pos_rew = -(1..self.n_agents())
-            .map(|a| Self::sq_dist(world, a, g).sqrt())
+            .map(|a| sq_dist(world, a, g).sqrt())
             .fold(f64::INFINITY, f64::min);
         for (i, r) in out.iter_mut().enumerate() {
             *r = if i == 0 {
@@ -196,12 +189,12 @@ impl Scenario for SimpleAdversary {
     fn benchmark(&self, world: &World, agent: usize) -> Vec<f64> {
         let g = self.goal_entity();
         if agent == 0 {
-            vec![Self::sq_dist(world, 0, g)]
+            vec![sq_dist(world, 0, g)]
         } else {
             let n = self.n_agents();
             (n..world.entities.len())
                 .chain(std::iter::once(g))
-                .map(|l| Self::sq_dist(world, agent, l))
+                .map(|l| sq_dist(world, agent, l))
                 .collect()
         }
     }
@@ -219,9 +212,9 @@ impl Scenario for SimpleAdversary {
     /// reward.
     fn step_metrics(&self, world: &World, rewards: &[f64], out: &mut [f64]) {
         let g = self.goal_entity();
-        out[0] = Self::sq_dist(world, 0, g).sqrt();
+        out[0] = sq_dist(world, 0, g).sqrt();
         out[1] = (1..self.n_agents())
-            .map(|a| Self::sq_dist(world, a, g).sqrt())
+            .map(|a| sq_dist(world, a, g).sqrt())
             .fold(f64::INFINITY, f64::min);
         out[2] = rewards[1..].iter().sum::<f64>() / self.p.n_good as f64;
         out[3] = rewards[0];
