@@ -65,8 +65,10 @@ pub struct Resolved {
 
 impl Resolved {
     /// A fresh environment of this run, reset with `seed`.
+    /// Held to the episode-length rule ([`crate::env::Ruled`]).
     pub fn make_env(&self, seed: u64) -> Result<Box<dyn Environment>, crate::Error> {
-        (self.maker.0)(seed).map_err(|e| crate::Error::Env(e.0))
+        let env = (self.maker.0)(seed).map_err(|e| crate::Error::Env(e.0))?;
+        Ok(Box::new(crate::env::Ruled::new(env)))
     }
 }
 
@@ -97,6 +99,7 @@ impl std::fmt::Debug for EnvMaker {
 }
 
 /// Where a run's configuration comes from.
+#[derive(Clone, Copy)]
 pub enum Source<'a> {
     /// A config file and `--set` overrides (dotted key, TOML value): a new run.
     File {
@@ -410,13 +413,15 @@ impl RunConfig {
     /// The config as a TOML file. A Python env's `[env]` holds only what applies to it (no
     /// built-in scenario's table, no particle-world option).
     pub fn to_toml(&self) -> String {
-        if self.env.scenario != ScenarioKind::Python {
-            return toml::to_string_pretty(self).expect("a RunConfig always serialises");
-        }
+        let own = match self.env.scenario {
+            ScenarioKind::Python => "python",
+            ScenarioKind::Rust => "rust",
+            _ => return toml::to_string_pretty(self).expect("a RunConfig always serialises"),
+        };
         let mut v = toml::Value::try_from(self).expect("a RunConfig always serialises");
         if let Some(env) = v.get_mut("env").and_then(|e| e.as_table_mut()) {
             env.retain(|k, v| {
-                k == "python" || !(v.is_table() || k == "integrator" || k == "action_sign")
+                k == own || !(v.is_table() || k == "integrator" || k == "action_sign")
             });
         }
         toml::to_string_pretty(&v).expect("a TOML value always serialises")
@@ -453,22 +458,22 @@ impl RunConfig {
         e.check_params().map_err(at)?;
         self.algo.check().map_err(at)?;
         self.train.check().map_err(at)?;
-        let python = e.scenario == ScenarioKind::Python;
-        let maker = match maker {
-            Some(m) if python => m,
-            _ if python => {
-                return Err(at((
-                    "env.scenario".into(),
-                    crate::env::scenarios::PYTHON_ONLY.into(),
-                )));
-            }
-            _ => EnvMaker::builtin(e),
+        // a Python env or a Rust program's own: made only by the maker its program gives
+        let (external, key) = match e.scenario {
+            ScenarioKind::Python => (Some(crate::env::scenarios::PYTHON_ONLY), "env.python"),
+            ScenarioKind::Rust => (Some(crate::env::scenarios::RUST_ONLY), "env.rust"),
+            _ => (None, "env"),
         };
-        let key = if python { "env.python" } else { "env" };
+        let maker = match (maker, external) {
+            (Some(m), Some(_)) => m,
+            (_, Some(why)) => return Err(at(("env.scenario".into(), why.into()))),
+            (_, None) => EnvMaker::builtin(e),
+        };
         let spec = (maker.0)(0)
             .map_err(|m| at((key.into(), m.0)))?
             .spec()
             .clone();
+        spec.check().map_err(|m| at((key.into(), m)))?;
         check_buffer_memory(&spec, self.algo.buffer_capacity).map_err(at)?;
         // every agent's learner ([algo], or its team's section): EA, PER, lr
         let learners = self.learners_of(&spec, file)?;
@@ -610,7 +615,7 @@ impl RunConfig {
         }
         Ok(out
             .into_iter()
-            .map(|l| l.expect("the scenario's teams cover every agent"))
+            .map(|l| l.expect("EnvSpec::check: the teams cover every agent"))
             .collect())
     }
 

@@ -54,3 +54,6 @@ mod layout;
 
 #[path = "it/device.rs"]
 mod device;
+
+#[path = "it/own.rs"]
+mod own;

@@ -89,7 +89,11 @@ fn build(module: &str, kwargs: &serde_json::Value) -> PyResult<(Box<dyn Scenario
     };
     let scenario = kind
         .from_python(kwargs, &common)
-        .ok_or_else(|| err(format!("{module}: not one of the Python package's scenarios")))?
+        .ok_or_else(|| {
+            err(format!(
+                "{module}: not one of the Python package's scenarios"
+            ))
+        })?
         .map_err(|(k, m)| {
             err(format!(
                 "{module}: {}: {m}",

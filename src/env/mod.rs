@@ -56,6 +56,73 @@ pub enum ActionHead {
 }
 
 impl EnvSpec {
+    /// The first rule of a spec this one breaks, as one line (what [`Environment`] requires of
+    /// its spec): per-agent lists of one length, offsets laid end to end, groups and teams each
+    /// a partition of the agents (one `cooperative` flag per team), at least one metric,
+    /// `max_steps` ≥ 1.
+    pub fn check(&self) -> Result<(), String> {
+        let n = self.n_agents();
+        let name = &self.scenario;
+        if n == 0 {
+            return Err(format!("{name}: the spec has no agents"));
+        }
+        for (what, len) in [
+            ("obs_dims", self.obs_dims.len()),
+            ("act_dims", self.act_dims.len()),
+            ("act_heads", self.act_heads.len()),
+            ("obs_offsets", self.obs_offsets.len()),
+            ("act_offsets", self.act_offsets.len()),
+        ] {
+            if len != n {
+                return Err(format!(
+                    "{name}: spec.{what} has {len} entries for {n} agents"
+                ));
+            }
+        }
+        if self.obs_offsets != offsets(&self.obs_dims)
+            || self.act_offsets != offsets(&self.act_dims)
+        {
+            return Err(format!(
+                "{name}: spec.obs_offsets / act_offsets are not the dims laid end to end \
+                 (env::offsets)"
+            ));
+        }
+        let partition = |what: &str, sets: Vec<&Vec<usize>>| {
+            let mut seen = vec![0usize; n];
+            for &i in sets.iter().flat_map(|s| s.iter()) {
+                match seen.get_mut(i) {
+                    Some(c) => *c += 1,
+                    None => return Err(format!("{name}: spec.{what} names agent {i} of {n}")),
+                }
+            }
+            match seen.iter().position(|&c| c != 1) {
+                Some(i) => Err(format!(
+                    "{name}: spec.{what} hold agent {i} {} times: they must cover every agent once",
+                    seen[i]
+                )),
+                None => Ok(()),
+            }
+        };
+        partition("groups", self.groups.iter().collect())?;
+        partition("teams", self.teams.iter().map(|(_, m)| m).collect())?;
+        if self.cooperative.len() != self.teams.len() {
+            return Err(format!(
+                "{name}: spec.cooperative has {} entries for {} teams",
+                self.cooperative.len(),
+                self.teams.len()
+            ));
+        }
+        if self.metrics.is_empty() {
+            return Err(format!(
+                "{name}: spec.metrics is empty: an env reports at least one per-episode metric"
+            ));
+        }
+        if self.max_steps == 0 {
+            return Err(format!("{name}: spec.max_steps is 0"));
+        }
+        Ok(())
+    }
+
     pub fn n_agents(&self) -> usize {
         self.agent_names.len()
     }
@@ -105,10 +172,22 @@ impl StepOutput<'_> {
 #[error("{0}")]
 pub struct EnvError(pub String);
 
-/// What the training loop and evaluation step: eamarl's particle worlds ([`Env`]) or, through
-/// the Python package, any PettingZoo parallel env. Observations, rewards and actions are flat
-/// blocks as [`EnvSpec`] lays them out; actions are what the actors output (soft vectors,
-/// tanh values), each env turning them into its own kind of action.
+/// What the training loop and evaluation step: eamarl's particle worlds ([`Env`]), through
+/// the Python package any PettingZoo parallel env, or a Rust program's own
+/// ([`crate::run::own::OwnEnv`]). Observations, rewards and actions are flat blocks as [`EnvSpec`]
+/// lays them out; actions are what the actors output (soft vectors, tanh values), each env
+/// turning them into its own kind of action.
+///
+/// The rules an environment keeps (the library checks each, with one line naming it):
+/// - its spec passes [`EnvSpec::check`] (teams cover every agent, at least one metric, …);
+/// - an episode ends by the step `spec.max_steps` at the latest: that step returns
+///   `truncated` (or some agent terminated before);
+/// - every random draw of `reset` and `step` comes from the env's own reset RNG, the one
+///   [`Environment::rng`] returns and [`Environment::set_rng`] replaces: checkpoints save it,
+///   so a resumed run redoes the same resets. `reset(Some(seed))` re-seeds it first
+///   (`Pcg64::from_seed_u64(seed)`), so the same seed gives the same episode whatever came
+///   before;
+/// - `step_metrics` returns one value per `spec.metrics` entry.
 pub trait Environment: Send {
     fn spec(&self) -> &EnvSpec;
     /// Start a new episode: `Some(seed)` re-seeds the reset RNG first, `None` continues its
@@ -126,6 +205,66 @@ pub trait Environment: Send {
     /// The particle world behind it, for drawing (`None`: not one of eamarl's worlds).
     fn particles(&self) -> Option<&Env> {
         None
+    }
+}
+
+/// An environment held to the episode-length rule of [`Environment`]: a step that reaches
+/// `spec.max_steps` without ending the episode is an error naming the env, not an episode that
+/// runs on. Every env a run makes is wrapped in one ([`crate::config::Resolved::make_env`]).
+pub struct Ruled {
+    inner: Box<dyn Environment>,
+    /// Steps into the current episode.
+    t: usize,
+    max_steps: usize,
+    name: String,
+}
+
+impl Ruled {
+    pub fn new(inner: Box<dyn Environment>) -> Self {
+        let spec = inner.spec();
+        Self {
+            t: 0,
+            max_steps: spec.max_steps,
+            name: spec.scenario.clone(),
+            inner,
+        }
+    }
+}
+
+impl Environment for Ruled {
+    fn spec(&self) -> &EnvSpec {
+        self.inner.spec()
+    }
+    fn reset(&mut self, seed: Option<u64>) -> Result<&[f64], EnvError> {
+        self.t = 0;
+        self.inner.reset(seed)
+    }
+    fn step(&mut self, actions: &[f32]) -> Result<StepOutput<'_>, EnvError> {
+        self.t += 1;
+        let out = self.inner.step(actions)?;
+        if self.t >= self.max_steps && !out.ended() {
+            return Err(EnvError(format!(
+                "{}: step {} of an episode ended nothing: an Environment truncates its \
+                 episodes at spec.max_steps = {}",
+                self.name, self.t, self.max_steps
+            )));
+        }
+        Ok(out)
+    }
+    fn observations(&self) -> &[f64] {
+        self.inner.observations()
+    }
+    fn step_metrics(&mut self) -> &[f64] {
+        self.inner.step_metrics()
+    }
+    fn rng(&self) -> &Pcg64 {
+        self.inner.rng()
+    }
+    fn set_rng(&mut self, rng: Pcg64) {
+        self.inner.set_rng(rng)
+    }
+    fn particles(&self) -> Option<&Env> {
+        self.inner.particles()
     }
 }
 

@@ -2,5 +2,6 @@
 pub mod checkpoint;
 pub mod evaluation;
 pub mod metrics;
+pub mod own;
 pub mod rundir;
 pub mod train;

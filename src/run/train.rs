@@ -190,7 +190,7 @@ impl Trainer {
             Some(p) => (0..p.cfgs.len())
                 .map(|i| {
                     let anneal = p.cfgs[i].anneal_episodes.unwrap_or(self.cfg.train.episodes);
-                    let total = (anneal * self.cfg.env.max_steps).max(1);
+                    let total = (anneal * self.env.spec().max_steps).max(1);
                     p.beta(i, self.step as f64 / total as f64)
                 })
                 .collect(),

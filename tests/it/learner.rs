@@ -864,7 +864,10 @@ fn capabilities_are_checked_by_capability_not_by_name() {
         );
         let run = resolved(&RunConfig::from_toml(&text, "s.toml").unwrap());
         let caps = |k: AlgoKind| k.capabilities();
-        assert_eq!(check_capabilities_with(caps, &run.cfg.algo, &run.spec, &run.learners), Ok(()));
+        assert_eq!(
+            check_capabilities_with(caps, &run.cfg.algo, &run.spec, &run.learners),
+            Ok(())
+        );
         let mut spec = run.spec.clone();
         spec.cooperative = vec![false];
         let r = check_capabilities_with(caps, &run.cfg.algo, &spec, &run.learners);

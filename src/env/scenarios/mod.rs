@@ -33,6 +33,9 @@ macro_rules! registry {
             /// A PettingZoo parallel env stepped from Python (`[env.python]`): made and stepped
             /// by the Python package, never by the CLI.
             Python,
+            /// An environment of the user's own Rust program (`[env.rust]`): made by that
+            /// program's maker ([`crate::run::own::OwnEnv`]), never by the CLI.
+            Rust,
         }
 
         /// `[env]`: the scenario, the physics options, and each scenario's parameters
@@ -58,6 +61,9 @@ macro_rules! registry {
             /// The Python env of `scenario = "python"`.
             #[serde(default, skip_serializing_if = "Option::is_none")]
             pub python: Option<PythonEnvConfig>,
+            /// The Rust env of `scenario = "rust"`.
+            #[serde(default, skip_serializing_if = "Option::is_none")]
+            pub rust: Option<RustEnvConfig>,
         }
 
         impl ScenarioKind {
@@ -69,6 +75,7 @@ macro_rules! registry {
                 match self {
                     $(ScenarioKind::$kind => <$params as ScenarioParams>::NAME,)*
                     ScenarioKind::Python => "python",
+                    ScenarioKind::Rust => "rust",
                 }
             }
 
@@ -87,7 +94,7 @@ macro_rules! registry {
             pub fn metric_label(self, column: &str) -> String {
                 match self {
                     $(ScenarioKind::$kind => <$params as ScenarioParams>::metric_label(column),)*
-                    ScenarioKind::Python => column.replace('_', " "),
+                    ScenarioKind::Python | ScenarioKind::Rust => column.replace('_', " "),
                 }
             }
 
@@ -95,7 +102,7 @@ macro_rules! registry {
             pub fn team_colour(self, team: &str) -> [u8; 3] {
                 match self {
                     $(ScenarioKind::$kind => <$params as ScenarioParams>::team_colour(team),)*
-                    ScenarioKind::Python => [89, 89, 217],
+                    ScenarioKind::Python | ScenarioKind::Rust => [89, 89, 217],
                 }
             }
 
@@ -109,7 +116,7 @@ macro_rules! registry {
                 match self {
                     $(ScenarioKind::$kind => <$params as ScenarioParams>::from_mpe(args)
                         .map(|p| p.map(|p| p.build(common))),)*
-                    ScenarioKind::Python => None,
+                    ScenarioKind::Python | ScenarioKind::Rust => None,
                 }
             }
 
@@ -126,7 +133,7 @@ macro_rules! registry {
                             p.check()?;
                             Ok(p.build(common))
                         })),)*
-                    ScenarioKind::Python => None,
+                    ScenarioKind::Python | ScenarioKind::Rust => None,
                 }
             }
         }
@@ -139,6 +146,7 @@ macro_rules! registry {
                 match self.scenario {
                     $(ScenarioKind::$kind => Ok(self.$name.build(&c)),)*
                     ScenarioKind::Python => Err(PYTHON_ONLY.to_string()),
+                    ScenarioKind::Rust => Err(RUST_ONLY.to_string()),
                 }
             }
 
@@ -148,6 +156,15 @@ macro_rules! registry {
                     $(ScenarioKind::$kind => self.$name.check().map_err(|(k, m)| {
                         (format!("env.{}.{k}", stringify!($name)), m)
                     }),)*
+                    ScenarioKind::Rust => match &self.rust {
+                        Some(r) => r.check(),
+                        None => Err((
+                            "env.rust".into(),
+                            "missing: scenario = \"rust\" needs an [env.rust] table with the \
+                             env's name = \"…\""
+                                .into(),
+                        )),
+                    },
                     ScenarioKind::Python => match &self.python {
                         Some(p) => p.check(),
                         None => Err((
@@ -195,6 +212,35 @@ impl EnvConfig {
 /// Why the CLI cannot make a Python env.
 pub const PYTHON_ONLY: &str = "scenario = \"python\" is a Python env: its runs are trained, \
      resumed and evaluated from Python (eamarl.train, eamarl.evaluate, or python -m eamarl)";
+
+/// Why the CLI cannot make a Rust env of the user's own program.
+pub const RUST_ONLY: &str = "scenario = \"rust\" is an environment of your own Rust program: \
+     its runs are trained, resumed and evaluated from that program (eamarl::run::own::OwnEnv; \
+     examples/own_env.rs)";
+
+/// `[env.rust]`: an environment of the user's own Rust program, made by its
+/// [`crate::run::own::OwnEnv`]. The run folder records the env's name and the parameters its maker
+/// was given, so the program can make the same env to resume or evaluate the run (and an env of
+/// another name is refused).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RustEnvConfig {
+    /// The env's name, as its `OwnEnv` gives it.
+    pub name: String,
+    /// The parameters handed to its maker (free-form: the maker reads and checks them).
+    #[serde(default, skip_serializing_if = "toml::Table::is_empty")]
+    pub params: toml::Table,
+}
+
+impl RustEnvConfig {
+    /// The first impossible value, as (dotted key, message).
+    pub fn check(&self) -> Result<(), (String, String)> {
+        if self.name.trim().is_empty() {
+            return Err(("env.rust.name".into(), "is empty".into()));
+        }
+        Ok(())
+    }
+}
 
 /// `[env.python]`: a PettingZoo parallel env stepped through Python callbacks. The Python
 /// package fills it in from `eamarl.train(env_fn, …)`, so that the run folder says what it

@@ -54,7 +54,13 @@ impl Scenario for Simple {
         let mut agent = Entity::agent("agent_0", SIZE);
         agent.collide = false;
         let landmark = Entity::landmark("landmark 0", SIZE, false);
-        World::new(vec![(agent, true)], vec![landmark], 0, self.integrator, self.action_sign)
+        World::new(
+            vec![(agent, true)],
+            vec![landmark],
+            0,
+            self.integrator,
+            self.action_sign,
+        )
     }
 
     fn agent_names(&self) -> Vec<String> {

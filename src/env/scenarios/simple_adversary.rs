@@ -6,8 +6,8 @@
 //! rewarded for being near the goal. No contact forces: nobody collides.
 
 use crate::env::scenario::{
-    Agg, Common, MpeArgs, Scenario, ScenarioParams, landmark_at, place_uniform, predator_prey_colour,
-    put_rel, sq_dist,
+    Agg, Common, MpeArgs, Scenario, ScenarioParams, landmark_at, place_uniform,
+    predator_prey_colour, put_rel, sq_dist,
 };
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;

@@ -77,7 +77,11 @@ fn error(c: &[f64], target: &[f64; DIM_C]) -> Option<f64> {
     if c.iter().all(|&x| x == 0.0) {
         return None;
     }
-    let sq: Vec<f64> = c.iter().zip(target).map(|(a, b)| (a - b) * (a - b)).collect();
+    let sq: Vec<f64> = c
+        .iter()
+        .zip(target)
+        .map(|(a, b)| (a - b) * (a - b))
+        .collect();
     Some(sq[1..].iter().fold(sq[0], |s, x| s + x))
 }
 

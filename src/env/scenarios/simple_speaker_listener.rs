@@ -105,7 +105,11 @@ impl Scenario for SimpleSpeakerListener {
     }
 
     fn obs_dim(&self, _world: &World, agent: usize) -> usize {
-        if agent == 0 { 3 } else { 2 + 2 * N_LANDMARKS + DIM_C }
+        if agent == 0 {
+            3
+        } else {
+            2 + 2 * N_LANDMARKS + DIM_C
+        }
     }
 
     /// The speaker: the goal's colour. The listener: its velocity, the landmarks relative to
