@@ -82,13 +82,8 @@ fn build(module: &str, kwargs: &serde_json::Value) -> PyResult<(Box<dyn Scenario
         .and_then(|v| v.as_u64())
         .ok_or_else(|| err(format!("{module}: max_cycles must be a positive integer")))?
         as usize;
-    let common = Common {
-        integrator: Integrator::Mpe2,
-        action_sign: ActionSign::Mpe2,
-        max_steps,
-    };
     let scenario = kind
-        .from_python(kwargs, &common)
+        .from_python(kwargs, max_steps)
         .ok_or_else(|| {
             err(format!(
                 "{module}: not one of the Python package's scenarios"

@@ -131,6 +131,24 @@ def test_bad_arguments_are_clear_errors():
         env.reset(seed=-1)
 
 
+def test_the_readme_vecenv_example_as_written():
+    """README: `VecEnv("simple_spread_v3", num_envs=1024, seed=0, N=3)` then `vec.reset()`:
+    world k is mpe2's reset(seed=0 + k); later resets continue each world's stream."""
+    import mpe2.simple_spread_v3 as ref_mod
+    vec = VecEnv("simple_spread_v3", num_envs=1024, seed=0, N=3)   # world k seeded 0 + k
+    obs = vec.reset()                                     # [1024, 3, 18] float32
+    assert obs.shape == (1024, 3, 18) and obs.dtype == np.float32
+    ref = ref_mod.parallel_env(N=3)
+    for k in (0, 1, 1023):
+        first = ref.reset(seed=k)[0]
+        assert np.array_equal(obs[k], np.stack([first[a] for a in ref.agents])), k
+    again = vec.reset()  # continues: world 0's second episode
+    ref.reset(seed=0)
+    nxt = ref.reset()[0]
+    assert np.array_equal(again[0], np.stack([nxt[a] for a in ref.agents]))
+    assert not np.array_equal(again[0], obs[0])
+
+
 @pytest.mark.parametrize("name", MPE)
 @pytest.mark.parametrize("continuous", [False, True])
 def test_vecenv_equals_parallel_envs(name, continuous):

@@ -94,6 +94,8 @@ pub trait ScenarioParams:
     /// The parameters of the Python package's module of this scenario made with `kwargs`
     /// (`eamarl.mpe.<module>`, `eamarl.uav_mbs`: the constructor's arguments but
     /// `max_cycles`); default: mpe2's constructor arguments ([`ScenarioParams::from_mpe`]).
+    /// The physics the Python package's module runs (mpe2's: its integrator and action signs).
+    const PYTHON_PHYSICS: (Integrator, ActionSign) = (Integrator::Mpe2, ActionSign::Mpe2);
     fn from_python(kwargs: &serde_json::Value) -> Option<Result<Self, (String, String)>> {
         Self::from_mpe(&MpeArgs {
             kwargs,
@@ -108,6 +110,58 @@ pub trait ScenarioParams:
     /// The colour a drawing gives the agents of `team` (MPE's: cooperative agents blue).
     fn team_colour(_team: &str) -> [u8; 3] {
         [89, 89, 217]
+    }
+}
+
+/// `[env.<name>]` of a scenario whose mpe2 constructor takes no argument of its own (only the
+/// episode length and the action and render modes): an empty table, nothing to check, the same
+/// scenario from any mpe2 arguments. `build` makes the scenario from the [`Common`] options;
+/// further items (a `team_colour`) go into the `ScenarioParams` impl.
+#[macro_export]
+macro_rules! no_params {
+    ($params:ident, $name:literal, |$c:ident| $build:expr $(, $item:item)* $(,)?) => {
+        #[doc = concat!("`[env.", $name, "]`: the scenario has no parameters (mpe2's constructor \
+            takes only the episode length and the action and render modes).")]
+        #[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+        #[serde(deny_unknown_fields)]
+        pub struct $params {}
+
+        impl $crate::env::scenario::ScenarioParams for $params {
+            const NAME: &'static str = $name;
+
+            fn check(&self) -> Result<(), (String, String)> {
+                Ok(())
+            }
+
+            fn build(&self, $c: &$crate::env::scenario::Common) -> Box<dyn Scenario> {
+                Box::new($build)
+            }
+
+            fn from_mpe(
+                _a: &$crate::env::scenario::MpeArgs<'_>,
+            ) -> Option<Result<Self, (String, String)>> {
+                Some(Ok(Self {}))
+            }
+
+            $($item)*
+        }
+    };
+}
+
+/// `n` immovable, non-colliding landmarks `landmark 0..n` of radius `size` (MPE's plain
+/// landmarks).
+pub fn landmarks(n: usize, size: f64) -> Vec<Entity> {
+    (0..n)
+        .map(|i| Entity::landmark(format!("landmark {i}"), size, false))
+        .collect()
+}
+
+/// A `[0, 1]` weight (`local_ratio`) or the (key, message) that refuses it.
+pub fn check_ratio(key: &str, x: f64) -> Result<(), (String, String)> {
+    if (0.0..=1.0).contains(&x) {
+        Ok(())
+    } else {
+        Err((key.into(), format!("{x} is outside [0, 1]")))
     }
 }
 

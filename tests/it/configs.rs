@@ -49,7 +49,12 @@ fn every_shipped_config_trains() {
             s.final_metrics
         );
     }
-    assert_eq!(scenarios.len(), 5, "{scenarios:?}");
+    // every registered scenario ships a config
+    assert_eq!(
+        scenarios.len(),
+        eamarl::config::ScenarioKind::ALL.len(),
+        "{scenarios:?}"
+    );
 }
 
 /// The paper's experiment files: every cell's config (with its overrides) is valid, 10 seeds
@@ -67,12 +72,15 @@ fn every_experiment_file_expands() {
         ("matd3", 4 * 10),
         ("learners", 10 * 10), // MADDPG, MATD3, MASAC, QMIX, VDN, each with and without EA
         ("smoke", 2 * 2),
+        ("mpe2_scenarios", 4 * 3), // the new mpe2 scenarios, 3 seeds x 5,000 episodes
     ];
     for (name, n) in cells {
         let f = root().join(format!("configs/experiments/{name}.toml"));
         let g = Grid::load(&f, Scale::default()).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(g.cells.len(), n, "{name}");
-        if name != "smoke" {
+        if name == "mpe2_scenarios" {
+            assert!(g.cells.iter().all(|c| c.episodes == 5_000 && c.seed <= 3));
+        } else if name != "smoke" {
             assert!(g.cells.iter().all(|c| c.episodes == 80_000), "{name}");
             assert_eq!(g.cells.iter().map(|c| c.seed).max(), Some(10), "{name}");
         }

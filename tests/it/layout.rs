@@ -161,3 +161,32 @@ fn no_module_outside_algo_names_a_learner_kind() {
         }
     }
 }
+
+#[test]
+fn no_module_outside_the_scenarios_names_a_scenario() {
+    // conformance, render, the golden test and the Python package ask the registry and the
+    // scenario's hooks (restore_hidden, landmark_colour, from_mpe, from_python): a new scenario
+    // needs no branch elsewhere
+    let mut code: Vec<(String, String)> = modules()
+        .into_iter()
+        .filter(|(m, _)| !m.starts_with("env::scenarios"))
+        .collect();
+    for f in ["python/src/lib.rs", "python/src/pyenv.rs"] {
+        let text = std::fs::read_to_string(root().join(f)).unwrap();
+        code.push((
+            f.into(),
+            text.split("#[cfg(test)]").next().unwrap_or("").into(),
+        ));
+    }
+    for (m, code) in &code {
+        for &k in eamarl::config::ScenarioKind::ALL {
+            for named in [format!("\"{}\"", k.name()), format!("ScenarioKind::{k:?}")] {
+                let hit = code
+                    .lines()
+                    .filter(|l| !l.trim_start().starts_with("//"))
+                    .any(|l| l.contains(&named));
+                assert!(!hit, "{m} names {named}");
+            }
+        }
+    }
+}

@@ -18,7 +18,9 @@ class VecEnv:
 
     - `reset(seed=None)` → observations `[num_envs, n_agents, max_obs_dim]` float32. World k is
       reset with `seed + k` (mpe2's seeding, so world k equals `parallel_env(...).reset(seed=seed
-      + k)`); `None` continues each world's stream. Agents whose observation is shorter than
+      + k)`); `None` continues each world's stream, but the first `reset()` of a new `VecEnv`
+      starts its worlds from the constructor's `seed` (world k: `seed + k`), as the README's
+      example reads. Agents whose observation is shorter than
       the longest are zero-padded (`obs_dims` gives each agent's length).
     - `step(actions)`: discrete, an integer array `[num_envs, n_agents]`; continuous, a float32
       or float64 array `[num_envs, n_agents, max_act_dim]` (zero-padded like observations,
@@ -40,6 +42,8 @@ class VecEnv:
         self.continuous_actions = bool(kwargs.get("continuous_actions", False))
         self._w = Worlds(scenario, json.dumps(args), int(num_envs), _env._seed_value(seed),
                          autoreset=True, exp=_env.NUMPY_EXP)
+        # the constructor's seed is the first reset()'s (a first step() starts from it too)
+        self._first_seed = _env._seed_value(seed)
         w = self._w
         self.num_envs = w.num_envs
         self.agents = list(w.agent_names)
@@ -64,10 +68,12 @@ class VecEnv:
         return out
 
     def reset(self, seed: int | None = None) -> np.ndarray:
-        s = None if seed is None else _env._seed_value(seed)
+        s = self._first_seed if seed is None else _env._seed_value(seed)
+        self._first_seed = None
         return self._shape_obs(self._w.reset(s))
 
     def step(self, actions):
+        self._first_seed = None
         a = np.asarray(actions)
         if self.continuous_actions:
             want = (self.num_envs, self.n_agents, max(self.act_dims))

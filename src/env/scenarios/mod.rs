@@ -121,18 +121,25 @@ macro_rules! registry {
             }
 
             /// The scenario the Python package's module makes with `kwargs` (its constructor's
-            /// arguments; `None`: the Python package has no module of it).
+            /// arguments), `max_steps` long, on the module's physics (`PYTHON_PHYSICS`); `None`:
+            /// the Python package has no module of it.
             pub fn from_python(
                 self,
                 kwargs: &serde_json::Value,
-                common: &Common,
+                max_steps: usize,
             ) -> Option<Result<Box<dyn Scenario>, (String, String)>> {
                 match self {
-                    $(ScenarioKind::$kind => <$params as ScenarioParams>::from_python(kwargs)
-                        .map(|p| p.and_then(|p| {
-                            p.check()?;
-                            Ok(p.build(common))
-                        })),)*
+                    $(ScenarioKind::$kind => {
+                        let (integrator, action_sign) =
+                            <$params as ScenarioParams>::PYTHON_PHYSICS;
+                        let common = Common { integrator, action_sign, max_steps };
+                        <$params as ScenarioParams>::from_python(kwargs).map(|p| {
+                            p.and_then(|p| {
+                                p.check()?;
+                                Ok(p.build(&common))
+                            })
+                        })
+                    })*
                     ScenarioKind::Python | ScenarioKind::Rust => None,
                 }
             }
@@ -342,5 +349,23 @@ mod tests {
             Some(ScenarioKind::SimpleSpeakerListener)
         );
         assert_eq!(ScenarioKind::from_name("simple_football"), None);
+    }
+
+    #[test]
+    fn the_python_modules_run_their_scenarios_physics() {
+        use crate::env::world::Integrator;
+        let kw = serde_json::json!({"max_cycles": 25});
+        let world = |k: ScenarioKind| k.from_python(&kw, 25).unwrap().unwrap().make_world();
+        // mpe2's modules: mpe2's integrator and signs; UAV-MBS: the paper's (the original's)
+        let spread = world(ScenarioKind::SimpleSpread);
+        assert_eq!(
+            (spread.integrator, spread.action_sign),
+            (Integrator::Mpe2, ActionSign::Mpe2)
+        );
+        let uav = world(ScenarioKind::UavMbs);
+        assert_eq!(
+            (uav.integrator, uav.action_sign),
+            (Integrator::Original, ActionSign::Original)
+        );
     }
 }

@@ -3,41 +3,17 @@
 //! The agent (not colliding, silent) sees its velocity and the landmark relative to itself and
 //! is rewarded `−‖agent − landmark‖²`.
 
-use serde::{Deserialize, Serialize};
-
-use crate::env::scenario::{
-    Agg, Common, MpeArgs, Scenario, ScenarioParams, place_uniform, put_rel, put2, rgb, sq_dist,
-};
+use crate::env::scenario::{Agg, Scenario, place_uniform, put_rel, put2, rgb, sq_dist};
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
 
 /// MPE's default entity radius.
 const SIZE: f64 = 0.05;
 
-/// `[env.simple]`: the scenario has no parameters (mpe2's constructor takes only the episode
-/// length and the action and render modes).
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SimpleParams {}
-
-impl ScenarioParams for SimpleParams {
-    const NAME: &'static str = "simple";
-
-    fn check(&self) -> Result<(), (String, String)> {
-        Ok(())
-    }
-
-    fn build(&self, c: &Common) -> Box<dyn Scenario> {
-        Box::new(Simple {
-            integrator: c.integrator,
-            action_sign: c.action_sign,
-        })
-    }
-
-    fn from_mpe(_a: &MpeArgs<'_>) -> Option<Result<Self, (String, String)>> {
-        Some(Ok(Self {}))
-    }
-}
+crate::no_params!(SimpleParams, "simple", |c| Simple {
+    integrator: c.integrator,
+    action_sign: c.action_sign,
+});
 
 #[derive(Clone, Debug)]
 pub struct Simple {

@@ -5,11 +5,7 @@
 //! are rewarded when Bob's word reconstructs the goal colour and Eve's does not; Eve when hers
 //! does. Colours are one-hot over the 4 channels (two landmarks: the first two channels).
 
-use serde::{Deserialize, Serialize};
-
-use crate::env::scenario::{
-    Agg, Common, MpeArgs, Scenario, ScenarioParams, place_uniform, predator_prey_colour,
-};
+use crate::env::scenario::{Agg, Scenario, landmarks, place_uniform, predator_prey_colour};
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
 
@@ -23,36 +19,19 @@ const EVE: usize = 0;
 const BOB: usize = 1;
 const ALICE: usize = 2;
 
-/// `[env.simple_crypto]`: the scenario has no parameters (mpe2's constructor takes only the
-/// episode length and the action and render modes).
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct CryptoParams {}
-
-impl ScenarioParams for CryptoParams {
-    const NAME: &'static str = "simple_crypto";
-
-    fn check(&self) -> Result<(), (String, String)> {
-        Ok(())
-    }
-
-    fn build(&self, c: &Common) -> Box<dyn Scenario> {
-        Box::new(SimpleCrypto {
-            integrator: c.integrator,
-            action_sign: c.action_sign,
-            goal: 0,
-            key: 0,
-        })
-    }
-
-    fn from_mpe(_a: &MpeArgs<'_>) -> Option<Result<Self, (String, String)>> {
-        Some(Ok(Self {}))
-    }
-
+crate::no_params!(
+    CryptoParams,
+    "simple_crypto",
+    |c| SimpleCrypto {
+        integrator: c.integrator,
+        action_sign: c.action_sign,
+        goal: 0,
+        key: 0,
+    },
     fn team_colour(team: &str) -> [u8; 3] {
         predator_prey_colour(team)
     }
-}
+);
 
 #[derive(Clone, Debug)]
 pub struct SimpleCrypto {
@@ -101,9 +80,7 @@ impl Scenario for SimpleCrypto {
                 (e, false)
             })
             .collect();
-        let landmarks = (0..N_LANDMARKS)
-            .map(|i| Entity::landmark(format!("landmark {i}"), SIZE, false))
-            .collect();
+        let landmarks = landmarks(N_LANDMARKS, SIZE);
         World::new(agents, landmarks, DIM_C, self.integrator, self.action_sign)
     }
 

@@ -6,11 +6,8 @@
 //! being near it itself. The agents collide with each other (pushing is the game); landmarks
 //! do not.
 
-use serde::{Deserialize, Serialize};
-
 use crate::env::scenario::{
-    Agg, Common, MpeArgs, Scenario, ScenarioParams, landmark_at, place_uniform,
-    predator_prey_colour, put_rel, put2, rgb,
+    Agg, Scenario, landmark_at, landmarks, place_uniform, predator_prey_colour, put_rel, put2, rgb,
 };
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
@@ -19,39 +16,22 @@ use crate::rng::Pcg64;
 const SIZE: f64 = 0.05;
 /// Communication channels of the world (both agents are silent).
 const DIM_C: usize = 2;
-/// Agents, then the landmarks' entity indices start here.
+/// Agents; the landmarks' entity indices start here.
 const N_AGENTS: usize = 2;
 const N_LANDMARKS: usize = 2;
 
-/// `[env.simple_push]`: the scenario has no parameters (mpe2's constructor takes only the
-/// episode length and the action and render modes).
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct PushParams {}
-
-impl ScenarioParams for PushParams {
-    const NAME: &'static str = "simple_push";
-
-    fn check(&self) -> Result<(), (String, String)> {
-        Ok(())
-    }
-
-    fn build(&self, c: &Common) -> Box<dyn Scenario> {
-        Box::new(SimplePush {
-            integrator: c.integrator,
-            action_sign: c.action_sign,
-            goal: 0,
-        })
-    }
-
-    fn from_mpe(_a: &MpeArgs<'_>) -> Option<Result<Self, (String, String)>> {
-        Some(Ok(Self {}))
-    }
-
+crate::no_params!(
+    PushParams,
+    "simple_push",
+    |c| SimplePush {
+        integrator: c.integrator,
+        action_sign: c.action_sign,
+        goal: 0,
+    },
     fn team_colour(team: &str) -> [u8; 3] {
         predator_prey_colour(team)
     }
-}
+);
 
 #[derive(Clone, Debug)]
 pub struct SimplePush {
@@ -93,9 +73,7 @@ impl Scenario for SimplePush {
             .iter()
             .map(|n| (Entity::agent(n, SIZE), true))
             .collect();
-        let landmarks = (0..N_LANDMARKS)
-            .map(|i| Entity::landmark(format!("landmark {i}"), SIZE, false))
-            .collect();
+        let landmarks = landmarks(N_LANDMARKS, SIZE);
         World::new(agents, landmarks, DIM_C, self.integrator, self.action_sign)
     }
 

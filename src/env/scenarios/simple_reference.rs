@@ -8,7 +8,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::env::scenario::{
-    Agg, Common, MpeArgs, Scenario, ScenarioParams, place_uniform, put_rel, put2, rgb,
+    Agg, Common, MpeArgs, Scenario, ScenarioParams, check_ratio, landmarks, place_uniform, put_rel,
+    put2, rgb,
 };
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
@@ -40,13 +41,7 @@ impl ScenarioParams for ReferenceParams {
     const NAME: &'static str = "simple_reference";
 
     fn check(&self) -> Result<(), (String, String)> {
-        if !(0.0..=1.0).contains(&self.local_ratio) {
-            return Err((
-                "local_ratio".into(),
-                format!("{} is outside [0, 1]", self.local_ratio),
-            ));
-        }
-        Ok(())
+        check_ratio("local_ratio", self.local_ratio)
     }
 
     fn build(&self, c: &Common) -> Box<dyn Scenario> {
@@ -99,9 +94,7 @@ impl Scenario for SimpleReference {
                 (e, false)
             })
             .collect();
-        let landmarks = (0..N_LANDMARKS)
-            .map(|i| Entity::landmark(format!("landmark {i}"), SIZE, false))
-            .collect();
+        let landmarks = landmarks(N_LANDMARKS, SIZE);
         World::new(agents, landmarks, DIM_C, self.integrator, self.action_sign)
     }
 

@@ -5,11 +5,7 @@
 //! itself, and must go to the goal. Both get `−‖listener − goal‖²`. The two agents have
 //! different roles, so EA has nothing to shuffle.
 
-use serde::{Deserialize, Serialize};
-
-use crate::env::scenario::{
-    Agg, Common, MpeArgs, Scenario, ScenarioParams, place_uniform, put_rel, put2, rgb, sq_dist,
-};
+use crate::env::scenario::{Agg, Scenario, landmarks, place_uniform, put_rel, put2, rgb, sq_dist};
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
 
@@ -24,31 +20,13 @@ const COLOURS: [[f64; 3]; N_LANDMARKS] =
 /// Entity index of the listener.
 const LISTENER: usize = 1;
 
-/// `[env.simple_speaker_listener]`: the scenario has no parameters (mpe2's constructor takes
-/// only the episode length and the action and render modes).
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SpeakerListenerParams {}
-
-impl ScenarioParams for SpeakerListenerParams {
-    const NAME: &'static str = "simple_speaker_listener";
-
-    fn check(&self) -> Result<(), (String, String)> {
-        Ok(())
+crate::no_params!(SpeakerListenerParams, "simple_speaker_listener", |c| {
+    SimpleSpeakerListener {
+        integrator: c.integrator,
+        action_sign: c.action_sign,
+        goal: 0,
     }
-
-    fn build(&self, c: &Common) -> Box<dyn Scenario> {
-        Box::new(SimpleSpeakerListener {
-            integrator: c.integrator,
-            action_sign: c.action_sign,
-            goal: 0,
-        })
-    }
-
-    fn from_mpe(_a: &MpeArgs<'_>) -> Option<Result<Self, (String, String)>> {
-        Some(Ok(Self {}))
-    }
-}
+});
 
 #[derive(Clone, Debug)]
 pub struct SimpleSpeakerListener {
@@ -75,9 +53,7 @@ impl Scenario for SimpleSpeakerListener {
         speaker.movable = false;
         let mut listener = Entity::agent("listener_0", AGENT_SIZE);
         listener.collide = false;
-        let landmarks = (0..N_LANDMARKS)
-            .map(|i| Entity::landmark(format!("landmark {i}"), LANDMARK_SIZE, false))
-            .collect();
+        let landmarks = landmarks(N_LANDMARKS, LANDMARK_SIZE);
         World::new(
             vec![(speaker, false), (listener, true)],
             landmarks,

@@ -7,7 +7,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::env::scenario::{
-    Agg, Common, MpeArgs, Scenario, ScenarioParams, min_dist, place_uniform, put_rel, put2,
+    Agg, Common, MpeArgs, Scenario, ScenarioParams, check_ratio, min_dist, place_uniform, put_rel,
+    put2,
 };
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
@@ -70,13 +71,7 @@ impl ScenarioParams for SpreadParams {
                 format!("{} is outside 1..=16", self.n_agents),
             ));
         }
-        if !(0.0..=1.0).contains(&self.local_ratio) {
-            return Err((
-                "local_ratio".into(),
-                format!("{} is outside [0, 1]", self.local_ratio),
-            ));
-        }
-        Ok(())
+        check_ratio("local_ratio", self.local_ratio)
     }
 
     fn build(&self, c: &Common) -> Box<dyn Scenario> {

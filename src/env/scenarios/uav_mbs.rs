@@ -95,6 +95,9 @@ impl ScenarioParams for UavParams {
         Ok(())
     }
 
+    /// The paper's physics: the original MPE's integrator and action signs.
+    const PYTHON_PHYSICS: (Integrator, ActionSign) = (Integrator::Original, ActionSign::Original);
+
     /// `eamarl.uav_mbs`'s arguments: `[env.uav_mbs]`'s keys (and `max_cycles`, the episode
     /// length, which is not a parameter).
     fn from_python(kwargs: &serde_json::Value) -> Option<Result<Self, (String, String)>> {
