@@ -140,9 +140,11 @@ class ParallelWorld(ParallelEnv):
         self._obs = obs[0]
         agents = self.agents
         rewards = {a: float(rew[0, i]) for i, a in enumerate(agents)}
-        done = bool(trunc[0])
-        terminations = {a: False for a in agents}
-        truncations = {a: done for a in agents}
+        truncated = bool(trunc[0])
+        terminated = bool(self._worlds.terminated()[0])
+        done = truncated or terminated
+        terminations = {a: terminated for a in agents}
+        truncations = {a: truncated for a in agents}
         infos = {a: {} for a in agents}
         observations = self._split(self._obs)
         if done:

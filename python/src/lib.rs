@@ -23,7 +23,7 @@ use eamarl::algo::Learners;
 use eamarl::config::{Flags, ScenarioKind, Source, resolve};
 use eamarl::data::buffer::Layout;
 use eamarl::env::npexp::{Exp, svml_exp};
-use eamarl::env::scenario::{Common, Scenario};
+use eamarl::env::scenario::Scenario;
 use eamarl::env::world::{ActionSign, Integrator};
 use eamarl::env::{ActionHead, Env, EnvSpec};
 use eamarl::rng::Pcg64;
@@ -55,6 +55,8 @@ struct Worlds {
     /// observations kept in `final_obs`.
     autoreset: bool,
     final_obs: Vec<f32>,
+    /// Per world: its agents terminated at the last step (mpe2's `terminate_on_success`).
+    terminated: Vec<bool>,
     actions64: Vec<f64>,
 }
 
@@ -106,6 +108,7 @@ impl Worlds {
         Self {
             segments: (0..spec.n_agents()).map(|i| w.action_segments(i)).collect(),
             final_obs: vec![0.0; envs.len() * d],
+            terminated: vec![false; envs.len()],
             actions64: vec![0.0; spec.total_act()],
             envs,
             spec,
@@ -153,7 +156,9 @@ impl Worlds {
             .zip(out.rewards)
             .for_each(|(o, x)| *o = *x);
         let truncated = out.truncated;
-        if truncated && self.autoreset {
+        let terminated = out.terminated.iter().any(|&t| t);
+        self.terminated[k] = terminated;
+        if (truncated || terminated) && self.autoreset {
             let d = self.spec.total_obs();
             for (o, x) in self.final_obs[k * d..(k + 1) * d]
                 .iter_mut()
@@ -402,8 +407,14 @@ impl Worlds {
         Ok(self.outputs(py, rewards, truncated))
     }
 
-    /// The last observations of the worlds truncated by the latest step (autoreset), as
-    /// `[num_envs, obs]` float32 (rows of worlds that were not truncated hold older values).
+    /// Per world, whether its agents terminated at the last step (an episode that ended in
+    /// success, mpe2's `terminate_on_success`; a truncated one is not terminated).
+    fn terminated<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<bool>> {
+        Array1::from_vec(self.terminated.clone()).into_pyarray(py)
+    }
+
+    /// The last observations of the worlds whose episode the latest step ended (autoreset), as
+    /// `[num_envs, obs]` float32 (rows of the other worlds hold older values).
     fn final_observations<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f32>> {
         let d = self.spec.total_obs();
         Array2::from_shape_vec((self.envs.len(), d), self.final_obs.clone())

@@ -18,11 +18,15 @@ IDS = MPE + ["uav_mbs"]
 
 # non-default arguments per scenario, for the comparisons with mpe2
 VARIANTS = {
-    "simple_spread_v3": [{}, {"N": 5, "local_ratio": 0.25, "max_cycles": 40}],
+    "simple_spread_v3": [{}, {"N": 5, "local_ratio": 0.25, "max_cycles": 40},
+                         {"N": 4, "num_agent_neighbors": 2, "num_landmark_neighbors": 3},
+                         {"N": 2, "num_agent_neighbors": 3, "num_landmark_neighbors": 1,
+                          "terminate_on_success": True}],
     "simple_tag_v3": [{}, {"num_good": 2, "num_adversaries": 4, "num_obstacles": 1}],
     "simple_world_comm_v3": [{}, {"num_good": 3, "num_adversaries": 3, "num_food": 3,
                                   "num_forests": 1, "num_obstacles": 2}],
-    "simple_adversary_v3": [{}, {"N": 3, "max_cycles": 30}],
+    "simple_adversary_v3": [{}, {"N": 3, "max_cycles": 30},
+                            {"N": 3, "num_agent_neighbors": 1, "num_landmark_neighbors": 4}],
     "simple_v3": [{}, {"max_cycles": 30}],
     "simple_push_v3": [{}, {"max_cycles": 30}],
     "simple_reference_v3": [{}, {"local_ratio": 0.25, "max_cycles": 30}],

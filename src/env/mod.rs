@@ -1,8 +1,8 @@
 //! Multi-agent environments on the particle world, with a PettingZoo-parallel-like API.
 //!
 //! Observations, rewards and actions are flat per-agent blocks in a fixed agent order; the
-//! [`EnvSpec`] gives each agent's offsets. Episodes are truncated (never terminated) after
-//! `max_steps` world steps, as MPE does.
+//! [`EnvSpec`] gives each agent's offsets. Episodes are truncated after `max_steps` world
+//! steps, as MPE does, or end earlier where a scenario says so (mpe2's `terminate_on_success`).
 
 pub mod npexp;
 pub mod scenario;
@@ -303,8 +303,8 @@ pub struct Env {
     rng: Pcg64,
     obs: Vec<f64>,
     rewards: Vec<f64>,
-    /// No agent of a particle world ever terminates.
-    never_terminated: Vec<bool>,
+    /// Per agent: terminated at the last step (all or none: a scenario's `terminal`).
+    terminated: Vec<bool>,
     metric_step: Vec<f64>,
     t: usize,
 }
@@ -341,7 +341,7 @@ impl Env {
         let mut env = Self {
             obs: vec![0.0; spec.total_obs()],
             rewards: vec![0.0; n],
-            never_terminated: vec![false; n],
+            terminated: vec![false; n],
             metric_step: vec![0.0; spec.metrics.len()],
             scenario,
             world,
@@ -422,11 +422,14 @@ impl Env {
         self.t += 1;
         self.scenario.rewards(&self.world, &mut self.rewards);
         self.observe();
+        let truncated = self.t >= self.spec.max_steps;
+        let terminal = !truncated && self.scenario.terminal(&self.world);
+        self.terminated.iter_mut().for_each(|d| *d = terminal);
         StepOutput {
             observations: &self.obs,
             rewards: &self.rewards,
-            terminated: &self.never_terminated,
-            truncated: self.t >= self.spec.max_steps,
+            terminated: &self.terminated,
+            truncated,
         }
     }
 

@@ -35,6 +35,12 @@ pub trait Scenario: Send + Sync {
     /// Called once after every world step, before rewards and observations: a scenario with
     /// per-episode state (coverage counters, a step count) updates it here.
     fn on_step(&mut self, _world: &World) {}
+    /// Whether the episode ends here in success (mpe2's `is_terminal`, e.g. `terminate_on_success`):
+    /// every agent terminates, unless the step also reached `max_steps` (then it is truncated,
+    /// as mpe2 decides).
+    fn terminal(&self, _world: &World) -> bool {
+        false
+    }
     /// Observation length of `agent`.
     fn obs_dim(&self, world: &World, agent: usize) -> usize;
     /// Write the f64 observation of `agent` into `out` (length [`Scenario::obs_dim`]).
@@ -156,6 +162,19 @@ pub fn landmarks(n: usize, size: f64) -> Vec<Entity> {
         .collect()
 }
 
+/// mpe2's neighbour limits (`num_agent_neighbors`, `num_landmark_neighbors`): unset, or
+/// 1..=64; else the (key, message) that refuses the first that is not.
+pub fn check_neighbours(limits: &[(&str, Option<usize>)]) -> Result<(), (String, String)> {
+    for &(key, n) in limits {
+        if let Some(n) = n
+            && !(1..=64).contains(&n)
+        {
+            return Err((key.into(), format!("{n} is outside 1..=64")));
+        }
+    }
+    Ok(())
+}
+
 /// A `[0, 1]` weight (`local_ratio`) or the (key, message) that refuses it.
 pub fn check_ratio(key: &str, x: f64) -> Result<(), (String, String)> {
     if (0.0..=1.0).contains(&x) {
@@ -207,6 +226,24 @@ impl MpeArgs<'_> {
         }
     }
 
+    /// A true/false argument, or `default` where the constructor was not given it.
+    pub fn bool(&self, name: &str, default: bool) -> Result<bool, (String, String)> {
+        match self.kwargs.get(name) {
+            None => Ok(default),
+            Some(v) => v
+                .as_bool()
+                .ok_or_else(|| (Self::key(name), "not true or false".to_string())),
+        }
+    }
+
+    /// A whole-number argument that may be absent or `None` (null).
+    pub fn opt_usize(&self, name: &str) -> Result<Option<usize>, (String, String)> {
+        match self.kwargs.get(name) {
+            None | Some(serde_json::Value::Null) => Ok(None),
+            Some(_) => self.usize(name, 0).map(Some),
+        }
+    }
+
     /// A number argument the constructor must have been given.
     pub fn f64(&self, name: &str) -> Result<f64, (String, String)> {
         self.kwargs
@@ -231,6 +268,49 @@ pub fn put_rel<'a>(out: &'a mut [f64], from: [f64; 2], to: [f64; 2]) -> &'a mut 
     out[0] = to[0] - from[0];
     out[1] = to[1] - from[1];
     &mut out[2..]
+}
+
+/// The entities `among` that agent `agent` observes: all of them in order (`limit` unset), or
+/// the nearest `limit`, nearest first (mpe2's `nearest_entities`: a stable sort by distance),
+/// `None` marking the zero-padded slots beyond those there are.
+pub fn nearest(
+    world: &World,
+    agent: usize,
+    among: impl IntoIterator<Item = usize>,
+    limit: Option<usize>,
+) -> Vec<Option<usize>> {
+    let among: Vec<usize> = among.into_iter().collect();
+    let Some(limit) = limit else {
+        return among.into_iter().map(Some).collect();
+    };
+    let mut by_dist: Vec<(f64, usize)> = among.iter().map(|&e| (world.dist(e, agent), e)).collect();
+    by_dist.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut out: Vec<Option<usize>> = by_dist
+        .into_iter()
+        .take(limit)
+        .map(|(_, e)| Some(e))
+        .collect();
+    out.resize(limit, None);
+    out
+}
+
+/// Write each slot: an entity's `width` values with `put`, or `width` zeros for a padded one;
+/// returns the rest of `out`.
+pub fn put_slots<'a>(
+    mut out: &'a mut [f64],
+    slots: &[Option<usize>],
+    width: usize,
+    put: impl Fn(usize, &mut [f64]),
+) -> &'a mut [f64] {
+    for s in slots {
+        let (slot, rest) = out.split_at_mut(width);
+        match s {
+            Some(e) => put(*e, slot),
+            None => slot.fill(0.0),
+        }
+        out = rest;
+    }
+    out
 }
 
 /// Write two values at `out[..2]`, returning the rest of `out`.

@@ -40,8 +40,97 @@ fn spread(n: usize, reward: SpreadReward) -> SimpleSpread {
         reward,
         local_ratio: 0.5,
         benchmark_self: true,
+        ..SpreadParams::default()
     };
     SimpleSpread::new(&p, Integrator::Original, ActionSign::Original)
+}
+
+#[test]
+fn terminate_on_success_ends_a_covered_episode_unless_it_is_truncated() {
+    let p = SpreadParams {
+        terminate_on_success: true,
+        ..SpreadParams::default()
+    };
+    let mut env = Env::new(
+        Box::new(SimpleSpread::new(&p, Integrator::Mpe2, ActionSign::Mpe2)),
+        3,
+        0,
+    );
+    let still = vec![0.0f32; env.spec().total_act()];
+    let cover = |env: &mut Env, covered: bool| {
+        for i in 0..3 {
+            let l = env.world.entities[3 + i].pos;
+            env.world.entities[i].pos = [l[0] + if covered { 0.05 } else { 0.5 }, l[1]];
+            env.world.entities[i].vel = [0.0; 2];
+        }
+    };
+    cover(&mut env, false);
+    assert!(!env.step(&still).ended());
+    cover(&mut env, true);
+    let out = env.step(&still);
+    assert!(out.terminated.iter().all(|&t| t) && !out.truncated);
+    // at max_steps the same state is a truncation, as mpe2 decides
+    env.reset(Some(1));
+    for _ in 0..2 {
+        env.step(&still);
+    }
+    cover(&mut env, true);
+    let out = env.step(&still);
+    assert!(out.truncated && out.terminated.iter().all(|&t| !t));
+    // without the option nothing terminates
+    let mut plain = Env::new(Box::new(spread(3, SpreadReward::Mpe2)), 25, 0);
+    cover(&mut plain, true);
+    assert!(!plain.step(&still).ended());
+}
+
+#[test]
+fn neighbour_limited_observations_are_the_nearest_zero_padded() {
+    let p = SpreadParams {
+        n_agents: 3,
+        num_agent_neighbors: Some(3),
+        num_landmark_neighbors: Some(1),
+        ..SpreadParams::default()
+    };
+    let env = Env::new(
+        Box::new(SimpleSpread::new(&p, Integrator::Mpe2, ActionSign::Mpe2)),
+        25,
+        4,
+    );
+    // vel, pos, 1 landmark, 3 agent slots (2 others + 1 padded), 3 comm slots
+    assert_eq!(env.spec().obs_dims, vec![4 + 2 + 2 * 3 + 2 * 3; 3]);
+    let w = &env.world;
+    let o = env.obs(0);
+    let me = w.entities[0].pos;
+    let nearest_l = (3..6)
+        .min_by(|&a, &b| w.dist(a, 0).total_cmp(&w.dist(b, 0)))
+        .unwrap();
+    assert_eq!(
+        o[4..6],
+        [
+            w.entities[nearest_l].pos[0] - me[0],
+            w.entities[nearest_l].pos[1] - me[1]
+        ]
+    );
+    let (near, far) = if w.dist(1, 0) <= w.dist(2, 0) {
+        (1, 2)
+    } else {
+        (2, 1)
+    };
+    assert_eq!(
+        o[6..8],
+        [
+            w.entities[near].pos[0] - me[0],
+            w.entities[near].pos[1] - me[1]
+        ]
+    );
+    assert_eq!(
+        o[8..10],
+        [
+            w.entities[far].pos[0] - me[0],
+            w.entities[far].pos[1] - me[1]
+        ]
+    );
+    assert_eq!(o[10..], [0.0; 8]);
 }
 
 /// Random crowded state: agents in a small box so collisions are common.

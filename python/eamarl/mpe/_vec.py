@@ -26,8 +26,8 @@ class VecEnv:
       or float64 array `[num_envs, n_agents, max_act_dim]` (zero-padded like observations,
       clipped to [0, 1] as mpe2's wrapper clips). Returns `(observations, rewards [num_envs,
       n_agents] float64, terminations, truncations)`, the last two `[num_envs, n_agents]` bool.
-    - **Autoreset**: a world truncated by a step (after `max_cycles` steps) starts its next
-      episode at once, continuing its reset stream; the observations returned for it are the
+    - **Autoreset**: a world whose episode a step ends (truncated after `max_cycles` steps, or
+      terminated: `terminate_on_success`) starts its next episode at once, continuing its reset stream; the observations returned for it are the
       new episode's first, its episode's last are in `final_observations` (same shape, rows of
       other worlds unchanged since their last truncation).
     """
@@ -93,7 +93,7 @@ class VecEnv:
                 raise ValueError(f"actions: shape {a.shape}, expected {want}")
             obs, rew, trunc = self._w.step_discrete(np.ascontiguousarray(a, dtype=np.int64))
         truncations = np.repeat(trunc[:, None], self.n_agents, axis=1)
-        terminations = np.zeros_like(truncations)
+        terminations = np.repeat(self._w.terminated()[:, None], self.n_agents, axis=1)
         return self._shape_obs(obs), rew, terminations, truncations
 
     @property

@@ -6,8 +6,8 @@
 //! rewarded for being near the goal. No contact forces: nobody collides.
 
 use crate::env::scenario::{
-    Agg, Common, MpeArgs, Scenario, ScenarioParams, landmark_at, place_uniform,
-    predator_prey_colour, put_rel, sq_dist,
+    Agg, Common, MpeArgs, Scenario, ScenarioParams, check_neighbours, landmark_at, nearest,
+    place_uniform, predator_prey_colour, put_rel, put_slots, sq_dist,
 };
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
@@ -24,6 +24,14 @@ pub struct AdversaryParams {
     pub n_good: usize,
     /// The original MPE's `−‖adv − goal‖²` adversary reward instead of MPE2's `−‖adv − goal‖`.
     pub original_reward: bool,
+    /// See only the nearest this many other agents, zero-padded, nearest first (mpe2's
+    /// `num_agent_neighbors`); unset: all.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub num_agent_neighbors: Option<usize>,
+    /// See only the nearest this many landmarks, zero-padded, nearest first (the goal stays
+    /// seen by the good agents); unset: all (mpe2's `num_landmark_neighbors`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub num_landmark_neighbors: Option<usize>,
 }
 
 impl Default for AdversaryParams {
@@ -31,6 +39,8 @@ impl Default for AdversaryParams {
         Self {
             n_good: 2,
             original_reward: false,
+            num_agent_neighbors: None,
+            num_landmark_neighbors: None,
         }
     }
 }
@@ -45,7 +55,10 @@ impl ScenarioParams for AdversaryParams {
                 format!("{} is outside 1..=16", self.n_good),
             ));
         }
-        Ok(())
+        check_neighbours(&[
+            ("num_agent_neighbors", self.num_agent_neighbors),
+            ("num_landmark_neighbors", self.num_landmark_neighbors),
+        ])
     }
 
     fn build(&self, c: &Common) -> Box<dyn Scenario> {
@@ -54,10 +67,14 @@ impl ScenarioParams for AdversaryParams {
 
     /// MPE's `N` (2 good agents); the original's squared-distance adversary reward.
     fn from_mpe(a: &MpeArgs<'_>) -> Option<Result<Self, (String, String)>> {
-        Some(a.usize("N", 2).map(|n_good| Self {
-            n_good,
-            original_reward: a.original,
-        }))
+        Some((|| {
+            Ok(Self {
+                n_good: a.usize("N", 2)?,
+                original_reward: a.original,
+                num_agent_neighbors: a.opt_usize("num_agent_neighbors")?,
+                num_landmark_neighbors: a.opt_usize("num_landmark_neighbors")?,
+            })
+        })())
     }
 
     fn team_colour(team: &str) -> [u8; 3] {
@@ -144,24 +161,39 @@ impl Scenario for SimpleAdversary {
     }
 
     fn obs_dim(&self, _world: &World, agent: usize) -> usize {
-        let base = 2 * self.p.n_good + 2 * (self.n_agents() - 1);
+        let landmarks = self.p.num_landmark_neighbors.unwrap_or(self.p.n_good);
+        let others = self.p.num_agent_neighbors.unwrap_or(self.n_agents() - 1);
+        let base = 2 * landmarks + 2 * others;
         if agent == 0 { base } else { base + 2 }
     }
 
-    /// Good agents: the goal, every landmark and every other agent relative to itself; the
-    /// adversary the same without the goal. No own velocity or position.
+    /// Good agents: the goal, the landmarks and the other agents relative to itself (all, or
+    /// with `num_*_neighbors` the nearest, zero-padded); the adversary the same without the
+    /// goal. No own velocity or position.
     fn observation(&self, world: &World, agent: usize, out: &mut [f64]) {
         let me = world.entities[agent].pos;
         let mut rest = out;
         if agent != 0 {
             rest = put_rel(rest, me, world.entities[self.goal_entity()].pos);
         }
-        for l in world.landmarks() {
-            rest = put_rel(rest, me, l.pos);
-        }
-        for o in (0..self.n_agents()).filter(|&o| o != agent) {
-            rest = put_rel(rest, me, world.entities[o].pos);
-        }
+        let n = self.n_agents();
+        let rel = |e: usize, out: &mut [f64]| {
+            put_rel(out, me, world.entities[e].pos);
+        };
+        let landmarks = nearest(
+            world,
+            agent,
+            n..world.entities.len(),
+            self.p.num_landmark_neighbors,
+        );
+        rest = put_slots(rest, &landmarks, 2, rel);
+        let others = nearest(
+            world,
+            agent,
+            (0..n).filter(|&o| o != agent),
+            self.p.num_agent_neighbors,
+        );
+        put_slots(rest, &others, 2, rel);
     }
 
     fn rewards(&self, world: &World, out: &mut [f64]) {

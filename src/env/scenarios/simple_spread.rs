@@ -7,8 +7,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::env::scenario::{
-    Agg, Common, MpeArgs, Scenario, ScenarioParams, check_ratio, min_dist, place_uniform, put_rel,
-    put2,
+    Agg, Common, MpeArgs, Scenario, ScenarioParams, check_neighbours, check_ratio, min_dist,
+    nearest, place_uniform, put_rel, put_slots, put2,
 };
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
@@ -48,6 +48,17 @@ pub struct SpreadParams {
     pub local_ratio: f64,
     /// Benchmark collision count includes the self pair (MPE); false = mpe2 1.1.
     pub benchmark_self: bool,
+    /// End the episode (every agent terminated) once each landmark has an agent within 0.1
+    /// (mpe2's `terminate_on_success`).
+    pub terminate_on_success: bool,
+    /// See only the nearest this many other agents (positions and comm, zero-padded to that
+    /// many slots), nearest first; unset: all, in index order (mpe2's `num_agent_neighbors`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub num_agent_neighbors: Option<usize>,
+    /// See only the nearest this many landmarks, zero-padded, nearest first; unset: all
+    /// (mpe2's `num_landmark_neighbors`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub num_landmark_neighbors: Option<usize>,
 }
 
 impl Default for SpreadParams {
@@ -57,6 +68,9 @@ impl Default for SpreadParams {
             reward: SpreadReward::Paper,
             local_ratio: 0.5,
             benchmark_self: true,
+            terminate_on_success: false,
+            num_agent_neighbors: None,
+            num_landmark_neighbors: None,
         }
     }
 }
@@ -71,6 +85,10 @@ impl ScenarioParams for SpreadParams {
                 format!("{} is outside 1..=16", self.n_agents),
             ));
         }
+        check_neighbours(&[
+            ("num_agent_neighbors", self.num_agent_neighbors),
+            ("num_landmark_neighbors", self.num_landmark_neighbors),
+        ])?;
         check_ratio("local_ratio", self.local_ratio)
     }
 
@@ -95,6 +113,9 @@ impl ScenarioParams for SpreadParams {
                     a.f64("local_ratio")?
                 },
                 benchmark_self: a.original,
+                terminate_on_success: a.bool("terminate_on_success", false)?,
+                num_agent_neighbors: a.opt_usize("num_agent_neighbors")?,
+                num_landmark_neighbors: a.opt_usize("num_landmark_neighbors")?,
             })
         })())
     }
@@ -170,27 +191,31 @@ impl Scenario for SimpleSpread {
     }
 
     fn obs_dim(&self, _world: &World, _agent: usize) -> usize {
-        6 * self.p.n_agents
+        let n = self.p.n_agents;
+        let landmarks = self.p.num_landmark_neighbors.unwrap_or(n);
+        let others = self.p.num_agent_neighbors.unwrap_or(n - 1);
+        4 + 2 * landmarks + (2 + DIM_C) * others
     }
 
+    /// Its velocity and position, the landmarks and the other agents relative to itself, the
+    /// other agents' (always zero) comm states: all of them in index order, or with
+    /// `num_*_neighbors` the nearest that many, nearest first, zero-padded to that many slots.
     fn observation(&self, world: &World, agent: usize, out: &mut [f64]) {
+        let n = self.p.n_agents;
         let me = &world.entities[agent];
         let mut rest = put2(out, me.vel);
         rest = put2(rest, me.pos);
-        for l in world.landmarks() {
-            rest = put_rel(rest, me.pos, l.pos);
-        }
-        for (o, other) in world.agent_bodies().iter().enumerate() {
-            if o != agent {
-                rest = put_rel(rest, me.pos, other.pos);
-            }
-        }
-        for (o, comm) in world.agents.iter().enumerate() {
-            if o != agent {
-                rest[..DIM_C].copy_from_slice(&comm.c);
-                rest = &mut rest[DIM_C..];
-            }
-        }
+        let landmarks = nearest(world, agent, n..2 * n, self.p.num_landmark_neighbors);
+        let rel = |e: usize, out: &mut [f64]| {
+            put_rel(out, me.pos, world.entities[e].pos);
+        };
+        rest = put_slots(rest, &landmarks, 2, rel);
+        let others = (0..n).filter(|&o| o != agent);
+        let others = nearest(world, agent, others, self.p.num_agent_neighbors);
+        rest = put_slots(rest, &others, 2, rel);
+        put_slots(rest, &others, DIM_C, |o, out| {
+            out.copy_from_slice(&world.agents[o].c)
+        });
     }
 
     fn rewards(&self, world: &World, out: &mut [f64]) {
@@ -237,6 +262,12 @@ impl Scenario for SimpleSpread {
             rew -= 1.0;
         }
         vec![rew, col as f64, sum, occ as f64]
+    }
+
+    /// With `terminate_on_success`: every landmark has an agent within 0.1.
+    fn terminal(&self, world: &World) -> bool {
+        let n = self.p.n_agents;
+        self.p.terminate_on_success && (n..2 * n).all(|l| min_dist(world, l, 0..n) < OCCUPIED_DIST)
     }
 
     fn metric_defs(&self) -> &'static [(&'static str, Agg)] {
