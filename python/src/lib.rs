@@ -24,7 +24,6 @@ use eamarl::config::{Flags, ScenarioKind, Source, resolve};
 use eamarl::data::buffer::Layout;
 use eamarl::env::npexp::{Exp, svml_exp};
 use eamarl::env::scenario::Scenario;
-use eamarl::env::world::{ActionSign, Integrator};
 use eamarl::env::{ActionHead, Env, EnvSpec};
 use eamarl::rng::Pcg64;
 
