@@ -294,6 +294,29 @@ pub fn nearest(
     out
 }
 
+/// The landmarks, then the other agents, relative to `agent` (`to − from`): all of them in
+/// order, or with a limit the nearest that many of each, zero-padded (mpe2's
+/// `num_landmark_neighbors`, `num_agent_neighbors`). Returns the rest of `out` and the agent
+/// slots, for what a scenario writes per other agent next (comm, velocities).
+pub fn put_neighbours<'a>(
+    out: &'a mut [f64],
+    world: &World,
+    agent: usize,
+    landmarks: Option<usize>,
+    agents: Option<usize>,
+) -> (&'a mut [f64], Vec<Option<usize>>) {
+    let n = world.n_agents();
+    let me = world.entities[agent].pos;
+    let rel = |e: usize, out: &mut [f64]| {
+        put_rel(out, me, world.entities[e].pos);
+    };
+    let seen = nearest(world, agent, n..world.entities.len(), landmarks);
+    let rest = put_slots(out, &seen, 2, rel);
+    let others = nearest(world, agent, (0..n).filter(|&o| o != agent), agents);
+    let rest = put_slots(rest, &others, 2, rel);
+    (rest, others)
+}
+
 /// Write each slot: an entity's `width` values with `put`, or `width` zeros for a padded one;
 /// returns the rest of `out`.
 pub fn put_slots<'a>(

@@ -6,8 +6,8 @@
 //! rewarded for being near the goal. No contact forces: nobody collides.
 
 use crate::env::scenario::{
-    Agg, Common, MpeArgs, Scenario, ScenarioParams, check_neighbours, landmark_at, nearest,
-    place_uniform, predator_prey_colour, put_rel, put_slots, sq_dist,
+    Agg, Common, MpeArgs, Scenario, ScenarioParams, check_neighbours, landmark_at, place_uniform,
+    predator_prey_colour, put_neighbours, put_rel, sq_dist,
 };
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
@@ -176,24 +176,8 @@ impl Scenario for SimpleAdversary {
         if agent != 0 {
             rest = put_rel(rest, me, world.entities[self.goal_entity()].pos);
         }
-        let n = self.n_agents();
-        let rel = |e: usize, out: &mut [f64]| {
-            put_rel(out, me, world.entities[e].pos);
-        };
-        let landmarks = nearest(
-            world,
-            agent,
-            n..world.entities.len(),
-            self.p.num_landmark_neighbors,
-        );
-        rest = put_slots(rest, &landmarks, 2, rel);
-        let others = nearest(
-            world,
-            agent,
-            (0..n).filter(|&o| o != agent),
-            self.p.num_agent_neighbors,
-        );
-        put_slots(rest, &others, 2, rel);
+        let (l, o) = (self.p.num_landmark_neighbors, self.p.num_agent_neighbors);
+        put_neighbours(rest, world, agent, l, o);
     }
 
     fn rewards(&self, world: &World, out: &mut [f64]) {

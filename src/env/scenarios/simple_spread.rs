@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::scenario::{
     Agg, Common, MpeArgs, Scenario, ScenarioParams, check_neighbours, check_ratio, min_dist,
-    nearest, place_uniform, put_rel, put_slots, put2,
+    place_uniform, put_neighbours, put_slots, put2,
 };
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
@@ -201,18 +201,11 @@ impl Scenario for SimpleSpread {
     /// other agents' (always zero) comm states: all of them in index order, or with
     /// `num_*_neighbors` the nearest that many, nearest first, zero-padded to that many slots.
     fn observation(&self, world: &World, agent: usize, out: &mut [f64]) {
-        let n = self.p.n_agents;
         let me = &world.entities[agent];
         let mut rest = put2(out, me.vel);
         rest = put2(rest, me.pos);
-        let landmarks = nearest(world, agent, n..2 * n, self.p.num_landmark_neighbors);
-        let rel = |e: usize, out: &mut [f64]| {
-            put_rel(out, me.pos, world.entities[e].pos);
-        };
-        rest = put_slots(rest, &landmarks, 2, rel);
-        let others = (0..n).filter(|&o| o != agent);
-        let others = nearest(world, agent, others, self.p.num_agent_neighbors);
-        rest = put_slots(rest, &others, 2, rel);
+        let (l, o) = (self.p.num_landmark_neighbors, self.p.num_agent_neighbors);
+        let (rest, others) = put_neighbours(rest, world, agent, l, o);
         put_slots(rest, &others, DIM_C, |o, out| {
             out.copy_from_slice(&world.agents[o].c)
         });

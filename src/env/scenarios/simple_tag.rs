@@ -6,8 +6,9 @@
 //! the integrator and the action sign.
 
 use crate::env::scenario::{
-    Agg, Common, MpeArgs, Scenario, ScenarioParams, body, bound, colliding_pairs, hits_benchmark,
-    place_uniform, predator_prey_colour, predator_prey_label, predator_prey_metrics, put_rel, put2,
+    Agg, Common, MpeArgs, Scenario, ScenarioParams, body, bound, check_neighbours, colliding_pairs,
+    hits_benchmark, place_uniform, predator_prey_colour, predator_prey_label,
+    predator_prey_metrics, put_neighbours, put_slots, put2,
 };
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
@@ -32,6 +33,17 @@ pub struct TagParams {
     pub num_good: usize,
     pub num_adversaries: usize,
     pub num_obstacles: usize,
+    /// End the episode (every agent terminated) once every good agent touches an adversary
+    /// (mpe2's `terminate_on_success`).
+    pub terminate_on_success: bool,
+    /// See only the nearest this many other agents (positions, and velocities of those that are
+    /// good, zeros for adversaries and padding), nearest first (mpe2's `num_agent_neighbors`);
+    /// unset: all positions and every other good agent's velocity.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub num_agent_neighbors: Option<usize>,
+    /// See only the nearest this many obstacles, zero-padded (mpe2's `num_landmark_neighbors`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub num_landmark_neighbors: Option<usize>,
 }
 
 impl Default for TagParams {
@@ -40,6 +52,9 @@ impl Default for TagParams {
             num_good: 1,
             num_adversaries: 3,
             num_obstacles: 2,
+            terminate_on_success: false,
+            num_agent_neighbors: None,
+            num_landmark_neighbors: None,
         }
     }
 }
@@ -57,7 +72,10 @@ impl ScenarioParams for TagParams {
                 return Err((key.into(), format!("{v} is outside {min}..=16")));
             }
         }
-        Ok(())
+        check_neighbours(&[
+            ("num_agent_neighbors", self.num_agent_neighbors),
+            ("num_landmark_neighbors", self.num_landmark_neighbors),
+        ])
     }
 
     fn build(&self, c: &Common) -> Box<dyn Scenario> {
@@ -71,6 +89,9 @@ impl ScenarioParams for TagParams {
                 num_good: a.usize("num_good", 1)?,
                 num_adversaries: a.usize("num_adversaries", 3)?,
                 num_obstacles: a.usize("num_obstacles", 2)?,
+                terminate_on_success: a.bool("terminate_on_success", false)?,
+                num_agent_neighbors: a.opt_usize("num_agent_neighbors")?,
+                num_landmark_neighbors: a.opt_usize("num_landmark_neighbors")?,
             })
         })())
     }
@@ -174,25 +195,52 @@ impl Scenario for SimpleTag {
     }
 
     fn obs_dim(&self, world: &World, agent: usize) -> usize {
-        let goods_seen = self.p.num_good - usize::from(!self.is_adversary(agent));
-        4 + 2 * world.landmarks().len() + 2 * (self.n_agents() - 1) + 2 * goods_seen
+        let landmarks = self
+            .p
+            .num_landmark_neighbors
+            .unwrap_or(world.landmarks().len());
+        let (others, velocities) = match self.p.num_agent_neighbors {
+            Some(n) => (n, n),
+            None => (
+                self.n_agents() - 1,
+                self.p.num_good - usize::from(!self.is_adversary(agent)),
+            ),
+        };
+        4 + 2 * landmarks + 2 * others + 2 * velocities
     }
 
     /// Own velocity and position, obstacles and other agents relative to it, then the other
-    /// good agents' velocities.
+    /// good agents' velocities; with `num_*_neighbors` the nearest obstacles and agents
+    /// (zero-padded), and a velocity slot per agent slot (zeros for an adversary).
     fn observation(&self, world: &World, agent: usize, out: &mut [f64]) {
         let me = &world.entities[agent];
         let mut rest = put2(out, me.vel);
         rest = put2(rest, me.pos);
-        for l in world.landmarks() {
-            rest = put_rel(rest, me.pos, l.pos);
+        let (l, o) = (self.p.num_landmark_neighbors, self.p.num_agent_neighbors);
+        let (mut rest, others) = put_neighbours(rest, world, agent, l, o);
+        let velocity = |o: usize, out: &mut [f64]| {
+            let v = if self.is_adversary(o) {
+                [0.0; 2]
+            } else {
+                world.entities[o].vel
+            };
+            put2(out, v);
+        };
+        if self.p.num_agent_neighbors.is_some() {
+            put_slots(rest, &others, 2, velocity);
+        } else {
+            for o in self.goods().filter(|&o| o != agent) {
+                rest = put2(rest, world.entities[o].vel);
+            }
         }
-        for o in (0..self.n_agents()).filter(|&o| o != agent) {
-            rest = put_rel(rest, me.pos, world.entities[o].pos);
-        }
-        for o in self.goods().filter(|&o| o != agent) {
-            rest = put2(rest, world.entities[o].vel);
-        }
+    }
+
+    /// With `terminate_on_success`: every good agent touches an adversary.
+    fn terminal(&self, world: &World) -> bool {
+        self.p.terminate_on_success
+            && self
+                .goods()
+                .all(|g| self.adversaries().any(|a| world.is_collision(g, a)))
     }
 
     fn rewards(&self, world: &World, out: &mut [f64]) {
