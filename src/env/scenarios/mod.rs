@@ -354,15 +354,17 @@ mod tests {
     #[test]
     fn the_python_modules_run_their_scenarios_physics() {
         use crate::env::world::Integrator;
-        let kw = serde_json::json!({"max_cycles": 25});
-        let world = |k: ScenarioKind| k.from_python(&kw, 25).unwrap().unwrap().make_world();
+        let world = |k: ScenarioKind, kw: serde_json::Value| {
+            k.from_python(&kw, 25).unwrap().unwrap().make_world()
+        };
         // mpe2's modules: mpe2's integrator and signs; UAV-MBS: the paper's (the original's)
-        let spread = world(ScenarioKind::SimpleSpread);
+        let kw = serde_json::json!({"N": 3, "local_ratio": 0.5, "max_cycles": 25});
+        let spread = world(ScenarioKind::SimpleSpread, kw);
         assert_eq!(
             (spread.integrator, spread.action_sign),
             (Integrator::Mpe2, ActionSign::Mpe2)
         );
-        let uav = world(ScenarioKind::UavMbs);
+        let uav = world(ScenarioKind::UavMbs, serde_json::json!({"max_cycles": 25}));
         assert_eq!(
             (uav.integrator, uav.action_sign),
             (Integrator::Original, ActionSign::Original)
