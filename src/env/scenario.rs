@@ -270,20 +270,19 @@ pub fn put_rel<'a>(out: &'a mut [f64], from: [f64; 2], to: [f64; 2]) -> &'a mut 
     &mut out[2..]
 }
 
-/// The entities `among` that agent `agent` observes: all of them in order (`limit` unset), or
-/// the nearest `limit`, nearest first (mpe2's `nearest_entities`: a stable sort by distance),
-/// `None` marking the zero-padded slots beyond those there are.
+/// The nearest `limit` of the entities `among` to `agent`, nearest first (mpe2's
+/// `nearest_entities`: a stable sort by distance), `None` marking the zero-padded slots beyond
+/// those there are.
 pub fn nearest(
     world: &World,
     agent: usize,
     among: impl IntoIterator<Item = usize>,
-    limit: Option<usize>,
+    limit: usize,
 ) -> Vec<Option<usize>> {
-    let among: Vec<usize> = among.into_iter().collect();
-    let Some(limit) = limit else {
-        return among.into_iter().map(Some).collect();
-    };
-    let mut by_dist: Vec<(f64, usize)> = among.iter().map(|&e| (world.dist(e, agent), e)).collect();
+    let mut by_dist: Vec<(f64, usize)> = among
+        .into_iter()
+        .map(|e| (world.dist(e, agent), e))
+        .collect();
     by_dist.sort_by(|a, b| a.0.total_cmp(&b.0));
     let mut out: Vec<Option<usize>> = by_dist
         .into_iter()
@@ -292,6 +291,37 @@ pub fn nearest(
         .collect();
     out.resize(limit, None);
     out
+}
+
+/// The other agents an observation holds, slot by slot: every other agent in index order
+/// (full observability: nothing allocated), or the nearest few, zero-padded
+/// (`num_agent_neighbors`).
+pub enum AgentSlots {
+    All { agent: usize, n_agents: usize },
+    Nearest(Vec<Option<usize>>),
+}
+
+impl AgentSlots {
+    /// Write `width` values per slot with `put` (an agent) or as zeros (a padded slot);
+    /// returns the rest of `out`.
+    pub fn put<'a>(
+        &self,
+        mut out: &'a mut [f64],
+        width: usize,
+        put: impl Fn(usize, &mut [f64]),
+    ) -> &'a mut [f64] {
+        match self {
+            AgentSlots::All { agent, n_agents } => {
+                for o in (0..*n_agents).filter(|o| o != agent) {
+                    let (slot, rest) = out.split_at_mut(width);
+                    put(o, slot);
+                    out = rest;
+                }
+                out
+            }
+            AgentSlots::Nearest(slots) => put_slots(out, slots, width, put),
+        }
+    }
 }
 
 /// The landmarks, then the other agents, relative to `agent` (`to − from`): all of them in
@@ -304,16 +334,27 @@ pub fn put_neighbours<'a>(
     agent: usize,
     landmarks: Option<usize>,
     agents: Option<usize>,
-) -> (&'a mut [f64], Vec<Option<usize>>) {
+) -> (&'a mut [f64], AgentSlots) {
     let n = world.n_agents();
     let me = world.entities[agent].pos;
     let rel = |e: usize, out: &mut [f64]| {
         put_rel(out, me, world.entities[e].pos);
     };
-    let seen = nearest(world, agent, n..world.entities.len(), landmarks);
-    let rest = put_slots(out, &seen, 2, rel);
-    let others = nearest(world, agent, (0..n).filter(|&o| o != agent), agents);
-    let rest = put_slots(rest, &others, 2, rel);
+    let mut rest = match landmarks {
+        None => world
+            .landmarks()
+            .iter()
+            .fold(out, |out, l| put_rel(out, me, l.pos)),
+        Some(k) => {
+            let seen = nearest(world, agent, n..world.entities.len(), k);
+            put_slots(out, &seen, 2, rel)
+        }
+    };
+    let others = match agents {
+        None => AgentSlots::All { agent, n_agents: n },
+        Some(k) => AgentSlots::Nearest(nearest(world, agent, (0..n).filter(|&o| o != agent), k)),
+    };
+    rest = others.put(rest, 2, rel);
     (rest, others)
 }
 

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::scenario::{
     Agg, Common, MpeArgs, Scenario, ScenarioParams, check_neighbours, check_ratio, min_dist,
-    place_uniform, put_neighbours, put_slots, put2,
+    place_uniform, put_neighbours, put2,
 };
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
@@ -206,7 +206,7 @@ impl Scenario for SimpleSpread {
         rest = put2(rest, me.pos);
         let (l, o) = (self.p.num_landmark_neighbors, self.p.num_agent_neighbors);
         let (rest, others) = put_neighbours(rest, world, agent, l, o);
-        put_slots(rest, &others, DIM_C, |o, out| {
+        others.put(rest, DIM_C, |o, out| {
             out.copy_from_slice(&world.agents[o].c)
         });
     }

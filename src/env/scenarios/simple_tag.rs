@@ -6,9 +6,9 @@
 //! the integrator and the action sign.
 
 use crate::env::scenario::{
-    Agg, Common, MpeArgs, Scenario, ScenarioParams, body, bound, check_neighbours, colliding_pairs,
-    hits_benchmark, place_uniform, predator_prey_colour, predator_prey_label,
-    predator_prey_metrics, put_neighbours, put_slots, put2,
+    AgentSlots, Agg, Common, MpeArgs, Scenario, ScenarioParams, body, bound, check_neighbours,
+    colliding_pairs, hits_benchmark, place_uniform, predator_prey_colour, predator_prey_label,
+    predator_prey_metrics, put_neighbours, put2,
 };
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
@@ -226,11 +226,16 @@ impl Scenario for SimpleTag {
             };
             put2(out, v);
         };
-        if self.p.num_agent_neighbors.is_some() {
-            put_slots(rest, &others, 2, velocity);
-        } else {
-            for o in self.goods().filter(|&o| o != agent) {
-                rest = put2(rest, world.entities[o].vel);
+        match others {
+            // a velocity slot per agent slot
+            AgentSlots::Nearest(_) => {
+                others.put(rest, 2, velocity);
+            }
+            // only the other good agents' velocities
+            AgentSlots::All { .. } => {
+                for o in self.goods().filter(|&o| o != agent) {
+                    rest = put2(rest, world.entities[o].vel);
+                }
             }
         }
     }
