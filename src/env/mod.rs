@@ -361,8 +361,10 @@ impl Env {
         self.scenario.as_ref()
     }
 
-    pub fn scenario_mut(&mut self) -> &mut dyn Scenario {
-        self.scenario.as_mut()
+    /// Let the scenario restore what its reset drew but a trace does not record from the
+    /// agents' recorded first observations ([`Scenario::restore_hidden`]).
+    pub fn restore_hidden(&mut self, first_obs: &[Vec<f64>]) -> Result<(), String> {
+        self.scenario.restore_hidden(&self.world, first_obs)
     }
 
     /// The reset RNG (saved in checkpoints).

@@ -315,9 +315,7 @@ pub fn check_file(path: &Path) -> Result<Report, TraceError> {
         .iter()
         .map(|name| t.vec(&d, &format!("initial.obs_f64.{name}")))
         .collect::<Result<_, _>>()?;
-    let world = env.world.clone();
-    env.scenario_mut()
-        .restore_hidden(&world, &first)
+    env.restore_hidden(&first)
         .map_err(|m| t.err("initial.obs_f64", &m))?;
     env.observe();
     for (i, name) in names.iter().enumerate() {
