@@ -23,6 +23,7 @@ use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 use crate::algo::Learners;
+use crate::config::Setup;
 use crate::rng::Pcg64;
 use crate::run::metrics::WindowState;
 
@@ -322,7 +323,7 @@ impl Verified {
 /// Read and check the manifest of checkpoint `dir` and every file it lists, then parse its
 /// state and check it belongs to `setup`. Every truncation, bit flip or missing file is
 /// reported with the file's path.
-pub fn verify(dir: &Path, setup: &BTreeMap<String, String>) -> Result<Verified, CheckpointError> {
+pub fn verify(dir: &Path, setup: &Setup) -> Result<Verified, CheckpointError> {
     not_a_link(dir)?;
     if !dir.is_dir() {
         return Err(io(dir, "no such checkpoint"));
@@ -403,21 +404,21 @@ pub fn verify(dir: &Path, setup: &BTreeMap<String, String>) -> Result<Verified, 
     })
 }
 
-/// `key: A in the checkpoint, B here` for every key whose value differs.
-pub fn setup_differences(
-    checkpoint: &BTreeMap<String, String>,
-    here: &BTreeMap<String, String>,
-) -> String {
+/// `key: A in the checkpoint, B here` for every key whose value differs; a key the
+/// checkpoint lacks (an option added since) counts as its default.
+pub fn setup_differences(checkpoint: &BTreeMap<String, String>, here: &Setup) -> String {
+    let (here, defaults) = (&here.keys, &here.defaults);
     let keys: BTreeSet<&String> = checkpoint.keys().chain(here.keys()).collect();
+    let old = |k: &String| checkpoint.get(k).or_else(|| defaults.get(k));
     keys.into_iter()
-        .filter(|k| checkpoint.get(*k) != here.get(*k))
+        .filter(|k| old(k) != here.get(*k))
         .map(|k| {
             let show = |v: Option<&String>| v.cloned().unwrap_or_else(|| "(unset)".into());
-            format!(
-                "{k} = {} in the checkpoint, {} here",
-                show(checkpoint.get(k)),
-                show(here.get(k))
-            )
+            let then = match (checkpoint.get(k), defaults.get(k)) {
+                (None, Some(d)) => format!("(unset: {d})"),
+                (v, _) => show(v),
+            };
+            format!("{k} = {then} in the checkpoint, {} here", show(here.get(k)))
         })
         .collect::<Vec<_>>()
         .join("; ")

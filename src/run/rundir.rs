@@ -281,7 +281,7 @@ impl RunDir {
     /// Every checkpoint, newest first, each verified (manifest and files) against `setup`.
     pub fn checkpoints_verified(
         &self,
-        setup: &std::collections::BTreeMap<String, String>,
+        setup: &crate::config::Setup,
     ) -> Vec<(PathBuf, Result<Verified, CheckpointError>)> {
         checkpoint::list(&self.checkpoints())
             .into_iter()
@@ -298,7 +298,7 @@ impl RunDir {
     pub fn prune(
         &self,
         keep: Option<usize>,
-        setup: &std::collections::BTreeMap<String, String>,
+        setup: &crate::config::Setup,
     ) -> Result<Vec<PathBuf>, Error> {
         let all = self.checkpoints_verified(setup);
         let mut removed = Vec::new();

@@ -272,7 +272,7 @@ impl Trainer {
             rounds: self.rounds,
             updates: self.updates,
             wall_s,
-            setup: self.cfg.setup(),
+            setup: self.cfg.setup().keys,
             env_rng: self.episode_start_rng.clone(),
             act_rng: self.act_rng.clone(),
             learn_rng: self.learn_rng.clone(),

@@ -122,3 +122,30 @@ pub fn resume(dir: &Path, episodes: Option<&str>) -> Output {
     }
     eamarl(&args)
 }
+
+/// Rewrite the checkpoint `ckpt`'s `state.json` through `edit`, and its manifest line with it,
+/// as someone crafting a folder would (so the checksums pass and the content is what is tested).
+pub fn reseal(ckpt: &Path, edit: impl FnOnce(&mut serde_json::Value)) {
+    let p = ckpt.join("state.json");
+    let mut state: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+    edit(&mut state);
+    let text = serde_json::to_string_pretty(&state).unwrap();
+    std::fs::write(&p, &text).unwrap();
+    let sums = ckpt.join("SHA256SUMS");
+    let lines: String = std::fs::read_to_string(&sums)
+        .unwrap()
+        .lines()
+        .map(|l| {
+            if l.ends_with("  state.json") {
+                format!(
+                    "{}  state.json\n",
+                    eamarl::run::checkpoint::sha256_hex(text.as_bytes())
+                )
+            } else {
+                format!("{l}\n")
+            }
+        })
+        .collect();
+    std::fs::write(&sums, lines).unwrap();
+}

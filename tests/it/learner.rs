@@ -574,7 +574,7 @@ fn teams_get_their_own_learners() {
     // a checkpoint of the DDPG-prey run is refused by an all-MADDPG config, naming the key
     assert_ne!(cfg.setup(), world("").unwrap().setup());
     let diff =
-        eamarl::run::checkpoint::setup_differences(&cfg.setup(), &world("").unwrap().setup());
+        eamarl::run::checkpoint::setup_differences(&cfg.setup().keys, &world("").unwrap().setup());
     assert!(
         diff.contains("teams.prey.kind = ddpg in the checkpoint"),
         "{diff}"

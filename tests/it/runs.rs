@@ -11,8 +11,8 @@ use eamarl::run::checkpoint;
 use eamarl::run::rundir::RunDir;
 
 use crate::common::{
-    TempDir, assert_clean_error, eamarl, eamarl_ok, resolved, root, stderr, train_smoke,
-    train_smoke_for,
+    TempDir, assert_clean_error, eamarl, eamarl_ok, reseal, resolved, resume, root, stderr,
+    train_smoke, train_smoke_for,
 };
 use crate::learner::all_params;
 
@@ -773,5 +773,44 @@ fn replacing_a_checkpoint_of_the_same_episode_keeps_the_users_files() {
     assert_eq!(
         std::fs::read_to_string(again.join("mine.txt")).unwrap(),
         "mine"
+    );
+}
+
+/// A checkpoint written before an option existed lacks its key: it resumes under the option's
+/// default (the behaviour it was trained with) and is refused, naming the key, under another
+/// value. (Stop 26 added `terminate_on_success` and the protocol grid's older checkpoints
+/// stopped resuming.)
+#[test]
+fn a_checkpoint_older_than_an_option_resumes_under_its_default() {
+    let runs = TempDir::new("older");
+    train_smoke_for(runs.path().to_str().unwrap(), "20", &[]);
+    let dir = runs.path().join("smoke");
+    let key = "env.simple_spread.terminate_on_success";
+    for (_, ckpt) in checkpoint::list(&dir.join("checkpoints")) {
+        reseal(&ckpt, |s| {
+            let setup = s["setup"].as_object_mut().unwrap();
+            assert!(setup.remove(key).is_some(), "{key} not in {setup:?}");
+        });
+    }
+    let o = resume(&dir, Some("30"));
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(resumed_from(&stderr(&o)), Some(20), "{}", stderr(&o));
+    // the same kind of checkpoint under the option's other value
+    let cfg = eamarl::config::RunConfig::load(&dir.join("config.toml")).unwrap();
+    let mut other = cfg.clone();
+    other.env.simple_spread.terminate_on_success = true;
+    let ckpt = checkpoint::resolve(&dir.join("checkpoints"), "latest").unwrap();
+    reseal(&ckpt, |s| {
+        s["setup"].as_object_mut().unwrap().remove(key);
+    });
+    assert!(checkpoint::verify(&ckpt, &cfg.setup()).is_ok());
+    let e = checkpoint::verify(&ckpt, &other.setup())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains(&format!(
+            "{key} = (unset: false) in the checkpoint, true here"
+        )),
+        "{e}"
     );
 }

@@ -4,7 +4,9 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-use crate::common::{TempDir, assert_clean_error, eamarl, resume, root, stderr, train_smoke_for};
+use crate::common::{
+    TempDir, assert_clean_error, eamarl, reseal, resume, root, stderr, train_smoke_for,
+};
 use eamarl::run::checkpoint::sha256_hex;
 
 /// A trained smoke run (40 episodes, checkpoints at 20 and 40) in a fresh temp folder.
@@ -102,30 +104,6 @@ fn a_recorded_python_factory_is_never_imported_without_consent() {
     }
     // (the fake interpreter never imports anything: the marker is still absent)
     assert!(!marker.exists());
-}
-
-/// Rewrite the checkpoint `ckpt`'s `state.json` through `edit`, and its manifest line with it,
-/// as someone crafting a folder would (so the checksums pass and the content is what is tested).
-fn reseal(ckpt: &Path, edit: impl FnOnce(&mut serde_json::Value)) {
-    let p = ckpt.join("state.json");
-    let mut state: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
-    edit(&mut state);
-    let text = serde_json::to_string_pretty(&state).unwrap();
-    std::fs::write(&p, &text).unwrap();
-    let sums = ckpt.join("SHA256SUMS");
-    let lines: String = std::fs::read_to_string(&sums)
-        .unwrap()
-        .lines()
-        .map(|l| {
-            if l.ends_with("  state.json") {
-                format!("{}  state.json\n", sha256_hex(text.as_bytes()))
-            } else {
-                format!("{l}\n")
-            }
-        })
-        .collect();
-    std::fs::write(&sums, lines).unwrap();
 }
 
 #[test]
