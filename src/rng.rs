@@ -148,7 +148,11 @@ impl Pcg64 {
 
     /// numpy `Generator.integers(n)` / `choice` of `n` items (0 < n < 2^32): Lemire's method
     /// on buffered 32-bit draws (`mpe-spec.md` §2.3).
+    /// One item (`n == 1`) draws nothing, as numpy returns the only value without a draw.
     pub fn integers_u32(&mut self, n: u32) -> u32 {
+        if n == 1 {
+            return 0;
+        }
         let mut m = self.next_u32_numpy() as u64 * n as u64;
         if (m as u32) < n {
             let threshold = n.wrapping_neg() % n;

@@ -19,13 +19,14 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 
-from eamarl._eamarl import Worlds, exp_variants
+from eamarl._eamarl import Worlds, atan2_variants, exp_variants
 
 
 def _numpy_exp() -> str:
-    """Which exp the installed numpy computes for float64 ("svml" on AVX-512 CPUs with an
-    SVML-linked numpy, "libm" elsewhere), told apart on inputs where the two differ: mpe2's
-    boundary penalty calls np.exp, and eamarl reproduces whichever this numpy uses."""
+    """Which exp and arctan2 the installed numpy computes for float64 ("svml" on AVX-512 CPUs
+    with an SVML-linked numpy, "libm" elsewhere), told apart on inputs where the two differ:
+    mpe2's boundary penalty calls np.exp, simple_formation's ring np.arctan2, and eamarl
+    reproduces whichever this numpy uses."""
     svml = libm = True
     for k in range(4000):
         x = np.float64(k / 1000.0)
@@ -33,14 +34,20 @@ def _numpy_exp() -> str:
         got = float(np.exp(x))
         svml &= got == s
         libm &= got == c
+        y, x = np.float64(np.sin(k) * 2.0), np.float64(np.cos(1.7 * k) * 2.0)
+        c, s = atan2_variants(float(y), float(x))
+        got = float(np.arctan2(y, x))
+        svml &= got == s
+        libm &= got == c
     if svml and not libm:
         return "svml"
     if libm:
         return "libm"
     import warnings
-    warnings.warn("numpy's exp is neither the C library's nor SVML's: eamarl's boundary "
-                  "penalty (simple_tag, simple_world_comm) uses the C library's and may differ "
-                  "from mpe2's in the last bit with this numpy")
+    warnings.warn("numpy's exp or arctan2 is neither the C library's nor SVML's: eamarl uses "
+                  "the C library's (simple_tag's and simple_world_comm's boundary penalty, "
+                  "simple_formation's ring) and may differ from mpe2 in the last bit with this "
+                  "numpy")
     return "libm"
 
 

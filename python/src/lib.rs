@@ -22,7 +22,7 @@ use pyo3::prelude::*;
 use eamarl::algo::Learners;
 use eamarl::config::{Flags, ScenarioKind, Source, resolve};
 use eamarl::data::buffer::Layout;
-use eamarl::env::npexp::{Exp, svml_exp};
+use eamarl::env::npexp::{Exp, svml_atan2, svml_exp};
 use eamarl::env::scenario::Scenario;
 use eamarl::env::{ActionHead, Env, EnvSpec};
 use eamarl::rng::Pcg64;
@@ -188,7 +188,8 @@ impl Worlds {
 impl Worlds {
     /// `Worlds(module, kwargs_json, num_envs, seed, autoreset, exp)`: every world made with the
     /// same arguments; world k reset with `seed + k`. `exp` ("libm" or "svml") is the `np.exp`
-    /// to reproduce in the boundary penalty (`eamarl._env` asks the installed numpy).
+    /// and `np.arctan2` to reproduce (the boundary penalty, simple_formation's ring;
+    /// `eamarl._env` asks the installed numpy).
     #[new]
     #[pyo3(signature = (module, kwargs_json, num_envs, seed, autoreset=false, exp="libm"))]
     fn new(
@@ -580,11 +581,18 @@ fn exp_variants(x: f64) -> (f64, f64) {
     (x.exp(), svml_exp(x))
 }
 
+/// `(C library atan2(y, x), SVML atan2(y, x))`: the two `np.arctan2` a numpy may compute.
+#[pyfunction]
+fn atan2_variants(y: f64, x: f64) -> (f64, f64) {
+    (y.atan2(x), svml_atan2(y, x))
+}
+
 #[pymodule]
 fn _eamarl(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Worlds>()?;
     m.add_class::<Policy>()?;
     m.add_function(wrap_pyfunction!(exp_variants, m)?)?;
+    m.add_function(wrap_pyfunction!(atan2_variants, m)?)?;
     m.add_function(wrap_pyfunction!(pyenv::train, m)?)?;
     m.add_function(wrap_pyfunction!(pyenv::evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(pyenv::recorded_env, m)?)?;

@@ -1,4 +1,4 @@
-//! numpy's `exp` for float64 on AVX-512 machines.
+//! numpy's `exp` and `arctan2` for float64 on AVX-512 machines.
 //!
 //! numpy's Linux wheels compute `np.exp` on float64 with Intel's SVML (`__svml_exp8_ha`, BSD-3,
 //! vendored in numpy's `umath/svml`) wherever the CPU has AVX512_SKX, and with the C library's
@@ -8,6 +8,10 @@
 //! table, polynomial and rounding steps), in scalar f64 with exact fused multiply-adds.
 //! [`Exp`] says which one a world uses; the default is the C library's, which makes results
 //! independent of the CPU.
+//!
+//! `np.arctan2` is SVML's `__svml_atan28_ha` there too (≈ 7.8% of inputs differ from the C
+//! library's `atan2` in the last bit); simple_formation's target angle calls it, and
+//! [`svml_atan2`] is that algorithm lane by lane the same way.
 
 use serde::{Deserialize, Serialize};
 
@@ -28,6 +32,14 @@ impl Exp {
         match self {
             Exp::Libm => x.exp(),
             Exp::Svml => svml_exp(x),
+        }
+    }
+
+    /// `np.arctan2(y, x)` as the same numpy computes it (SVML's with `Svml`).
+    pub fn atan2(self, y: f64, x: f64) -> f64 {
+        match self {
+            Exp::Libm => y.atan2(x),
+            Exp::Svml => svml_atan2(y, x),
         }
     }
 }
@@ -124,6 +136,118 @@ pub fn svml_exp(x: f64) -> f64 {
     y * f64::from_bits(((1023 + m) as u64) << 52)
 }
 
+// __svml_datan2_ha_data_internal: the reduction's breakpoints (7/16, 11/16, 19/16, 39/16),
+// atan(0.5), atan(1), atan(1.5), atan(inf) as hi + lo, π as hi + lo, and the odd polynomial's
+// coefficients, highest first (two interleaved Horner chains in R⁴).
+const ATAN_HALF: (u64, u64) = (0x3FDDAC670561BB4F, 0x3C7A2B7F222F65E2);
+const ATAN_ONE: (u64, u64) = (0x3FE921FB54442D18, 0x3C81A62633145C07);
+const ATAN_THREE_HALVES: (u64, u64) = (0x3FEF730BD281F69B, 0x3C7007887AF0CBBD);
+const ATAN_INF: (u64, u64) = (0x3FF921FB54442D18, 0x3C91A62633145C07);
+const PI: (u64, u64) = (0x400921FB54442D18, 0x3CA1A64000000000);
+const ODD_CHAIN: [u64; 6] = [
+    0x3F8BE4FBE6733718,
+    0x3FA6AD5558FE19C9,
+    0x3FAE12F1EDF7C393,
+    0x3FB3B132B731E73A,
+    0x3FBC71C719F99F96,
+    0x3FC9999999998F43,
+];
+const EVEN_CHAIN: [u64; 6] = [
+    0xBFA04CD71F92185E,
+    0xBFAA9E755CA13D23,
+    0xBFB1108D326C68ED,
+    0xBFB745D119677A4F,
+    0xBFC2492492441A21,
+    0xBFD5555555555552,
+];
+
+/// `vrcp14pd`: the CPU's 14-bit reciprocal estimate, which SVML refines by two Newton steps.
+/// Where the CPU has no AVX-512 (and numpy uses the C library's `atan2` anyway), the exact
+/// reciprocal stands in for it.
+fn rcp14(b: f64) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            #[target_feature(enable = "avx512f")]
+            fn hw(b: f64) -> f64 {
+                use std::arch::x86_64::*;
+                let v = _mm_set_sd(b);
+                _mm_cvtsd_f64(_mm_rcp14_sd(v, v))
+            }
+            // SAFETY: the CPU has AVX-512F, checked just above
+            return unsafe { hw(b) };
+        }
+    }
+    1.0 / b
+}
+
+/// `__svml_atan28_ha` for one lane. Arguments outside SVML's main path (a zero, a NaN, an
+/// infinity, |x| or |y| below 2^-1020 or from 2^993 up) go to its scalar callout there, here to
+/// the C library's `atan2` (which agrees with it on zeros, NaNs and infinities).
+pub fn svml_atan2(y: f64, x: f64) -> f64 {
+    let main_path =
+        |v: f64| (0x0030_0000..0x7E00_0000).contains(&((v.abs().to_bits() >> 32) as u32));
+    if !main_path(x) || !main_path(y) {
+        return y.atan2(x);
+    }
+    let (ax, ay) = (x.abs(), y.abs());
+    // which interval |y/x| is in, compared as SVML does (a breakpoint times |x| against |y|)
+    let k5 = 0.4375 * ax < ay;
+    let k1 = 0.6875 * ax < ay;
+    let k2 = 1.1875 * ax < ay;
+    let k3 = 2.4375 * ax < ay;
+    // a = c·|y| − d·|x|, b = c·|x| + d·|y|: d the interval's base point, c = 0 beyond 39/16
+    let (base, d): ((u64, u64), f64) = match (k3, k2, k1) {
+        (true, _, _) => (ATAN_INF, 1.0),
+        (false, true, _) => (ATAN_THREE_HALVES, 1.5),
+        (false, false, true) => (ATAN_ONE, 1.0),
+        _ => (ATAN_HALF, 0.5),
+    };
+    let (c_ax, c_ay) = if k3 { (0.0, 0.0) } else { (ax, ay) };
+    let (a, b) = if k5 {
+        ((-d).mul_add(ax, c_ay), d.mul_add(ay, c_ax))
+    } else {
+        (ay, ax)
+    };
+    // 1/b: the estimate, then two Newton steps
+    let mut r0 = rcp14(b);
+    let e = (-b).mul_add(r0, 1.0);
+    r0 = e.mul_add(r0, r0);
+    let e = (-b).mul_add(r0, 1.0);
+    r0 = e.mul_add(r0, r0);
+    // r = a/b as hi + lo
+    let r = a * r0;
+    let r2 = r * r;
+    let r4 = r2 * r2;
+    let mut lo = r0 * (-r).mul_add(b, a);
+    if k5 {
+        lo += f(base.1);
+    }
+    let mut odd = f(ODD_CHAIN[0]).mul_add(r4, f(ODD_CHAIN[1]));
+    let mut even = f(EVEN_CHAIN[0]).mul_add(r4, f(EVEN_CHAIN[1]));
+    for k in 2..6 {
+        odd = odd.mul_add(r4, f(ODD_CHAIN[k]));
+        even = even.mul_add(r4, f(EVEN_CHAIN[k]));
+    }
+    let poly = r2 * odd.mul_add(r2, even);
+    let x_neg = x < 0.0;
+    if x_neg {
+        lo += -f(PI.1);
+    }
+    let mut res = r + poly.mul_add(r, lo);
+    if k5 {
+        res += f(base.0);
+    }
+    if x_neg {
+        res = -res + f(PI.0);
+    }
+    if y.is_sign_negative() {
+        -res.abs()
+    } else {
+        res
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -158,5 +282,67 @@ mod tests {
             let (a, b) = (svml_exp(x), x.exp());
             assert!(((a - b) / b).abs() < 3e-16, "{x}: {a} vs {b}");
         }
+    }
+
+    /// `np.arctan2` of numpy 2.4.6 (PyPI wheel, SVML) on this project's AVX-512 machine at
+    /// inputs where it differs from the C library's `atan2` (bit patterns: y, x, result): exact
+    /// where the CPU has AVX-512 (SVML's reciprocal estimate is the CPU's), within an ulp
+    /// elsewhere.
+    #[test]
+    fn atan2_matches_numpy_on_avx512_where_libm_differs() {
+        #[cfg(target_arch = "x86_64")]
+        let exact = std::arch::is_x86_feature_detected!("avx512f");
+        #[cfg(not(target_arch = "x86_64"))]
+        let exact = false;
+        for (y, x, want) in [
+            (
+                0x400344C8FBFB0F06u64,
+                0xBFFB275D4B006318u64,
+                0x40017A140AC57DB4u64,
+            ),
+            (0xBFED9DCCEE2B2268, 0xBFC7E0E75FD1AB00, 0xBFFC50AD0C9386B6),
+            (0xBFF3DFD841BD68D5, 0x3FF5CD7F8B5A3A14, 0xBFE7A7389B233A18),
+            (0x3FF7AA3401BFEA0C, 0xC0061451A9B5E1F1, 0x40053274503AA83E),
+            (0xBFF1BD64616A83D7, 0xBFE41BC6B151A5E0, 0xC000B0FB9E7F5640),
+            (0xC003DD37D63C0A87, 0x3FD79DE5305DB6C0, 0xBFF6C5AE12A71812),
+            (0x3FFB3F05B24D1CE0, 0x3FEA4C2C1F3894B0, 0x3FF1F0525A7B85A4),
+            (0xBFE08F5A4ADC6A78, 0x3FC5B3E5B4D6CD70, 0xBFF4111F138883FA),
+        ] {
+            let (y, x) = (f64::from_bits(y), f64::from_bits(x));
+            assert_ne!(
+                y.atan2(x).to_bits(),
+                want,
+                "{y} {x}: not a distinguishing input"
+            );
+            let got = svml_atan2(y, x);
+            if exact {
+                assert_eq!(got.to_bits(), want, "{y} {x}");
+            } else {
+                assert!(
+                    (got - f64::from_bits(want)).abs() <= 2e-16 * got.abs(),
+                    "{y} {x}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn atan2_quadrants_and_special_arguments() {
+        for k in 0..20_000 {
+            let t = -std::f64::consts::PI + k as f64 * 3.1e-4;
+            let (y, x) = (1.3 * t.sin(), 1.3 * t.cos());
+            let (a, b) = (svml_atan2(y, x), y.atan2(x));
+            assert!((a - b).abs() <= 4.5e-16, "{y} {x}: {a} vs {b}");
+        }
+        for (y, x) in [
+            (0.0, 1.0),
+            (0.0, -1.0),
+            (-0.0, -1.0),
+            (1.0, 0.0),
+            (-1.0, 0.0),
+        ] {
+            assert_eq!(svml_atan2(y, x).to_bits(), f64::atan2(y, x).to_bits());
+        }
+        assert!(svml_atan2(f64::NAN, 1.0).is_nan());
     }
 }
