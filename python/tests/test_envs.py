@@ -12,7 +12,7 @@ from eamarl.mpe import VecEnv
 
 MPE = ["simple_spread_v3", "simple_tag_v3", "simple_world_comm_v3", "simple_adversary_v3",
        "simple_v3", "simple_push_v3", "simple_reference_v3", "simple_speaker_listener_v4",
-       "simple_crypto_v3"]
+       "simple_crypto_v3", "simple_formation_v1", "simple_line_v1", "collect_treasure_v1"]
 MODULES = [importlib.import_module(f"eamarl.mpe.{m}") for m in MPE] + [eamarl.uav_mbs]
 IDS = MPE + ["uav_mbs"]
 
@@ -36,6 +36,11 @@ VARIANTS = {
     "simple_reference_v3": [{}, {"local_ratio": 0.25, "max_cycles": 30}],
     "simple_speaker_listener_v4": [{}, {"max_cycles": 30}],
     "simple_crypto_v3": [{}, {"max_cycles": 30}],
+    "simple_formation_v1": [{}, {"N": 3, "max_cycles": 30}, {"N": 9, "terminate_on_success": True}],
+    "simple_line_v1": [{}, {"N": 2}, {"N": 7, "max_cycles": 30, "terminate_on_success": True}],
+    "collect_treasure_v1": [{}, {"num_collectors": 3, "num_deposits": 3, "num_treasures": 9},
+                            {"num_collectors": 2, "num_deposits": 1, "num_treasures": 1,
+                             "max_cycles": 40}],
 }
 
 
@@ -94,6 +99,64 @@ def test_bit_for_bit_with_mpe2(name, continuous):
             ref = _trajectory(mpe2_mod.parallel_env(**kw), seed, np.random.default_rng(seed), 60)
             got = _trajectory(ours_mod.parallel_env(**kw), seed, np.random.default_rng(seed), 60)
             _same(ref, got, f"{name} {kw} seed {seed}")
+
+
+def _fetch_and_carry(obs, n_types):
+    """A scripted collect_treasure policy (discrete actions): an empty-handed collector heads
+    for the nearest treasure, a loaded one for the deposit of its type; deposits stay."""
+    acts = {}
+    for a, o in obs.items():
+        if not a.startswith("collector"):
+            acts[a] = 0
+            continue
+        held = o[4:4 + n_types]
+        others = o[4 + n_types:]
+        target = None
+        k = 4 + 2 * n_types
+        if held.any():
+            h = int(np.argmax(held))
+            for j in range(0, len(others), k):
+                enc = others[j + 4:j + k]
+                if len(enc) == 2 * n_types and enc[h] == 1.0:
+                    target = others[j:j + 2]
+                    break
+        else:
+            # the nearest live treasure is the first treasure slot (after the other agents)
+            n_agents_other = sum(1 for b in obs if b != a)
+            t0 = n_agents_other * k
+            target = others[t0:t0 + 2]
+        dx, dy = float(target[0]), float(target[1])
+        if abs(dx) > abs(dy):
+            acts[a] = 2 if dx > 0 else 1
+        else:
+            acts[a] = 4 if dy > 0 else 3
+    return acts
+
+
+def test_collect_treasure_pickups_and_deliveries_bit_for_bit():
+    """Random actions seldom deliver a treasure: a scripted fetch-and-carry policy does, and
+    every step (pickups, deliveries, respawns from the copied reset RNG) equals mpe2's."""
+    import mpe2.collect_treasure_v1 as ref_mod
+    deliveries = 0
+    for kw in ({}, {"num_collectors": 3, "num_deposits": 1, "num_treasures": 4}):
+        n_types = kw.get("num_deposits", 2)
+        for seed in (0, 5):
+            ref = ref_mod.parallel_env(max_cycles=200, **kw)
+            got = eamarl.mpe.collect_treasure_v1.parallel_env(max_cycles=200, **kw)
+            o_ref, _ = ref.reset(seed=seed)
+            o_got, _ = got.reset(seed=seed)
+            _same(o_ref, o_got)
+            world = ref.unwrapped.world
+            while ref.agents:
+                acts = _fetch_and_carry(o_ref, n_types)
+                before = [a.holding for a in world.agents if a.collector]
+                out_ref = ref.step(acts)
+                out_got = got.step(acts)
+                _same(out_ref[:4], out_got[:4])
+                o_ref = out_ref[0]
+                after = [a.holding for a in world.agents if a.collector]
+                deliveries += sum(b is not None and h is None for b, h in zip(before, after))
+    assert deliveries >= 5, deliveries
 
 
 def test_float64_and_out_of_range_actions_as_mpe2():

@@ -420,7 +420,7 @@ impl Env {
     /// Advance one step with the actions set by [`Env::set_action`].
     pub fn advance(&mut self) -> StepOutput<'_> {
         self.world.step();
-        self.scenario.on_step(&self.world);
+        self.scenario.on_step(&mut self.world);
         self.t += 1;
         self.scenario.rewards(&self.world, &mut self.rewards);
         self.observe();

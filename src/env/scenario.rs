@@ -32,9 +32,11 @@ pub trait Scenario: Send + Sync {
     }
     /// Draw a new initial state from `rng` (and clear any per-episode state of the scenario).
     fn reset(&mut self, world: &mut World, rng: &mut Pcg64);
-    /// Called once after every world step, before rewards and observations: a scenario with
-    /// per-episode state (coverage counters, a step count) updates it here.
-    fn on_step(&mut self, _world: &World) {}
+    /// Called once after every world step, before rewards and observations (mpe2's
+    /// `post_step`): a scenario with per-episode state (coverage counters, a step count, what
+    /// a collector holds) updates it here, and may move the bodies its rules move (a
+    /// picked-up treasure).
+    fn on_step(&mut self, _world: &mut World) {}
     /// Whether the episode ends here in success (mpe2's `is_terminal`, e.g. `terminate_on_success`):
     /// every agent terminates, unless the step also reached `max_steps` (then it is truncated,
     /// as mpe2 decides).
@@ -499,5 +501,207 @@ pub fn bound(x: f64, exp: Exp) -> f64 {
         (x - 0.9) * 10.0
     } else {
         exp.exp(2.0 * x - 2.0).min(10.0)
+    }
+}
+
+/// `np.sum` of a float64 vector as numpy adds it: pairwise, sequentially below 8 values,
+/// eight interleaved partial sums up to 128, halves beyond (`pairwise_sum`).
+pub fn np_sum(a: &[f64]) -> f64 {
+    let n = a.len();
+    if n < 8 {
+        a.iter().fold(0.0, |s, &v| s + v)
+    } else if n <= 128 {
+        let mut r: [f64; 8] = a[..8].try_into().expect("eight values");
+        let whole = n - n % 8;
+        for block in a[8..whole].chunks_exact(8) {
+            for (r, &v) in r.iter_mut().zip(block) {
+                *r += v;
+            }
+        }
+        let mut s = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
+        for &v in &a[whole..] {
+            s += v;
+        }
+        s
+    } else {
+        let half = n / 2;
+        let half = half - half % 8;
+        np_sum(&a[..half]) + np_sum(&a[half..])
+    }
+}
+
+/// `np.linalg.norm` of a 2-vector: `sqrt(x·x)` with the dot product as OpenBLAS's `ddot`
+/// computes two values (the second product fused into the first).
+#[inline]
+pub fn np_norm(d: [f64; 2]) -> f64 {
+    d[1].mul_add(d[1], d[0] * d[0]).sqrt()
+}
+
+/// The minimum-cost assignment of `n` rows to `n` columns of the row-major cost matrix
+/// `cost` (`scipy.optimize.linear_sum_assignment` on a square matrix): `col[i]` for each row.
+/// The Hungarian method with potentials (O(n³)); the optimum is unique but for exact ties,
+/// so it is scipy's. (Hand-written: the crates that have it want integer or `Ord` costs, or
+/// bring a matrix library for a 16 × 16 problem.)
+pub fn assign(cost: &[f64], n: usize) -> Vec<usize> {
+    debug_assert_eq!(cost.len(), n * n);
+    // 1-based rows and columns; column 0 is the virtual start of each augmenting path
+    let (mut u, mut v) = (vec![0.0; n + 1], vec![0.0; n + 1]);
+    let (mut row_of, mut way) = (vec![0usize; n + 1], vec![0usize; n + 1]);
+    for i in 1..=n {
+        row_of[0] = i;
+        let mut j0 = 0;
+        let mut minv = vec![f64::INFINITY; n + 1];
+        let mut used = vec![false; n + 1];
+        loop {
+            used[j0] = true;
+            let i0 = row_of[j0];
+            let (mut delta, mut j1) = (f64::INFINITY, 0);
+            for j in 1..=n {
+                if !used[j] {
+                    let cur = cost[(i0 - 1) * n + j - 1] - u[i0] - v[j];
+                    if cur < minv[j] {
+                        minv[j] = cur;
+                        way[j] = j0;
+                    }
+                    if minv[j] < delta {
+                        delta = minv[j];
+                        j1 = j;
+                    }
+                }
+            }
+            for j in 0..=n {
+                if used[j] {
+                    u[row_of[j]] += delta;
+                    v[j] -= delta;
+                } else {
+                    minv[j] -= delta;
+                }
+            }
+            j0 = j1;
+            if row_of[j0] == 0 {
+                break;
+            }
+        }
+        loop {
+            let j1 = way[j0];
+            row_of[j0] = row_of[j1];
+            j0 = j1;
+            if j0 == 0 {
+                break;
+            }
+        }
+    }
+    let mut col = vec![0; n];
+    for j in 1..=n {
+        col[row_of[j] - 1] = j - 1;
+    }
+    col
+}
+
+/// mpe2's formation distances (simple_formation, simple_line): the distance of each agent
+/// `0..targets.len()` to the target the optimal matching gives it (`dists[ri, ci]`, agents in
+/// order), with `np.linalg.norm`.
+pub fn matched_distances(world: &World, targets: &[[f64; 2]]) -> Vec<f64> {
+    let n = targets.len();
+    let mut cost = Vec::with_capacity(n * n);
+    for a in &world.entities[..n] {
+        for t in targets {
+            cost.push(np_norm([a.pos[0] - t[0], a.pos[1] - t[1]]));
+        }
+    }
+    let col = assign(&cost, n);
+    (0..n).map(|i| cost[i * n + col[i]]).collect()
+}
+
+/// mpe2's formation reward from the matched distances: `−mean(clip(d, 0, 2))`, shared by
+/// every agent (`local_ratio = 0`: `g·(1 − 0) + 0·0`).
+pub fn formation_reward(d: &[f64]) -> f64 {
+    let clipped: Vec<f64> = d.iter().map(|x| x.clamp(0.0, 2.0)).collect();
+    let g = -(np_sum(&clipped) / d.len() as f64);
+    g * (1.0 - 0.0) + 0.0 * 0.0
+}
+
+/// Formation and line succeed when every agent is within this of its matched point
+/// (`terminate_on_success`).
+pub const FORMATION_SUCCESS: f64 = 0.05;
+
+/// Formation's and line's metrics: the mean matched distance, whether every agent is within
+/// 0.05 of its point at the episode's end, the shared reward.
+pub const FORMATION_METRICS: &[(&str, Agg)] = &[
+    ("distance", Agg::Mean),
+    ("success", Agg::Last),
+    ("reward", Agg::Mean),
+];
+
+/// [`FORMATION_METRICS`] of the matched distances `d`.
+pub fn formation_metrics(d: &[f64], rewards: &[f64], out: &mut [f64]) {
+    out[0] = d.iter().sum::<f64>() / d.len() as f64;
+    out[1] = f64::from(u8::from(d.iter().all(|&x| x < FORMATION_SUCCESS)));
+    out[2] = rewards[0];
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every permutation's total cost, the least of them: what `assign` must reach.
+    fn brute_force(cost: &[f64], n: usize) -> f64 {
+        fn go(cost: &[f64], n: usize, row: usize, used: &mut Vec<bool>) -> f64 {
+            if row == n {
+                return 0.0;
+            }
+            let mut best = f64::INFINITY;
+            for j in 0..n {
+                if !used[j] {
+                    used[j] = true;
+                    best = best.min(cost[row * n + j] + go(cost, n, row + 1, used));
+                    used[j] = false;
+                }
+            }
+            best
+        }
+        go(cost, n, 0, &mut vec![false; n])
+    }
+
+    #[test]
+    fn assignment_is_a_minimum_cost_permutation() {
+        let mut rng = Pcg64::from_seed_u64(4);
+        for n in 1..=7 {
+            for _ in 0..40 {
+                let cost: Vec<f64> = (0..n * n).map(|_| rng.uniform(0.0, 3.0)).collect();
+                let col = assign(&cost, n);
+                let mut seen = col.clone();
+                seen.sort();
+                assert_eq!(seen, (0..n).collect::<Vec<_>>(), "a permutation");
+                let total: f64 = (0..n).map(|i| cost[i * n + col[i]]).sum();
+                assert!(
+                    (total - brute_force(&cost, n)).abs() < 1e-12,
+                    "n {n}: {total}"
+                );
+            }
+        }
+        // a cost matrix whose optimum is not the diagonal nor the greedy choice
+        assert_eq!(
+            assign(&[1.0, 2.0, 3.0, 1.0, 4.0, 2.0, 3.0, 1.0, 9.0], 3),
+            [0, 2, 1]
+        );
+    }
+
+    #[test]
+    fn np_sum_adds_as_numpy_pairwise() {
+        let v: Vec<f64> = (0..300).map(|k| 1.0 / (k as f64 + 1.0).sqrt()).collect();
+        // below 8: left to right from 0
+        assert_eq!(np_sum(&v[..5]), (((v[0] + v[1]) + v[2]) + v[3]) + v[4]);
+        // 8..=128: eight partial sums, then the rest
+        let r: Vec<f64> = (0..8).map(|j| v[j] + v[8 + j]).collect();
+        let want = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7])) + v[16];
+        assert_eq!(np_sum(&v[..17]), want);
+        // beyond 128: halves at a multiple of 8
+        assert_eq!(np_sum(&v), np_sum(&v[..144]) + np_sum(&v[144..]));
+    }
+
+    #[test]
+    fn np_norm_is_the_euclidean_norm() {
+        assert_eq!(np_norm([3.0, 4.0]), 5.0);
     }
 }

@@ -6,6 +6,7 @@ use std::path::Path;
 use serde_json::Value;
 
 use crate::env::Env;
+use crate::env::npexp::Exp;
 use crate::env::scenario::{Common, MpeArgs, Scenario};
 use crate::env::scenarios::ScenarioKind;
 use crate::env::world::{ActionSign, Integrator};
@@ -48,6 +49,9 @@ pub struct Report {
     pub reward_rel: f64,
     /// Truncation flags agreed at every step.
     pub flags_ok: bool,
+    /// The numpy `exp` / `arctan2` the replay used: the C library's, or SVML's where that
+    /// replays the trace closer (the trace was made by a numpy on an AVX-512 CPU).
+    pub numpy_math: Exp,
 }
 
 impl Report {
@@ -68,6 +72,9 @@ impl Report {
             s += &format!(" {q}={d:.1e}");
         }
         s += &format!(" reward_rel={:.1e}", self.reward_rel);
+        if self.numpy_math == Exp::Svml {
+            s += " (numpy's SVML exp/arctan2)";
+        }
         if !self.flags_ok {
             s += " truncation flags differ";
         }
@@ -107,6 +114,11 @@ impl Trace<'_> {
         fn flat(v: &Value, out: &mut Vec<f64>) -> bool {
             match v {
                 Value::Number(x) => x.as_f64().map(|x| out.push(x)).is_some(),
+                // mpe2's `None` (collect_treasure's empty-handed collector)
+                Value::Null => {
+                    out.push(f64::NAN);
+                    true
+                }
                 Value::Array(a) => a.iter().all(|x| flat(x, out)),
                 Value::Object(o) => o.is_empty(),
                 _ => false,
@@ -181,7 +193,12 @@ fn dev(max: &mut f64, got: &[f64], want: &[f64]) {
         return;
     }
     for (g, w) in got.iter().zip(want) {
-        let d = (g - w).abs();
+        // NaN stands for mpe2's `None` on both sides
+        let d = if g.is_nan() && w.is_nan() {
+            0.0
+        } else {
+            (g - w).abs()
+        };
         if d > *max || d.is_nan() {
             *max = if d.is_nan() { f64::INFINITY } else { d };
         }
@@ -199,8 +216,23 @@ fn listed_checksum(path: &Path) -> Option<String> {
 }
 
 /// Replay one golden trace file. When a `SHA256SUMS` beside it lists the file, its checksum
-/// is verified first.
+/// is verified first. A trace whose rewards the C library's `exp` / `atan2` do not replay
+/// exactly is replayed again with SVML's (numpy's on AVX-512 CPUs), and the closer replay
+/// reported.
 pub fn check_file(path: &Path) -> Result<Report, TraceError> {
+    let libm = check_with(path, Exp::Libm)?;
+    if libm.reward_rel == 0.0 {
+        return Ok(libm);
+    }
+    let svml = check_with(path, Exp::Svml)?;
+    Ok(if svml.reward_rel < libm.reward_rel {
+        svml
+    } else {
+        libm
+    })
+}
+
+fn check_with(path: &Path, numpy_math: Exp) -> Result<Report, TraceError> {
     let file = path.display().to_string();
     let t = Trace { file: &file };
     let bytes = std::fs::read(path).map_err(|e| t.err("(file)", format!("cannot read: {e}")))?;
@@ -222,7 +254,18 @@ pub fn check_file(path: &Path) -> Result<Report, TraceError> {
     }
     let (scenario, max_steps, original) = scenario_of(&t, &d)?;
     let scenario_name = scenario.name().to_string();
-    let mut env = Env::new(scenario, max_steps, 0);
+    // an mpe2 trace's reset seed draws what the trace does not record the way mpe2 did (the
+    // line's targets) and leaves the reset RNG where mpe2's was (collect_treasure draws
+    // respawns from it); the original MPE reset from numpy's global MT19937, not reproduced
+    let seed = if original {
+        0
+    } else {
+        t.get(&d, "env.reset_seed")?
+            .as_u64()
+            .ok_or_else(|| t.err("env.reset_seed", "not a non-negative integer"))?
+    };
+    let mut env = Env::new(scenario, max_steps, seed);
+    env.world.exp = numpy_math;
     let spec = env.spec().clone();
     let names: Vec<String> = t
         .get(&d, "agent_order")?
@@ -415,5 +458,6 @@ pub fn check_file(path: &Path) -> Result<Report, TraceError> {
         max_abs,
         reward_rel,
         flags_ok,
+        numpy_math,
     })
 }

@@ -70,6 +70,15 @@ JOBS = [
     ("simple_reference_v3", dict(PLAIN_KW, local_ratio=0.25), [5], "_lr025"),
     ("simple_speaker_listener_v4", PLAIN_KW, [0, 4, 9], ""),
     ("simple_crypto_v3", PLAIN_KW, [0, 1, 2, 3], ""),
+    ("simple_formation_v1", dict(PLAIN_KW, N=4), [0, 1, 2], ""),
+    ("simple_formation_v1", dict(PLAIN_KW, N=3, terminate_on_success=True), [5], "_N3_tos"),
+    ("simple_line_v1", dict(PLAIN_KW, N=4), [0, 1, 2], ""),
+    ("simple_line_v1", dict(PLAIN_KW, N=6, terminate_on_success=True), [3], "_N6_tos"),
+    ("collect_treasure_v1", PLAIN_KW, [0, 1, 2], ""),
+    ("collect_treasure_v1",
+     dict(PLAIN_KW, num_collectors=3, num_deposits=3, num_treasures=8), [4], "_c3_d3_t8"),
+    ("collect_treasure_v1",
+     dict(PLAIN_KW, num_collectors=4, num_deposits=1, num_treasures=2), [6], "_c4_d1_t2"),
 ]
 
 

@@ -73,12 +73,14 @@ fn every_experiment_file_expands() {
         ("learners", 10 * 10), // MADDPG, MATD3, MASAC, QMIX, VDN, each with and without EA
         ("smoke", 2 * 2),
         ("mpe2_scenarios", 4 * 3), // the new mpe2 scenarios, 3 seeds x 5,000 episodes
+        ("formation_line", 4 * 3), // formation and line, MADDPG and EA3, 3 seeds x 5,000
+        ("collect_treasure", 2 * 3), // MADDPG and EA3, 3 seeds x 5,000
     ];
     for (name, n) in cells {
         let f = root().join(format!("configs/experiments/{name}.toml"));
         let g = Grid::load(&f, Scale::default()).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(g.cells.len(), n, "{name}");
-        if name == "mpe2_scenarios" {
+        if ["mpe2_scenarios", "formation_line", "collect_treasure"].contains(&name) {
             assert!(g.cells.iter().all(|c| c.episodes == 5_000 && c.seed <= 3));
         } else if name != "smoke" {
             assert!(g.cells.iter().all(|c| c.episodes == 80_000), "{name}");

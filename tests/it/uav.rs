@@ -29,7 +29,7 @@ fn place(w: &mut World, pos: [[f64; 2]; 3], vel: [[f64; 2]; 3]) {
 }
 
 /// One step's (rewards, metrics) after placing the UAVs.
-fn step(s: &mut UavMbs, w: &World) -> (Vec<f64>, Vec<f64>) {
+fn step(s: &mut UavMbs, w: &mut World) -> (Vec<f64>, Vec<f64>) {
     s.on_step(w);
     let mut r = vec![0.0; 3];
     s.rewards(w, &mut r);
@@ -51,14 +51,14 @@ fn rewards_and_metrics_match_the_definitions_by_hand() {
         [[0.0, 0.0], [0.0, 0.05], [0.05, 0.0]],
         [[0.0; 2]; 3],
     );
-    let (r, m) = step(&mut s, &w);
+    let (r, m) = step(&mut s, &mut w);
     assert_eq!(r, vec![0.0; 3]);
     assert_eq!(m, vec![0.0, 0.0, 0.0, 0.0]);
 
     // one covered: w = [1, 0, 0, 0], f = 1/4, n = 1, Σe = 1.5 → shared 1/6
     let (mut s, mut w) = scenario();
     place(&mut w, [[0.5, 0.45], [0.0, 0.0], [0.0, 0.1]], [[0.0; 2]; 3]);
-    let (r, m) = step(&mut s, &w);
+    let (r, m) = step(&mut s, &mut w);
     assert!(r.iter().all(|&x| close(x, 0.25 / 1.5)), "{r:?}");
     assert!(close(m[0], 1.0) && close(m[1], 0.25), "{m:?}");
     // efficiency f · mean_k(w_k / T) / mean e = 0.25 · (1/4 / 25) / 0.5
@@ -74,7 +74,7 @@ fn rewards_and_metrics_match_the_definitions_by_hand() {
         [[0.6, 0.8], [0.0; 2], [0.0; 2]],
     );
     s.pois = vec![[0.5, 0.5], [-0.5, 0.25], [-0.5, -0.25], [0.9, 0.1]];
-    let (r, m) = step(&mut s, &w);
+    let (r, m) = step(&mut s, &mut w);
     assert!(
         close(r[0], 2.0) && close(r[1], 2.0) && close(r[2], 1.0),
         "{r:?}"
@@ -83,7 +83,7 @@ fn rewards_and_metrics_match_the_definitions_by_hand() {
     assert!(close(m[3], 5.0 / 3.0));
     // a second step with only PoI 0 covered: w = [2, 1, 1, 1], f = 25 / (4 · 7)
     place(&mut w, [[0.5, 0.5], [0.0, 0.0], [0.0, 0.1]], [[0.0; 2]; 3]);
-    let (r, m) = step(&mut s, &w);
+    let (r, m) = step(&mut s, &mut w);
     let f = 25.0 / 28.0;
     assert!(close(m[1], f) && close(r[0], f * 1.0 / 1.5), "{m:?} {r:?}");
     // efficiency: mean_k(w_k/T) = 5/4/25, mean e over 2 steps · 3 UAVs = (2 + 1.5) / 6
@@ -123,8 +123,8 @@ fn permuting_uavs_permutes_observations_and_keeps_the_shared_reward() {
             wb.entities[i].pos = pos[p[i]];
             wb.entities[i].vel = vel[p[i]];
         }
-        let (ra, ma) = step(&mut a, &wa);
-        let (rb, mb) = step(&mut b, &wb);
+        let (ra, ma) = step(&mut a, &mut wa);
+        let (rb, mb) = step(&mut b, &mut wb);
         // equal up to the order of floating-point sums over UAVs
         let near = |x: &[f64], y: &[f64]| x.iter().zip(y).all(|(a, b)| (a - b).abs() < 1e-12);
         assert!(near(&ma, &mb), "metrics are symmetric: {ma:?} {mb:?}");
@@ -166,7 +166,7 @@ fn pois_are_in_no_observation() {
         [[0.1, 0.2], [0.3, -0.4], [-0.5, 0.6]],
         [[0.1, 0.0]; 3],
     );
-    s.on_step(&w);
+    s.on_step(&mut w);
     let d = s.obs_dim(&w, 0);
     assert_eq!(d, 9, "paper-spec: 9 values for N = 3");
     let obs = |s: &UavMbs| {

@@ -6,9 +6,12 @@
 //! `[env]` ([`EnvConfig`]), and something config, conformance, report and render can ask for.
 //! Adding a scenario is its file plus its line.
 
+pub mod collect_treasure;
 pub mod simple;
 pub mod simple_adversary;
 pub mod simple_crypto;
+pub mod simple_formation;
+pub mod simple_line;
 pub mod simple_push;
 pub mod simple_reference;
 pub mod simple_speaker_listener;
@@ -198,6 +201,9 @@ registry! {
     SimpleReference => simple_reference: simple_reference::ReferenceParams,
     SimpleSpeakerListener => simple_speaker_listener: simple_speaker_listener::SpeakerListenerParams,
     SimpleCrypto => simple_crypto: simple_crypto::CryptoParams,
+    SimpleFormation => simple_formation: simple_formation::FormationParams,
+    SimpleLine => simple_line: simple_line::LineParams,
+    CollectTreasure => collect_treasure: collect_treasure::TreasureParams,
 }
 
 impl EnvConfig {

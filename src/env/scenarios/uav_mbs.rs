@@ -273,7 +273,7 @@ impl Scenario for UavMbs {
     }
 
     /// Coverage counts and energy of the step just taken.
-    fn on_step(&mut self, world: &World) {
+    fn on_step(&mut self, world: &mut World) {
         self.t += 1;
         self.update_coverage(world);
         for (w, &c) in self.covered_steps.iter_mut().zip(&self.covered_now) {
