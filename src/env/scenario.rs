@@ -164,17 +164,27 @@ pub fn landmarks(n: usize, size: f64) -> Vec<Entity> {
         .collect()
 }
 
-/// mpe2's neighbour limits (`num_agent_neighbors`, `num_landmark_neighbors`): unset, or
-/// 1..=64; else the (key, message) that refuses the first that is not.
-pub fn check_neighbours(limits: &[(&str, Option<usize>)]) -> Result<(), (String, String)> {
-    for &(key, n) in limits {
-        if let Some(n) = n
-            && !(1..=64).contains(&n)
-        {
-            return Err((key.into(), format!("{n} is outside 1..=64")));
+/// Counts of a scenario's parameters (agents, landmarks, …) each in its range, as
+/// (key, value, range); else the (key, message) that refuses the first that is not.
+pub fn check_counts(
+    counts: &[(&str, usize, std::ops::RangeInclusive<usize>)],
+) -> Result<(), (String, String)> {
+    for (key, n, range) in counts {
+        if !range.contains(n) {
+            return Err((key.to_string(), format!("{n} is outside {range:?}")));
         }
     }
     Ok(())
+}
+
+/// mpe2's neighbour limits (`num_agent_neighbors`, `num_landmark_neighbors`): unset, or
+/// 1..=64; else the (key, message) that refuses the first that is not.
+pub fn check_neighbours(limits: &[(&str, Option<usize>)]) -> Result<(), (String, String)> {
+    let set: Vec<_> = limits
+        .iter()
+        .filter_map(|&(key, n)| n.map(|n| (key, n, 1..=64)))
+        .collect();
+    check_counts(&set)
 }
 
 /// A `[0, 1]` weight (`local_ratio`) or the (key, message) that refuses it.

@@ -20,7 +20,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::env::scenario::{
-    Agg, Common, MpeArgs, Scenario, ScenarioParams, body, np_norm, place_uniform, put2, rgb,
+    Agg, Common, MpeArgs, Scenario, ScenarioParams, body, check_counts, np_norm, place_uniform,
+    put2, rgb,
 };
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
@@ -71,16 +72,11 @@ impl ScenarioParams for TreasureParams {
     const NAME: &'static str = "collect_treasure";
 
     fn check(&self) -> Result<(), (String, String)> {
-        for (key, n, max) in [
-            ("num_collectors", self.num_collectors, 32),
-            ("num_deposits", self.num_deposits, TYPE_COLOURS.len()),
-            ("num_treasures", self.num_treasures, 32),
-        ] {
-            if !(1..=max).contains(&n) {
-                return Err((key.into(), format!("{n} is outside 1..={max}")));
-            }
-        }
-        Ok(())
+        check_counts(&[
+            ("num_collectors", self.num_collectors, 1..=32),
+            ("num_deposits", self.num_deposits, 1..=TYPE_COLOURS.len()),
+            ("num_treasures", self.num_treasures, 1..=32),
+        ])
     }
 
     fn build(&self, c: &Common) -> Box<dyn Scenario> {
@@ -176,7 +172,8 @@ impl CollectTreasure {
         self.alive[t] = true;
     }
 
-    /// `−0.1 · min distance` from `agent` to the entities `to` (none: 0, nothing subtracted).
+    /// The distance from `agent` to the nearest of the entities `to` (`None`: there are none,
+    /// and the reward is not shaped).
     fn shaping(world: &World, agent: usize, to: impl Iterator<Item = usize>) -> Option<f64> {
         to.map(|e| world.dist(e, agent)).reduce(f64::min)
     }

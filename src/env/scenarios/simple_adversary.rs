@@ -6,8 +6,8 @@
 //! rewarded for being near the goal. No contact forces: nobody collides.
 
 use crate::env::scenario::{
-    Agg, Common, MpeArgs, Scenario, ScenarioParams, check_neighbours, landmark_at, place_uniform,
-    predator_prey_colour, put_neighbours, put_rel, sq_dist,
+    Agg, Common, MpeArgs, Scenario, ScenarioParams, check_counts, check_neighbours, landmark_at,
+    place_uniform, predator_prey_colour, put_neighbours, put_rel, sq_dist,
 };
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
@@ -49,12 +49,7 @@ impl ScenarioParams for AdversaryParams {
     const NAME: &'static str = "simple_adversary";
 
     fn check(&self) -> Result<(), (String, String)> {
-        if !(1..=16).contains(&self.n_good) {
-            return Err((
-                "n_good".into(),
-                format!("{} is outside 1..=16", self.n_good),
-            ));
-        }
+        check_counts(&[("n_good", self.n_good, 1..=16)])?;
         check_neighbours(&[
             ("num_agent_neighbors", self.num_agent_neighbors),
             ("num_landmark_neighbors", self.num_landmark_neighbors),

@@ -7,8 +7,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::env::scenario::{
-    Agg, Common, MpeArgs, Scenario, ScenarioParams, check_neighbours, check_ratio, min_dist,
-    place_uniform, put_neighbours, put2,
+    Agg, Common, MpeArgs, Scenario, ScenarioParams, check_counts, check_neighbours, check_ratio,
+    min_dist, place_uniform, put_neighbours, put2,
 };
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
@@ -79,12 +79,7 @@ impl ScenarioParams for SpreadParams {
     const NAME: &'static str = "simple_spread";
 
     fn check(&self) -> Result<(), (String, String)> {
-        if !(1..=16).contains(&self.n_agents) {
-            return Err((
-                "n_agents".into(),
-                format!("{} is outside 1..=16", self.n_agents),
-            ));
-        }
+        check_counts(&[("n_agents", self.n_agents, 1..=16)])?;
         check_neighbours(&[
             ("num_agent_neighbors", self.num_agent_neighbors),
             ("num_landmark_neighbors", self.num_landmark_neighbors),

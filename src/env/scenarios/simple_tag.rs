@@ -6,9 +6,9 @@
 //! the integrator and the action sign.
 
 use crate::env::scenario::{
-    AgentSlots, Agg, Common, MpeArgs, Scenario, ScenarioParams, body, bound, check_neighbours,
-    colliding_pairs, hits_benchmark, place_uniform, predator_prey_colour, predator_prey_label,
-    predator_prey_metrics, put_neighbours, put2,
+    AgentSlots, Agg, Common, MpeArgs, Scenario, ScenarioParams, body, bound, check_counts,
+    check_neighbours, colliding_pairs, hits_benchmark, place_uniform, predator_prey_colour,
+    predator_prey_label, predator_prey_metrics, put_neighbours, put2,
 };
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
@@ -63,15 +63,11 @@ impl ScenarioParams for TagParams {
     const NAME: &'static str = "simple_tag";
 
     fn check(&self) -> Result<(), (String, String)> {
-        for (key, v, min) in [
-            ("num_good", self.num_good, 1),
-            ("num_adversaries", self.num_adversaries, 1),
-            ("num_obstacles", self.num_obstacles, 0),
-        ] {
-            if v < min || v > 16 {
-                return Err((key.into(), format!("{v} is outside {min}..=16")));
-            }
-        }
+        check_counts(&[
+            ("num_good", self.num_good, 1..=16),
+            ("num_adversaries", self.num_adversaries, 1..=16),
+            ("num_obstacles", self.num_obstacles, 0..=16),
+        ])?;
         check_neighbours(&[
             ("num_agent_neighbors", self.num_agent_neighbors),
             ("num_landmark_neighbors", self.num_landmark_neighbors),

@@ -12,7 +12,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::env::scenario::{
-    Agg, Common, Overlay, Scenario, ScenarioParams, place_uniform, put_rel, put2,
+    Agg, Common, Overlay, Scenario, ScenarioParams, check_counts, place_uniform, put_rel, put2,
 };
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
@@ -62,18 +62,10 @@ impl ScenarioParams for UavParams {
     const NAME: &'static str = "uav_mbs";
 
     fn check(&self) -> Result<(), (String, String)> {
-        if !(1..=16).contains(&self.n_uavs) {
-            return Err((
-                "n_uavs".into(),
-                format!("{} is outside 1..=16", self.n_uavs),
-            ));
-        }
-        if !(1..=10_000).contains(&self.n_pois) {
-            return Err((
-                "n_pois".into(),
-                format!("{} is outside 1..=10000", self.n_pois),
-            ));
-        }
+        check_counts(&[
+            ("n_uavs", self.n_uavs, 1..=16),
+            ("n_pois", self.n_pois, 1..=10_000),
+        ])?;
         if self.centres.is_empty() || self.centres.iter().flatten().any(|c| !c.is_finite()) {
             return Err((
                 "centres".into(),
