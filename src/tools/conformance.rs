@@ -220,19 +220,6 @@ fn listed_checksum(path: &Path) -> Option<String> {
 /// exactly is replayed again with SVML's (numpy's on AVX-512 CPUs), and the closer replay
 /// reported.
 pub fn check_file(path: &Path) -> Result<Report, TraceError> {
-    let libm = check_with(path, Exp::Libm)?;
-    if libm.reward_rel == 0.0 {
-        return Ok(libm);
-    }
-    let svml = check_with(path, Exp::Svml)?;
-    Ok(if svml.reward_rel < libm.reward_rel {
-        svml
-    } else {
-        libm
-    })
-}
-
-fn check_with(path: &Path, numpy_math: Exp) -> Result<Report, TraceError> {
     let file = path.display().to_string();
     let t = Trace { file: &file };
     let bytes = std::fs::read(path).map_err(|e| t.err("(file)", format!("cannot read: {e}")))?;
@@ -252,6 +239,20 @@ fn check_with(path: &Path, numpy_math: Exp) -> Result<Report, TraceError> {
         Some(1) => {}
         _ => return Err(t.err("schema_version", "only schema_version 1 is understood")),
     }
+    let libm = replay(&t, &d, Exp::Libm)?;
+    if libm.reward_rel == 0.0 {
+        return Ok(libm);
+    }
+    let svml = replay(&t, &d, Exp::Svml)?;
+    Ok(if svml.reward_rel < libm.reward_rel {
+        svml
+    } else {
+        libm
+    })
+}
+
+/// Replay the parsed trace `d` with `numpy_math` as the world's `exp` / `atan2`.
+fn replay(t: &Trace<'_>, d: &Value, numpy_math: Exp) -> Result<Report, TraceError> {
     let (scenario, max_steps, original) = scenario_of(&t, &d)?;
     let scenario_name = scenario.name().to_string();
     // an mpe2 trace's reset seed draws what the trace does not record the way mpe2 did (the
@@ -452,7 +453,7 @@ fn check_with(path: &Path, numpy_math: Exp) -> Result<Report, TraceError> {
         }
     }
     Ok(Report {
-        file,
+        file: t.file.to_string(),
         scenario: scenario_name,
         steps: steps.len(),
         max_abs,

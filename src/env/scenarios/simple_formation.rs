@@ -12,7 +12,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::scenario::{
     Agg, Common, FORMATION_METRICS, FORMATION_SUCCESS, MpeArgs, Scenario, ScenarioParams,
-    formation_metrics, formation_reward, matched_distances, place_uniform, put_rel, put2,
+    check_counts, formation_metrics, formation_reward, matched_distances, place_uniform, put_rel,
+    put2,
 };
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
@@ -45,13 +46,7 @@ impl ScenarioParams for FormationParams {
     const NAME: &'static str = "simple_formation";
 
     fn check(&self) -> Result<(), (String, String)> {
-        if !(1..=16).contains(&self.n_agents) {
-            return Err((
-                "n_agents".into(),
-                format!("{} is outside 1..=16", self.n_agents),
-            ));
-        }
-        Ok(())
+        check_counts(&[("n_agents", self.n_agents, 1..=16)])
     }
 
     fn build(&self, c: &Common) -> Box<dyn Scenario> {
@@ -59,6 +54,7 @@ impl ScenarioParams for FormationParams {
             p: self.clone(),
             integrator: c.integrator,
             action_sign: c.action_sign,
+            dists: vec![],
         })
     }
 
@@ -77,6 +73,8 @@ pub struct SimpleFormation {
     pub p: FormationParams,
     pub integrator: Integrator,
     pub action_sign: ActionSign,
+    /// Each agent's distance to its matched ring point after the latest step.
+    dists: Vec<f64>,
 }
 
 impl SimpleFormation {
@@ -103,10 +101,6 @@ impl SimpleFormation {
                 ]
             })
             .collect()
-    }
-
-    fn matched(&self, world: &World) -> Vec<f64> {
-        matched_distances(world, &self.targets(world))
     }
 }
 
@@ -138,6 +132,7 @@ impl Scenario for SimpleFormation {
         place_uniform(world, 0..n, -1.0, 1.0, rng);
         place_uniform(world, n..n + 1, -0.5, 0.5, rng);
         world.zero_motion();
+        self.dists.clear();
     }
 
     fn obs_dim(&self, _world: &World, _agent: usize) -> usize {
@@ -152,8 +147,13 @@ impl Scenario for SimpleFormation {
         put_rel(rest, me.pos, world.entities[self.p.n_agents].pos);
     }
 
-    fn rewards(&self, world: &World, out: &mut [f64]) {
-        out.fill(formation_reward(&self.matched(world)));
+    /// The matching of the new state, once per step (mpe2's `global_reward`).
+    fn on_step(&mut self, world: &mut World) {
+        self.dists = matched_distances(world, &self.targets(world));
+    }
+
+    fn rewards(&self, _world: &World, out: &mut [f64]) {
+        out.fill(formation_reward(&self.dists));
     }
 
     /// mpe2's simple_formation has no benchmark data.
@@ -162,15 +162,15 @@ impl Scenario for SimpleFormation {
     }
 
     /// With `terminate_on_success`: every agent within 0.05 of its matched point.
-    fn terminal(&self, world: &World) -> bool {
-        self.p.terminate_on_success && self.matched(world).iter().all(|&d| d < FORMATION_SUCCESS)
+    fn terminal(&self, _world: &World) -> bool {
+        self.p.terminate_on_success && self.dists.iter().all(|&d| d < FORMATION_SUCCESS)
     }
 
     fn metric_defs(&self) -> &'static [(&'static str, Agg)] {
         FORMATION_METRICS
     }
 
-    fn step_metrics(&self, world: &World, rewards: &[f64], out: &mut [f64]) {
-        formation_metrics(&self.matched(world), rewards, out);
+    fn step_metrics(&self, _world: &World, rewards: &[f64], out: &mut [f64]) {
+        formation_metrics(&self.dists, rewards, out);
     }
 }

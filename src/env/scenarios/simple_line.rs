@@ -11,7 +11,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::scenario::{
     Agg, Common, FORMATION_METRICS, FORMATION_SUCCESS, MpeArgs, Scenario, ScenarioParams,
-    formation_metrics, formation_reward, matched_distances, place_uniform, put_rel, put2,
+    check_counts, formation_metrics, formation_reward, matched_distances, place_uniform, put_rel,
+    put2,
 };
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
@@ -44,13 +45,7 @@ impl ScenarioParams for LineParams {
     const NAME: &'static str = "simple_line";
 
     fn check(&self) -> Result<(), (String, String)> {
-        if !(1..=16).contains(&self.n_agents) {
-            return Err((
-                "n_agents".into(),
-                format!("{} is outside 1..=16", self.n_agents),
-            ));
-        }
-        Ok(())
+        check_counts(&[("n_agents", self.n_agents, 1..=16)])
     }
 
     fn build(&self, c: &Common) -> Box<dyn Scenario> {
@@ -59,6 +54,7 @@ impl ScenarioParams for LineParams {
             integrator: c.integrator,
             action_sign: c.action_sign,
             targets: vec![],
+            dists: vec![],
         })
     }
 
@@ -79,13 +75,11 @@ pub struct SimpleLine {
     pub action_sign: ActionSign,
     /// This episode's evenly spaced target points (drawn by the reset).
     targets: Vec<[f64; 2]>,
+    /// Each agent's distance to its matched target after the latest step.
+    dists: Vec<f64>,
 }
 
 impl SimpleLine {
-    fn matched(&self, world: &World) -> Vec<f64> {
-        matched_distances(world, &self.targets)
-    }
-
     /// The targets from landmark 0 along `dir`, `1.25 / (N − 1)` apart, as mpe2 computes them
     /// (`p0 + i·sep·dir`).
     fn place_targets(&mut self, p0: [f64; 2], dir: [f64; 2]) {
@@ -152,6 +146,7 @@ impl Scenario for SimpleLine {
         world.entities[n + 1].pos = loc;
         world.zero_motion();
         self.place_targets(p0, dir);
+        self.dists.clear();
     }
 
     fn obs_dim(&self, _world: &World, _agent: usize) -> usize {
@@ -168,8 +163,13 @@ impl Scenario for SimpleLine {
         put_rel(rest, me.pos, world.entities[n + 1].pos);
     }
 
-    fn rewards(&self, world: &World, out: &mut [f64]) {
-        out.fill(formation_reward(&self.matched(world)));
+    /// The matching of the new state, once per step (mpe2's `global_reward`).
+    fn on_step(&mut self, world: &mut World) {
+        self.dists = matched_distances(world, &self.targets);
+    }
+
+    fn rewards(&self, _world: &World, out: &mut [f64]) {
+        out.fill(formation_reward(&self.dists));
     }
 
     /// mpe2's simple_line has no benchmark data.
@@ -178,15 +178,15 @@ impl Scenario for SimpleLine {
     }
 
     /// With `terminate_on_success`: every agent within 0.05 of its matched target.
-    fn terminal(&self, world: &World) -> bool {
-        self.p.terminate_on_success && self.matched(world).iter().all(|&d| d < FORMATION_SUCCESS)
+    fn terminal(&self, _world: &World) -> bool {
+        self.p.terminate_on_success && self.dists.iter().all(|&d| d < FORMATION_SUCCESS)
     }
 
     fn metric_defs(&self) -> &'static [(&'static str, Agg)] {
         FORMATION_METRICS
     }
 
-    fn step_metrics(&self, world: &World, rewards: &[f64], out: &mut [f64]) {
-        formation_metrics(&self.matched(world), rewards, out);
+    fn step_metrics(&self, _world: &World, rewards: &[f64], out: &mut [f64]) {
+        formation_metrics(&self.dists, rewards, out);
     }
 }
