@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 import secrets
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 from gymnasium import spaces
@@ -68,11 +68,14 @@ class ParallelWorld(ParallelEnv):
     metadata = {"render_modes": ["rgb_array"], "is_parallelizable": True, "render_fps": 10}
 
     def __init__(self, module: str, kwargs: dict[str, Any], continuous_actions: bool,
-                 render_mode: str | None = None, worlds: Worlds | None = None):
+                 render_mode: str | None = None, worlds: Worlds | None = None,
+                 benchmark_data: bool = False):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
         self.render_mode = render_mode
         self.continuous_actions = bool(continuous_actions)
+        # mpe2's benchmark_data=True: each step's infos hold the scenario's benchmark data
+        self._benchmark = BENCHMARK.get(module) if benchmark_data else None
         self.metadata = dict(self.metadata, name=module)
         if worlds is None:
             # mpe2's constructor draws an unseeded reset; so does this one (from OS entropy)
@@ -99,6 +102,7 @@ class ParallelWorld(ParallelEnv):
         self.state_space = spaces.Box(low=-np.float32(np.inf), high=+np.float32(np.inf),
                                       shape=(int(self._obs_bounds[-1]),), dtype=np.float32)
         self._obs = None
+        self._narrow: dict[str, bool] = {}
 
     def observation_space(self, agent):
         return self.observation_spaces[agent]
@@ -136,6 +140,7 @@ class ParallelWorld(ParallelEnv):
             narrow = [p.dtype == np.float32 for p in parts]
             flat = np.concatenate([p.astype(np.float64) for p in parts])[None, :]
             obs, rew, trunc = self._worlds.step_continuous(flat, narrow)
+            self._narrow = dict(zip(self.agents, narrow))
         else:
             idx = []
             for a in self.agents:
@@ -144,6 +149,7 @@ class ParallelWorld(ParallelEnv):
                     raise ValueError(f"action of {a}: {x!r} is not in {self.action_spaces[a]}")
                 idx.append(int(x))
             obs, rew, trunc = self._worlds.step_discrete(np.asarray([idx], dtype=np.int64))
+            self._narrow = {}
         self._obs = obs[0]
         agents = self.agents
         rewards = {a: float(rew[0, i]) for i, a in enumerate(agents)}
@@ -152,7 +158,13 @@ class ParallelWorld(ParallelEnv):
         done = truncated or terminated
         terminations = {a: terminated for a in agents}
         truncations = {a: truncated for a in agents}
-        infos = {a: {} for a in agents}
+        if self._benchmark is None:
+            infos = {a: {} for a in agents}
+        else:
+            values = dict(zip(self.possible_agents, self._worlds.benchmark(0)))
+            infos = {a: {"benchmark_data": self._benchmark(a, values[a],
+                                                           self._narrow.get(a, False))}
+                     for a in agents}
         observations = self._split(self._obs)
         if done:
             self.agents = []
@@ -184,6 +196,8 @@ class ParallelWorld(ParallelEnv):
 
 # module name -> (its arguments with their defaults, the arguments accepted only at defaults)
 SCENARIOS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {}
+# module name -> its benchmark data in mpe2's shape, from an agent's flat values
+BENCHMARK: dict[str, Callable[[str, list[float], bool], Any]] = {}
 
 
 def scenario_args(module: str, kwargs: dict[str, Any]) -> dict[str, Any]:
@@ -200,23 +214,30 @@ def scenario_args(module: str, kwargs: dict[str, Any]) -> dict[str, Any]:
         if k in kwargs and kwargs[k] != v:
             raise NotImplementedError(f"{module}: {k}={kwargs[k]!r} is not implemented in "
                                       f"eamarl (only {v!r}); mpe2 has it")
-    if kwargs.get("benchmark_data"):
-        raise NotImplementedError(f"{module}: benchmark_data=True is not implemented in "
-                                  "eamarl's Python environments")
     return {k: kwargs.get(k, v) for k, v in defaults.items()}
 
 
-def make_module(module: str, defaults: dict[str, Any], unsupported: dict[str, Any]):
+def no_benchmark(agent: str, values: list[float], narrow: bool) -> dict:
+    """mpe2's benchmark data of a scenario that has none: `{}`."""
+    return {}
+
+
+def make_module(module: str, defaults: dict[str, Any], unsupported: dict[str, Any],
+                benchmark: Callable[[str, list[float], bool], Any] = no_benchmark):
     """`parallel_env`, `env` and `raw_env` of one mpe2-style module: mpe2's constructor
     arguments with mpe2's defaults; the arguments eamarl does not implement are accepted at
-    their defaults and refused otherwise."""
+    their defaults and refused otherwise. `benchmark(agent, values, narrow)` gives an agent's
+    flat benchmark values mpe2's shape (what `benchmark_data=True` puts in each step's infos;
+    `narrow`: its latest action was a float32 array, which mpe2 keeps as its comm state)."""
 
     SCENARIOS[module] = (defaults, unsupported)
+    BENCHMARK[module] = benchmark
 
     def parallel_env(**kwargs) -> ParallelWorld:
         args = scenario_args(module, kwargs)
         return ParallelWorld(module, args, kwargs.get("continuous_actions", False),
-                             kwargs.get("render_mode"))
+                             kwargs.get("render_mode"),
+                             benchmark_data=bool(kwargs.get("benchmark_data", False)))
 
     def env(**kwargs):
         return parallel_to_aec(parallel_env(**kwargs))

@@ -159,6 +159,47 @@ def test_collect_treasure_pickups_and_deliveries_bit_for_bit():
     assert deliveries >= 5, deliveries
 
 
+@pytest.mark.parametrize("name", MPE)
+def test_benchmark_data_as_mpe2(name):
+    """benchmark_data=True: every step's infos equal mpe2's (its shapes and types: tuples,
+    ints, arrays, None), both action modes, each argument set."""
+    mpe2_mod = importlib.import_module(f"mpe2.{name}")
+    ours_mod = importlib.import_module(f"eamarl.mpe.{name}")
+    for continuous in (False, True):
+        for kwargs in VARIANTS[name]:
+            kw = dict(kwargs, continuous_actions=continuous, benchmark_data=True)
+            ref, got = mpe2_mod.parallel_env(**kw), ours_mod.parallel_env(**kw)
+            _same(ref.reset(seed=3), got.reset(seed=3))
+            rng = np.random.default_rng(3)
+            while ref.agents:
+                acts = {}
+                for a in ref.agents:
+                    sp = ref.action_space(a)
+                    acts[a] = (rng.random(sp.shape[0]).astype(np.float32) if continuous
+                               else int(rng.integers(sp.n)))
+                out_ref, out_got = ref.step(acts), got.step(acts)
+                _same(out_ref, out_got, f"{name} {kw}")
+            assert all("benchmark_data" in i for i in out_got[4].values())
+
+
+def test_uav_mbs_benchmark_data_is_its_coverage_fairness_and_reward():
+    env = eamarl.uav_mbs.parallel_env(benchmark_data=True)
+    env.reset(seed=2)
+    for _ in range(5):
+        out = env.step({a: 0 for a in env.agents})  # standing still: never outside, no penalty
+        covered, fairness, reward = out[4]["uav_0"]["benchmark_data"]
+        assert isinstance(covered, int) and 0 <= covered <= 25 and 0.0 <= fairness <= 1.0
+        # every UAV gets the shared reward (the scenario's definition)
+        assert reward == out[1]["uav_0"]
+        assert all(i["benchmark_data"] == out[4]["uav_0"]["benchmark_data"]
+                   for i in out[4].values())
+
+
+def test_vecenv_refuses_benchmark_data():
+    with pytest.raises(ValueError, match="parallel_env\\(benchmark_data=True\\)"):
+        VecEnv("simple_spread_v3", 2, benchmark_data=True)
+
+
 def test_float64_and_out_of_range_actions_as_mpe2():
     """mpe2 subtracts each agent's action in its own dtype and clips out-of-range values."""
     import mpe2.simple_spread_v3 as ref_mod

@@ -37,6 +37,9 @@ class VecEnv:
             raise ValueError(f"unknown scenario {scenario!r} (one of {sorted(_env.SCENARIOS)})")
         if kwargs.get("render_mode") is not None:
             raise ValueError("VecEnv does not render; use parallel_env(render_mode='rgb_array')")
+        if kwargs.get("benchmark_data"):
+            raise ValueError("VecEnv returns no infos, so no benchmark data; use "
+                             f"eamarl.mpe.{scenario}.parallel_env(benchmark_data=True)")
         args = _env.scenario_args(scenario, kwargs)
         self.scenario = scenario
         self.continuous_actions = bool(kwargs.get("continuous_actions", False))
