@@ -22,7 +22,8 @@ pub fn run(a: PlotArgs) -> Result<(), Error> {
         "wrote {} ({w}x{h}, {} groups, {} runs)",
         a.out.display(),
         groups.len(),
-        dirs.len()
+        // the runs drawn, not the paths given (what is not a run was skipped)
+        groups.iter().map(|g| g.runs.len()).sum::<usize>()
     );
     Ok(())
 }

@@ -559,8 +559,14 @@ fn plot_and_render_write_nontrivial_images() {
         png.display().to_string(),
     ];
     args.extend(runs.iter().cloned());
+    // a path that is not a run is skipped, and not counted among the runs drawn
+    let stray = t.path().join("notes.txt");
+    std::fs::write(&stray, "the user's notes").unwrap();
+    args.push(stray.display().to_string());
     let a: Vec<&str> = args.iter().map(String::as_str).collect();
-    eamarl_ok(&a);
+    let o = eamarl_ok(&a);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("2 groups, 6 runs)"), "{out}");
     // 2 panels (episodes, wall) of 640 wide; 3 metric rows of 380 under a 66-pixel head
     assert_eq!(png_size(&png), (1280, 66 + 3 * 380));
     assert!(std::fs::metadata(&png).unwrap().len() > 30_000);
