@@ -170,6 +170,22 @@ class ParallelWorld(ParallelEnv):
             self.agents = []
         return observations, rewards, terminations, truncations, infos
 
+    # mpe2's curriculum API (`env.unwrapped.advance_curriculum()`, `set_curriculum_stage(n)`,
+    # `curriculum_stage`), as mpe2 1.1.1 behaves: its BaseScenario's `curriculum_stage`
+    # property always reads 0 and discards what is set, so the stage never leaves 0
+    @property
+    def curriculum_stage(self) -> int:
+        """The curriculum stage: 0, as in mpe2 1.1.1 (which never leaves it)."""
+        return 0
+
+    def advance_curriculum(self) -> None:
+        """A no-op, as in mpe2 1.1.1 (its stage setter discards the stage); says so once."""
+        _warn_curriculum()
+
+    def set_curriculum_stage(self, stage: int) -> None:
+        """A no-op, as in mpe2 1.1.1 (its stage setter discards the stage); says so once."""
+        _warn_curriculum()
+
     def step_metrics(self) -> dict[str, float]:
         """eamarl's per-step metrics of the scenario after the latest step (what `eamarl
         train` and `eval` fold into episode values: `metric_defs`)."""
@@ -194,26 +210,22 @@ class ParallelWorld(ParallelEnv):
         pass
 
 
-# module name -> (its arguments with their defaults, the arguments accepted only at defaults)
-SCENARIOS: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {}
+# module name -> its arguments with their defaults (mpe2's constructor's, but the action,
+# render and benchmark modes)
+SCENARIOS: dict[str, dict[str, Any]] = {}
 # module name -> its benchmark data in mpe2's shape, from an agent's flat values
 BENCHMARK: dict[str, Callable[[str, list[float], bool], Any]] = {}
 
 
 def scenario_args(module: str, kwargs: dict[str, Any]) -> dict[str, Any]:
     """The world arguments of `module` made with `kwargs` (mpe2's constructor arguments):
-    unknown arguments, and arguments eamarl does not implement at other than their default,
-    raise."""
-    defaults, unsupported = SCENARIOS[module]
-    known = {**defaults, **unsupported, "continuous_actions": False, "render_mode": None,
+    unknown arguments raise."""
+    defaults = SCENARIOS[module]
+    known = {**defaults, "continuous_actions": False, "render_mode": None,
              "dynamic_rescaling": True, "benchmark_data": False}
     bad = [k for k in kwargs if k not in known]
     if bad:
         raise TypeError(f"{module}: unexpected arguments {bad} (it takes {sorted(known)})")
-    for k, v in unsupported.items():
-        if k in kwargs and kwargs[k] != v:
-            raise NotImplementedError(f"{module}: {k}={kwargs[k]!r} is not implemented in "
-                                      f"eamarl (only {v!r}); mpe2 has it")
     return {k: kwargs.get(k, v) for k, v in defaults.items()}
 
 
@@ -222,15 +234,26 @@ def no_benchmark(agent: str, values: list[float], narrow: bool) -> dict:
     return {}
 
 
-def make_module(module: str, defaults: dict[str, Any], unsupported: dict[str, Any],
+_CURRICULUM_WARNED = False
+
+
+def _warn_curriculum() -> None:
+    global _CURRICULUM_WARNED
+    if not _CURRICULUM_WARNED:
+        import warnings
+        warnings.warn("the curriculum stage stays 0: mpe2 1.1.1's BaseScenario.curriculum_stage "
+                      "property discards every stage set, and eamarl reproduces mpe2")
+        _CURRICULUM_WARNED = True
+
+
+def make_module(module: str, defaults: dict[str, Any],
                 benchmark: Callable[[str, list[float], bool], Any] = no_benchmark):
     """`parallel_env`, `env` and `raw_env` of one mpe2-style module: mpe2's constructor
-    arguments with mpe2's defaults; the arguments eamarl does not implement are accepted at
-    their defaults and refused otherwise. `benchmark(agent, values, narrow)` gives an agent's
+    arguments with mpe2's defaults. `benchmark(agent, values, narrow)` gives an agent's
     flat benchmark values mpe2's shape (what `benchmark_data=True` puts in each step's infos;
     `narrow`: its latest action was a float32 array, which mpe2 keeps as its comm state)."""
 
-    SCENARIOS[module] = (defaults, unsupported)
+    SCENARIOS[module] = defaults
     BENCHMARK[module] = benchmark
 
     def parallel_env(**kwargs) -> ParallelWorld:

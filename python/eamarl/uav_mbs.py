@@ -15,7 +15,6 @@ parallel_env, env = make_module(
     "uav_mbs",
     {"max_cycles": 25, "n_uavs": 3, "n_pois": 25,
      "centres": [[-0.5, 0.5], [0.5, 0.4], [0.0, -0.5]], "sigma": 0.15, "r_cov": 0.3},
-    {},
     _benchmark,
 )
 raw_env = env

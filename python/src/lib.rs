@@ -246,8 +246,13 @@ impl Worlds {
     /// `benchmark_data`, flat: the Python module gives it mpe2's shape).
     #[pyo3(signature = (k=0))]
     fn benchmark(&self, k: usize) -> PyResult<Vec<Vec<f64>>> {
-        let env = self.envs.get(k).ok_or_else(|| err(format!("no world {k}")))?;
-        Ok((0..self.spec.n_agents()).map(|i| env.benchmark(i)).collect())
+        let env = self
+            .envs
+            .get(k)
+            .ok_or_else(|| err(format!("no world {k}")))?;
+        Ok((0..self.spec.n_agents())
+            .map(|i| env.benchmark(i))
+            .collect())
     }
 
     /// `(name, "mean" | "sum" | "last")` of each per-step metric: how an episode folds it.

@@ -195,6 +195,60 @@ def test_uav_mbs_benchmark_data_is_its_coverage_fairness_and_reward():
                    for i in out[4].values())
 
 
+@pytest.mark.parametrize("name,kwargs", [
+    ("simple_spread_v3", {"N": 4, "local_ratio": 0.5}),
+    ("simple_spread_v3", {"N": 3, "local_ratio": 0.0, "terminate_on_success": True}),
+    ("simple_tag_v3", {"num_good": 2, "num_adversaries": 3}),
+])
+@pytest.mark.parametrize("continuous", [False, True])
+def test_curriculum_as_mpe2(name, kwargs, continuous):
+    """curriculum=True, with advance_curriculum / set_curriculum_stage called between and
+    within episodes: every step and the stage equal mpe2 1.1.1's (whose stage stays 0: spread
+    without collision penalty, tag's prey at half speed)."""
+    mpe2_mod = importlib.import_module(f"mpe2.{name}")
+    ours_mod = importlib.import_module(f"eamarl.mpe.{name}")
+    kw = dict(kwargs, curriculum=True, continuous_actions=continuous, max_cycles=30)
+    ref, got = mpe2_mod.parallel_env(**kw), ours_mod.parallel_env(**kw)
+    rng = np.random.default_rng(11)
+    _same(ref.reset(seed=4), got.reset(seed=4))
+    changes = {15: None, 40: None, 95: 2, 150: 1}
+    for t in range(180):
+        if t in changes:
+            for e in (ref, got):
+                if changes[t] is None:
+                    e.unwrapped.advance_curriculum()
+                else:
+                    e.unwrapped.set_curriculum_stage(changes[t])
+            assert ref.unwrapped.curriculum_stage == got.unwrapped.curriculum_stage == 0, t
+        if not ref.agents:
+            _same(ref.reset(), got.reset(), f"reset at {t}")
+            continue
+        acts = {}
+        for a in ref.agents:
+            sp = ref.action_space(a)
+            acts[a] = (rng.random(sp.shape[0]).astype(np.float32) if continuous
+                       else int(rng.integers(sp.n)))
+        _same(ref.step(acts)[:4], got.step(acts)[:4], f"{name} {kw} step {t}")
+
+
+def test_curriculum_changes_the_rewards_and_the_prey():
+    """curriculum=True is not the default world: spread's collision penalty goes, tag's prey
+    is slower (the suite above would pass for an option that did nothing, were mpe2's the
+    same)."""
+    for name, kw in (("simple_spread_v3", {"N": 6, "local_ratio": 1.0}),
+                     ("simple_tag_v3", {})):
+        mod = importlib.import_module(f"eamarl.mpe.{name}")
+        on, off = mod.parallel_env(curriculum=True, **kw), mod.parallel_env(**kw)
+        on.reset(seed=10), off.reset(seed=10)
+        differ = False
+        for _ in range(25):
+            acts = {a: 4 for a in on.agents}  # everyone up: spread's agents crowd together
+            o1, r1 = on.step(acts)[:2]
+            o2, r2 = off.step(acts)[:2]
+            differ |= r1 != r2 or any(not np.array_equal(o1[a], o2[a]) for a in o1)
+        assert differ, name
+
+
 def test_vecenv_refuses_benchmark_data():
     with pytest.raises(ValueError, match="parallel_env\\(benchmark_data=True\\)"):
         VecEnv("simple_spread_v3", 2, benchmark_data=True)
@@ -229,8 +283,6 @@ def test_render_rgb_array():
 def test_bad_arguments_are_clear_errors():
     with pytest.raises(TypeError, match="nope"):
         eamarl.mpe.simple_spread_v3.parallel_env(nope=1)
-    with pytest.raises(NotImplementedError, match="curriculum"):
-        eamarl.mpe.simple_spread_v3.parallel_env(curriculum=True)
     with pytest.raises(ValueError, match="N"):
         eamarl.mpe.simple_spread_v3.parallel_env(N=-1)
     env = eamarl.mpe.simple_spread_v3.parallel_env()

@@ -63,6 +63,8 @@ JOBS = [
     ("simple_world_comm_v3", dict(WORLD_COMM_KW, num_good=3, num_forests=1), [3],
      "_good3_forest1"),
     ("simple_tag_v3", TAG_KW, [28, 39], ""),
+    ("simple_tag_v3", dict(TAG_KW, curriculum=True), [28], "_curriculum"),
+    ("simple_spread_v3", dict(SPREAD_KW, curriculum=True), [10], "_curriculum"),
     ("simple_adversary_v3", ADV_KW, [0, 7], ""),
     ("simple_v3", PLAIN_KW, [0, 3], ""),
     ("simple_push_v3", PLAIN_KW, [0, 1, 6], ""),

@@ -15,7 +15,7 @@ def _benchmark(agent, v, narrow):
 
 parallel_env, env = make_module(
     "collect_treasure_v1",
-    {"num_collectors": 6, "num_deposits": 2, "num_treasures": 6, "max_cycles": 25}, {},
+    {"num_collectors": 6, "num_deposits": 2, "num_treasures": 6, "max_cycles": 25},
     _benchmark,
 )
 raw_env = env

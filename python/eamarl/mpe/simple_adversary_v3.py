@@ -16,7 +16,6 @@ def _benchmark(agent, v, narrow):
 parallel_env, env = make_module(
     "simple_adversary_v3",
     {"N": 2, "max_cycles": 25, "num_agent_neighbors": None, "num_landmark_neighbors": None},
-    {},
     _benchmark,
 )
 raw_env = env

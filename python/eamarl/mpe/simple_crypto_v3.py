@@ -13,5 +13,5 @@ def _benchmark(agent, v, narrow):
     return (word, np.array(v[half:], dtype=np.float64))
 
 
-parallel_env, env = make_module("simple_crypto_v3", {"max_cycles": 25}, {}, _benchmark)
+parallel_env, env = make_module("simple_crypto_v3", {"max_cycles": 25}, _benchmark)
 raw_env = env

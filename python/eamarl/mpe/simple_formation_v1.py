@@ -3,6 +3,6 @@
 from eamarl._env import make_module
 
 parallel_env, env = make_module(
-    "simple_formation_v1", {"N": 4, "max_cycles": 25, "terminate_on_success": False}, {}
+    "simple_formation_v1", {"N": 4, "max_cycles": 25, "terminate_on_success": False}
 )
 raw_env = env

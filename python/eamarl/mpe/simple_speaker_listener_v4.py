@@ -10,6 +10,6 @@ def _benchmark(agent, v, narrow):
     return np.float64(v[0])
 
 
-parallel_env, env = make_module("simple_speaker_listener_v4", {"max_cycles": 25}, {},
+parallel_env, env = make_module("simple_speaker_listener_v4", {"max_cycles": 25},
                                 _benchmark)
 raw_env = env

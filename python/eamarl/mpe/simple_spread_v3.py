@@ -13,8 +13,8 @@ def _benchmark(agent, v, narrow):
 parallel_env, env = make_module(
     "simple_spread_v3",
     {"N": 3, "local_ratio": 0.5, "max_cycles": 25, "terminate_on_success": False,
-     "num_agent_neighbors": None, "num_landmark_neighbors": None},
-    {"curriculum": False},
+     "num_agent_neighbors": None, "num_landmark_neighbors": None,
+     "curriculum": False},
     _benchmark,
 )
 raw_env = env

@@ -11,8 +11,8 @@ def _benchmark(agent, v, narrow):
 parallel_env, env = make_module(
     "simple_tag_v3",
     {"num_good": 1, "num_adversaries": 3, "num_obstacles": 2, "max_cycles": 25,
-     "terminate_on_success": False, "num_agent_neighbors": None, "num_landmark_neighbors": None},
-    {"curriculum": False},
+     "terminate_on_success": False, "num_agent_neighbors": None, "num_landmark_neighbors": None,
+     "curriculum": False},
     _benchmark,
 )
 raw_env = env

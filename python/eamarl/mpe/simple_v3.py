@@ -2,5 +2,5 @@
 
 from eamarl._env import make_module
 
-parallel_env, env = make_module("simple_v3", {"max_cycles": 25}, {})
+parallel_env, env = make_module("simple_v3", {"max_cycles": 25})
 raw_env = env

@@ -13,7 +13,6 @@ parallel_env, env = make_module(
     "simple_world_comm_v3",
     {"num_good": 2, "num_adversaries": 4, "num_obstacles": 1, "num_food": 2, "max_cycles": 25,
      "num_forests": 2},
-    {},
     _benchmark,
 )
 raw_env = env

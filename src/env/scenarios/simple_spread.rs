@@ -51,6 +51,10 @@ pub struct SpreadParams {
     /// End the episode (every agent terminated) once each landmark has an agent within 0.1
     /// (mpe2's `terminate_on_success`).
     pub terminate_on_success: bool,
+    /// mpe2's `curriculum`: its stage 0, no collision penalty. mpe2 1.1.1 never leaves stage
+    /// 0 (its `BaseScenario.curriculum_stage` property discards every stage set, so
+    /// `advance_curriculum` changes nothing); nor does eamarl.
+    pub curriculum: bool,
     /// See only the nearest this many other agents (positions and comm, zero-padded to that
     /// many slots), nearest first; unset: all, in index order (mpe2's `num_agent_neighbors`).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -69,6 +73,7 @@ impl Default for SpreadParams {
             local_ratio: 0.5,
             benchmark_self: true,
             terminate_on_success: false,
+            curriculum: false,
             num_agent_neighbors: None,
             num_landmark_neighbors: None,
         }
@@ -109,6 +114,7 @@ impl ScenarioParams for SpreadParams {
                 },
                 benchmark_self: a.original,
                 terminate_on_success: a.bool("terminate_on_success", false)?,
+                curriculum: a.bool("curriculum", false)?,
                 num_agent_neighbors: a.opt_usize("num_agent_neighbors")?,
                 num_landmark_neighbors: a.opt_usize("num_landmark_neighbors")?,
             })
@@ -130,6 +136,21 @@ impl SimpleSpread {
             p: p.clone(),
             integrator,
             action_sign,
+        }
+    }
+
+    /// Collisions are penalised unless the curriculum's stage 0 suspends the penalty.
+    fn collision_penalty(&self) -> bool {
+        !self.p.curriculum
+    }
+
+    /// `C_i`: agents colliding with `i`, self included when `with_self` (none while the
+    /// curriculum suspends the penalty).
+    fn penalised_collisions(&self, world: &World, i: usize, with_self: bool) -> usize {
+        if self.collision_penalty() {
+            self.collisions(world, i, with_self)
+        } else {
+            0
         }
     }
 
@@ -213,7 +234,7 @@ impl Scenario for SimpleSpread {
                 let mut total = 0.0;
                 for i in 0..self.p.n_agents {
                     let mut r = global;
-                    for _ in 0..self.collisions(world, i, true) {
+                    for _ in 0..self.penalised_collisions(world, i, true) {
                         r -= 1.0;
                     }
                     total += r;
@@ -223,19 +244,21 @@ impl Scenario for SimpleSpread {
             SpreadReward::Mpe2 => {
                 for (i, r) in out.iter_mut().enumerate() {
                     let mut local = 0.0;
-                    for a in 0..self.p.n_agents {
-                        local -= if a != i && world.is_collision(a, i) {
-                            1.0
-                        } else {
-                            0.0
-                        };
+                    if self.collision_penalty() {
+                        for a in 0..self.p.n_agents {
+                            local -= if a != i && world.is_collision(a, i) {
+                                1.0
+                            } else {
+                                0.0
+                            };
+                        }
                     }
                     *r = global * (1.0 - self.p.local_ratio) + local * self.p.local_ratio;
                 }
             }
             SpreadReward::Paper => {
                 for (i, r) in out.iter_mut().enumerate() {
-                    *r = global + PAPER_R2 * self.collisions(world, i, true) as f64;
+                    *r = global + PAPER_R2 * self.penalised_collisions(world, i, true) as f64;
                 }
             }
         }

@@ -36,6 +36,10 @@ pub struct TagParams {
     /// End the episode (every agent terminated) once every good agent touches an adversary
     /// (mpe2's `terminate_on_success`).
     pub terminate_on_success: bool,
+    /// mpe2's `curriculum`: its stage 0, the prey at half its speed and acceleration (from
+    /// each reset). mpe2 1.1.1 never leaves stage 0 (its `BaseScenario.curriculum_stage`
+    /// property discards every stage set); nor does eamarl.
+    pub curriculum: bool,
     /// See only the nearest this many other agents (positions, and velocities of those that are
     /// good, zeros for adversaries and padding), nearest first (mpe2's `num_agent_neighbors`);
     /// unset: all positions and every other good agent's velocity.
@@ -53,6 +57,7 @@ impl Default for TagParams {
             num_adversaries: 3,
             num_obstacles: 2,
             terminate_on_success: false,
+            curriculum: false,
             num_agent_neighbors: None,
             num_landmark_neighbors: None,
         }
@@ -86,6 +91,7 @@ impl ScenarioParams for TagParams {
                 num_adversaries: a.usize("num_adversaries", 3)?,
                 num_obstacles: a.usize("num_obstacles", 2)?,
                 terminate_on_success: a.bool("terminate_on_success", false)?,
+                curriculum: a.bool("curriculum", false)?,
                 num_agent_neighbors: a.opt_usize("num_agent_neighbors")?,
                 num_landmark_neighbors: a.opt_usize("num_landmark_neighbors")?,
             })
@@ -108,6 +114,10 @@ pub struct SimpleTag {
     pub integrator: Integrator,
     pub action_sign: ActionSign,
 }
+
+/// The prey's speed factor of the curriculum's stage 0 (mpe2's `prey_speed_factor`; its
+/// later stages, 0.75 and 1, are never reached in mpe2 1.1.1).
+const PREY_STAGE0_SPEED: f64 = 0.5;
 
 impl SimpleTag {
     pub fn new(p: &TagParams, integrator: Integrator, action_sign: ActionSign) -> Self {
@@ -188,6 +198,12 @@ impl Scenario for SimpleTag {
         let r = OBSTACLE_RANGE;
         place_uniform(world, n..world.entities.len(), -r, r, rng);
         world.zero_motion();
+        if self.p.curriculum {
+            for g in self.goods() {
+                world.entities[g].max_speed = Some(GOOD_MAX_SPEED * PREY_STAGE0_SPEED);
+                world.entities[g].accel = Some(GOOD_ACCEL * PREY_STAGE0_SPEED);
+            }
+        }
     }
 
     fn obs_dim(&self, world: &World, agent: usize) -> usize {
