@@ -1,5 +1,6 @@
 //! The layout's rules: no module imports a module that imports it back (directly or through
-//! others), and `main.rs` only parses, dispatches and maps errors.
+//! others), `main.rs` only parses, dispatches and maps errors, and the CLI and the Python
+//! package compile every shared crate with one feature set.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
@@ -189,4 +190,37 @@ fn no_module_outside_the_scenarios_names_a_scenario() {
             }
         }
     }
+}
+
+/// Every package the build of `package` compiles, with the features it is compiled with (host
+/// and target builds apart), as `cargo tree` resolves them.
+fn compiled_with_features(package: &str) -> BTreeSet<String> {
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let o = std::process::Command::new(cargo)
+        .args(["tree", "-p", package, "-e", "normal,build", "--prefix", "none"])
+        .args(["--format", "{p}|{f}"])
+        .current_dir(root())
+        .output()
+        .expect("cargo runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .map(|l| l.trim_end_matches(" (*)").replace(" (proc-macro)", ""))
+        .collect()
+}
+
+#[test]
+fn the_cli_and_the_python_package_compile_burn_once() {
+    // `cargo build --release` then `pip install ./python` (or the other order) share every
+    // compiled crate only if each crate the CLI builds has the same features in both: one crate
+    // with another feature (syn's visit-mut, for pyo3's macros) recompiles all that depend on it
+    let cli = compiled_with_features("eamarl");
+    let python = compiled_with_features("eamarl-python");
+    let differ: Vec<&String> = cli.difference(&python).collect();
+    assert!(
+        differ.is_empty(),
+        "the CLI builds these with other features than the Python package does (name them in \
+         Cargo.toml with the Python build's features): {differ:?}"
+    );
+    assert!(cli.iter().any(|l| l.starts_with("burn-core ")), "{cli:?}");
 }
