@@ -205,6 +205,9 @@ pub struct TrainConfig {
     pub eval_greedy: bool,
     /// Seed of the evaluation episodes (`eamarl eval --seed`); unset: the run's seed + 1000.
     pub eval_seed: Option<u64>,
+    /// Write TensorBoard event files (`runs/<name>/events.out.tfevents.eamarl`): every
+    /// metrics.csv and eval.csv column as a scalar, the episode as the step.
+    pub tensorboard: bool,
 }
 
 impl Default for TrainConfig {
@@ -219,6 +222,7 @@ impl Default for TrainConfig {
             eval_episodes: 10,
             eval_greedy: true,
             eval_seed: None,
+            tensorboard: false,
         }
     }
 }

@@ -37,6 +37,9 @@ mod sharing;
 #[path = "it/evaluation.rs"]
 mod evaluation;
 
+#[path = "it/tensorboard.rs"]
+mod tensorboard;
+
 #[path = "it/fuzz.rs"]
 mod fuzz;
 

@@ -526,3 +526,50 @@ def test_a_team_learner_refuses_a_competitive_team(tmp_path):
     s = eamarl.train(Pick, {"algo.kind": "maddpg", "algo.warmup": 4}, run_dir=tmp_path / "m",
                      competitive=["agents"], max_steps=4, episodes=2, progress=False)
     assert s["status"] == "finished"
+
+
+def scalars(run_dir):
+    """Every scalar of a run's TensorBoard events, read by TensorBoard's own reader: tag ->
+    [(step, value)], without the wall-clock tags (a rerun changes them)."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(run_dir), size_guidance={"scalars": 0})
+    acc.Reload()
+    return {t: [(e.step, e.value) for e in acc.Scalars(t)]
+            for t in acc.Tags()["scalars"] if not t.endswith("/wall_s")}
+
+
+def csv_scalars(path, prefix):
+    """A CSV's columns as TensorBoard should show them: prefix/column -> [(episode, f32)]."""
+    out = {}
+    with open(path, newline="") as f:
+        for r in csv.DictReader(f):
+            for k, v in r.items():
+                if k not in ("episode", "wall_s") and v != "":
+                    out.setdefault(f"{prefix}/{k}", []).append(
+                        (int(r["episode"]), float(np.float32(float(v)))))
+    return out
+
+
+def test_tensorboard_events_are_the_csvs_across_a_resume(tmp_path):
+    """`train.tensorboard = true`: TensorBoard's own reader finds every metrics.csv column as
+    train/<column> and every eval.csv column as eval/<column>, at the rows' episodes with the
+    rows' values; a run stopped at 20 and resumed to 40 has the uninterrupted run's curves."""
+    cfg = {"algo.warmup": 100, "algo.batch_size": 32, "train.log_every": 10,
+           "train.save_every": 20, "train.eval_every": 10, "train.eval_episodes": 2,
+           "train.tensorboard": True}
+    kw = dict(groups=[["a0", "a1"]], max_steps=10, seed=3, progress=False)
+    eamarl.train(Reach, cfg, run_dir=tmp_path / "whole", episodes=40, **kw)
+    eamarl.train(Reach, cfg, run_dir=tmp_path / "part", episodes=20, **kw)
+    eamarl.train(Reach, run_dir=tmp_path / "part", resume=True, episodes=40, progress=False)
+    whole = scalars(tmp_path / "whole")
+    expected = {**csv_scalars(tmp_path / "whole" / "metrics.csv", "train"),
+                **csv_scalars(tmp_path / "whole" / "eval.csv", "eval")}
+    assert whole == expected
+    assert [s for s, _ in whole["train/reward"]] == [10, 20, 30, 40]
+    assert "train/critic_loss" in whole and "eval/reward_std" in whole
+    assert scalars(tmp_path / "part") == whole
+    # off by default: no event file
+    eamarl.train(Reach, {k: v for k, v in cfg.items() if k != "train.tensorboard"},
+                 run_dir=tmp_path / "off", episodes=10, **kw)
+    assert not any("tfevents" in p.name for p in (tmp_path / "off").iterdir())

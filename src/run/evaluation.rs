@@ -118,7 +118,7 @@ impl Evaluator {
     }
 
     /// Evaluate `algo` (after training episode `episode`, at training step `step` and wall
-    /// seconds `wall_s`) and append the row.
+    /// seconds `wall_s`) and append the row; returns the line written.
     pub fn evaluate(
         &mut self,
         run: &Resolved,
@@ -126,7 +126,7 @@ impl Evaluator {
         episode: usize,
         step: usize,
         wall_s: f64,
-    ) -> Result<(), Error> {
+    ) -> Result<String, Error> {
         let mut env = run.make_env(self.seed)?;
         let mut rng = Pcg64::derived(self.seed, STREAM_EVAL_ACT);
         let greedy = self.greedy;
@@ -139,9 +139,14 @@ impl Evaluator {
         let values = mean_std(&self.names, &rows);
         let means: Vec<f64> = values.iter().map(|m| m.mean).collect();
         let stds: Vec<Option<f64>> = values.iter().map(|m| Some(m.std)).collect();
-        self.csv.row(episode, step, wall_s, &means, &stds)?;
+        let line = self.csv.row(episode, step, wall_s, &means, &stds)?;
         self.last = Some((episode, values));
-        Ok(())
+        Ok(line)
+    }
+
+    /// `eval.csv`'s header line.
+    pub fn header_line(&self) -> &str {
+        self.csv.header_line()
     }
 
     /// Bytes of `eval.csv` so far (for a checkpoint).

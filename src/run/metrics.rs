@@ -23,6 +23,7 @@ pub struct MetricsWriter {
     path: PathBuf,
     file: File,
     bytes: u64,
+    header: String,
 }
 
 impl MetricsWriter {
@@ -39,7 +40,8 @@ impl MetricsWriter {
     pub fn create(path: &Path, names: &[&str], losses: &[&str]) -> Result<Self, Error> {
         let header = Self::header(names, losses);
         fs::write(path, &header).map_err(|e| io_err(path, e))?;
-        Self::open(path, header.len() as u64)
+        let bytes = header.len() as u64;
+        Self::open(path, header, bytes)
     }
 
     /// Continue a file from a checkpoint: rows written after it (a crash between a row and
@@ -64,10 +66,10 @@ impl MetricsWriter {
             .open(path)
             .map_err(|e| io_err(path, e))?;
         f.set_len(bytes).map_err(|e| io_err(path, e))?;
-        Self::open(path, bytes)
+        Self::open(path, header, bytes)
     }
 
-    fn open(path: &Path, bytes: u64) -> Result<Self, Error> {
+    fn open(path: &Path, header: String, bytes: u64) -> Result<Self, Error> {
         let file = OpenOptions::new()
             .append(true)
             .open(path)
@@ -76,7 +78,13 @@ impl MetricsWriter {
             path: path.to_path_buf(),
             file,
             bytes,
+            header,
         })
+    }
+
+    /// The file's header line.
+    pub fn header_line(&self) -> &str {
+        &self.header
     }
 
     /// Flush the file to disk (before a checkpoint records its length, so that a power cut
@@ -91,7 +99,8 @@ impl MetricsWriter {
     }
 
     /// One row: `episode, step, wall_s`, the metric means, the mean of each loss column (empty
-    /// where no update of the window reported it, as before training starts). Flushed at once.
+    /// where no update of the window reported it, as before training starts). Flushed at once;
+    /// returns the line written.
     pub fn row(
         &mut self,
         episode: usize,
@@ -99,7 +108,7 @@ impl MetricsWriter {
         wall_s: f64,
         means: &[f64],
         losses: &[Option<f64>],
-    ) -> Result<(), Error> {
+    ) -> Result<String, Error> {
         let cols: Vec<String> = means.iter().map(|m| format!("{m:.6}")).collect();
         let losses: Vec<String> = losses
             .iter()
@@ -115,7 +124,7 @@ impl MetricsWriter {
             .and_then(|_| self.file.flush())
             .map_err(|e| io_err(&self.path, e))?;
         self.bytes += line.len() as u64;
-        Ok(())
+        Ok(line)
     }
 }
 

@@ -4,4 +4,5 @@ pub mod evaluation;
 pub mod metrics;
 pub mod own;
 pub mod rundir;
+pub mod tensorboard;
 pub mod train;

@@ -27,10 +27,12 @@ pub const LOCK: &str = ".lock";
 /// The temporary name `config.toml` is written under.
 pub const CONFIG_TMP: &str = ".config.toml.tmp";
 /// Files (and folders) directly in a run folder that eamarl writes.
-const RUN_FILES: [&str; 7] = [
+const RUN_FILES: [&str; 9] = [
     "config.toml",
     "metrics.csv",
     crate::run::evaluation::EVAL_CSV,
+    crate::run::tensorboard::EVENTS,
+    crate::run::tensorboard::EVENTS_TMP,
     "summary.json",
     MARKER,
     CONFIG_TMP,

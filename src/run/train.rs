@@ -19,9 +19,10 @@ use crate::rng::Pcg64;
 use crate::run::checkpoint::{
     self, BufferState, CheckpointError, Extras, SegmentRef, TrainState, Verified,
 };
-use crate::run::evaluation::Evaluator;
+use crate::run::evaluation::{EVAL_CSV, Evaluator};
 use crate::run::metrics::{LogWindow, MetricsWriter, Summary, WindowState, mean_std};
 use crate::run::rundir::RunDir;
+use crate::run::tensorboard::EventWriter;
 
 /// RNG stream tags derived from the run seed.
 const STREAM_INIT: u64 = 1;
@@ -637,6 +638,18 @@ pub fn train(resolved: &Resolved, opts: &TrainOptions) -> Result<Summary, Error>
         write_config(&run, cfg)?;
     }
     let mut evaluator = Evaluator::open(resolved, &run.path, trainer.eval_bytes)?;
+    // rebuilt from the CSVs as they are now (a resume has cut them back to its checkpoint)
+    let mut events = if cfg.train.tensorboard {
+        let eval = evaluator.as_ref().map(|_| run.path.join(EVAL_CSV));
+        Some(EventWriter::open(
+            &run.path,
+            &run.file("metrics.csv"),
+            eval.as_deref(),
+            wall_offset,
+        )?)
+    } else {
+        None
+    };
     let reward_col = names.iter().position(|n| n.contains("reward")).unwrap_or(0);
     let bar = progress_bar(opts.progress, total, trainer.episode);
     let mut clock = Clock::new(wall_offset);
@@ -726,11 +739,17 @@ pub fn train(resolved: &Resolved, opts: &TrainOptions) -> Result<Summary, Error>
         let wall = clock.wall();
         if ep % cfg.train.log_every == 0 || ep == total {
             let (means, losses) = window.take_row(&names);
-            metrics.row(ep, trainer.step, wall, &means, &losses)?;
+            let line = metrics.row(ep, trainer.step, wall, &means, &losses)?;
+            if let Some(tb) = events.as_mut() {
+                tb.add("train", metrics.header_line(), &line)?;
+            }
         }
         if let Some(ev) = evaluator.as_mut().filter(|e| e.due(ep, total)) {
-            ev.evaluate(resolved, &mut trainer.algo, ep, trainer.step, wall)?;
+            let line = ev.evaluate(resolved, &mut trainer.algo, ep, trainer.step, wall)?;
             trainer.eval_bytes = Some(ev.bytes());
+            if let Some(tb) = events.as_mut() {
+                tb.add("eval", ev.header_line(), &line)?;
+            }
         }
         if ep % cfg.train.save_every == 0 || ep == total {
             metrics.sync()?;

@@ -197,7 +197,15 @@ fn no_module_outside_the_scenarios_names_a_scenario() {
 fn compiled_with_features(package: &str) -> BTreeSet<String> {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let o = std::process::Command::new(cargo)
-        .args(["tree", "-p", package, "-e", "normal,build", "--prefix", "none"])
+        .args([
+            "tree",
+            "-p",
+            package,
+            "-e",
+            "normal,build",
+            "--prefix",
+            "none",
+        ])
         .args(["--format", "{p}|{f}"])
         .current_dir(root())
         .output()
