@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 pub use crate::algo::settings::{
-    AlgoConfig, AlgoKind, EaConfig, EaMinibatch, Learner, Matd3Config, UpdateOrder,
+    AlgoConfig, AlgoKind, EaConfig, EaMinibatch, Learner, Matd3Config, ShareParams, UpdateOrder,
 };
 use crate::data::augment::Groups;
 pub use crate::data::per::PerConfig;
@@ -48,6 +48,9 @@ pub struct TeamConfig {
     /// Prioritized replay for this team's agents.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub per: Option<PerConfig>,
+    /// Parameter sharing within this team's homogeneous groups.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub share_params: Option<ShareParams>,
 }
 
 /// A run's configuration, validated, with what is built from it once: the environment's spec,
@@ -606,6 +609,31 @@ impl RunConfig {
                     ));
                 }
             }
+            let share = t.share_params.unwrap_or(a.share_params);
+            let shared: Vec<Vec<usize>> = spec
+                .groups
+                .iter()
+                .map(|g| {
+                    g.iter()
+                        .copied()
+                        .filter(|m| members.contains(m))
+                        .collect::<Vec<_>>()
+                })
+                .filter(|g| g.len() > 1)
+                .collect();
+            if share.actor() && shared.is_empty() {
+                let key = if t.share_params.is_some() {
+                    format!("teams.{team}.share_params")
+                } else {
+                    "algo.share_params".into()
+                };
+                return Err(err(
+                    key,
+                    format!(
+                        "team {team} has no group of two or more interchangeable agents: there is nothing to share"
+                    ),
+                ));
+            }
             for &m in members {
                 out[m] = Some(Learner {
                     team: team.clone(),
@@ -614,6 +642,8 @@ impl RunConfig {
                     ea: ea.clone(),
                     per: per.clone(),
                     groups: groups.clone(),
+                    share,
+                    shared: shared.clone(),
                 });
             }
         }
@@ -658,6 +688,11 @@ impl RunConfig {
             format!("{:?}", self.algo.kind).to_lowercase(),
         );
         out.insert("algo.hidden".into(), self.algo.hidden.to_string());
+        // which networks exist (a checkpoint before sharing was an option had none shared)
+        out.insert(
+            "algo.share_params".into(),
+            self.algo.share_params.as_str().into(),
+        );
         for (team, t) in &self.teams {
             if let Some(k) = t.kind {
                 out.insert(
@@ -665,7 +700,12 @@ impl RunConfig {
                     format!("{k:?}").to_lowercase(),
                 );
             }
+            if let Some(s) = t.share_params {
+                out.insert(format!("teams.{team}.share_params"), s.as_str().into());
+            }
         }
+        let mut defaults = defaults;
+        defaults.insert("algo.share_params".into(), ShareParams::No.as_str().into());
         Setup { keys, defaults }
     }
 }

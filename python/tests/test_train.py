@@ -486,19 +486,24 @@ def test_one_agents_termination_does_not_cut_the_others_bootstrap(tmp_path):
     assert (done[last] == [1.0, 0.0]).all() and (done[~last] == 0.0).all()
 
 
-@pytest.mark.parametrize("kind", ["masac", "qmix", "vdn"])
+@pytest.mark.parametrize("kind", ["masac", "qmix", "vdn", "qmix-shared"])
 def test_the_new_learners_learn_a_discrete_task(tmp_path, kind):
     """MASAC (discrete SAC), QMIX and VDN (one team learner for p0 and p1) with EA(E=1) on a
     Discrete(3) env: the greedy policy picks the rewarded action (8 = 2 agents x 4 steps), far
-    above the untrained one; eval.csv holds the greedy evaluations made while training."""
+    above the untrained one; eval.csv holds the greedy evaluations made while training.
+    qmix-shared: p0 and p1 (the declared group) share one Q-network (share_params)."""
     run = tmp_path / kind
-    cfg = {"algo.kind": kind, "algo.hidden": 32, "algo.batch_size": 64, "algo.lr": 0.01,
+    share = {"algo.share_params": "all"} if kind.endswith("-shared") else {}
+    cfg = {**share, "algo.kind": kind.split("-")[0], "algo.hidden": 32, "algo.batch_size": 64, "algo.lr": 0.01,
            "algo.warmup": 100, "algo.train_every": 4, "algo.ea.times": 1, "algo.gamma": 0.5,
            "algo.qmix.epsilon_anneal_steps": 300, "algo.masac.alpha_lr": 0.001,
            "train.log_every": 20, "train.save_every": 20,
            "train.eval_every": 50, "train.eval_episodes": 4}
+    # seed 1's untrained shared network already picks action 2 for both agents (1 chance in
+    # 3): the test needs an untrained policy that is not already optimal
+    seed = 2 if share else 1
     s = eamarl.train(Pick, cfg, run_dir=run, groups=[["p0", "p1"]], max_steps=4, episodes=200,
-                     seed=1, progress=False)
+                     seed=seed, progress=False)
     assert s["status"] == "finished" and s["update_rounds"] > 0
     before = eamarl.evaluate(run, env_fn=Pick, checkpoint="20", episodes=10, seed=1)
     after = eamarl.evaluate(run, env_fn=Pick, episodes=10, seed=1)

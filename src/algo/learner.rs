@@ -34,6 +34,10 @@ pub struct NewAgent<'a> {
     pub critic_width: usize,
     /// Adam learning rate of its learner.
     pub lr: f64,
+    /// Which networks the agents of each of `shared` share (`share_params`).
+    pub share: crate::algo::settings::ShareParams,
+    /// Its team's homogeneous groups of two or more agents.
+    pub shared: &'a [Vec<usize>],
     /// Plain device (targets, acting).
     pub device: &'a Device,
     /// Autodiff device (online networks).

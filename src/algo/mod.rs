@@ -73,6 +73,7 @@ impl AlgoKind {
             tanh_heads: true,
             segments: true,
             team: false,
+            shares: false,
         };
         match self {
             AlgoKind::Maddpg => all,
@@ -95,6 +96,7 @@ impl AlgoKind {
                 tanh_heads: false,
                 segments: false,
                 team: true,
+                shares: true,
                 ..all
             },
         }
@@ -139,6 +141,8 @@ pub struct Capabilities {
     pub segments: bool,
     /// One learner for all the agents of a team (one joint update), not one per agent.
     pub team: bool,
+    /// It shares networks within a homogeneous group (`share_params`).
+    pub shares: bool,
 }
 
 /// The first setting some agent's learner asks for that its kind does not support, as (dotted
@@ -200,6 +204,13 @@ pub fn check_capabilities_with(
         if l.per.enabled && !c.gives_td {
             let m = format!("{kind} gives no |δ| per sample, which PER's priorities need");
             return Err((key(l, "per.enabled"), m));
+        }
+        if l.share.actor() && !c.shares {
+            let m = format!(
+                "{kind} has no shared-parameter update yet ({} asks for one): leave it false",
+                l.share.as_str()
+            );
+            return Err((key(l, "share_params"), m));
         }
         if a.stacked && !c.stackable {
             let m = format!("{kind} agents do not stack (their learner is not stackable)");
@@ -312,6 +323,8 @@ impl Learners {
                     act_dim: layout.act_dims[i],
                     critic_width: critic_inputs[i].width,
                     lr: learners[i].lr,
+                    share: learners[i].share,
+                    shared: &learners[i].shared,
                     device: &device,
                     train_device: &train_device,
                 };

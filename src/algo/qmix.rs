@@ -27,12 +27,20 @@
 //! choice), and the buffer stores it. Targets are polyak-averaged with the run's τ after every
 //! update, as every other eamarl learner's, rather than copied every N updates.
 //!
+//! Parameter sharing (`share_params = "actor"` or `"all"`: there is no critic, so both share
+//! the agent Q-network): the agents of each homogeneous group of the team use one Q-network
+//! Q(o_j ⊕ e_j), e_j the agent's one-hot index within its group, so that the network can still
+//! tell them apart (PyMARL's and EPyMARL's default); the joint loss trains it through every
+//! agent it serves. Agents outside a group of two keep their own network.
+//!
 //! EA needs nothing here: the shuffle σ permutes the team's homogeneous agents inside the joint
 //! transition, their observations, actions and next observations together, so the state (their
 //! concatenation) is permuted with them; r and d are sums and minima over the team, which σ
 //! leaves alone. The shuffled row is the transition the world gives when those interchangeable
 //! agents swap labels, and Q_tot sees each agent's Q with its own observation and the state in
-//! the same labelling: a valid transition for the mixer.
+//! the same labelling: a valid transition for the mixer. With a shared Q-network the one-hot
+//! e_j is the slot's: the agent that the shuffle puts at slot j is, in the relabelled
+//! transition, agent j, and is indexed as such.
 
 use burn::module::Module;
 use burn::optim::{GradientsParams, ModuleOptimizer};
@@ -151,10 +159,27 @@ impl QNets {
     }
 }
 
+/// Agent `o`'s rows with its one-hot index `(position, group size)` appended (a shared
+/// Q-network's input), or as they are (its own network).
+fn with_index(o: Tensor<2>, index: Option<(usize, usize)>) -> Tensor<2> {
+    let Some((p, g)) = index else { return o };
+    let b = o.dims()[0];
+    let mut e = vec![0.0f32; b * g];
+    for r in 0..b {
+        e[r * g + p] = 1.0;
+    }
+    let e = crate::nets::upload(e, b, g, &o.device());
+    Tensor::cat(vec![o, e], 1)
+}
+
 /// A team's QMIX (or VDN) learner.
 pub struct QmixTeam {
-    /// The team's agents, in agent order (`qs[k]` is agent `members[k]`'s).
+    /// The team's agents, in agent order.
     pub members: Vec<usize>,
+    /// Per member: the index in `qs` of its Q-network (its own, or its group's shared one).
+    pub net: Vec<usize>,
+    /// Per member: its one-hot index (position, group size) when its network is shared.
+    pub index: Vec<Option<(usize, usize)>>,
     /// Online networks, on the autodiff device.
     pub online: QNets,
     /// Target networks, on the plain device.
@@ -169,22 +194,50 @@ pub struct QmixTeam {
 }
 
 impl QmixTeam {
-    /// Fresh networks drawn from `rng`: each agent's Q-network, the mixer (QMIX), then the
-    /// same again for the targets. VDN is the kind without a `mixer`.
+    /// Fresh networks drawn from `rng`: each Q-network (in order of its first agent: one per
+    /// agent, or one per shared group), the mixer (QMIX), then the same again for the
+    /// targets. VDN is the kind without a `mixer`.
     pub fn new(a: &NewAgent<'_>, mixer: bool, rng: &mut Pcg64) -> Self {
         let (h, l, c) = (a.cfg.hidden, a.layout, &a.cfg.qmix);
+        let m = a.members.len();
+        let slot = |j: usize| a.members.iter().position(|&x| x == j).expect("a member");
+        let (mut net, mut index) = (vec![usize::MAX; m], vec![None; m]);
+        let mut shapes: Vec<[usize; 2]> = Vec::new();
+        for (k, &j) in a.members.iter().enumerate() {
+            if net[k] != usize::MAX {
+                continue;
+            }
+            let group = a
+                .share
+                .actor()
+                .then(|| a.shared.iter().find(|g| g.contains(&j)));
+            match group.flatten() {
+                Some(g) => {
+                    for (p, &gj) in g.iter().enumerate() {
+                        net[slot(gj)] = shapes.len();
+                        index[slot(gj)] = Some((p, g.len()));
+                    }
+                    shapes.push([l.obs_dims[j] + g.len(), l.act_dims[j]]);
+                }
+                None => {
+                    net[k] = shapes.len();
+                    shapes.push([l.obs_dims[j], l.act_dims[j]]);
+                }
+            }
+        }
         let build = |rng: &mut Pcg64, device: &Device| QNets {
-            qs: a
-                .members
+            qs: shapes
                 .iter()
-                .map(|&j| Mlp::new(&[l.obs_dims[j], h, h, l.act_dims[j]], rng, device))
+                .map(|&[i, o]| Mlp::new(&[i, h, h, o], rng, device))
                 .collect(),
-            mixer: mixer.then(|| Mixer::new(l.total_obs, a.members.len(), c, rng, device)),
+            mixer: mixer.then(|| Mixer::new(l.total_obs, m, c, rng, device)),
         };
         let online = build(rng, a.train_device);
         let target = build(rng, a.device);
         Self {
             members: a.members.to_vec(),
+            net,
+            index,
             acting: online.qs.iter().map(|q| q.valid()).collect(),
             online,
             target,
@@ -203,8 +256,9 @@ impl QmixTeam {
     }
 }
 
-/// A target Q-network offers its greedy action (another team's critic reads it).
-struct Greedy(Mlp);
+/// A target Q-network offers its greedy action (another team's critic reads it), with the
+/// agent's one-hot index when the network is shared.
+struct Greedy(Mlp, Option<(usize, usize)>);
 
 impl Offer for Greedy {
     fn next_action(
@@ -214,7 +268,7 @@ impl Offer for Greedy {
         _head: &ActionHead,
         _cfg: &AlgoConfig,
     ) -> Tensor<2> {
-        one_hot_of_max(self.0.forward(obs))
+        one_hot_of_max(self.0.forward(with_index(obs, self.1)))
     }
 }
 
@@ -242,7 +296,8 @@ impl AgentLearner for QmixTeam {
         _cfg: &AlgoConfig,
     ) -> Tensor<2> {
         let device = obs.device();
-        let q = self.acting[self.slot(agent)].forward(obs);
+        let k = self.slot(agent);
+        let q = self.acting[self.net[k]].forward(with_index(obs, self.index[k]));
         let k = q.dims()[1];
         let explore = !greedy && rng.next_double() < self.epsilon;
         let choice = if explore {
@@ -258,7 +313,8 @@ impl AgentLearner for QmixTeam {
     }
 
     fn offer(&self, agent: usize) -> Box<dyn Offer> {
-        Box::new(Greedy(self.target.qs[self.slot(agent)].clone()))
+        let k = self.slot(agent);
+        Box::new(Greedy(self.target.qs[self.net[k]].clone(), self.index[k]))
     }
 
     fn update(
@@ -274,9 +330,9 @@ impl AgentLearner for QmixTeam {
             .iter()
             .enumerate()
             .map(|(k, &j)| {
-                let o = u.next_obs(j);
-                let pick = one_hot_of_max(self.acting[k].forward(o.clone()));
-                self.target.qs[k].forward(o).mul(pick).sum_dim(1)
+                let o = with_index(u.next_obs(j), self.index[k]);
+                let pick = one_hot_of_max(self.acting[self.net[k]].forward(o.clone()));
+                self.target.qs[self.net[k]].forward(o).mul(pick).sum_dim(1)
             })
             .collect();
         let s_next = u.inputs.next.clone();
@@ -292,7 +348,8 @@ impl AgentLearner for QmixTeam {
             .map(|(k, &j)| {
                 let (oo, od) = (l.obs_offsets[j], l.obs_dims[j]);
                 let (ao, ad) = (to + l.act_offsets[j], l.act_dims[j]);
-                let q = self.online.qs[k].forward(x.clone().slice([0..b, oo..oo + od]));
+                let o = with_index(x.clone().slice([0..b, oo..oo + od]), self.index[k]);
+                let q = self.online.qs[self.net[k]].forward(o);
                 q.mul(x.clone().slice([0..b, ao..ao + ad])).sum_dim(1)
             })
             .collect();

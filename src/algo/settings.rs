@@ -122,6 +122,69 @@ pub struct AlgoConfig {
     pub masac: MasacConfig,
     /// QMIX's and VDN's settings (`qmix`, `vdn` learners).
     pub qmix: QmixConfig,
+    /// Parameter sharing within each homogeneous group of a team: `false`, `"actor"` or
+    /// `"all"` (see [`ShareParams`]).
+    pub share_params: ShareParams,
+}
+
+/// Which networks the agents of a homogeneous group share (`share_params`): none (`false`,
+/// every agent its own), the acting network (`"actor"`: a policy, or QMIX's agent Q-network),
+/// or every network (`"all"`: the critics too). A shared network takes the agent's one-hot
+/// index within its group after its own inputs, so that it can still tell the agents apart.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ShareParams {
+    #[default]
+    No,
+    Actor,
+    All,
+}
+
+impl ShareParams {
+    /// Whether the acting network (policy, agent Q) is shared.
+    pub fn actor(self) -> bool {
+        self != ShareParams::No
+    }
+
+    /// The value as a config writes it.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ShareParams::No => "false",
+            ShareParams::Actor => "actor",
+            ShareParams::All => "all",
+        }
+    }
+}
+
+impl Serialize for ShareParams {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            ShareParams::No => s.serialize_bool(false),
+            ShareParams::Actor => s.serialize_str("actor"),
+            ShareParams::All => s.serialize_str("all"),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for ShareParams {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            Bool(bool),
+            Str(String),
+        }
+        let bad = || {
+            serde::de::Error::custom(
+                "share_params is false, \"actor\" (the policy / agent Q-network) or \"all\" (every network)",
+            )
+        };
+        match Raw::deserialize(d).map_err(|_| bad())? {
+            Raw::Bool(false) => Ok(ShareParams::No),
+            Raw::Str(s) if s == "actor" => Ok(ShareParams::Actor),
+            Raw::Str(s) if s == "all" => Ok(ShareParams::All),
+            _ => Err(bad()),
+        }
+    }
 }
 
 /// The order of the agents' updates within an interval (see [`crate::algo::schedule`]).
@@ -159,6 +222,7 @@ impl Default for AlgoConfig {
             matd3: Matd3Config::default(),
             masac: MasacConfig::default(),
             qmix: QmixConfig::default(),
+            share_params: ShareParams::No,
         }
     }
 }
@@ -411,4 +475,9 @@ pub struct Learner {
     /// The groups its shuffled updates permute: the scenario's (every σ over them is a valid
     /// transition, opponents included), or with `ea.own_team` only those of its own team.
     pub groups: Groups,
+    /// Which networks the agents of each of `shared` share.
+    pub share: ShareParams,
+    /// The homogeneous groups of its team with two or more agents (the scenario's groups
+    /// within the team): where `share` applies.
+    pub shared: Vec<Vec<usize>>,
 }

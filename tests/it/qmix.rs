@@ -40,9 +40,15 @@ fn argmax(v: &[f64]) -> usize {
     (0..v.len()).fold(0, |a, c| if v[c] > v[a] { c } else { a })
 }
 
-/// One joint update of `kind` (qmix or vdn) against the host's loss.
-fn joint_update_follows_its_equations(kind: &str) {
-    let mut cfg = tiny(&format!("kind = \"{kind}\"\n"));
+/// One joint update of `kind` (qmix or vdn) against the host's loss; `shared`: the three
+/// agents' one Q-network (`share_params = "all"`), each agent's rows with its one-hot index.
+fn joint_update_follows_its_equations(kind: &str, shared: bool) {
+    let share = if shared {
+        "share_params = \"all\"\n"
+    } else {
+        ""
+    };
+    let mut cfg = tiny(&format!("kind = \"{kind}\"\n{share}"));
     cfg.algo.batch_size = 8;
     let mut t = warm_trainer(&cfg);
     assert_eq!(t.algo.agents.len(), 1, "one learner for the team");
@@ -63,13 +69,23 @@ fn joint_update_follows_its_equations(kind: &str) {
         assert_eq!(mb.done[row], done.iter().cloned().fold(1.0, f32::min));
     }
     let q = team(&t.algo);
+    assert_eq!(q.online.qs.len(), if shared { 1 } else { 3 });
+    let net = q.net.clone();
     let online: Vec<Vec<f32>> = q.online.qs.iter().map(|m| m.flat_params()).collect();
     let target: Vec<Vec<f32>> = q.target.qs.iter().map(|m| m.flat_params()).collect();
     let b = mb.batch;
     let w = l.critic_width();
     let f = |v: &[f32]| -> Vec<f64> { v.iter().map(|&x| x as f64).collect() };
-    let qnet =
-        |p: &[f32], j: usize, o: &[f64]| host_mlp(p, &[l.obs_dims[j], h, h, l.act_dims[j]], o);
+    // a shared network reads the agent's observation, then its one-hot index among the 3
+    let qnet = |p: &[f32], j: usize, o: &[f64]| {
+        if shared {
+            let mut x = o.to_vec();
+            x.extend((0..n).map(|k| if k == j { 1.0 } else { 0.0 }));
+            host_mlp(p, &[l.obs_dims[j] + n, h, h, l.act_dims[j]], &x)
+        } else {
+            host_mlp(p, &[l.obs_dims[j], h, h, l.act_dims[j]], o)
+        }
+    };
     let mix = |nets: &eamarl::algo::qmix::QNets, qs: &[f64], s: &[f64]| match &nets.mixer {
         Some(m) => host_mix(m, qs, s, he, me),
         None => qs.iter().sum(),
@@ -88,17 +104,17 @@ fn joint_update_follows_its_equations(kind: &str) {
                 l.act_dims[j],
             );
             // double Q: the online net picks, the target net values
-            let pick = argmax(&qnet(&online[j], j, &next[oo..oo + od]));
-            qn.push(qnet(&target[j], j, &next[oo..oo + od])[pick]);
+            let pick = argmax(&qnet(&online[net[j]], j, &next[oo..oo + od]));
+            qn.push(qnet(&target[net[j]], j, &next[oo..oo + od])[pick]);
             let a = &x[to + ao..to + ao + ad];
-            let qo = qnet(&online[j], j, &x[oo..oo + od]);
+            let qo = qnet(&online[net[j]], j, &x[oo..oo + od]);
             qc.push((0..ad).map(|k| qo[k] * a[k]).sum());
         }
         let y = mb.rew[row] as f64
             + cfg.algo.gamma * (1.0 - mb.done[row] as f64) * mix(&q.target, &qn, &next);
         loss += (mix(&q.online, &qc, &x[..to]) - y).powi(2) / b as f64;
     }
-    let before = team(&t.algo).online.qs[2].flat_params();
+    let before = team(&t.algo).online.qs[net[2]].flat_params();
     let stats = t
         .algo
         .update(0, &mb, false, &mut Pcg64::from_seed_u64(1))
@@ -110,19 +126,91 @@ fn joint_update_follows_its_equations(kind: &str) {
     );
     assert_ne!(
         before,
-        team(&t.algo).online.qs[2].flat_params(),
+        team(&t.algo).online.qs[net[2]].flat_params(),
         "one joint step trains every agent's Q"
     );
 }
 
 #[test]
+fn a_shared_q_network_follows_the_equations_with_one_hot_indices() {
+    joint_update_follows_its_equations("qmix", true);
+    joint_update_follows_its_equations("vdn", true);
+}
+
+#[test]
+fn a_shared_q_network_tells_the_agents_apart_by_their_index() {
+    // the same observation for every agent: their greedy choices may differ, and each is the
+    // argmax of the shared network on that observation with the agent's own one-hot index
+    let cfg = tiny("kind = \"qmix\"\nshare_params = \"actor\"\n");
+    let mut algo = warm_trainer(&cfg).algo;
+    let q = team(&algo);
+    assert_eq!(
+        (q.online.qs.len(), q.index.clone()),
+        (1, vec![Some((0, 3)), Some((1, 3)), Some((2, 3))])
+    );
+    let l = algo.layout.clone();
+    let h = cfg.algo.hidden;
+    let p = q.online.qs[0].flat_params();
+    let o: Vec<f64> = (0..l.obs_dims[0])
+        .map(|k| (k as f64 * 0.37).sin())
+        .collect();
+    let mut obs = Vec::new();
+    for _ in 0..3 {
+        obs.extend(&o);
+    }
+    let mut act = vec![0.0f32; l.total_act];
+    algo.act(&obs, true, &mut Pcg64::from_seed_u64(0), &mut act);
+    let mut picks = Vec::new();
+    for j in 0..3 {
+        let mut x = o.clone();
+        x.extend((0..3).map(|k| if k == j { 1.0 } else { 0.0 }));
+        let want = argmax(&host_mlp(&p, &[l.obs_dims[0] + 3, h, h, l.act_dims[0]], &x));
+        let got = &act[l.act_offsets[j]..l.act_offsets[j] + l.act_dims[j]];
+        assert_eq!(got.iter().position(|&v| v == 1.0), Some(want), "agent {j}");
+        picks.push(want);
+    }
+    eprintln!("greedy picks on one observation: {picks:?}");
+}
+
+#[test]
+fn share_params_is_refused_where_it_cannot_apply() {
+    use eamarl::config::RunConfig;
+    let err = |text: &str| {
+        RunConfig::from_toml(text, "s.toml")
+            .and_then(|c| c.resolve("s.toml").map(|_| ()))
+            .unwrap_err()
+            .to_string()
+    };
+    let base = "name = \"s\"\n[env]\nscenario = \"simple_spread\"\n[algo]\n";
+    // a learner without a shared update: one line naming the key
+    let e = err(&format!(
+        "{base}kind = \"maddpg\"\nshare_params = \"all\"\n"
+    ));
+    assert!(
+        e.contains("algo.share_params") && e.contains("maddpg"),
+        "{e}"
+    );
+    // not a value it takes
+    let e = err(&format!("{base}kind = \"qmix\"\nshare_params = true\n"));
+    assert!(e.contains("share_params") && e.contains("\"all\""), "{e}");
+    // a team with no two interchangeable agents: nothing to share (simple's one agent)
+    let e = err(
+        "name = \"s\"\n[env]\nscenario = \"simple\"\n[algo]\nkind = \"qmix\"\nshare_params = \"all\"\n",
+    );
+    assert!(
+        e.contains("algo.share_params") && e.contains("nothing to share"),
+        "{e}"
+    );
+}
+
+#[test]
 fn qmix_joint_update_follows_its_equations() {
-    joint_update_follows_its_equations("qmix");
+    joint_update_follows_its_equations("qmix", false);
 }
 
 #[test]
 fn vdn_joint_update_sums_the_agents_qs() {
-    joint_update_follows_its_equations("vdn");
+    joint_update_follows_its_equations("vdn", false);
 }
 
 #[test]
@@ -234,4 +322,38 @@ fn the_mixer_has_finite_gradients_where_its_hidden_layer_is_large() {
         .try_to_vec::<f32>()
         .unwrap()[0];
     assert!(g.is_finite(), "{g}");
+}
+
+#[test]
+fn a_checkpoint_resumes_only_under_its_own_sharing() {
+    use crate::common::{TempDir, resume, stderr, train_smoke_for};
+    let runs = TempDir::new("share-resume");
+    let r = runs.path().to_str().unwrap();
+    let set = [
+        "--name",
+        "s",
+        "--set",
+        "algo.kind=\"qmix\"",
+        "--set",
+        "algo.share_params=\"all\"",
+    ];
+    train_smoke_for(r, "20", &set);
+    let dir = runs.path().join("s");
+    let cfg = std::fs::read_to_string(dir.join("config.toml")).unwrap();
+    assert!(cfg.contains("share_params = \"all\""), "{cfg}");
+    std::fs::write(
+        dir.join("config.toml"),
+        cfg.replace("share_params = \"all\"", "share_params = false"),
+    )
+    .unwrap();
+    let o = resume(&dir, Some("40"));
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("algo.share_params = all in the checkpoint, false here"),
+        "{}",
+        stderr(&o)
+    );
+    std::fs::write(dir.join("config.toml"), cfg).unwrap();
+    let o = resume(&dir, Some("40"));
+    assert!(o.status.success(), "{}", stderr(&o));
 }

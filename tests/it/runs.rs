@@ -251,6 +251,8 @@ fn sigkill_at_random_points_then_resume_reproduces_the_run() {
         ),
         ("matd3.toml", "[algo.ea]\ntimes = 1\n"),
         ("masac.toml", "[algo.ea]\ntimes = 1\n"),
+        // QMIX with one agent Q-network shared by spread's three agents (one-hot indices)
+        ("qmix.toml", "[algo.ea]\ntimes = 1\n[algo.qmix]\nepsilon_anneal_steps = 1000\n"),
         ("world.toml", "[teams.prey.ea]\ntimes = 2\n"),
         // QMIX prey (one team learner, α-free but ε-annealed) against MADDPG predators
         (
@@ -263,10 +265,12 @@ fn sigkill_at_random_points_then_resume_reproduces_the_run() {
     {
         let cfg = match file {
             "world.toml" | "world_qmix.toml" => world_resume_config(dir.path(), file, extra, 60),
-            "matd3.toml" | "masac.toml" => {
+            "matd3.toml" | "masac.toml" | "qmix.toml" => {
                 let kind = file.trim_end_matches(".toml");
+                let share = if kind == "qmix" { "\nshare_params = \"all\"" } else { "" };
                 let base = std::fs::read_to_string(root().join("configs/smoke.toml")).unwrap();
-                let base = base.replace("kind = \"maddpg\"", &format!("kind = \"{kind}\""));
+                let base =
+                    base.replace("kind = \"maddpg\"", &format!("kind = \"{kind}\"{share}"));
                 resume_config_of(&base, dir.path(), file, extra, 120)
             }
             _ => resume_config(dir.path(), file, extra, 120),
