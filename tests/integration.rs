@@ -40,6 +40,9 @@ mod evaluation;
 #[path = "it/tensorboard.rs"]
 mod tensorboard;
 
+#[path = "it/docs.rs"]
+mod docs;
+
 #[path = "it/fuzz.rs"]
 mod fuzz;
 

@@ -296,7 +296,7 @@ def test_bad_arguments_are_clear_errors():
 
 
 def test_the_readme_vecenv_example_as_written():
-    """README: `VecEnv("simple_spread_v3", num_envs=1024, seed=0, N=3)` then `vec.reset()`:
+    """docs/python.md: `VecEnv("simple_spread_v3", num_envs=1024, seed=0, N=3)` then `vec.reset()`:
     world k is mpe2's reset(seed=0 + k); later resets continue each world's stream."""
     import mpe2.simple_spread_v3 as ref_mod
     vec = VecEnv("simple_spread_v3", num_envs=1024, seed=0, N=3)   # world k seeded 0 + k

@@ -1,0 +1,131 @@
+//! The README and the manual in docs/: the README stays short, and every relative link (a file,
+//! or a heading of a Markdown file) points at something that exists.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+use crate::common::root;
+
+/// The lines of a Markdown text outside its fenced code blocks.
+fn prose(text: &str) -> Vec<&str> {
+    let mut code = false;
+    let mut out = Vec::new();
+    for l in text.lines() {
+        if l.starts_with("```") {
+            code = !code;
+        } else if !code {
+            out.push(l);
+        }
+    }
+    out
+}
+
+/// GitHub's anchor of a heading: lower case, punctuation dropped, spaces as hyphens; a
+/// repeated heading gets -1, -2, ….
+fn anchors(text: &str) -> BTreeSet<String> {
+    let mut seen: std::collections::BTreeMap<String, usize> = Default::default();
+    let mut out = BTreeSet::new();
+    for l in prose(text) {
+        let Some(h) = l.strip_prefix('#') else { continue };
+        let h = h.trim_start_matches('#');
+        let Some(h) = h.strip_prefix(' ') else { continue };
+        let s: String = h
+            .trim()
+            .to_lowercase()
+            .chars()
+            .filter(|c| c.is_alphanumeric() || *c == '_' || *c == '-' || *c == ' ')
+            .map(|c| if c == ' ' { '-' } else { c })
+            .collect();
+        let n = seen.entry(s.clone()).or_insert(0);
+        out.insert(if *n == 0 { s.clone() } else { format!("{s}-{n}") });
+        *n += 1;
+    }
+    out
+}
+
+/// The Markdown files a reader follows links through.
+fn manual() -> Vec<PathBuf> {
+    let r = root();
+    let mut out = vec![r.join("README.md"), r.join("runs/reference/README.md")];
+    let mut docs: Vec<PathBuf> = std::fs::read_dir(r.join("docs"))
+        .expect("docs/ exists")
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "md"))
+        .collect();
+    docs.sort();
+    out.extend(docs);
+    out
+}
+
+/// Every `](target)` of the file's prose that is not a URL.
+fn links(text: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    for l in prose(text) {
+        let mut rest = l;
+        while let Some(at) = rest.find("](") {
+            let tail = &rest[at + 2..];
+            let end = tail.find(')').unwrap_or(tail.len());
+            let t = &tail[..end];
+            if !t.contains("://") && !t.starts_with("mailto:") && !t.contains(' ') {
+                out.push(t.to_string());
+            }
+            rest = &tail[end..];
+        }
+    }
+    out
+}
+
+fn check(file: &Path, broken: &mut Vec<String>) {
+    let text = std::fs::read_to_string(file).unwrap();
+    let dir = file.parent().unwrap();
+    for t in links(&text) {
+        let (path, anchor) = t.split_once('#').unwrap_or((&t, ""));
+        let target = if path.is_empty() { file.to_path_buf() } else { dir.join(path) };
+        let name = format!("{}: ({t})", file.strip_prefix(root()).unwrap().display());
+        if !target.exists() {
+            broken.push(format!("{name}: no such file"));
+        } else if !anchor.is_empty() && target.extension().is_some_and(|x| x == "md") {
+            let there = std::fs::read_to_string(&target).unwrap();
+            if !anchors(&there).contains(anchor) {
+                broken.push(format!("{name}: no such heading"));
+            }
+        }
+    }
+}
+
+#[test]
+fn every_link_of_the_readme_and_the_manual_points_at_something() {
+    let mut broken = Vec::new();
+    let files = manual();
+    assert!(files.len() >= 8, "{files:?}");
+    for f in &files {
+        check(f, &mut broken);
+    }
+    assert!(broken.is_empty(), "broken links:\n{}", broken.join("\n"));
+}
+
+#[test]
+fn the_readme_is_short_and_maps_the_manual() {
+    let text = std::fs::read_to_string(root().join("README.md")).unwrap();
+    let n = text.lines().count();
+    assert!(n <= 250, "README.md has {n} lines (at most 250: the rest belongs in docs/)");
+    for f in manual().iter().filter(|f| f.parent().unwrap().ends_with("docs")) {
+        let rel = f.strip_prefix(root()).unwrap().display().to_string();
+        assert!(text.contains(&format!("]({rel})")), "README.md does not link {rel}");
+    }
+}
+
+#[test]
+fn the_anchor_rule_is_githubs() {
+    let a = anchors("# Speed\n## `eamarl train`\n### Update order: reference vs simultaneous, MADDPG and EA-MADDPG(E=3) (`runs/reference/update_order/`)\n## Speed\n```\n# not a heading\n```\n");
+    let want: BTreeSet<String> = [
+        "speed",
+        "eamarl-train",
+        "update-order-reference-vs-simultaneous-maddpg-and-ea-maddpge3-runsreferenceupdate_order",
+        "speed-1",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    assert_eq!(a, want);
+}
