@@ -55,6 +55,112 @@ impl Mlp {
         })
     }
 
+    /// A shared network's rows for the `m` agents of a group, stacked `[m·b, output]`: block k
+    /// is the network on `x_k ⊕ e_k` (`blocks[k]: [b, input − m]`, e_k the one-hot of k among
+    /// m). The first layer splits its weight into the inputs' rows W_x and the index's rows
+    /// W_e, so `(x_k ⊕ e_k)·W = x_k·W_x + W_e[k]`: no `[m·b, input]` copy with the one-hots.
+    pub fn forward_indexed(&self, blocks: Vec<Tensor<2>>) -> Tensor<2> {
+        let m = blocks.len();
+        self.forward_stacked(Tensor::cat(blocks, 0), m)
+    }
+
+    /// [`Mlp::forward_indexed`] on its blocks already stacked: `x: [m·b, input − m]`.
+    pub fn forward_stacked(&self, x: Tensor<2>, m: usize) -> Tensor<2> {
+        let b = x.dims()[0] / m;
+        let first = self.first_indexed(x, m, b);
+        self.rest(first)
+    }
+
+    /// [`Mlp::forward_indexed`] where every agent's block is the same `x` (`[b, input − m]`):
+    /// its first-layer product is computed once.
+    pub fn forward_indexed_same(&self, x: Tensor<2>, m: usize) -> Tensor<2> {
+        let b = x.dims()[0];
+        let [_, h] = self.layers[0].weight.dims();
+        let xw = self.split_first(m).0;
+        let z = x.matmul(xw); // [b, h]
+        let z = Tensor::cat(vec![z; m], 0).add(self.index_rows(m, b));
+        let z = match &self.layers[0].bias {
+            Some(bias) => z.add(bias.val().reshape([1, h])),
+            None => z,
+        };
+        self.rest(z)
+    }
+
+    /// [`Mlp::forward_indexed`] where agent k's block is `x` with its columns `c_k..c_k + d`
+    /// replaced by `replace[k] = (c_k, r_k)` (`r_k: [b, d]`): a critic's input with agent k's
+    /// action fresh. `x·W_x` is computed once and each block adds `(r_k − x_{c_k})·W_x[c_k]`.
+    pub fn forward_indexed_replacing(
+        &self,
+        x: Tensor<2>,
+        replace: Vec<(usize, Tensor<2>)>,
+    ) -> Tensor<2> {
+        let m = replace.len();
+        let b = x.dims()[0];
+        let [_, h] = self.layers[0].weight.dims();
+        let wx = self.split_first(m).0;
+        let base = x.clone().matmul(wx.clone());
+        let blocks = replace
+            .into_iter()
+            .map(|(c, r)| {
+                let d = r.dims()[1];
+                let old = x.clone().slice([0..b, c..c + d]);
+                base.clone()
+                    .add(r.sub(old).matmul(wx.clone().slice([c..c + d, 0..h])))
+            })
+            .collect();
+        let z = Tensor::cat(blocks, 0).add(self.index_rows(m, b));
+        let z = match &self.layers[0].bias {
+            Some(bias) => z.add(bias.val().reshape([1, h])),
+            None => z,
+        };
+        self.rest(z)
+    }
+
+    /// The first layer's weight as (W_x, W_e): the rows of the inputs, the last `m` rows (the
+    /// one-hot index's).
+    fn split_first(&self, m: usize) -> (Tensor<2>, Tensor<2>) {
+        let w = self.layers[0].weight.val();
+        let [n, h] = w.dims();
+        (w.clone().slice([0..n - m, 0..h]), w.slice([n - m..n, 0..h]))
+    }
+
+    /// `[m·b, h]`: row block k is W_e[k] (the index's contribution to the first layer).
+    fn index_rows(&self, m: usize, b: usize) -> Tensor<2> {
+        let we = self.split_first(m).1;
+        let mut e = vec![0.0f32; m * b * m];
+        for k in 0..m {
+            for r in 0..b {
+                e[(k * b + r) * m + k] = 1.0;
+            }
+        }
+        upload(e, m * b, m, &we.device()).matmul(we)
+    }
+
+    /// The first layer on stacked rows `x` (`[m·b, input − m]`, block k agent k's) with the
+    /// blocks' indices, before its activation.
+    fn first_indexed(&self, x: Tensor<2>, m: usize, b: usize) -> Tensor<2> {
+        let [_, h] = self.layers[0].weight.dims();
+        let z = x.matmul(self.split_first(m).0).add(self.index_rows(m, b));
+        match &self.layers[0].bias {
+            Some(bias) => z.add(bias.val().reshape([1, h])),
+            None => z,
+        }
+    }
+
+    /// The layers after the first, on its pre-activation output `z`.
+    fn rest(&self, z: Tensor<2>) -> Tensor<2> {
+        let last = self.layers.len() - 1;
+        let z = if last > 0 { relu(z) } else { z };
+        self.layers
+            .iter()
+            .enumerate()
+            .skip(1)
+            .fold(z, |x, (k, layer)| {
+                let y = layer.forward(x);
+                if k < last { relu(y) } else { y }
+            })
+    }
+
     /// Soft update towards `online` (which may live on the autodiff device):
     /// `θ' ← (1 − tau)·θ' + tau·θ`. Parameter ids are kept.
     pub fn polyak_from(self, online: &Mlp, tau: f64) -> Mlp {
@@ -374,9 +480,75 @@ pub fn upload(values: Vec<f32>, rows: usize, cols: usize, device: &Device) -> Te
     Tensor::from_data(TensorData::new(values, [rows, cols]), device)
 }
 
+/// Rows `o` with the one-hot index `(position, group size)` appended (a shared network's
+/// input: the agent's index in its group after its own inputs), or `o` as it is.
+pub fn with_index(o: Tensor<2>, index: Option<(usize, usize)>) -> Tensor<2> {
+    let Some((p, g)) = index else { return o };
+    let b = o.dims()[0];
+    let mut e = vec![0.0f32; b * g];
+    for r in 0..b {
+        e[r * g + p] = 1.0;
+    }
+    let e = upload(e, b, g, &o.device());
+    Tensor::cat(vec![o, e], 1)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn indexed_forwards_are_the_network_on_the_inputs_with_their_one_hots() {
+        let device = Device::default();
+        let (b, n, m) = (4, 5, 3);
+        let net = Mlp::new(&[n + m, 7, 2], &mut Pcg64::from_seed_u64(3), &device);
+        let block = |k: usize| {
+            let v: Vec<f32> = (0..b * n)
+                .map(|i| ((i * 7 + k * 3) as f32 * 0.31).sin())
+                .collect();
+            upload(v, b, n, &device)
+        };
+        let want = |blocks: &[Tensor<2>]| {
+            let rows: Vec<Tensor<2>> = blocks
+                .iter()
+                .enumerate()
+                .map(|(k, x)| net.forward(with_index(x.clone(), Some((k, m)))))
+                .collect();
+            Tensor::cat(rows, 0).into_data().to_vec::<f32>().unwrap()
+        };
+        let close = |a: Vec<f32>, b: Vec<f32>| {
+            a.len() == b.len() && a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-5)
+        };
+        let blocks: Vec<Tensor<2>> = (0..m).map(block).collect();
+        let got = net
+            .forward_indexed(blocks.clone())
+            .into_data()
+            .to_vec::<f32>()
+            .unwrap();
+        assert!(close(got, want(&blocks)));
+        let same = vec![block(0); m];
+        let got = net
+            .forward_indexed_same(block(0), m)
+            .into_data()
+            .to_vec::<f32>()
+            .unwrap();
+        assert!(close(got.clone(), want(&same)));
+        // block k is block 0 with its columns k..k + 2 replaced
+        let fresh = |k: usize| {
+            let v: Vec<f32> = (0..b).flat_map(|r| [0.5 + (k + r) as f32, -1.0]).collect();
+            upload(v, b, 2, &device)
+        };
+        let replaced: Vec<Tensor<2>> = (0..m)
+            .map(|k| block(0).slice_assign([0..b, k..k + 2], fresh(k)))
+            .collect();
+        let got = net
+            .forward_indexed_replacing(block(0), (0..m).map(|k| (k, fresh(k))).collect())
+            .into_data()
+            .to_vec::<f32>()
+            .unwrap();
+        assert!(close(got.clone(), want(&replaced)));
+        assert!(!close(got, want(&same)), "the replacement changes the rows");
+    }
 
     #[test]
     fn gumbel_noise_is_finite_even_at_the_extremes() {

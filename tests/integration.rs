@@ -25,6 +25,9 @@ mod masac;
 #[path = "it/qmix.rs"]
 mod qmix;
 
+#[path = "it/shared_params.rs"]
+mod shared_params;
+
 #[path = "it/cli.rs"]
 mod cli;
 

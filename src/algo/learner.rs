@@ -75,6 +75,12 @@ pub trait AgentLearner: Send {
         Noise::Gumbel
     }
 
+    /// Columns of actor noise per sample for an agent of `act_dim` action columns: one
+    /// action's, or each of a shared group's agents' (their fresh actions in one step).
+    fn actor_cols(&self, act_dim: usize) -> usize {
+        act_dim
+    }
+
     /// Before acting: the environment steps trained so far, for an exploration schedule
     /// (QMIX's ε anneal).
     fn at_env_step(&mut self, _steps: u64) {}
@@ -447,18 +453,18 @@ pub struct UpdateInputs<const D: usize> {
 }
 
 impl<const D: usize> UpdateInputs<D> {
-    /// The column counts: all observations, the critic input, all actions, this agent's
-    /// action, the extra noise (0: none).
+    /// The column counts: all observations, the critic input, rewards (1, or a shared
+    /// group's agents), all actions, the actor noise, the extra noise (0: none).
     pub fn cut(
         mut block: impl FnMut(usize) -> Tensor<D>,
-        [to, width, ta, ad, extra]: [usize; 5],
+        [to, width, r, ta, ad, extra]: [usize; 6],
         weighted: bool,
     ) -> Self {
         Self {
             next: block(to),
             x: Tensor::from_inner(block(width)),
-            rew: block(1),
-            not_done: block(1),
+            rew: block(r),
+            not_done: block(r),
             noise: block(ta),
             g: block(ad),
             extra: (extra > 0).then(|| block(extra)),

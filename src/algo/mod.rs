@@ -17,6 +17,7 @@
 //! algo/matd3.rs     MATD3: twin centralised critics, target smoothing, delayed policy
 //! algo/masac.rs     MASAC: soft actor-critic, twin centralised critics, learned α
 //! algo/qmix.rs      QMIX and VDN: a team's Q-networks and mixer, one joint update
+//! algo/shared.rs    MADDPG with parameter sharing: a homogeneous group's one update
 //! algo/stacked.rs   optional fast path: every MADDPG agent of a slot in one batched update
 //! algo/steps.rs     steps several learners share, written once (a deterministic actor's act)
 //! algo/schedule.rs  intervals, EA-times, update orders
@@ -30,6 +31,7 @@ pub mod matd3;
 pub mod qmix;
 pub mod schedule;
 pub mod settings;
+pub mod shared;
 pub mod stacked;
 pub mod steps;
 
@@ -54,6 +56,7 @@ impl AlgoKind {
     /// Adding an algorithm is its file plus one line here (and its name in [`AlgoKind`]).
     pub fn learner(self, a: &NewAgent<'_>, rng: &mut Pcg64) -> Box<dyn AgentLearner> {
         match self {
+            AlgoKind::Maddpg if a.members.len() > 1 => Box::new(shared::SharedMaddpg::new(a, rng)),
             AlgoKind::Maddpg | AlgoKind::Ddpg => Box::new(maddpg::MaddpgAgent::new(a, rng)),
             AlgoKind::Matd3 => Box::new(matd3::Matd3Agent::new(a, rng)),
             AlgoKind::Masac => Box::new(masac::MasacAgent::new(a, rng)),
@@ -76,7 +79,10 @@ impl AlgoKind {
             shares: false,
         };
         match self {
-            AlgoKind::Maddpg => all,
+            AlgoKind::Maddpg => Capabilities {
+                shares: true,
+                ..all
+            },
             AlgoKind::Ddpg => Capabilities {
                 centralised: false,
                 ..all
@@ -212,6 +218,10 @@ pub fn check_capabilities_with(
             );
             return Err((key(l, "share_params"), m));
         }
+        if a.stacked && l.share.actor() {
+            let m = "a group sharing its networks is one batched update already: leave algo.stacked off";
+            return Err(("algo.stacked".into(), m.into()));
+        }
         if a.stacked && !c.stackable {
             let m = format!("{kind} agents do not stack (their learner is not stackable)");
             return Err(("algo.stacked".into(), m));
@@ -238,6 +248,10 @@ pub struct Slot {
 struct Staged {
     agent: usize,
     batch: usize,
+    /// Reward (and done) columns: 1, or a shared group's agents.
+    rew_cols: usize,
+    /// Actor noise columns per sample.
+    actor_cols: usize,
     /// Columns of the learner's extra noise per sample.
     extra: usize,
     want_td: bool,
@@ -259,7 +273,11 @@ pub struct Learners {
     pub owner: Vec<usize>,
     /// Per learner: the agents it learns for, in agent order (the first one updates).
     pub members: Vec<Vec<usize>>,
-    /// Per learner: its checkpoint files' prefix (`agent{i}`, a team learner `team_{name}`).
+    /// Per learner: it learns from its agents' summed reward (a team learner), else from each
+    /// agent's own (one agent, or a group sharing networks).
+    pub joint: Vec<bool>,
+    /// Per learner: its checkpoint files' prefix (`agent{i}`, a team learner `team_{name}`, a
+    /// group sharing networks `group{i}`, i its first agent).
     prefixes: Vec<String>,
     /// Per agent: the columns its critic reads (from its learner's kind).
     pub critic_inputs: Vec<CriticInput>,
@@ -290,19 +308,34 @@ impl Learners {
         let critic_inputs: Vec<CriticInput> = (0..n)
             .map(|i| CriticInput::of(learners[i].kind.centralised(), &layout, i))
             .collect();
-        // a team learner takes every agent of its team; any other kind one agent
+        // a team learner takes every agent of its team; a learner sharing its networks every
+        // agent of its homogeneous group (`share_params`); any other one agent
         let (mut owner, mut members, mut prefixes) = (vec![0; n], Vec::<Vec<usize>>::new(), vec![]);
+        let mut joint = Vec::new();
         for i in 0..n {
             let l = &learners[i];
             let team = l.kind.capabilities().team;
-            let joined = (0..i).find(|&j| team && learners[j].team == l.team);
+            let group = |i: usize| {
+                let l = &learners[i];
+                let shares = !team && l.share.actor() && l.kind.capabilities().shares;
+                shares
+                    .then(|| l.shared.iter().position(|g| g.contains(&i)))
+                    .flatten()
+            };
+            let joined = (0..i).find(|&j| {
+                learners[j].team == l.team
+                    && (team || group(i).is_some_and(|g| group(j) == Some(g)))
+            });
             match joined {
                 Some(j) => owner[i] = owner[j],
                 None => {
                     owner[i] = members.len();
                     members.push(Vec::new());
+                    joint.push(team);
                     prefixes.push(if team {
                         format!("team_{}", l.team)
+                    } else if group(i).is_some() {
+                        format!("group{i}")
                     } else {
                         format!("agent{i}")
                     });
@@ -340,6 +373,7 @@ impl Learners {
             agents,
             owner,
             members,
+            joint,
             prefixes,
             critic_inputs,
             steps: vec![0; n_learners],
@@ -360,10 +394,16 @@ impl Learners {
         self.members[self.owner[i]][0] == i
     }
 
-    /// The agents whose rewards agent i's updates learn from: `[i]`, or a team learner's team
-    /// (its minibatch reward is their sum).
+    /// The agents whose rewards agent i's updates learn from: `[i]`, a team learner's team
+    /// (its minibatch reward is their sum), or a shared group (each agent's reward its own
+    /// column: [`Learners::summed`] is false).
     pub fn rewarded(&self, i: usize) -> &[usize] {
         &self.members[self.owner[i]]
+    }
+
+    /// Whether agent i's learner learns from the summed reward of [`Learners::rewarded`].
+    pub fn summed(&self, i: usize) -> bool {
+        self.joint[self.owner[i]]
     }
 
     /// The loss columns of every agent's learner, each name once, in first-seen order.
@@ -472,6 +512,7 @@ impl Learners {
         let (ta, ad) = (l.total_act, l.act_dims[i]);
         let learner = &self.agents[self.owner[i]];
         let extra = learner.extra_noise(ad);
+        let gc = learner.actor_cols(ad);
         if slot.hosts.len() == slot.staged.len() {
             slot.hosts.push(Vec::new());
         }
@@ -484,7 +525,7 @@ impl Learners {
         host.extend_from_slice(&mb.rew);
         host.extend(mb.done.iter().map(|d| 1.0 - d));
         let noise_at = host.len();
-        host.resize(noise_at + b * (ta + ad), 0.0);
+        host.resize(noise_at + b * (ta + gc), 0.0);
         let mut kinds: Vec<Noise> = Vec::with_capacity(ta);
         for j in 0..l.n_agents() {
             let k = self.agents[self.owner[j]].next_noise(j);
@@ -492,7 +533,7 @@ impl Learners {
         }
         let (next, actor) = host[noise_at..].split_at_mut(b * ta);
         fill_noise(rng, next, &kinds);
-        fill_noise(rng, actor, &vec![learner.actor_noise(); ad]);
+        fill_noise(rng, actor, &vec![learner.actor_noise(); gc]);
         if extra > 0 {
             let at = host.len();
             host.resize(at + b * extra, 0.0);
@@ -502,6 +543,8 @@ impl Learners {
         slot.staged.push(Staged {
             agent: i,
             batch: b,
+            rew_cols: mb.rew.len() / b,
+            actor_cols: gc,
             extra,
             want_td,
             weighted: !mb.weights.is_empty(),
@@ -635,11 +678,11 @@ fn run_one(
     mark(prof, None, sh.device);
     let (i, b) = (s.agent, s.batch);
     let l = sh.layout;
-    let (to, ta, ad) = (l.total_obs, l.total_act, l.act_dims[i]);
+    let (to, ta) = (l.total_obs, l.total_act);
     let mut up = Blocks::upload(host, sh.device);
     let inputs = UpdateInputs::cut(
         |k| up.take([b, k]),
-        [to, l.critic_width(), ta, ad, s.extra],
+        [to, l.critic_width(), s.rew_cols, ta, s.actor_cols, s.extra],
         s.weighted,
     );
     mark(prof, Some("upload"), sh.device);

@@ -53,7 +53,7 @@ use crate::algo::learner::{
 use crate::algo::settings::{AlgoConfig, QmixConfig};
 use crate::algo::steps::{Role, read_back, target_y};
 use crate::env::ActionHead;
-use crate::nets::{Mlp, one_hot_of_max};
+use crate::nets::{Mlp, one_hot_of_max, with_index};
 use crate::rng::Pcg64;
 
 const Q: Role = Role {
@@ -157,19 +157,6 @@ impl QNets {
         };
         QNets { qs, mixer }
     }
-}
-
-/// Agent `o`'s rows with its one-hot index `(position, group size)` appended (a shared
-/// Q-network's input), or as they are (its own network).
-fn with_index(o: Tensor<2>, index: Option<(usize, usize)>) -> Tensor<2> {
-    let Some((p, g)) = index else { return o };
-    let b = o.dims()[0];
-    let mut e = vec![0.0f32; b * g];
-    for r in 0..b {
-        e[r * g + p] = 1.0;
-    }
-    let e = crate::nets::upload(e, b, g, &o.device());
-    Tensor::cat(vec![o, e], 1)
 }
 
 /// A team's QMIX (or VDN) learner.

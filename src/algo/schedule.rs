@@ -176,7 +176,7 @@ impl Schedule {
             if k == 0 || !self.repeat_minibatch {
                 sc.sample(self.batch, i, buffer, prio, beta, rng);
             }
-            buffer.gather_team(algo.rewarded(i), &sc.idx, None, &mut sc.mb);
+            gather(algo, i, buffer, &sc.idx, None, &mut sc.mb);
             algo.profile_mark(Some("sample + gather"));
             return *uses_per;
         }
@@ -191,9 +191,27 @@ impl Schedule {
             rng,
             &mut sc.slots,
         );
-        buffer.gather_team(algo.rewarded(i), &sc.idx, Some(&sc.slots), &mut sc.mb);
+        gather(algo, i, buffer, &sc.idx, Some(&sc.slots), &mut sc.mb);
         algo.profile_mark(Some("sample + shuffle + gather"));
         false
+    }
+}
+
+/// Agent i's minibatch rows: its learner's summed reward (one agent's is its own), or each
+/// agent's of a group sharing networks.
+fn gather(
+    algo: &Learners,
+    i: usize,
+    buffer: &ReplayBuffer,
+    idx: &[usize],
+    slots: Option<&[usize]>,
+    mb: &mut Minibatch,
+) {
+    let members = algo.rewarded(i);
+    if algo.summed(i) || members.len() == 1 {
+        buffer.gather_team(members, idx, slots, mb);
+    } else {
+        buffer.gather_each(members, idx, slots, mb);
     }
 }
 

@@ -226,7 +226,7 @@ impl Learners {
             extra: _,
         } = UpdateInputs::cut(
             |k| up.take([m, b, k]),
-            [to, width, ta, ad, 0],
+            [to, width, 1, ta, ad, 0],
             st.any_weights,
         );
         mark(&mut prof, Some("upload"), &self.device);

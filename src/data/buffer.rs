@@ -47,9 +47,9 @@ pub struct Minibatch {
     pub critic_in: Vec<f32>,
     /// `[batch, total_obs]`.
     pub next_obs: Vec<f32>,
-    /// `[batch]`: the trained agent's reward.
+    /// `[batch]`: the trained agent's reward (`[batch, m]`: each of a shared group's m agents').
     pub rew: Vec<f32>,
-    /// `[batch]`: the trained agent's terminated flag.
+    /// `[batch]`: the trained agent's terminated flag (`[batch, m]` for a shared group).
     pub done: Vec<f32>,
     /// `[batch]` importance weights of the critic loss (PER); empty = all 1.
     pub weights: Vec<f32>,
@@ -301,6 +301,30 @@ impl ReplayBuffer {
         slots: Option<&[usize]>,
         out: &mut Minibatch,
     ) {
+        self.gather_rows(team, false, idx, slots, out)
+    }
+
+    /// [`ReplayBuffer::gather`] for a learner of the agents `group` that shares networks
+    /// among them (one update for the group): every agent's own reward and terminated flag,
+    /// `[batch, group.len()]` row-major, in `group`'s order (the slots', under a σ).
+    pub fn gather_each(
+        &self,
+        group: &[usize],
+        idx: &[usize],
+        slots: Option<&[usize]>,
+        out: &mut Minibatch,
+    ) {
+        self.gather_rows(group, true, idx, slots, out)
+    }
+
+    fn gather_rows(
+        &self,
+        team: &[usize],
+        each: bool,
+        idx: &[usize],
+        slots: Option<&[usize]>,
+        out: &mut Minibatch,
+    ) {
         let l = &self.layout;
         let n = l.n_agents();
         let (to, ta, w) = (l.total_obs, l.total_act, l.critic_width());
@@ -308,8 +332,9 @@ impl ReplayBuffer {
         out.batch = b;
         out.critic_in.resize(b * w, 0.0);
         out.next_obs.resize(b * to, 0.0);
-        out.rew.resize(b, 0.0);
-        out.done.resize(b, 0.0);
+        let r = if each { team.len() } else { 1 };
+        out.rew.resize(b * r, 0.0);
+        out.done.resize(b * r, 0.0);
         for (row, &k) in idx.iter().enumerate() {
             let src = |j: usize| slots.map_or(j, |s| s[row * n + j]);
             let crow = &mut out.critic_in[row * w..(row + 1) * w];
@@ -324,6 +349,14 @@ impl ReplayBuffer {
                 let (ad, ao_dst, ao_src) = (l.act_dims[j], l.act_offsets[j], l.act_offsets[a]);
                 let s_act = &self.act[k * ta + ao_src..k * ta + ao_src + ad];
                 crow[to + ao_dst..to + ao_dst + ad].copy_from_slice(s_act);
+            }
+            if each {
+                for (c, &j) in team.iter().enumerate() {
+                    let a = src(j);
+                    out.rew[row * r + c] = self.rew[k * n + a];
+                    out.done[row * r + c] = self.done[k * n + a];
+                }
+                continue;
             }
             let (first, rest) = team.split_first().expect("a learner has an agent");
             let a = src(*first);

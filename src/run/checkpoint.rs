@@ -166,7 +166,10 @@ pub fn is_checkpoint_file(name: &str) -> bool {
         && (name == STATE
             || name == SUMS
             || name == PER
-            || ((name.starts_with("agent") || name.starts_with("team_")) && name.ends_with(".bpk")))
+            || ((name.starts_with("agent")
+                || name.starts_with("team_")
+                || name.starts_with("group"))
+                && name.ends_with(".bpk")))
 }
 
 /// Refuse `path` when it is a symbolic link: eamarl writes none, so one among a run's files

@@ -26,9 +26,13 @@ fn anchors(text: &str) -> BTreeSet<String> {
     let mut seen: std::collections::BTreeMap<String, usize> = Default::default();
     let mut out = BTreeSet::new();
     for l in prose(text) {
-        let Some(h) = l.strip_prefix('#') else { continue };
+        let Some(h) = l.strip_prefix('#') else {
+            continue;
+        };
         let h = h.trim_start_matches('#');
-        let Some(h) = h.strip_prefix(' ') else { continue };
+        let Some(h) = h.strip_prefix(' ') else {
+            continue;
+        };
         let s: String = h
             .trim()
             .to_lowercase()
@@ -37,7 +41,11 @@ fn anchors(text: &str) -> BTreeSet<String> {
             .map(|c| if c == ' ' { '-' } else { c })
             .collect();
         let n = seen.entry(s.clone()).or_insert(0);
-        out.insert(if *n == 0 { s.clone() } else { format!("{s}-{n}") });
+        out.insert(if *n == 0 {
+            s.clone()
+        } else {
+            format!("{s}-{n}")
+        });
         *n += 1;
     }
     out
@@ -80,7 +88,11 @@ fn check(file: &Path, broken: &mut Vec<String>) {
     let dir = file.parent().unwrap();
     for t in links(&text) {
         let (path, anchor) = t.split_once('#').unwrap_or((&t, ""));
-        let target = if path.is_empty() { file.to_path_buf() } else { dir.join(path) };
+        let target = if path.is_empty() {
+            file.to_path_buf()
+        } else {
+            dir.join(path)
+        };
         let name = format!("{}: ({t})", file.strip_prefix(root()).unwrap().display());
         if !target.exists() {
             broken.push(format!("{name}: no such file"));
@@ -108,16 +120,27 @@ fn every_link_of_the_readme_and_the_manual_points_at_something() {
 fn the_readme_is_short_and_maps_the_manual() {
     let text = std::fs::read_to_string(root().join("README.md")).unwrap();
     let n = text.lines().count();
-    assert!(n <= 250, "README.md has {n} lines (at most 250: the rest belongs in docs/)");
-    for f in manual().iter().filter(|f| f.parent().unwrap().ends_with("docs")) {
+    assert!(
+        n <= 250,
+        "README.md has {n} lines (at most 250: the rest belongs in docs/)"
+    );
+    for f in manual()
+        .iter()
+        .filter(|f| f.parent().unwrap().ends_with("docs"))
+    {
         let rel = f.strip_prefix(root()).unwrap().display().to_string();
-        assert!(text.contains(&format!("]({rel})")), "README.md does not link {rel}");
+        assert!(
+            text.contains(&format!("]({rel})")),
+            "README.md does not link {rel}"
+        );
     }
 }
 
 #[test]
 fn the_anchor_rule_is_githubs() {
-    let a = anchors("# Speed\n## `eamarl train`\n### Update order: reference vs simultaneous, MADDPG and EA-MADDPG(E=3) (`runs/reference/update_order/`)\n## Speed\n```\n# not a heading\n```\n");
+    let a = anchors(
+        "# Speed\n## `eamarl train`\n### Update order: reference vs simultaneous, MADDPG and EA-MADDPG(E=3) (`runs/reference/update_order/`)\n## Speed\n```\n# not a heading\n```\n",
+    );
     let want: BTreeSet<String> = [
         "speed",
         "eamarl-train",

@@ -708,10 +708,22 @@ fn parallel_agents_give_the_one_thread_run_bit_for_bit() {
     // run is the one-thread run
     let spread_ea_per = || tiny("[algo.ea]\ntimes = 2\n[algo.per]\nenabled = true\n");
     let world_teams = || world("[teams.prey.ea]\ntimes = 2\n").unwrap();
-    let cases: [(&str, fn() -> RunConfig, DeviceKind); 3] = [
+    // each team's homogeneous group one shared learner (predators' followers, the prey)
+    let world_shared = || {
+        let mut c =
+            world("[teams.prey.ea]\ntimes = 2\n[teams.prey.per]\nenabled = true\n").unwrap();
+        c.algo.share_params = eamarl::algo::settings::ShareParams::All;
+        c
+    };
+    let cases: [(&str, fn() -> RunConfig, DeviceKind); 4] = [
         ("spread EA + PER", spread_ea_per, DeviceKind::Ndarray),
         ("spread EA + PER", spread_ea_per, DeviceKind::Flex),
         ("world, EA prey", world_teams, DeviceKind::Flex),
+        (
+            "world, shared groups, EA + PER prey",
+            world_shared,
+            DeviceKind::Flex,
+        ),
     ];
     for (what, make, device) in cases {
         let run = |threads: usize| {

@@ -251,6 +251,11 @@ fn sigkill_at_random_points_then_resume_reproduces_the_run() {
         ),
         ("matd3.toml", "[algo.ea]\ntimes = 1\n"),
         ("masac.toml", "[algo.ea]\ntimes = 1\n"),
+        // MADDPG with one actor and one critic shared by spread's three agents, EA + PER
+        (
+            "shared.toml",
+            "share_params = \"all\"\n[algo.ea]\ntimes = 1\n[algo.per]\nenabled = true\nanneal_episodes = 120\n",
+        ),
         // QMIX with one agent Q-network shared by spread's three agents (one-hot indices)
         ("qmix.toml", "[algo.ea]\ntimes = 1\n[algo.qmix]\nepsilon_anneal_steps = 1000\n"),
         ("world.toml", "[teams.prey.ea]\ntimes = 2\n"),

@@ -1,0 +1,351 @@
+//! MADDPG with parameter sharing (`share_params = "actor"` or `"all"`): the m agents
+//! j_0 … j_{m−1} of one homogeneous group share one actor μ (and with `"all"` one critic Q),
+//! each network reading the agent's one-hot index e_k among the m after its own inputs, and
+//! the group trains in **one** update on **one** minibatch, all its agents' rows at once (m·b
+//! rows per network), as BenchMARL's and EPyMARL's shared networks do. The minibatch
+//! (o, a, r_{j_k}, o', d_{j_k}) is sampled once for the group, with every agent's own reward
+//! and terminated flag:
+//!
+//! ```text
+//! 1. target:  a'_j = softmax(μ'(o'_j ⊕ e_k) + g_j) for the group's agent j = j_k, the other
+//!             agents' offered next actions — computed once, for every k;
+//!             y_k = r_{j_k} + γ(1 − d_{j_k})·Q'(o', a' ⊕ e_k)                 (Q'_k(o', a'): "actor")
+//! 2. critic:  L_Q = mean over k and samples of w·(Q(o, a ⊕ e_k) − y_k)²    → one Adam step
+//!             ("actor": each agent's own critic Q_k(o, a), the sum of their MADDPG losses)
+//! 3. actor:   â_k = softmax(μ(o_{j_k} ⊕ e_k) + g_k) in agent j_k's action slot (the replay's
+//!             elsewhere), L_π = −mean over k and samples of Q(o, a_{…â_k…} ⊕ e_k)
+//!             + p_reg·mean over k of μ(o_{j_k} ⊕ e_k)²                    → one Adam step
+//! 4. targets: μ' ← (1−τ)μ' + τμ, then the critic(s) likewise.
+//! ```
+//!
+//! So one update of a shared group is one Adam step of each of its networks on the m agents'
+//! rows, and E extra updates (EA) are E more such group updates on shuffled minibatches: per
+//! interval the group does 1 + E updates where m unshared agents do m·(1 + E). The shuffle σ
+//! permutes the group's agents inside the sampled transition (observations, actions, rewards
+//! and flags together); the index e_k is the slot's, so the agent σ puts at slot k is agent k
+//! of the relabelled transition, and the shared critic sees the permuted agents with the
+//! slots' indices. PER samples the group's minibatch from its first agent's priorities and
+//! sets each sample's priority to the largest |δ| among the group's m rows of it.
+
+use burn::module::Module;
+use burn::optim::{GradientsParams, ModuleOptimizer};
+use burn::tensor::Tensor;
+
+use crate::algo::critic::{CriticInput, Piece, assemble};
+use crate::algo::learner::{
+    AgentLearner, NewAgent, NonFinite, Offer, Profile, Update, UpdateStats, adam, mark,
+};
+use crate::algo::settings::{AlgoConfig, ShareParams};
+use crate::algo::steps::{ACTOR, CRITIC, adam_step, deterministic_act, read_back};
+use crate::env::ActionHead;
+use crate::nets::{Mlp, head_action, with_index};
+use crate::rng::Pcg64;
+
+/// The group's critics: one shared (`"all"`), or one per agent (`"actor"`). One module, so one
+/// optimiser steps them on one loss (each agent's critic gets its own loss's gradient: the
+/// same Adam step, per-tensor clipping included, as one optimiser each).
+#[derive(Module, Debug)]
+pub struct Critics {
+    pub nets: Vec<Mlp>,
+}
+
+crate::saved_module!(Critics);
+
+impl Critics {
+    fn polyak_from(self, online: &Critics, tau: f64) -> Critics {
+        let nets = self
+            .nets
+            .into_iter()
+            .zip(&online.nets)
+            .map(|(t, o)| t.polyak_from(o, tau))
+            .collect();
+        Critics { nets }
+    }
+
+    /// Q of every agent's rows `ins[k]` (`[b, width]` each) stacked `[m·b, 1]`: the shared
+    /// critic on them all with their indices, or agent k's critic on its rows.
+    fn forward(&self, ins: Vec<Tensor<2>>) -> Tensor<2> {
+        match self.nets.as_slice() {
+            [shared] => shared.forward_indexed(ins),
+            nets => Tensor::cat(nets.iter().zip(ins).map(|(q, x)| q.forward(x)).collect(), 0),
+        }
+    }
+
+    /// [`Critics::forward`] where every agent's rows are the same `x`.
+    fn forward_same(&self, x: Tensor<2>, m: usize) -> Tensor<2> {
+        match self.nets.as_slice() {
+            [shared] => shared.forward_indexed_same(x, m),
+            _ => self.forward(vec![x; m]),
+        }
+    }
+}
+
+/// A group's shared MADDPG learner.
+pub struct SharedMaddpg {
+    /// The group's agents, in agent order (`e_k` is member k's index).
+    pub members: Vec<usize>,
+    /// The shared actor μ(o ⊕ e), on the autodiff device.
+    pub actor: Mlp,
+    pub critics: Critics,
+    pub target_actor: Mlp,
+    pub target_critics: Critics,
+    /// A plain-device copy of the actor for acting.
+    pub acting: Mlp,
+    pub actor_optim: ModuleOptimizer,
+    pub critic_optim: ModuleOptimizer,
+    pub lr: f64,
+    /// Per member: its critic input with its own action fresh (the actor step's).
+    actor_pieces: Vec<Vec<Piece>>,
+}
+
+impl SharedMaddpg {
+    /// Fresh networks drawn from `rng`, as MADDPG draws an agent's: actor, critic(s), target
+    /// actor, target critic(s).
+    pub fn new(a: &NewAgent<'_>, rng: &mut Pcg64) -> Self {
+        let (h, td, d, l) = (a.cfg.hidden, a.train_device, a.device, a.layout);
+        let m = a.members.len();
+        let all = a.share == ShareParams::All;
+        let (critics, width) = if all {
+            (1, a.critic_width + m)
+        } else {
+            (m, a.critic_width)
+        };
+        let actor_dims = [a.obs_dim + m, h, h, a.act_dim];
+        let actor = Mlp::new(&actor_dims, rng, td);
+        let critic = |rng: &mut Pcg64, dev| Critics {
+            nets: (0..critics)
+                .map(|_| Mlp::new(&[width, h, h, 1], rng, dev))
+                .collect(),
+        };
+        let critics_online = critic(rng, td);
+        let target_actor = Mlp::new(&actor_dims, rng, d);
+        let target_critics = critic(rng, d);
+        Self {
+            members: a.members.to_vec(),
+            acting: actor.valid(),
+            actor,
+            critics: critics_online,
+            target_actor,
+            target_critics,
+            actor_optim: adam(a.cfg),
+            critic_optim: adam(a.cfg),
+            lr: a.lr,
+            actor_pieces: a
+                .members
+                .iter()
+                .map(|&j| CriticInput::of(true, l, j).actor)
+                .collect(),
+        }
+    }
+
+    /// Agent `agent`'s index in the group, as (position, group size).
+    fn index(&self, agent: usize) -> (usize, usize) {
+        let k = self.members.iter().position(|&j| j == agent);
+        (k.expect("an agent of the group"), self.members.len())
+    }
+}
+
+/// The shared target actor offers agent k's target action `softmax(μ'(o' ⊕ e_k) + g)`.
+struct Indexed(Mlp, (usize, usize));
+
+impl Offer for Indexed {
+    fn next_action(
+        &self,
+        obs: Tensor<2>,
+        noise: Tensor<2>,
+        head: &ActionHead,
+        cfg: &AlgoConfig,
+    ) -> Tensor<2> {
+        head_action(
+            self.0.forward(with_index(obs, Some(self.1))),
+            noise,
+            cfg.temperature,
+            head,
+        )
+    }
+}
+
+impl AgentLearner for SharedMaddpg {
+    fn loss_names(&self) -> &'static [&'static str] {
+        &[CRITIC.column, ACTOR.column]
+    }
+
+    /// Every agent's fresh action in the actor step: m actions' noise per sample.
+    fn actor_cols(&self, act_dim: usize) -> usize {
+        act_dim * self.members.len()
+    }
+
+    fn act(
+        &self,
+        agent: usize,
+        obs: Tensor<2>,
+        head: &ActionHead,
+        greedy: bool,
+        rng: &mut Pcg64,
+        cfg: &AlgoConfig,
+    ) -> Tensor<2> {
+        let o = with_index(obs, Some(self.index(agent)));
+        deterministic_act(&self.acting, o, head, greedy, rng, cfg)
+    }
+
+    fn offer(&self, agent: usize) -> Box<dyn Offer> {
+        Box::new(Indexed(self.target_actor.clone(), self.index(agent)))
+    }
+
+    fn update(
+        &mut self,
+        u: Update<'_>,
+        prof: &mut Option<Profile>,
+    ) -> Result<UpdateStats, NonFinite> {
+        let (dev, b, l, cfg) = (u.device, u.batch, u.layout, u.cfg);
+        let m = self.members.len();
+        let lead = u.agent;
+        // every agent's rows of a [b, m] block stacked as one column [m·b, 1]
+        let stack = |t: &Tensor<2>| {
+            Tensor::cat(
+                (0..m).map(|k| t.clone().slice([0..b, k..k + 1])).collect(),
+                0,
+            )
+        };
+
+        // the group's agents' columns of `t` (`[b, ·]`, `cols(j)` agent j's) as one block of
+        // m·b rows, and back
+        let rows = |t: &Tensor<2>, cols: &dyn Fn(usize) -> (usize, usize)| {
+            let parts = self.members.iter().map(|&j| {
+                let (o, d) = cols(j);
+                t.clone().slice([0..b, o..o + d])
+            });
+            Tensor::cat(parts.collect(), 0)
+        };
+        let block = |t: &Tensor<2>, k: usize| {
+            let w = t.dims()[1];
+            t.clone().slice([k * b..(k + 1) * b, 0..w])
+        };
+        let obs = |j: usize| (l.obs_offsets[j], l.obs_dims[j]);
+        let head = &l.act_heads[lead];
+
+        // --- 1. target y_k = r_k + γ(1 − d_k)·Q'(o', a' ⊕ e_k); the group's target actions
+        // once, as one batch through the shared target actor
+        let logits = self
+            .target_actor
+            .forward_stacked(rows(&u.inputs.next, &obs), m);
+        let noise = rows(&u.inputs.noise, &|j| (l.act_offsets[j], l.act_dims[j]));
+        let next = head_action(logits, noise, cfg.temperature, head);
+        let q_next_in = assemble(&u.input.target, &u.inputs.next, |j| {
+            match self.members.iter().position(|&g| g == j) {
+                Some(k) => block(&next, k),
+                None => u.offered(j),
+            }
+        });
+        mark(prof, Some("target actions"), dev);
+        let q_next = self.target_critics.forward_same(q_next_in, m);
+        let y =
+            stack(&u.inputs.rew).add(stack(&u.inputs.not_done).mul(q_next).mul_scalar(cfg.gamma));
+        mark(prof, Some("target Q"), dev);
+
+        // --- 2. critic step on all m·b rows
+        let x = &u.inputs.x;
+        let td = self
+            .critics
+            .forward_same(x.clone(), m)
+            .sub(Tensor::from_inner(y));
+        let td_abs = u.want_td.then(|| {
+            td.clone()
+                .inner()
+                .abs()
+                .reshape([m, b])
+                .max_dim(0)
+                .reshape([b])
+        });
+        let mut sq = td.square();
+        if let Some(w) = &u.inputs.w {
+            sq = sq.mul(Tensor::from_inner(Tensor::cat(vec![w.clone(); m], 0)));
+        }
+        let mean = sq.mean();
+        let value = mean.clone().inner();
+        // one shared critic: the mean over every row; one critic per agent: the sum of each
+        // one's MADDPG loss (the mean over its own rows)
+        let loss = match self.critics.nets.len() {
+            1 => mean,
+            n => mean.mul_scalar(n as f64),
+        };
+        mark(prof, Some("critic forward"), dev);
+        let grads = GradientsParams::from_grads(loss.backward(), &self.critics);
+        let sq_norms = self.critics.nets.iter().map(|n| n.grad_sq_norm(&grads));
+        let grad_sq = Tensor::cat(sq_norms.collect(), 0).sum();
+        mark(prof, Some("critic backward"), dev);
+        self.critics = self.critic_optim.step(self.lr, self.critics.clone(), grads);
+        let sums = self.critics.nets.iter().map(|n| n.param_sum());
+        let critic = [value, grad_sq, Tensor::cat(sums.collect(), 0).sum()];
+        mark(prof, Some("critic step"), dev);
+
+        // --- 3. actor step: every agent's fresh action in its own slot, through the updated
+        // critic(s) (their parameters take no gradient)
+        let g = Tensor::from_inner(u.inputs.g.clone());
+        let ad = l.act_dims[lead];
+        // every agent's observation rows as one batch (the actor's input, with their indices)
+        let logits = self.actor.forward_stacked(rows(x, &obs), m);
+        let g = Tensor::cat(
+            (0..m)
+                .map(|k| g.clone().slice([0..b, k * ad..(k + 1) * ad]))
+                .collect(),
+            0,
+        );
+        let a_hat = head_action(logits.clone(), g, cfg.temperature, head);
+        let fresh: Vec<Tensor<2>> = (0..m).map(|k| block(&a_hat, k)).collect();
+        let frozen = self.critics.clone().no_grad();
+        let q = match frozen.nets.as_slice() {
+            // the shared critic: agent k's action columns of the replay row replaced
+            [shared] => {
+                let cols = self.members.iter().map(|&j| l.total_obs + l.act_offsets[j]);
+                shared.forward_indexed_replacing(x.clone(), cols.zip(fresh).collect())
+            }
+            _ => {
+                let ins = fresh.into_iter().enumerate();
+                frozen.forward(
+                    ins.map(|(k, a)| assemble(&self.actor_pieces[k], x, |_| a.clone()))
+                        .collect(),
+                )
+            }
+        };
+        let p_reg = logits.square().mean().mul_scalar(cfg.p_reg);
+        let loss = q.mean().neg().add(p_reg);
+        let actor = adam_step(
+            &mut self.actor,
+            &mut self.actor_optim,
+            self.lr,
+            loss,
+            prof,
+            dev,
+            ["actor forward", "actor backward", "actor step"],
+        );
+        self.acting = self.actor.valid();
+
+        read_back(&u, vec![(&CRITIC, critic), (&ACTOR, actor)], td_abs, prof)
+    }
+
+    /// Step 4: μ' ← (1−τ)μ' + τμ, then the critic(s) likewise.
+    fn soft_update(&mut self, tau: f64) {
+        self.target_actor = self.target_actor.clone().polyak_from(&self.actor, tau);
+        self.target_critics = self.target_critics.clone().polyak_from(&self.critics, tau);
+    }
+
+    crate::records!(
+        "actor" => actor,
+        "critic" => critics,
+        "target_actor" => target_actor,
+        "target_critic" => target_critics,
+        "actor_optim" => actor_optim,
+        "critic_optim" => critic_optim,
+    );
+
+    fn loaded(&mut self) {
+        self.acting = self.actor.valid();
+    }
+
+    fn lr(&self) -> f64 {
+        self.lr
+    }
+
+    crate::learner_as_any!();
+}
