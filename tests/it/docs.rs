@@ -152,3 +152,69 @@ fn the_anchor_rule_is_githubs() {
     .collect();
     assert_eq!(a, want);
 }
+
+/// Every key of a config as eamarl writes it (`config.toml` of a run: every table, every
+/// scenario's), as dotted paths.
+fn config_keys() -> Vec<String> {
+    let text = std::fs::read_to_string(root().join("configs/smoke.toml")).unwrap();
+    let cfg = eamarl::config::RunConfig::from_toml(&text, "smoke.toml").unwrap();
+    let value: toml::Value = toml::from_str(&cfg.to_toml()).unwrap();
+    fn walk(prefix: &str, v: &toml::Value, out: &mut Vec<String>) {
+        match v {
+            toml::Value::Table(t) => {
+                for (k, v) in t {
+                    let p = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+                    walk(&p, v, out);
+                }
+            }
+            _ => out.push(prefix.to_string()),
+        }
+    }
+    let mut out = Vec::new();
+    walk("", &value, &mut out);
+    // the team table's keys (a config without teams writes none)
+    for k in ["kind", "lr", "ea", "per", "share_params"] {
+        out.push(format!("teams.<team>.{k}"));
+    }
+    out
+}
+
+#[test]
+fn every_config_key_is_documented_in_its_section() {
+    let docs = std::fs::read_to_string(root().join("docs/configs.md")).unwrap();
+    let section = |heading: &str| -> String {
+        let at = docs
+            .find(&format!("\n## {heading}\n"))
+            .unwrap_or_else(|| panic!("docs/configs.md has no section {heading}"));
+        let rest = &docs[at + 1..];
+        let end = rest[3..].find("\n## ").map_or(rest.len(), |e| e + 3);
+        rest[..end].to_string()
+    };
+    let keys = config_keys();
+    assert!(keys.len() > 80, "{keys:?}");
+    let mut missing = Vec::new();
+    for key in &keys {
+        let parts: Vec<&str> = key.split('.').collect();
+        let heading = match parts[0] {
+            "env" => "`[env]`",
+            "algo" => "`[algo]`",
+            "train" => "`[train]`",
+            "teams" => "`[teams.<team>]`",
+            _ => "Top level",
+        };
+        // `leaf` on its own, or as `[table] leaf` / `[table.sub]` (a table's key, a table)
+        let leaf = parts[parts.len() - 1];
+        let table = parts[..parts.len() - 1].join(".");
+        let text = section(heading);
+        let documented = text.contains(&format!("`{leaf}`"))
+            || text.contains(&format!("`[{table}] {leaf}`"))
+            || text.contains(&format!("`[{key}]`"));
+        if !documented {
+            missing.push(key.clone());
+        }
+    }
+    assert!(
+        missing.is_empty(),
+        "config keys docs/configs.md does not document in their section: {missing:?}"
+    );
+}
