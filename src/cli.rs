@@ -485,3 +485,53 @@ pub fn one_line(text: &str) -> String {
         .unwrap_or(text);
     body.split_whitespace().collect::<Vec<_>>().join(" ")
 }
+
+/// The environment variable that scales every command's episodes down to at most K, so that
+/// the manual's examples run as written in CI (its tests set it): each `--episodes N` becomes
+/// min(N, K), and a new `train`, a `sweep`, or a `report`/`plot` of a sweep without one trains
+/// or reads K. Unset (a user's shell): nothing changes.
+pub const EXAMPLE_EPISODES: &str = "EAMARL_EXAMPLE_EPISODES";
+
+impl Command {
+    /// The command under [`EXAMPLE_EPISODES`], when it is set to a positive number.
+    pub fn with_example_budget(self) -> Self {
+        let Some(k) = std::env::var(EXAMPLE_EPISODES)
+            .ok()
+            .and_then(|v| v.parse::<usize>().ok())
+            .filter(|&k| k > 0)
+        else {
+            return self;
+        };
+        let cap = |e: Option<usize>| Some(e.map_or(k, |e| e.min(k)));
+        let sweep = |r: &mut RunsArgs| {
+            if r.sweep.is_some() {
+                r.episodes = cap(r.episodes);
+            }
+        };
+        match self {
+            Command::Train(mut a) => {
+                if a.resume.is_none() || a.episodes.is_some() {
+                    a.episodes = cap(a.episodes);
+                }
+                Command::Train(a)
+            }
+            Command::Sweep(mut a) => {
+                a.episodes = cap(a.episodes);
+                Command::Sweep(a)
+            }
+            Command::Eval(mut a) => {
+                a.episodes = a.episodes.min(k);
+                Command::Eval(a)
+            }
+            Command::Report(mut a) => {
+                sweep(&mut a.runs);
+                Command::Report(a)
+            }
+            Command::Plot(mut a) => {
+                sweep(&mut a.runs);
+                Command::Plot(a)
+            }
+            other => other,
+        }
+    }
+}

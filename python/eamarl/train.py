@@ -86,6 +86,15 @@ def _max_steps(env_fn, kwargs: dict) -> int:
                      "pass max_steps= (eamarl ends an episode there if the env has not)")
 
 
+def _example_budget(episodes, new=True):
+    """Episodes under EAMARL_EXAMPLE_EPISODES = K (the manual's tested examples set it, as for
+    the CLI): at most K, and K where a new run gives none. Unset: `episodes` as given."""
+    k = os.environ.get("EAMARL_EXAMPLE_EPISODES", "")
+    if not k.isdigit() or int(k) == 0 or (episodes is None and not new):
+        return episodes
+    return int(k) if episodes is None else min(int(episodes), int(k))
+
+
 def train(env_fn=None, config=None, *, run_dir, groups=None, teams=None, competitive=None,
           env_kwargs=None, max_steps=None, seed=None, episodes=None, device=None, threads=None, set=None,
           resume=False, force=False, progress=True, trust_env=False) -> dict:
@@ -112,6 +121,7 @@ def train(env_fn=None, config=None, *, run_dir, groups=None, teams=None, competi
     boundary with a checkpoint and raises KeyboardInterrupt; an exception of the env is raised
     as itself once the run has stopped."""
     run_dir = os.fspath(run_dir)
+    episodes = _example_budget(episodes, new=not resume)
     if resume:
         text = _eamarl.train(env_fn, None, None, [], run_dir, True, False, bool(progress),
                              seed, episodes, device, threads, bool(trust_env))
@@ -144,6 +154,7 @@ def evaluate(run_dir, *, env_fn=None, checkpoint: str = "latest", episodes: int 
     """`eamarl eval` of a run (a Python-env run's env made by `env_fn`, or with
     `trust_env=True` by its recorded import path): the report as a dict, `metrics` a list of
     {name, mean, std}."""
+    episodes = _example_budget(episodes)
     text = _eamarl.evaluate(os.fspath(run_dir), env_fn, checkpoint, int(episodes), int(seed),
                             bool(greedy), bool(trust_env))
     return json.loads(text)

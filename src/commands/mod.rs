@@ -15,9 +15,10 @@ use std::path::Path;
 use crate::Error;
 use crate::cli::Command;
 
-/// Run one parsed command.
+/// Run one parsed command (its episodes scaled down under
+/// [`crate::cli::EXAMPLE_EPISODES`], as the manual's tested examples run).
 pub fn run(command: Command) -> Result<(), Error> {
-    match command {
+    match command.with_example_budget() {
         Command::Train(a) => train::run(a),
         Command::Eval(a) => eval::run(a),
         Command::Render(a) => render::run(a),

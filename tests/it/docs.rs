@@ -163,7 +163,11 @@ fn config_keys() -> Vec<String> {
         match v {
             toml::Value::Table(t) => {
                 for (k, v) in t {
-                    let p = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+                    let p = if prefix.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
                     walk(&p, v, out);
                 }
             }
@@ -217,4 +221,77 @@ fn every_config_key_is_documented_in_its_section() {
         missing.is_empty(),
         "config keys docs/configs.md does not document in their section: {missing:?}"
     );
+}
+
+/// The fenced blocks of README.md and docs/ whose info string is `<lang> test` (a block a
+/// user would paste, tested as written), in file order: (file:line, code).
+fn tagged(lang: &str) -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    for f in manual()
+        .iter()
+        .filter(|f| !f.ends_with("runs/reference/README.md"))
+    {
+        let text = std::fs::read_to_string(f).unwrap();
+        let name = f.strip_prefix(root()).unwrap().display().to_string();
+        let mut block: Option<(usize, String)> = None;
+        for (n, l) in text.lines().enumerate() {
+            match &mut block {
+                Some((start, code)) if l.starts_with("```") => {
+                    out.push((format!("{name}:{start}"), std::mem::take(code)));
+                    block = None;
+                }
+                Some((_, code)) => {
+                    code.push_str(l);
+                    code.push('\n');
+                }
+                None if l.trim_end() == format!("```{lang} test") => {
+                    block = Some((n + 1, String::new()))
+                }
+                None => {}
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn the_manuals_tagged_shell_examples_run_as_written() {
+    // each `sh test` block, in order, in one scratch folder holding the repository's configs,
+    // with `eamarl` (and `cargo run --release --`) the binary under test, every command's
+    // episodes scaled down by EAMARL_EXAMPLE_EPISODES (the text is not edited)
+    let blocks = tagged("sh");
+    assert!(blocks.len() >= 3, "{blocks:?}");
+    let dir = crate::common::TempDir::new("examples");
+    let bin = dir.path().join("bin");
+    std::fs::create_dir_all(&bin).unwrap();
+    std::os::unix::fs::symlink(root().join("configs"), dir.path().join("configs")).unwrap();
+    std::os::unix::fs::symlink(env!("CARGO_BIN_EXE_eamarl"), bin.join("eamarl")).unwrap();
+    let shim = "#!/usr/bin/env bash\n\
+        if [ \"$1 $2 $3\" = \"run --release --\" ]; then shift 3; exec eamarl \"$@\"; fi\n\
+        echo \"the examples' cargo runs only 'cargo run --release --': $*\" >&2; exit 97\n";
+    std::fs::write(bin.join("cargo"), shim).unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(bin.join("cargo"), std::fs::Permissions::from_mode(0o755)).unwrap();
+    let path = format!(
+        "{}:{}",
+        bin.display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    for (at, code) in &blocks {
+        let o = std::process::Command::new("bash")
+            .args(["-euo", "pipefail", "-c", code])
+            .current_dir(dir.path())
+            .env("PATH", &path)
+            .env(eamarl::cli::EXAMPLE_EPISODES, "12")
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "the example at {at} failed:\n{code}\n--- stderr:\n{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+    // they did what they say: the run, and the sweep's figure
+    assert!(dir.path().join("runs/spread-maddpg/summary.json").is_file());
+    assert!(dir.path().join("table1.png").is_file());
 }
