@@ -183,9 +183,7 @@ fn share_params_is_refused_where_it_cannot_apply() {
     };
     let base = "name = \"s\"\n[env]\nscenario = \"simple_spread\"\n[algo]\n";
     // a learner without a shared update: one line naming the key
-    let e = err(&format!(
-        "{base}kind = \"matd3\"\nshare_params = \"all\"\n"
-    ));
+    let e = err(&format!("{base}kind = \"matd3\"\nshare_params = \"all\"\n"));
     assert!(
         e.contains("algo.share_params") && e.contains("matd3"),
         "{e}"
