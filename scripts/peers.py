@@ -5,6 +5,8 @@ N = 3, 25-step episodes), hidden 128, batch 1024, one update of every agent per 
 - BenchMARL's MADDPG (PyTorch, torchrl) on the same mpe2 env: ms per update round (one
   optimiser step of all 3 agents, batch 1024), acting steps/s (its collector, 100 steps per
   iteration), s / 1000 episodes (250 iterations of 100 steps) measured after a warm-up.
+- The same on VMAS's simple_spread (vmas 1.5.2, BenchMARL's native vectorised path, its
+  fastest): 4 vectorised envs x 25 steps per 100-frame iteration, everything else as above.
   Separate actors and critics per agent (share_policy_params / share_param_critic False), MLPs
   of two 128-unit layers, lr 0.01, gamma 0.95, tau 0.01, one env, CPU. BenchMARL's MADDPG is
   continuous-action only (mpe2's continuous_actions=True): the same shapes (5 action inputs).
@@ -50,11 +52,13 @@ def pettingzoo_mpe_alias():
     sys.modules["pettingzoo.utils.all_modules"] = mod
 
 
-def benchmarl_maddpg(iters: int, warmup: int) -> dict:
+def benchmarl_maddpg(iters: int, warmup: int, on: str = "mpe2") -> dict:
+    """BenchMARL's MADDPG on `on`: "mpe2" (simple_spread_v3 through its PettingZoo wrapper, one
+    env) or "vmas" (VMAS's simple_spread, 4 vectorised envs)."""
     pettingzoo_mpe_alias()
     import torch
     from benchmarl.algorithms import MaddpgConfig
-    from benchmarl.environments import PettingZooTask
+    from benchmarl.environments import PettingZooTask, VmasTask
     from benchmarl.experiment import Experiment, ExperimentConfig
     import benchmarl.experiment.logger as blog
     from benchmarl.models.mlp import MlpConfig
@@ -81,7 +85,7 @@ def benchmarl_maddpg(iters: int, warmup: int) -> dict:
     cfg.max_n_frames = None
     cfg.max_n_iters = iters
     cfg.off_policy_collected_frames_per_batch = 100
-    cfg.off_policy_n_envs_per_worker = 1
+    cfg.off_policy_n_envs_per_worker = 1 if on == "mpe2" else 4
     cfg.off_policy_n_optimizer_steps = 1
     cfg.off_policy_train_batch_size = 1024
     cfg.off_policy_memory_size = 1_000_000
@@ -94,8 +98,12 @@ def benchmarl_maddpg(iters: int, warmup: int) -> dict:
     cfg.checkpoint_at_end = False
     cfg.save_folder = "/tmp"
 
-    task = PettingZooTask.SIMPLE_SPREAD.get_from_yaml()
-    task.config.update({"max_cycles": 25, "N": 3, "local_ratio": 0.5})
+    if on == "mpe2":
+        task = PettingZooTask.SIMPLE_SPREAD.get_from_yaml()
+        task.config.update({"max_cycles": 25, "N": 3, "local_ratio": 0.5})
+    else:
+        task = VmasTask.SIMPLE_SPREAD.get_from_yaml()
+        task.config.update({"max_steps": 25, "n_agents": 3})
     algo = MaddpgConfig.get_from_yaml()
     algo.share_param_critic = False
     model = MlpConfig.get_from_yaml()
@@ -116,6 +124,8 @@ def benchmarl_maddpg(iters: int, warmup: int) -> dict:
     collect = statistics.median(d["timers/collection_time"] for d in steady)
     it = statistics.median(d["timers/iteration_time"] for d in steady)
     return {
+        "on": on,
+        "envs": cfg.off_policy_n_envs_per_worker,
         "torch": torch.__version__,
         "torch_threads": torch.get_num_threads(),
         "iterations_timed": len(steady),
@@ -145,6 +155,7 @@ def main():
         "threads": a.threads,
         "mpe2_env_steps_per_s": mpe2_env_steps_per_s(a.env_steps),
         "benchmarl_maddpg": benchmarl_maddpg(a.iters, a.warmup),
+        "benchmarl_maddpg_vmas": benchmarl_maddpg(a.iters, a.warmup, on="vmas"),
     }
     with open(a.out, "w") as f:
         json.dump(out, f)

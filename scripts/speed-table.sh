@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
-# The README's Speed table, measured in one window: `eamarl bench` (flex and ndarray, threads 1
+# The Speed table of docs/speed.md, measured in one window: `eamarl bench` (flex and ndarray, threads 1
 # and 2, spread under update_order = "simultaneous") beside what a user would run instead on the
-# same task — BenchMARL's PyTorch MADDPG on mpe2's simple_spread_v3, and mpe2's env alone
-# (scripts/peers.py). The peers go into a throwaway venv (PEERS_VENV, default target/peers-venv;
-# about 3 GB, torch's wheel with its CUDA libraries is PyPI's only Linux build); the raw JSON goes
-# to target/speed-table/. Run it with nothing else on the machine: about 15 minutes here.
+# same task — BenchMARL's PyTorch MADDPG on mpe2's simple_spread_v3 and on VMAS's simple_spread
+# (BenchMARL's native vectorised env, its fastest path), and mpe2's env alone (scripts/peers.py).
+# The peers go into a throwaway venv (PEERS_VENV, default target/peers-venv; about 3 GB, torch's
+# wheel with its CUDA libraries is PyPI's only Linux build); the raw JSON goes to
+# target/speed-table/. Run it with nothing else on the machine: about 15 minutes here.
 #
 #   scripts/speed-table.sh [REPEATS]      (eamarl bench --repeats, default 3)
 set -euo pipefail
@@ -17,7 +18,7 @@ mkdir -p "$out"
 if [ ! -x "$venv/bin/python" ]; then
     python3 -m venv "$venv"
 fi
-"$venv/bin/pip" install -q torch==2.15.0 torchrl==0.11.1 tensordict==0.11.0 benchmarl==1.5.2 \
+"$venv/bin/pip" install -q torch==2.15.0 torchrl==0.11.1 tensordict==0.11.0 benchmarl==1.5.2 vmas==1.5.2 \
     mpe2==1.1.1 pettingzoo==1.27.0 numpy
 cargo build --release -q
 
@@ -31,6 +32,20 @@ for threads in 1 2; do
     echo "peers (BenchMARL MADDPG, mpe2) with $threads torch thread(s)" >&2
     "$venv/bin/python" scripts/peers.py --threads "$threads" --out "$out/peers-t$threads.json" \
         >"$out/peers-t$threads.log" 2>&1
+done
+
+# parameter sharing as the agents grow (spread N = 3 … 24, MADDPG and EA3 per 1000 episodes,
+# flex, one thread): unshared and share_params = "all"; SHARING_REPEATS (default 1: N = 24
+# unshared takes minutes per repeat)
+for n in 3 6 12 24; do
+    for share in false all; do
+        value=$([ "$share" = false ] && echo false || echo "\"$share\"")
+        echo "eamarl bench, spread N = $n, share_params = $share" >&2
+        target/release/eamarl bench --device flex --threads 1 --repeats "${SHARING_REPEATS:-1}" \
+            --set env.simple_spread.n_agents="$n" --set algo.share_params="$value" \
+            --set algo.buffer_capacity=200000 --json \
+            >"$out/sharing-n$n-$share.json"
+    done
 done
 
 python3 scripts/speed_table.py "$out"

@@ -1,4 +1,4 @@
-"""The README's Speed table from the JSON that scripts/speed-table.sh wrote into DIR.
+"""docs/speed.md's Speed table from the JSON that scripts/speed-table.sh wrote into DIR.
 
 Usage: python3 scripts/speed_table.py DIR
 """
@@ -22,11 +22,42 @@ for threads in (1, 2):
     b = p["benchmarl_maddpg"]
     rows.append((f"BenchMARL MADDPG (torch {b['torch'].split('+')[0]}) on mpe2", threads, None,
                  b["acting_steps_per_s"], b["update_round_ms"], b["s_per_1000_episodes"], None))
+    v = p["benchmarl_maddpg_vmas"]
+    rows.append((f"BenchMARL MADDPG (torch {v['torch'].split('+')[0]}) on VMAS, {v['envs']} envs",
+                 threads, None, v["acting_steps_per_s"], v["update_round_ms"],
+                 v["s_per_1000_episodes"], None))
     rows.append(("mpe2 1.1.1 env alone", threads, p["mpe2_env_steps_per_s"], None, None, None, None))
 rows.sort(key=lambda r: (r[0].startswith("BenchMARL") + 2 * r[0].startswith("mpe2"), r[0], r[1]))
-print("| implementation | threads | env joint steps/s | acting steps/s | ms per update round | s / 1000 episodes, MADDPG | s / 1000 episodes, EA(E=3) |")
-print("| --- | --- | --- | --- | --- | --- | --- |")
+print("| implementation | threads | env joint steps/s | acting steps/s | ms per update round | s / 1000 episodes, MADDPG | s / 1000 episodes, EA(E=3) | MADDPG faster than the fastest peer |")
+print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+# each eamarl row against the fastest peer run with the same threads (s / 1000 episodes)
+peer = {t: min(r[5] for r in rows if r[0].startswith("BenchMARL") and r[1] == t) for t in (1, 2)}
 for name, t, env, act, upd, ep, ea in rows:
     if name.startswith("mpe2") and t == 2:
         continue  # mpe2 is pure Python: one thread whatever torch is given
-    print(f"| {name} | {t} | {f(env)} | {f(act)} | {f(upd, 1)} | {f(ep, 1)} | {f(ea, 1)} |")
+    ratio = f"{peer[t] / ep:.1f}×" if name.startswith("eamarl") else "—"
+    print(f"| {name} | {t} | {f(env)} | {f(act)} | {f(upd, 1)} | {f(ep, 1)} | {f(ea, 1)} | {ratio} |")
+
+# parameter sharing as the agents grow, when scripts/speed-table.sh measured it
+import math, os
+ns = [n for n in (3, 6, 12, 24) if all(os.path.exists(f"{out}/sharing-n{n}-{s}.json") for s in ("false", "all"))]
+if ns:
+    print()
+    print("| agents N | update round, unshared | update round, shared (\"all\") | shared ÷ unshared | s / 1000 episodes MADDPG, unshared → shared | EA(E=3), unshared → shared |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    rounds = {}
+    for n in ns:
+        u, s_ = load(f"sharing-n{n}-false"), load(f"sharing-n{n}-all")
+        ru, rs = med(u, "update_round_ms"), med(s_, "update_round_ms")
+        rounds[n] = (ru, rs)
+        print(f"| {n} | {ru:,.1f} ms | {rs:,.1f} ms | {rs / ru:.2f} | {f(med(u, 's_per_1000_episodes'), 1)} → {f(med(s_, 's_per_1000_episodes'), 1)} "
+              f"| {f(med(u, 'ea3_s_per_1000_episodes'), 1)} → {f(med(s_, 'ea3_s_per_1000_episodes'), 1)} |")
+    if len(ns) >= 2:
+        # least-squares slope of log(round) on log(N): the round grows as N^slope
+        def slope(k):
+            xs = [math.log(n) for n in ns]
+            ys = [math.log(rounds[n][k]) for n in ns]
+            mx, my = sum(xs) / len(xs), sum(ys) / len(ys)
+            return sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / sum((x - mx) ** 2 for x in xs)
+        print()
+        print(f"Update round grows as N^{slope(0):.2f} unshared and N^{slope(1):.2f} shared (least squares on N = {', '.join(map(str, ns))}).")

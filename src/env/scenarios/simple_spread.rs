@@ -84,7 +84,7 @@ impl ScenarioParams for SpreadParams {
     const NAME: &'static str = "simple_spread";
 
     fn check(&self) -> Result<(), (String, String)> {
-        check_counts(&[("n_agents", self.n_agents, 1..=16)])?;
+        check_counts(&[("n_agents", self.n_agents, 1..=32)])?;
         check_neighbours(&[
             ("num_agent_neighbors", self.num_agent_neighbors),
             ("num_landmark_neighbors", self.num_landmark_neighbors),
