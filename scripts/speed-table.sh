@@ -8,6 +8,7 @@
 # target/speed-table/. Run it with nothing else on the machine: about 15 minutes here.
 #
 #   scripts/speed-table.sh [REPEATS]      (eamarl bench --repeats, default 3)
+#   SHARING=0 scripts/speed-table.sh      (without the parameter-sharing table)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 repeats=${1:-3}
@@ -36,8 +37,8 @@ done
 
 # parameter sharing as the agents grow (spread N = 3 … 24, MADDPG and EA3 per 1000 episodes,
 # flex, one thread): unshared and share_params = "all"; SHARING_REPEATS (default 1: N = 24
-# unshared takes minutes per repeat)
-for n in 3 6 12 24; do
+# unshared takes minutes per repeat); SHARING=0 skips them
+for n in $([ "${SHARING:-1}" = 0 ] || echo 3 6 12 24); do
     for share in false all; do
         value=$([ "$share" = false ] && echo false || echo "\"$share\"")
         echo "eamarl bench, spread N = $n, share_params = $share" >&2
