@@ -19,7 +19,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 
-from eamarl._eamarl import Worlds, atan2_variants, exp_variants
+from eamarl._eamarl import Worlds, atan2_variants, exp_variants, norm_variants
 
 
 def _numpy_exp() -> str:
@@ -54,6 +54,31 @@ def _numpy_exp() -> str:
 NUMPY_EXP = _numpy_exp()
 
 
+def _numpy_dot() -> str:
+    """How the installed numpy's np.linalg.norm sums a 2-vector's dot product (OpenBLAS's
+    ddot): "fused" (the second product fused into the first: Intel AVX-512 kernels) or
+    "plain" (two rounded products added), told apart on vectors where the two differ:
+    simple_formation's, simple_line's and collect_treasure's distances are np.linalg.norm."""
+    fused = plain = True
+    for k in range(2000):
+        x, y = float(np.sin(0.37 * k) * 3.0), float(np.cos(1.3 * k) * 3.0)
+        f, p = norm_variants(x, y)
+        got = float(np.linalg.norm(np.array([x, y])))
+        fused &= got == f
+        plain &= got == p
+    if plain and not fused:
+        return "plain"
+    if not fused:
+        import warnings
+        warnings.warn("numpy's np.linalg.norm sums neither as OpenBLAS's fused nor its plain "
+                      "ddot: simple_formation's, simple_line's and collect_treasure's distances "
+                      "may differ from mpe2's in the last bit with this numpy")
+    return "fused"
+
+
+NUMPY_DOT = _numpy_dot()
+
+
 def _seed_value(seed) -> int:
     if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
         raise TypeError(f"seed must be a non-negative integer, not {seed!r}")
@@ -80,7 +105,7 @@ class ParallelWorld(ParallelEnv):
         if worlds is None:
             # mpe2's constructor draws an unseeded reset; so does this one (from OS entropy)
             worlds = Worlds(module, json.dumps(kwargs), 1, secrets.randbits(64),
-                            exp=NUMPY_EXP)
+                            exp=NUMPY_EXP, dot=NUMPY_DOT)
         self._worlds = worlds
         w = self._worlds
         self.max_cycles = w.max_steps

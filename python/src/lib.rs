@@ -22,7 +22,7 @@ use pyo3::prelude::*;
 use eamarl::algo::Learners;
 use eamarl::config::{Flags, ScenarioKind, Source, resolve};
 use eamarl::data::buffer::Layout;
-use eamarl::env::npexp::{Exp, svml_atan2, svml_exp};
+use eamarl::env::npexp::{Dot, Exp, svml_atan2, svml_exp};
 use eamarl::env::scenario::Scenario;
 use eamarl::env::{ActionHead, Env, EnvSpec};
 use eamarl::rng::Pcg64;
@@ -189,9 +189,10 @@ impl Worlds {
     /// `Worlds(module, kwargs_json, num_envs, seed, autoreset, exp)`: every world made with the
     /// same arguments; world k reset with `seed + k`. `exp` ("libm" or "svml") is the `np.exp`
     /// and `np.arctan2` to reproduce (the boundary penalty, simple_formation's ring;
-    /// `eamarl._env` asks the installed numpy).
+    /// `eamarl._env` asks the installed numpy); `dot` ("fused" or "plain") how its
+    /// `np.linalg.norm` sums (formation, line, collect_treasure).
     #[new]
-    #[pyo3(signature = (module, kwargs_json, num_envs, seed, autoreset=false, exp="libm"))]
+    #[pyo3(signature = (module, kwargs_json, num_envs, seed, autoreset=false, exp="libm", dot="fused"))]
     fn new(
         module: &str,
         kwargs_json: &str,
@@ -199,7 +200,17 @@ impl Worlds {
         seed: u64,
         autoreset: bool,
         exp: &str,
+        dot: &str,
     ) -> PyResult<Self> {
+        let dot = match dot {
+            "fused" => Dot::Fused,
+            "plain" => Dot::Plain,
+            other => {
+                return Err(err(format!(
+                    "dot must be \"fused\" or \"plain\", not {other:?}"
+                )));
+            }
+        };
         let exp = match exp {
             "libm" => Exp::Libm,
             "svml" => Exp::Svml,
@@ -218,6 +229,7 @@ impl Worlds {
             let (scenario, max_steps) = build(module, &kwargs)?;
             let mut env = Env::new(scenario, max_steps, seed.wrapping_add(k as u64));
             env.world.exp = exp;
+            env.world.dot = dot;
             envs.push(env);
         }
         Ok(Self::of(envs, autoreset))
@@ -587,6 +599,12 @@ fn sized(what: &str, got: usize, want: usize, verb: &str) -> PyResult<()> {
     )))
 }
 
+/// `np.linalg.norm([x, y])` fused and plain ([`Dot`]), for `eamarl._env`'s probe.
+#[pyfunction]
+fn norm_variants(x: f64, y: f64) -> (f64, f64) {
+    (Dot::Fused.norm2([x, y]), Dot::Plain.norm2([x, y]))
+}
+
 /// `(C library exp(x), SVML exp(x))`: the two `np.exp` a numpy may compute, for probing which
 /// one the installed numpy uses.
 #[pyfunction]
@@ -605,6 +623,7 @@ fn _eamarl(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Worlds>()?;
     m.add_class::<Policy>()?;
     m.add_function(wrap_pyfunction!(exp_variants, m)?)?;
+    m.add_function(wrap_pyfunction!(norm_variants, m)?)?;
     m.add_function(wrap_pyfunction!(atan2_variants, m)?)?;
     m.add_function(wrap_pyfunction!(pyenv::train, m)?)?;
     m.add_function(wrap_pyfunction!(pyenv::evaluate, m)?)?;

@@ -44,6 +44,29 @@ impl Exp {
     }
 }
 
+/// How numpy's `np.linalg.norm` of a 2-vector sums its dot product (OpenBLAS's `ddot` on two
+/// values): the second product fused into the first (`fma(y, y, x·x)`, seen on Intel AVX-512
+/// machines, where the golden traces were recorded) or the two rounded products added (seen on
+/// an AMD EPYC with AVX2). `eamarl._env` asks the installed numpy which.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Dot {
+    #[default]
+    Fused,
+    Plain,
+}
+
+impl Dot {
+    /// `np.linalg.norm(d)` for a 2-vector `d`.
+    #[inline]
+    pub fn norm2(self, d: [f64; 2]) -> f64 {
+        match self {
+            Dot::Fused => d[1].mul_add(d[1], d[0] * d[0]).sqrt(),
+            Dot::Plain => (d[0] * d[0] + d[1] * d[1]).sqrt(),
+        }
+    }
+}
+
 // __svml_dexp_ha_data_internal_avx512: 2^(j/16) = Th[j]·(1 + Tlr[j]), j = 0..16
 const TH: [u64; 16] = [
     0x3FF0000000000000,

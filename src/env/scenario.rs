@@ -540,11 +540,11 @@ pub fn np_sum(a: &[f64]) -> f64 {
     }
 }
 
-/// `np.linalg.norm` of a 2-vector: `sqrt(x·x)` with the dot product as OpenBLAS's `ddot`
-/// computes two values (the second product fused into the first).
+/// `np.linalg.norm` of a 2-vector as the world's numpy computes it (`sqrt(x·x)` with the dot
+/// product summed as [`crate::env::npexp::Dot`] says).
 #[inline]
-pub fn np_norm(d: [f64; 2]) -> f64 {
-    d[1].mul_add(d[1], d[0] * d[0]).sqrt()
+pub fn np_norm(world: &World, d: [f64; 2]) -> f64 {
+    world.dot.norm2(d)
 }
 
 /// The minimum-cost assignment of `n` rows to `n` columns of the row-major cost matrix
@@ -616,7 +616,7 @@ pub fn matched_distances(world: &World, targets: &[[f64; 2]]) -> Vec<f64> {
     let mut cost = Vec::with_capacity(n * n);
     for a in &world.entities[..n] {
         for t in targets {
-            cost.push(np_norm([a.pos[0] - t[0], a.pos[1] - t[1]]));
+            cost.push(np_norm(world, [a.pos[0] - t[0], a.pos[1] - t[1]]));
         }
     }
     let col = assign(&cost, n);
@@ -711,7 +711,14 @@ mod tests {
     }
 
     #[test]
-    fn np_norm_is_the_euclidean_norm() {
-        assert_eq!(np_norm([3.0, 4.0]), 5.0);
+    fn np_norm_is_the_euclidean_norm_summed_either_way() {
+        use crate::env::npexp::Dot;
+        assert_eq!(Dot::Fused.norm2([3.0, 4.0]), 5.0);
+        assert_eq!(Dot::Plain.norm2([3.0, 4.0]), 5.0);
+        // a pair where the fused sum and the rounded one differ in the last bit
+        let d = [0.1, 0.4];
+        assert_ne!(Dot::Fused.norm2(d), Dot::Plain.norm2(d));
+        assert_eq!(Dot::Plain.norm2(d), 0.4123105625617661);
+        assert_eq!(Dot::Fused.norm2(d), 0.41231056256176607);
     }
 }

@@ -4,7 +4,7 @@
 //! numpy-exact softplus contact forces, both integrators and both continuous-action sign
 //! conventions.
 
-use crate::env::npexp::Exp;
+use crate::env::npexp::{Dot, Exp};
 use serde::{Deserialize, Serialize};
 
 /// Integration time step.
@@ -133,6 +133,9 @@ pub struct World {
     /// The `exp` of the boundary penalty ([`Exp::Libm`] unless an env says otherwise: see
     /// `env::npexp`).
     pub exp: Exp,
+    /// How `np.linalg.norm` sums (simple_formation's, simple_line's and collect_treasure's
+    /// distances): [`Dot::Fused`] unless an env says otherwise.
+    pub dot: Dot,
     /// Scratch: the force on each entity during a step (`None` = no force).
     force: Vec<Option<[f64; 2]>>,
 }
@@ -187,6 +190,7 @@ impl World {
             agents: comm,
             dim_c,
             exp: Exp::Libm,
+            dot: Dot::Fused,
             integrator,
             action_sign,
             force: vec![None; n],

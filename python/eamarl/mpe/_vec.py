@@ -44,7 +44,7 @@ class VecEnv:
         self.scenario = scenario
         self.continuous_actions = bool(kwargs.get("continuous_actions", False))
         self._w = Worlds(scenario, json.dumps(args), int(num_envs), _env._seed_value(seed),
-                         autoreset=True, exp=_env.NUMPY_EXP)
+                         autoreset=True, exp=_env.NUMPY_EXP, dot=_env.NUMPY_DOT)
         # the constructor's seed is the first reset()'s (a first step() starts from it too)
         self._first_seed = _env._seed_value(seed)
         w = self._w

@@ -355,7 +355,7 @@ impl Scenario for CollectTreasure {
                         }
                         let centroid = [sum[0] / c as f64, sum[1] / c as f64];
                         let me = world.entities[i].pos;
-                        rew -= 0.1 * np_norm([centroid[0] - me[0], centroid[1] - me[1]]);
+                        rew -= 0.1 * np_norm(world, [centroid[0] - me[0], centroid[1] - me[1]]);
                     }
                 }
             }
