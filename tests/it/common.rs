@@ -106,6 +106,14 @@ pub fn train_smoke_for(runs: &str, episodes: &str, extra: &[&str]) {
     eamarl_ok(&args);
 }
 
+/// The error of resolving the config `text` (it must be refused), as its one line.
+pub fn resolve_err(text: &str) -> String {
+    RunConfig::from_toml(text, "s.toml")
+        .and_then(|c| c.resolve("s.toml").map(|_| ()))
+        .unwrap_err()
+        .to_string()
+}
+
 /// `cfg` resolved as a run (it must be valid).
 pub fn resolved(cfg: &RunConfig) -> eamarl::config::Resolved {
     cfg.clone()

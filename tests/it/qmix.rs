@@ -174,13 +174,7 @@ fn a_shared_q_network_tells_the_agents_apart_by_their_index() {
 
 #[test]
 fn share_params_is_refused_where_it_cannot_apply() {
-    use eamarl::config::RunConfig;
-    let err = |text: &str| {
-        RunConfig::from_toml(text, "s.toml")
-            .and_then(|c| c.resolve("s.toml").map(|_| ()))
-            .unwrap_err()
-            .to_string()
-    };
+    let err = crate::common::resolve_err;
     let base = "name = \"s\"\n[env]\nscenario = \"simple_spread\"\n[algo]\n";
     // a learner without a shared update: one line naming the key
     let e = err(&format!("{base}kind = \"matd3\"\nshare_params = \"all\"\n"));

@@ -134,13 +134,7 @@ fn a_shared_group_update_follows_its_equations() {
 
 #[test]
 fn sharing_is_refused_where_it_cannot_apply() {
-    use eamarl::config::RunConfig;
-    let err = |text: &str| {
-        RunConfig::from_toml(text, "s.toml")
-            .and_then(|c| c.resolve("s.toml").map(|_| ()))
-            .unwrap_err()
-            .to_string()
-    };
+    let err = crate::common::resolve_err;
     let base = "name = \"s\"\n[env]\nscenario = \"simple_spread\"\n[algo]\n";
     for kind in ["matd3", "masac", "ddpg"] {
         let e = err(&format!(
