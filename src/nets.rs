@@ -66,24 +66,15 @@ impl Mlp {
 
     /// [`Mlp::forward_indexed`] on its blocks already stacked: `x: [m·b, input − m]`.
     pub fn forward_stacked(&self, x: Tensor<2>, m: usize) -> Tensor<2> {
-        let b = x.dims()[0] / m;
-        let first = self.first_indexed(x, m, b);
-        self.rest(first)
+        let xw = x.matmul(self.split_first(m).0);
+        self.indexed_rest(xw, m)
     }
 
     /// [`Mlp::forward_indexed`] where every agent's block is the same `x` (`[b, input − m]`):
     /// its first-layer product is computed once.
     pub fn forward_indexed_same(&self, x: Tensor<2>, m: usize) -> Tensor<2> {
-        let b = x.dims()[0];
-        let [_, h] = self.layers[0].weight.dims();
-        let xw = self.split_first(m).0;
-        let z = x.matmul(xw); // [b, h]
-        let z = Tensor::cat(vec![z; m], 0).add(self.index_rows(m, b));
-        let z = match &self.layers[0].bias {
-            Some(bias) => z.add(bias.val().reshape([1, h])),
-            None => z,
-        };
-        self.rest(z)
+        let xw = x.matmul(self.split_first(m).0); // [b, h]
+        self.indexed_rest(Tensor::cat(vec![xw; m], 0), m)
     }
 
     /// [`Mlp::forward_indexed`] where agent k's block is `x` with its columns `c_k..c_k + d`
@@ -108,12 +99,7 @@ impl Mlp {
                     .add(r.sub(old).matmul(wx.clone().slice([c..c + d, 0..h])))
             })
             .collect();
-        let z = Tensor::cat(blocks, 0).add(self.index_rows(m, b));
-        let z = match &self.layers[0].bias {
-            Some(bias) => z.add(bias.val().reshape([1, h])),
-            None => z,
-        };
-        self.rest(z)
+        self.indexed_rest(Tensor::cat(blocks, 0), m)
     }
 
     /// The first layer's weight as (W_x, W_e): the rows of the inputs, the last `m` rows (the
@@ -136,19 +122,16 @@ impl Mlp {
         upload(e, m * b, m, &we.device()).matmul(we)
     }
 
-    /// The first layer on stacked rows `x` (`[m·b, input − m]`, block k agent k's) with the
-    /// blocks' indices, before its activation.
-    fn first_indexed(&self, x: Tensor<2>, m: usize, b: usize) -> Tensor<2> {
-        let [_, h] = self.layers[0].weight.dims();
-        let z = x.matmul(self.split_first(m).0).add(self.index_rows(m, b));
-        match &self.layers[0].bias {
+    /// The network from `xw`, the inputs' first-layer product of m stacked blocks
+    /// (`[m·b, h]`, block k agent k's): each block's index row and the bias added, then the
+    /// first layer's activation and the layers after it.
+    fn indexed_rest(&self, xw: Tensor<2>, m: usize) -> Tensor<2> {
+        let [mb, h] = xw.dims();
+        let z = xw.add(self.index_rows(m, mb / m));
+        let z = match &self.layers[0].bias {
             Some(bias) => z.add(bias.val().reshape([1, h])),
             None => z,
-        }
-    }
-
-    /// The layers after the first, on its pre-activation output `z`.
-    fn rest(&self, z: Tensor<2>) -> Tensor<2> {
+        };
         let last = self.layers.len() - 1;
         let z = if last > 0 { relu(z) } else { z };
         self.layers
