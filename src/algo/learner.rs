@@ -189,17 +189,29 @@ impl Update<'_> {
             return self.offered(j);
         }
         let logits = own.forward(self.next_obs(j));
-        let gumbel = self.next_noise(j);
         let head = &self.layout.act_heads[j];
-        match (smooth, head) {
-            (Some(s), ActionHead::Tanh) => head_action(logits, gumbel, self.cfg.temperature, head)
-                .add(s)
-                .clamp(-1.0, 1.0),
-            (Some(s), ActionHead::Soft(_) | ActionHead::Hard(_)) => {
-                head_action(logits.add(s), gumbel, self.cfg.temperature, head)
-            }
-            (None, _) => head_action(logits, gumbel, self.cfg.temperature, head),
+        smoothed_action(logits, self.next_noise(j), smooth, head, self.cfg.temperature)
+    }
+}
+
+/// A target action from its actor's `logits` and Gumbel noise, with MATD3's `smooth` noise
+/// when given: added to the logits of a soft head, to the action of a bounded one (clipped
+/// back to [−1, 1], as TD3).
+pub(crate) fn smoothed_action(
+    logits: Tensor<2>,
+    gumbel: Tensor<2>,
+    smooth: Option<Tensor<2>>,
+    head: &ActionHead,
+    temperature: f64,
+) -> Tensor<2> {
+    match (smooth, head) {
+        (Some(s), ActionHead::Tanh) => head_action(logits, gumbel, temperature, head)
+            .add(s)
+            .clamp(-1.0, 1.0),
+        (Some(s), ActionHead::Soft(_) | ActionHead::Hard(_)) => {
+            head_action(logits.add(s), gumbel, temperature, head)
         }
+        (None, _) => head_action(logits, gumbel, temperature, head),
     }
 }
 

@@ -56,7 +56,10 @@ impl AlgoKind {
     /// Adding an algorithm is its file plus one line here (and its name in [`AlgoKind`]).
     pub fn learner(self, a: &NewAgent<'_>, rng: &mut Pcg64) -> Box<dyn AgentLearner> {
         match self {
-            AlgoKind::Maddpg if a.members.len() > 1 => Box::new(shared::SharedMaddpg::new(a, rng)),
+            AlgoKind::Maddpg if a.members.len() > 1 => {
+                Box::new(shared::SharedMaddpg::new(a, false, rng))
+            }
+            AlgoKind::Matd3 if a.members.len() > 1 => Box::new(shared::SharedMaddpg::new(a, true, rng)),
             AlgoKind::Maddpg | AlgoKind::Ddpg => Box::new(maddpg::MaddpgAgent::new(a, rng)),
             AlgoKind::Matd3 => Box::new(matd3::Matd3Agent::new(a, rng)),
             AlgoKind::Masac => Box::new(masac::MasacAgent::new(a, rng)),
@@ -89,6 +92,7 @@ impl AlgoKind {
             },
             AlgoKind::Matd3 => Capabilities {
                 stackable: false,
+                shares: true,
                 ..all
             },
             AlgoKind::Masac => Capabilities {

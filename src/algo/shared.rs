@@ -26,6 +26,13 @@
 //! of the relabelled transition, and the shared critic sees the permuted agents with the
 //! slots' indices. PER samples the group's minibatch from its first agent's priorities and
 //! sets each sample's priority to the largest |δ| among the group's m rows of it.
+//!
+//! MATD3 (`kind = "matd3"`) shares the same way with its three changes ([`crate::algo::matd3`])
+//! made group-wide: a second set of critics Q₂ beside Q (shared or per agent as Q), each step
+//! 2 on the same y; in step 1 critic k's target reads agent j_k's own target action smoothed,
+//! `softmax(μ'(o'_{j_k} ⊕ e_k) + clip(σε_k, −c, c) + g_{j_k})` (the other members' unsmoothed,
+//! as an unshared MATD3 agent sees its peers'), and `min(Q'₁, Q'₂)`; steps 3 and 4 only on
+//! every `policy_delay`-th update of the group. PER's |δ| are critic 1's.
 
 use burn::module::Module;
 use burn::optim::{GradientsParams, ModuleOptimizer};
@@ -33,12 +40,13 @@ use burn::tensor::Tensor;
 
 use crate::algo::critic::{CriticInput, Piece, assemble};
 use crate::algo::learner::{
-    AgentLearner, NewAgent, NonFinite, Offer, Profile, Update, UpdateStats, adam, mark,
+    AgentLearner, NewAgent, NonFinite, Offer, Profile, Saved, Update, UpdateStats, adam, mark,
+    smoothed_action,
 };
-use crate::algo::settings::{AlgoConfig, ShareParams};
-use crate::algo::steps::{ACTOR, CRITIC, adam_step, deterministic_act, read_back};
+use crate::algo::settings::{AlgoConfig, Matd3Config, ShareParams};
+use crate::algo::steps::{ACTOR, CRITIC, CRITIC2, adam_step, deterministic_act, read_back};
 use crate::env::ActionHead;
-use crate::nets::{Mlp, head_action, with_index};
+use crate::nets::{Mlp, head_action, normal_noise, with_index};
 use crate::rng::Pcg64;
 
 /// The group's critics: one shared (`"all"`), or one per agent (`"actor"`). One module, so one
@@ -80,7 +88,17 @@ impl Critics {
     }
 }
 
-/// A group's shared MADDPG learner.
+/// MATD3's additions to a shared group: the second critics, their targets and optimiser, the
+/// smoothing and delay settings, and whether the last update stepped the actor.
+pub struct Twin {
+    pub critics: Critics,
+    pub target_critics: Critics,
+    pub optim: ModuleOptimizer,
+    pub settings: Matd3Config,
+    due: bool,
+}
+
+/// A group's shared MADDPG learner (MATD3's with [`SharedMaddpg::twin`]).
 pub struct SharedMaddpg {
     /// The group's agents, in agent order (`e_k` is member k's index).
     pub members: Vec<usize>,
@@ -94,14 +112,17 @@ pub struct SharedMaddpg {
     pub actor_optim: ModuleOptimizer,
     pub critic_optim: ModuleOptimizer,
     pub lr: f64,
+    /// MATD3's second critics and settings (`None`: MADDPG).
+    pub twin: Option<Twin>,
     /// Per member: its critic input with its own action fresh (the actor step's).
     actor_pieces: Vec<Vec<Piece>>,
 }
 
 impl SharedMaddpg {
     /// Fresh networks drawn from `rng`, as MADDPG draws an agent's: actor, critic(s), target
-    /// actor, target critic(s).
-    pub fn new(a: &NewAgent<'_>, rng: &mut Pcg64) -> Self {
+    /// actor, target critic(s); with `twin` (MATD3) as MATD3 draws them: actor, critic(s) 1,
+    /// critic(s) 2, then their targets in that order.
+    pub fn new(a: &NewAgent<'_>, twin: bool, rng: &mut Pcg64) -> Self {
         let (h, td, d, l) = (a.cfg.hidden, a.train_device, a.device, a.layout);
         let m = a.members.len();
         let all = a.share == ShareParams::All;
@@ -118,8 +139,16 @@ impl SharedMaddpg {
                 .collect(),
         };
         let critics_online = critic(rng, td);
+        let critics2 = twin.then(|| critic(rng, td));
         let target_actor = Mlp::new(&actor_dims, rng, d);
         let target_critics = critic(rng, d);
+        let twin = critics2.map(|critics| Twin {
+            critics,
+            target_critics: critic(rng, d),
+            optim: adam(a.cfg),
+            settings: a.cfg.matd3.clone(),
+            due: false,
+        });
         Self {
             members: a.members.to_vec(),
             acting: actor.valid(),
@@ -130,6 +159,7 @@ impl SharedMaddpg {
             actor_optim: adam(a.cfg),
             critic_optim: adam(a.cfg),
             lr: a.lr,
+            twin,
             actor_pieces: a
                 .members
                 .iter()
@@ -165,14 +195,81 @@ impl Offer for Indexed {
     }
 }
 
+/// Step 2 for one set of critics: `L_Q = mean over k and samples of w·(Q(o, a ⊕ e_k) − y_k)²`
+/// on all m·b rows (per-agent critics: the sum of their MADDPG losses) and one Adam step.
+/// Returns the checks the read-back looks at and, when `want_td`, each sample's largest |δ|
+/// among its m rows (its PER priority).
+#[allow(clippy::too_many_arguments)]
+fn critic_step(
+    critics: &mut Critics,
+    optim: &mut ModuleOptimizer,
+    u: &Update<'_>,
+    y: Tensor<2>,
+    m: usize,
+    lr: f64,
+    prof: &mut Option<Profile>,
+    phases: [&'static str; 3],
+) -> ([Tensor<1>; 3], Option<Tensor<1>>) {
+    let (dev, b) = (u.device, u.batch);
+    let td = critics
+        .forward_same(u.inputs.x.clone(), m)
+        .sub(Tensor::from_inner(y));
+    let td_abs = u.want_td.then(|| {
+        td.clone()
+            .inner()
+            .abs()
+            .reshape([m, b])
+            .max_dim(0)
+            .reshape([b])
+    });
+    let mut sq = td.square();
+    if let Some(w) = &u.inputs.w {
+        sq = sq.mul(Tensor::from_inner(Tensor::cat(vec![w.clone(); m], 0)));
+    }
+    let mean = sq.mean();
+    let value = mean.clone().inner();
+    // one shared critic: the mean over every row; one critic per agent: the sum of each
+    // one's MADDPG loss (the mean over its own rows)
+    let loss = match critics.nets.len() {
+        1 => mean,
+        n => mean.mul_scalar(n as f64),
+    };
+    mark(prof, Some(phases[0]), dev);
+    let grads = GradientsParams::from_grads(loss.backward(), &*critics);
+    let sq_norms = critics.nets.iter().map(|n| n.grad_sq_norm(&grads));
+    let grad_sq = Tensor::cat(sq_norms.collect(), 0).sum();
+    mark(prof, Some(phases[1]), dev);
+    *critics = optim.step(lr, critics.clone(), grads);
+    let sums = critics.nets.iter().map(|n| n.param_sum());
+    let checks = [value, grad_sq, Tensor::cat(sums.collect(), 0).sum()];
+    mark(prof, Some(phases[2]), dev);
+    (checks, td_abs)
+}
+
 impl AgentLearner for SharedMaddpg {
     fn loss_names(&self) -> &'static [&'static str] {
-        &[CRITIC.column, ACTOR.column]
+        match self.twin {
+            None => &[CRITIC.column, ACTOR.column],
+            Some(_) => &[CRITIC.column, CRITIC2.column, ACTOR.column],
+        }
     }
 
     /// Every agent's fresh action in the actor step: m actions' noise per sample.
     fn actor_cols(&self, act_dim: usize) -> usize {
         act_dim * self.members.len()
+    }
+
+    /// MATD3: ε for the smoothing of every member's own target action, m actions' per sample.
+    fn extra_noise(&self, act_dim: usize) -> usize {
+        self.twin
+            .as_ref()
+            .map_or(0, |_| act_dim * self.members.len())
+    }
+
+    fn draw_noise(&self, rng: &mut Pcg64, out: &mut [f32]) {
+        if self.twin.is_some() {
+            normal_noise(rng, out);
+        }
     }
 
     fn act(
@@ -223,6 +320,8 @@ impl AgentLearner for SharedMaddpg {
         };
         let obs = |j: usize| (l.obs_offsets[j], l.obs_dims[j]);
         let head = &l.act_heads[lead];
+        let ad = l.act_dims[lead];
+        let member = |j: usize| self.members.iter().position(|&g| g == j);
 
         // --- 1. target y_k = r_k + γ(1 − d_k)·Q'(o', a' ⊕ e_k); the group's target actions
         // once, as one batch through the shared target actor
@@ -230,59 +329,84 @@ impl AgentLearner for SharedMaddpg {
             .target_actor
             .forward_stacked(rows(&u.inputs.next, &obs), m);
         let noise = rows(&u.inputs.noise, &|j| (l.act_offsets[j], l.act_dims[j]));
-        let next = head_action(logits, noise, cfg.temperature, head);
-        let q_next_in = assemble(&u.input.target, &u.inputs.next, |j| {
-            match self.members.iter().position(|&g| g == j) {
-                Some(k) => block(&next, k),
-                None => u.offered(j),
+        let next = head_action(logits.clone(), noise.clone(), cfg.temperature, head);
+        let q_next = match &self.twin {
+            None => {
+                let q_next_in = assemble(&u.input.target, &u.inputs.next, |j| match member(j) {
+                    Some(k) => block(&next, k),
+                    None => u.offered(j),
+                });
+                mark(prof, Some("target actions"), dev);
+                self.target_critics.forward_same(q_next_in, m)
             }
-        });
-        mark(prof, Some("target actions"), dev);
-        let q_next = self.target_critics.forward_same(q_next_in, m);
+            Some(t) => {
+                // MATD3: critic k's input has agent j_k's own target action smoothed, with
+                // ε_k (the extra noise's k-th action columns), the other members' as they are
+                let s = &t.settings;
+                let eps = u.inputs.extra.clone().expect("MATD3 draws its smoothing noise");
+                let eps = Tensor::cat(
+                    (0..m)
+                        .map(|k| eps.clone().slice([0..b, k * ad..(k + 1) * ad]))
+                        .collect(),
+                    0,
+                );
+                let smooth = eps
+                    .mul_scalar(s.target_noise)
+                    .clamp(-s.noise_clip, s.noise_clip);
+                let smoothed = smoothed_action(logits, noise, Some(smooth), head, cfg.temperature);
+                let targets = u.input.target_agents();
+                let plain: Vec<Option<Tensor<2>>> = (0..l.n_agents())
+                    .map(|j| {
+                        targets.contains(&j).then(|| match member(j) {
+                            Some(k) => block(&next, k),
+                            None => u.offered(j),
+                        })
+                    })
+                    .collect();
+                let ins: Vec<Tensor<2>> = (0..m)
+                    .map(|k| {
+                        assemble(&u.input.target, &u.inputs.next, |j| match member(j) {
+                            Some(kj) if kj == k => block(&smoothed, k),
+                            _ => plain[j].clone().expect("a target agent's action"),
+                        })
+                    })
+                    .collect();
+                mark(prof, Some("target actions"), dev);
+                let q2 = t.target_critics.forward(ins.clone());
+                self.target_critics.forward(ins).min_pair(q2)
+            }
+        };
         let y =
             stack(&u.inputs.rew).add(stack(&u.inputs.not_done).mul(q_next).mul_scalar(cfg.gamma));
         mark(prof, Some("target Q"), dev);
 
-        // --- 2. critic step on all m·b rows
-        let x = &u.inputs.x;
-        let td = self
-            .critics
-            .forward_same(x.clone(), m)
-            .sub(Tensor::from_inner(y));
-        let td_abs = u.want_td.then(|| {
-            td.clone()
-                .inner()
-                .abs()
-                .reshape([m, b])
-                .max_dim(0)
-                .reshape([b])
-        });
-        let mut sq = td.square();
-        if let Some(w) = &u.inputs.w {
-            sq = sq.mul(Tensor::from_inner(Tensor::cat(vec![w.clone(); m], 0)));
+        // --- 2. critic step(s) on all m·b rows, each set to the same y
+        let (critic, td_abs) = critic_step(
+            &mut self.critics,
+            &mut self.critic_optim,
+            &u,
+            y.clone(),
+            m,
+            self.lr,
+            prof,
+            ["critic forward", "critic backward", "critic step"],
+        );
+        let mut roles = vec![(&CRITIC, critic)];
+        if let Some(t) = &mut self.twin {
+            let phases = ["critic 2 forward", "critic 2 backward", "critic 2 step"];
+            let (c2, _) = critic_step(&mut t.critics, &mut t.optim, &u, y, m, self.lr, prof, phases);
+            roles.push((&CRITIC2, c2));
+            // MATD3's delay: the actor (and the targets) every policy_delay-th group update
+            t.due = (u.step + 1) % t.settings.policy_delay as u64 == 0;
+            if !t.due {
+                return read_back(&u, roles, td_abs, prof);
+            }
         }
-        let mean = sq.mean();
-        let value = mean.clone().inner();
-        // one shared critic: the mean over every row; one critic per agent: the sum of each
-        // one's MADDPG loss (the mean over its own rows)
-        let loss = match self.critics.nets.len() {
-            1 => mean,
-            n => mean.mul_scalar(n as f64),
-        };
-        mark(prof, Some("critic forward"), dev);
-        let grads = GradientsParams::from_grads(loss.backward(), &self.critics);
-        let sq_norms = self.critics.nets.iter().map(|n| n.grad_sq_norm(&grads));
-        let grad_sq = Tensor::cat(sq_norms.collect(), 0).sum();
-        mark(prof, Some("critic backward"), dev);
-        self.critics = self.critic_optim.step(self.lr, self.critics.clone(), grads);
-        let sums = self.critics.nets.iter().map(|n| n.param_sum());
-        let critic = [value, grad_sq, Tensor::cat(sums.collect(), 0).sum()];
-        mark(prof, Some("critic step"), dev);
 
         // --- 3. actor step: every agent's fresh action in its own slot, through the updated
         // critic(s) (their parameters take no gradient)
+        let x = &u.inputs.x;
         let g = Tensor::from_inner(u.inputs.g.clone());
-        let ad = l.act_dims[lead];
         // every agent's observation rows as one batch (the actor's input, with their indices)
         let logits = self.actor.forward_stacked(rows(x, &obs), m);
         let g = Tensor::cat(
@@ -320,24 +444,57 @@ impl AgentLearner for SharedMaddpg {
             ["actor forward", "actor backward", "actor step"],
         );
         self.acting = self.actor.valid();
+        roles.push((&ACTOR, actor));
 
-        read_back(&u, vec![(&CRITIC, critic), (&ACTOR, actor)], td_abs, prof)
+        read_back(&u, roles, td_abs, prof)
     }
 
-    /// Step 4: μ' ← (1−τ)μ' + τμ, then the critic(s) likewise.
+    /// Step 4: μ' ← (1−τ)μ' + τμ, then the critic(s) likewise (MATD3: after the updates that
+    /// stepped the actor only, critics 2 too).
     fn soft_update(&mut self, tau: f64) {
+        if let Some(t) = &mut self.twin {
+            if !std::mem::take(&mut t.due) {
+                return;
+            }
+            t.target_critics = t.target_critics.clone().polyak_from(&t.critics, tau);
+        }
         self.target_actor = self.target_actor.clone().polyak_from(&self.actor, tau);
         self.target_critics = self.target_critics.clone().polyak_from(&self.critics, tau);
     }
 
-    crate::records!(
-        "actor" => actor,
-        "critic" => critics,
-        "target_actor" => target_actor,
-        "target_critic" => target_critics,
-        "actor_optim" => actor_optim,
-        "critic_optim" => critic_optim,
-    );
+    fn records(&self) -> Vec<(&'static str, &dyn Saved)> {
+        let mut out: Vec<(&'static str, &dyn Saved)> = vec![
+            ("actor", &self.actor),
+            ("critic", &self.critics),
+            ("target_actor", &self.target_actor),
+            ("target_critic", &self.target_critics),
+            ("actor_optim", &self.actor_optim),
+            ("critic_optim", &self.critic_optim),
+        ];
+        if let Some(t) = &self.twin {
+            out.push(("critic2", &t.critics));
+            out.push(("target_critic2", &t.target_critics));
+            out.push(("critic2_optim", &t.optim));
+        }
+        out
+    }
+
+    fn records_mut(&mut self) -> Vec<(&'static str, &mut dyn Saved)> {
+        let mut out: Vec<(&'static str, &mut dyn Saved)> = vec![
+            ("actor", &mut self.actor),
+            ("critic", &mut self.critics),
+            ("target_actor", &mut self.target_actor),
+            ("target_critic", &mut self.target_critics),
+            ("actor_optim", &mut self.actor_optim),
+            ("critic_optim", &mut self.critic_optim),
+        ];
+        if let Some(t) = &mut self.twin {
+            out.push(("critic2", &mut t.critics));
+            out.push(("target_critic2", &mut t.target_critics));
+            out.push(("critic2_optim", &mut t.optim));
+        }
+        out
+    }
 
     fn loaded(&mut self) {
         self.acting = self.actor.valid();

@@ -715,13 +715,26 @@ fn parallel_agents_give_the_one_thread_run_bit_for_bit() {
         c.algo.share_params = eamarl::algo::settings::ShareParams::All;
         c
     };
-    let cases: [(&str, fn() -> RunConfig, DeviceKind); 4] = [
+    // the same with MATD3's shared groups (twin critics, the delay counted per group)
+    let world_shared_matd3 = || {
+        let mut c =
+            world("[teams.prey.ea]\ntimes = 2\n[teams.prey.per]\nenabled = true\n").unwrap();
+        c.algo.share_params = eamarl::algo::settings::ShareParams::All;
+        c.algo.kind = eamarl::algo::settings::AlgoKind::Matd3;
+        c
+    };
+    let cases: [(&str, fn() -> RunConfig, DeviceKind); 5] = [
         ("spread EA + PER", spread_ea_per, DeviceKind::Ndarray),
         ("spread EA + PER", spread_ea_per, DeviceKind::Flex),
         ("world, EA prey", world_teams, DeviceKind::Flex),
         (
             "world, shared groups, EA + PER prey",
             world_shared,
+            DeviceKind::Flex,
+        ),
+        (
+            "world, shared MATD3 groups, EA + PER prey",
+            world_shared_matd3,
             DeviceKind::Flex,
         ),
     ];

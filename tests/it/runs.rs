@@ -251,6 +251,11 @@ fn sigkill_at_random_points_then_resume_reproduces_the_run() {
         ),
         ("matd3.toml", "[algo.ea]\ntimes = 1\n"),
         ("masac.toml", "[algo.ea]\ntimes = 1\n"),
+        // MATD3 with one actor and two critics shared by spread's three agents, EA + PER
+        (
+            "matd3_shared.toml",
+            "[algo.ea]\ntimes = 1\n[algo.per]\nenabled = true\nanneal_episodes = 120\n",
+        ),
         // MADDPG with one actor and one critic shared by spread's three agents, EA + PER
         (
             "shared.toml",
@@ -270,9 +275,10 @@ fn sigkill_at_random_points_then_resume_reproduces_the_run() {
     {
         let cfg = match file {
             "world.toml" | "world_qmix.toml" => world_resume_config(dir.path(), file, extra, 60),
-            "matd3.toml" | "masac.toml" | "qmix.toml" => {
-                let kind = file.trim_end_matches(".toml");
-                let share = if kind == "qmix" { "\nshare_params = \"all\"" } else { "" };
+            "matd3.toml" | "masac.toml" | "qmix.toml" | "matd3_shared.toml" => {
+                let kind = file.trim_end_matches(".toml").trim_end_matches("_shared");
+                let shared = kind == "qmix" || file.contains("_shared");
+                let share = if shared { "\nshare_params = \"all\"" } else { "" };
                 let base = std::fs::read_to_string(root().join("configs/smoke.toml")).unwrap();
                 let base =
                     base.replace("kind = \"maddpg\"", &format!("kind = \"{kind}\"{share}"));

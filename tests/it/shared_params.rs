@@ -1,9 +1,10 @@
-//! Parameter sharing for MADDPG (`share_params`): one group update against its equations
-//! recomputed on the host, the refusals, and what a shared run does end to end.
+//! Parameter sharing for MADDPG and MATD3 (`share_params`): one group update against its
+//! equations recomputed on the host, MATD3's delay, the refusals, and what a shared run does
+//! end to end.
 
 use eamarl::algo::shared::SharedMaddpg;
 use eamarl::data::buffer::Minibatch;
-use eamarl::nets::gumbel_noise;
+use eamarl::nets::{gumbel_noise, normal_noise};
 use eamarl::rng::Pcg64;
 
 use crate::common::tiny;
@@ -16,12 +17,21 @@ fn indexed(x: &[f64], k: usize, m: usize) -> Vec<f64> {
     v
 }
 
-/// One update of spread's three agents sharing `share` ("all": actor and critic; "actor":
-/// the actor, each agent its own critic) against the host's recomputation from the networks'
-/// parameters and the same noise.
-fn group_update_follows_its_equations(share: &str) {
-    let mut cfg = tiny(&format!("share_params = \"{share}\"\n"));
+/// The parameters of a group's critics ("all": one, "actor": one per agent), flattened.
+fn critic_params(c: &eamarl::algo::shared::Critics) -> Vec<Vec<f32>> {
+    c.nets.iter().map(|n| n.flat_params()).collect()
+}
+
+/// One update of spread's three agents, `kind` MADDPG or MATD3 (its actor due every update:
+/// `policy_delay = 1`), sharing `share` ("all": actor and critic; "actor": the actor, each
+/// agent its own critic) against the host's recomputation from the networks' parameters and
+/// the same noise.
+fn group_update_follows_its_equations(kind: &str, share: &str) {
+    let mut cfg = tiny(&format!(
+        "kind = \"{kind}\"\nshare_params = \"{share}\"\nmatd3.policy_delay = 1\n"
+    ));
     cfg.algo.batch_size = 8;
+    let td3 = kind == "matd3";
     let mut t = warm_trainer(&cfg);
     assert_eq!(t.algo.agents.len(), 1, "one learner for the group");
     assert!(t.algo.leads(0) && !t.algo.leads(1) && !t.algo.leads(2));
@@ -46,17 +56,27 @@ fn group_update_follows_its_equations(share: &str) {
     let s: &SharedMaddpg = t.algo.agents[0].as_any().downcast_ref().unwrap();
     let all = share == "all";
     assert_eq!(s.critics.nets.len(), if all { 1 } else { 3 });
+    assert_eq!(s.twin.is_some(), td3);
     let cw = if all { w + m } else { w };
     let p = |n: &eamarl::nets::Mlp| n.flat_params();
     let (actor, target_actor) = (p(&s.actor), p(&s.target_actor));
-    let critics: Vec<Vec<f32>> = s.critics.nets.iter().map(p).collect();
-    let target_critics: Vec<Vec<f32>> = s.target_critics.nets.iter().map(p).collect();
+    let critics = critic_params(&s.critics);
+    let target_critics = critic_params(&s.target_critics);
+    // MATD3's critics 2 (MADDPG: none, and the minimum below is Q' itself)
+    let (critics2, target_critics2) = match &s.twin {
+        Some(t) => (critic_params(&t.critics), critic_params(&t.target_critics)),
+        None => (Vec::new(), Vec::new()),
+    };
     let rng = Pcg64::from_seed_u64(11);
     let stats = t.algo.update(0, &mb, true, &mut rng.clone()).unwrap();
     let s: &SharedMaddpg = t.algo.agents[0].as_any().downcast_ref().unwrap();
-    let critics_after: Vec<Vec<f32>> = s.critics.nets.iter().map(p).collect();
+    let critics_after = critic_params(&s.critics);
     assert_ne!(critics, critics_after, "the critic stepped");
     assert_ne!(actor, p(&s.actor), "the actor stepped");
+    if let Some(tw) = &s.twin {
+        assert_ne!(critics2, critic_params(&tw.critics), "critics 2 stepped");
+        assert_ne!(target_critics2, critic_params(&tw.target_critics), "due: targets 2 moved");
+    }
 
     let b = mb.batch;
     let mut host_rng = rng.clone();
@@ -64,6 +84,9 @@ fn group_update_follows_its_equations(share: &str) {
     gumbel_noise(&mut host_rng, &mut g_target);
     let mut g_actor = vec![0.0f32; b * m * ad];
     gumbel_noise(&mut host_rng, &mut g_actor);
+    let mut eps = vec![0.0f32; if td3 { b * m * ad } else { 0 }];
+    normal_noise(&mut host_rng, &mut eps);
+    let s3 = &cfg.algo.matd3;
     let f = |v: &[f32]| -> Vec<f64> { v.iter().map(|&x| x as f64).collect() };
     // agent k's critic input with its index ("all"), through the shared or its own critic
     let q = |nets: &[Vec<f32>], k: usize, x: &[f64]| {
@@ -76,27 +99,47 @@ fn group_update_follows_its_equations(share: &str) {
     let mu = |params: &[f32], k: usize, o: &[f64]| {
         host_mlp(params, &[od + m, h, h, ad], &indexed(o, k, m))
     };
-    let (mut critic_loss, mut actor_q, mut p_reg) = (0.0, 0.0, 0.0);
+    let (mut critic_loss, mut critic2_loss, mut actor_q, mut p_reg) = (0.0, 0.0, 0.0, 0.0);
     for row in 0..b {
         let next = f(&mb.next_obs[row * to..(row + 1) * to]);
-        let mut q_in = next.clone();
-        for j in 0..3 {
-            let (oo, ao) = (l.obs_offsets[j], l.act_offsets[j]);
-            let logits = mu(&target_actor, j, &next[oo..oo + od]);
-            let z: Vec<f64> = (0..ad)
-                .map(|c| logits[c] + g_target[row * ta + ao + c] as f64)
-                .collect();
-            q_in.extend(host_softmax(&z));
-        }
+        // critic k's target input: every agent's target action, agent k's own smoothed (MATD3)
+        let q_in = |k: usize| {
+            let mut q_in = next.clone();
+            for j in 0..3 {
+                let (oo, ao) = (l.obs_offsets[j], l.act_offsets[j]);
+                let logits = mu(&target_actor, j, &next[oo..oo + od]);
+                let z: Vec<f64> = (0..ad)
+                    .map(|c| {
+                        let smooth = if td3 && j == k {
+                            let e = eps[row * m * ad + k * ad + c] as f64 * s3.target_noise;
+                            e.clamp(-s3.noise_clip, s3.noise_clip)
+                        } else {
+                            0.0
+                        };
+                        logits[c] + smooth + g_target[row * ta + ao + c] as f64
+                    })
+                    .collect();
+                q_in.extend(host_softmax(&z));
+            }
+            q_in
+        };
         let x = f(&mb.critic_in[row * w..(row + 1) * w]);
         let mut worst = 0.0f64;
         for k in 0..3 {
             let (r, d) = (mb.rew[row * 3 + k] as f64, mb.done[row * 3 + k] as f64);
-            let y = r + cfg.algo.gamma * (1.0 - d) * q(&target_critics, k, &q_in);
+            let q_in = q_in(k);
+            let mut q_next = q(&target_critics, k, &q_in);
+            if td3 {
+                q_next = q_next.min(q(&target_critics2, k, &q_in));
+            }
+            let y = r + cfg.algo.gamma * (1.0 - d) * q_next;
             let td = q(&critics, k, &x) - y;
             worst = worst.max(td.abs());
             critic_loss += td * td / (m * b) as f64;
-            // agent k's fresh action in its own slot, through the stepped critic
+            if td3 {
+                critic2_loss += (q(&critics2, k, &x) - y).powi(2) / (m * b) as f64;
+            }
+            // agent k's fresh action in its own slot, through the stepped critic (1)
             let (oo, ao) = (l.obs_offsets[k], l.act_offsets[k]);
             let logits = mu(&actor, k, &x[oo..oo + od]);
             p_reg += logits.iter().map(|v| v * v).sum::<f64>() / (m * b * ad) as f64;
@@ -107,7 +150,7 @@ fn group_update_follows_its_equations(share: &str) {
             xa[to + ao..to + ao + ad].copy_from_slice(&host_softmax(&z));
             actor_q += q(&critics_after, k, &xa) / (m * b) as f64;
         }
-        // PER's priority of the sample: the largest |δ| of its three rows
+        // PER's priority of the sample: the largest |δ| of its three rows (critic 1's)
         assert!(
             (worst - stats.td_abs[row] as f64).abs() < 1e-4 * (1.0 + worst),
             "td {row}"
@@ -115,28 +158,96 @@ fn group_update_follows_its_equations(share: &str) {
     }
     let actor_loss = -actor_q + cfg.algo.p_reg * p_reg;
     let close = |a: f64, b: f32| (a - b as f64).abs() <= 1e-4 * (1.0 + a.abs());
-    let (got_c, got_a) = (
-        stats.loss("critic_loss").unwrap(),
-        stats.loss("actor_loss").unwrap(),
-    );
+    let got = |c: &str| stats.loss(c).unwrap();
+    let (got_c, got_a) = (got("critic_loss"), got("actor_loss"));
     assert!(
         close(critic_loss, got_c),
-        "{share}: {critic_loss} vs {got_c}"
+        "{kind} {share}: {critic_loss} vs {got_c}"
     );
-    assert!(close(actor_loss, got_a), "{share}: {actor_loss} vs {got_a}");
+    assert!(
+        close(actor_loss, got_a),
+        "{kind} {share}: {actor_loss} vs {got_a}"
+    );
+    if td3 {
+        let got_c2 = got("critic2_loss");
+        assert!(close(critic2_loss, got_c2), "{share}: {critic2_loss} vs {got_c2}");
+    } else {
+        assert!(stats.loss("critic2_loss").is_none());
+    }
 }
 
 #[test]
 fn a_shared_group_update_follows_its_equations() {
-    group_update_follows_its_equations("all");
-    group_update_follows_its_equations("actor");
+    group_update_follows_its_equations("maddpg", "all");
+    group_update_follows_its_equations("maddpg", "actor");
+}
+
+#[test]
+fn a_shared_matd3_group_update_follows_its_equations() {
+    group_update_follows_its_equations("matd3", "all");
+    group_update_follows_its_equations("matd3", "actor");
+}
+
+/// MATD3's delay counts the group's updates: with `policy_delay = 2` the first leaves the
+/// actor and every target where they were, the second steps and moves them.
+#[test]
+fn a_shared_matd3_group_delays_its_actor_and_targets() {
+    let mut cfg = tiny("kind = \"matd3\"\nshare_params = \"all\"\n");
+    cfg.algo.batch_size = 8;
+    assert_eq!(cfg.algo.matd3.policy_delay, 2);
+    let mut t = warm_trainer(&cfg);
+    let mut idx = Vec::new();
+    t.buffer
+        .sample_indices(8, &mut Pcg64::from_seed_u64(4), &mut idx);
+    let mut mb = Minibatch::default();
+    t.buffer.gather_each(&[0, 1, 2], &idx, None, &mut mb);
+    let snapshot = |t: &eamarl::run::train::Trainer| {
+        let s: &SharedMaddpg = t.algo.agents[0].as_any().downcast_ref().unwrap();
+        let tw = s.twin.as_ref().unwrap();
+        (
+            s.actor.flat_params(),
+            s.target_actor.flat_params(),
+            critic_params(&s.target_critics),
+            critic_params(&tw.target_critics),
+            critic_params(&s.critics),
+        )
+    };
+    // two updates in a row: one of them is due (whatever the warm-up did), the other not
+    let mut rng = Pcg64::from_seed_u64(11);
+    let mut due = Vec::new();
+    for _ in 0..2 {
+        let before = snapshot(&t);
+        let stats = t.algo.update(0, &mb, false, &mut rng).unwrap();
+        let after = snapshot(&t);
+        assert!(stats.loss("critic2_loss").is_some());
+        assert_ne!(before.4, after.4, "the critic stepped");
+        let stepped = stats.loss("actor_loss").is_some();
+        if stepped {
+            assert!(
+                before.0 != after.0
+                    && before.1 != after.1
+                    && before.2 != after.2
+                    && before.3 != after.3,
+                "the actor and every target moved"
+            );
+        } else {
+            assert_eq!(
+                (&before.0, &before.1, &before.2, &before.3),
+                (&after.0, &after.1, &after.2, &after.3),
+                "no actor step and no target update"
+            );
+        }
+        due.push(stepped);
+    }
+    due.sort();
+    assert_eq!(due, [false, true], "one of two updates is due");
 }
 
 #[test]
 fn sharing_is_refused_where_it_cannot_apply() {
     let err = crate::common::resolve_err;
     let base = "name = \"s\"\n[env]\nscenario = \"simple_spread\"\n[algo]\n";
-    for kind in ["matd3", "masac", "ddpg"] {
+    for kind in ["masac", "ddpg"] {
         let e = err(&format!(
             "{base}kind = \"{kind}\"\nshare_params = \"all\"\n"
         ));
@@ -146,4 +257,36 @@ fn sharing_is_refused_where_it_cannot_apply() {
         "{base}share_params = \"all\"\nupdate_order = \"simultaneous\"\nstacked = true\n"
     ));
     assert!(e.contains("algo.stacked"), "{e}");
+}
+
+/// UAV-MBS's two UAVs (one homogeneous group, bounded actions) share MADDPG's and MATD3's
+/// networks end to end: training writes the group's checkpoint files (MATD3 with its second
+/// critic) and `eval --run` reloads the shared policy.
+#[test]
+fn uav_trains_shared_maddpg_and_matd3_and_evaluates_them() {
+    let runs = crate::common::TempDir::new("uav-shared");
+    let r = runs.path().to_str().unwrap();
+    for kind in ["maddpg", "matd3"] {
+        crate::common::eamarl_ok(&[
+            "train", "--config", "configs/uav/maddpg.toml", "--runs", r, "--name", kind,
+            "--episodes", "60", "--set", &format!("algo.kind=\"{kind}\""), "--set",
+            "algo.share_params=\"all\"", "--set", "algo.warmup=500", "--set",
+            "train.log_every=20", "--quiet",
+        ]);
+        let ckpt = runs.path().join(kind).join("checkpoints/ep0000060");
+        let mut files: Vec<String> = std::fs::read_dir(&ckpt)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .filter(|n| n.ends_with(".bpk"))
+            .collect();
+        files.sort();
+        assert!(files.iter().all(|f| f.starts_with("group0_")), "{files:?}");
+        assert_eq!(files.contains(&"group0_critic2.bpk".to_string()), kind == "matd3");
+        let run = runs.path().join(kind);
+        let o = crate::common::eamarl_ok(&[
+            "eval", "--run", run.to_str().unwrap(), "--episodes", "3", "--greedy",
+        ]);
+        let out = String::from_utf8_lossy(&o.stdout);
+        assert!(out.contains("coverage") && out.contains("60 training episodes"), "{out}");
+    }
 }
