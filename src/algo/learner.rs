@@ -190,7 +190,13 @@ impl Update<'_> {
         }
         let logits = own.forward(self.next_obs(j));
         let head = &self.layout.act_heads[j];
-        smoothed_action(logits, self.next_noise(j), smooth, head, self.cfg.temperature)
+        smoothed_action(
+            logits,
+            self.next_noise(j),
+            smooth,
+            head,
+            self.cfg.temperature,
+        )
     }
 }
 

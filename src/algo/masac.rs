@@ -53,7 +53,7 @@ use crate::algo::steps::{
     ACTOR, CRITIC, CRITIC2, Role, adam_step, read_back, target_y, twin_critic_steps,
 };
 use crate::env::ActionHead;
-use crate::nets::{Mlp, Noise, gumbel_noise, normal_noise, one_hot_of_max, upload};
+use crate::nets::{Mlp, Noise, gumbel_noise, normal_noise, one_hot_of_max, upload, with_index};
 use crate::rng::Pcg64;
 
 /// The temperature's role: its column holds α after the step (the number worth watching).
@@ -110,10 +110,7 @@ impl MasacAgent {
         let copy =
             |c: &Mlp| Mlp::new(&critic_shape, &mut Pcg64::from_seed_u64(0), d).polyak_from(c, 1.0);
         let s = &a.cfg.masac;
-        let target_entropy = match head {
-            ActionHead::Tanh => -(ad as f64),
-            ActionHead::Soft(_) | ActionHead::Hard(_) => s.entropy_fraction * (ad as f64).ln(),
-        };
+        let target_entropy = target_entropy(&head, ad, a.cfg);
         Self {
             acting: actor.valid(),
             target_critic: copy(&critic),
@@ -137,15 +134,17 @@ impl MasacAgent {
 
 /// A policy's sample for given noise, as it acts and as it offers its next action: the one-hot
 /// of `argmax(ℓ + g)` (a Gumbel-max categorical sample) or `tanh(μ + σε)`, with log π of it.
-struct Policy {
-    net: Mlp,
-    tanh: bool,
+/// A shared policy reads the agent's one-hot `index` (position, group size) after `o`.
+pub(crate) struct Policy {
+    pub net: Mlp,
+    pub tanh: bool,
+    pub index: Option<(usize, usize)>,
 }
 
 impl Policy {
     /// `(a, log π(a|o))` for observation rows `obs` and noise `noise` (`[b, act_dim]`).
-    fn sample(&self, obs: Tensor<2>, noise: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
-        let out = self.net.forward(obs);
+    pub fn sample(&self, obs: Tensor<2>, noise: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
+        let out = self.net.forward(with_index(obs, self.index));
         if self.tanh {
             return tanh_gaussian(out, noise);
         }
@@ -170,7 +169,7 @@ impl Offer for Policy {
 
 /// The tanh-Gaussian sample `a = tanh(μ + σε)` of a policy's outputs `[μ | log σ]` and its
 /// log-probability with the log-det correction, `[b, 1]`.
-fn tanh_gaussian(out: Tensor<2>, eps: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
+pub(crate) fn tanh_gaussian(out: Tensor<2>, eps: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
     let [b, w] = out.dims();
     let ad = w / 2;
     let mu = out.clone().slice([0..b, 0..ad]);
@@ -189,7 +188,7 @@ fn tanh_gaussian(out: Tensor<2>, eps: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
 }
 
 /// The `[b, k]` one-hot rows `e_c` of column `c`, on `device`.
-fn one_hot(b: usize, k: usize, c: usize, device: &Device) -> Tensor<2> {
+pub(crate) fn one_hot(b: usize, k: usize, c: usize, device: &Device) -> Tensor<2> {
     let mut v = vec![0.0f32; b * k];
     v.iter_mut().skip(c).step_by(k).for_each(|x| *x = 1.0);
     Tensor::from_data(TensorData::new(v, [b, k]), device)
@@ -205,6 +204,7 @@ impl MasacAgent {
         Policy {
             net: self.acting.clone(),
             tanh: self.tanh(),
+            index: None,
         }
     }
 }
@@ -232,6 +232,44 @@ fn min_q_per_choice<const AUTODIFF: bool>(
         })
         .collect();
     Tensor::cat(cols, 1)
+}
+
+/// Step 4: an Adam step of log α on `L_α = −mean(α·(log π + H̄))` over the rows of
+/// `entropy_term` (log π of the sampled action, or Σ_k π log π: `[n, 1]`, held fixed). Returns
+/// the read-back's checks: α after the step, the squared gradient norm, log α.
+pub(crate) fn alpha_step(
+    log_alpha: &mut Scalar,
+    optim: &mut ModuleOptimizer,
+    lr: f64,
+    entropy_term: Tensor<2>,
+    target_entropy: f64,
+    prof: &mut Option<Profile>,
+    dev: &Device,
+) -> [Tensor<1>; 3] {
+    let n = entropy_term.dims()[0];
+    let gap = Tensor::from_inner(entropy_term.add_scalar(target_entropy));
+    let a_now = log_alpha.get().exp().unsqueeze_dim::<2>(0).expand([n, 1]);
+    let loss = a_now.mul(gap).mean().neg();
+    let grads = GradientsParams::from_grads(loss.backward(), &*log_alpha);
+    let grad_sq = grads
+        .get::<1>(log_alpha.value.id)
+        .map(|g| g.square().sum())
+        .unwrap_or_else(|| Tensor::zeros([1], dev));
+    *log_alpha = optim.step(lr, log_alpha.clone(), grads);
+    let la = log_alpha.get().inner();
+    mark(prof, Some("alpha step"), dev);
+    [la.clone().exp(), grad_sq, la]
+}
+
+/// The target entropy H̄ a temperature aims at: −dim(A) for a bounded head, the configured
+/// fraction of ln|A| for a categorical one.
+pub(crate) fn target_entropy(head: &ActionHead, act_dim: usize, cfg: &AlgoConfig) -> f64 {
+    match head {
+        ActionHead::Tanh => -(act_dim as f64),
+        ActionHead::Soft(_) | ActionHead::Hard(_) => {
+            cfg.masac.entropy_fraction * (act_dim as f64).ln()
+        }
+    }
 }
 
 impl AgentLearner for MasacAgent {
@@ -374,25 +412,15 @@ impl AgentLearner for MasacAgent {
         self.acting = self.actor.valid();
 
         // --- 4. temperature step: L_α = −mean(α·(log π + H̄)), log π held fixed
-        let gap = Tensor::from_inner(entropy_term.add_scalar(self.target_entropy));
-        let a_now = self
-            .log_alpha
-            .get()
-            .exp()
-            .unsqueeze_dim::<2>(0)
-            .expand([b, 1]);
-        let loss = a_now.mul(gap).mean().neg();
-        let grads = GradientsParams::from_grads(loss.backward(), &self.log_alpha);
-        let grad_sq = grads
-            .get::<1>(self.log_alpha.value.id)
-            .map(|g| g.square().sum())
-            .unwrap_or_else(|| Tensor::zeros([1], dev));
-        self.log_alpha = self
-            .alpha_optim
-            .step(self.alpha_lr, self.log_alpha.clone(), grads);
-        let la = self.log_alpha.get().inner();
-        let alpha_role = [la.clone().exp(), grad_sq, la];
-        mark(prof, Some("alpha step"), dev);
+        let alpha_role = alpha_step(
+            &mut self.log_alpha,
+            &mut self.alpha_optim,
+            self.alpha_lr,
+            entropy_term,
+            self.target_entropy,
+            prof,
+            dev,
+        );
 
         read_back(
             &u,

@@ -32,6 +32,7 @@ pub mod qmix;
 pub mod schedule;
 pub mod settings;
 pub mod shared;
+pub mod shared_masac;
 pub mod stacked;
 pub mod steps;
 
@@ -59,9 +60,14 @@ impl AlgoKind {
             AlgoKind::Maddpg if a.members.len() > 1 => {
                 Box::new(shared::SharedMaddpg::new(a, false, rng))
             }
-            AlgoKind::Matd3 if a.members.len() > 1 => Box::new(shared::SharedMaddpg::new(a, true, rng)),
+            AlgoKind::Matd3 if a.members.len() > 1 => {
+                Box::new(shared::SharedMaddpg::new(a, true, rng))
+            }
             AlgoKind::Maddpg | AlgoKind::Ddpg => Box::new(maddpg::MaddpgAgent::new(a, rng)),
             AlgoKind::Matd3 => Box::new(matd3::Matd3Agent::new(a, rng)),
+            AlgoKind::Masac if a.members.len() > 1 => {
+                Box::new(shared_masac::SharedMasac::new(a, rng))
+            }
             AlgoKind::Masac => Box::new(masac::MasacAgent::new(a, rng)),
             AlgoKind::Qmix => Box::new(qmix::QmixTeam::new(a, true, rng)),
             AlgoKind::Vdn => Box::new(qmix::QmixTeam::new(a, false, rng)),
@@ -98,6 +104,7 @@ impl AlgoKind {
             AlgoKind::Masac => Capabilities {
                 stackable: false,
                 segments: false,
+                shares: true,
                 ..all
             },
             AlgoKind::Qmix | AlgoKind::Vdn => Capabilities {

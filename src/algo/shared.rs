@@ -36,7 +36,7 @@
 
 use burn::module::Module;
 use burn::optim::{GradientsParams, ModuleOptimizer};
-use burn::tensor::Tensor;
+use burn::tensor::{Device, Tensor};
 
 use crate::algo::critic::{CriticInput, Piece, assemble};
 use crate::algo::learner::{
@@ -45,6 +45,7 @@ use crate::algo::learner::{
 };
 use crate::algo::settings::{AlgoConfig, Matd3Config, ShareParams};
 use crate::algo::steps::{ACTOR, CRITIC, CRITIC2, adam_step, deterministic_act, read_back};
+use crate::data::buffer::Layout;
 use crate::env::ActionHead;
 use crate::nets::{Mlp, head_action, normal_noise, with_index};
 use crate::rng::Pcg64;
@@ -60,7 +61,7 @@ pub struct Critics {
 crate::saved_module!(Critics);
 
 impl Critics {
-    fn polyak_from(self, online: &Critics, tau: f64) -> Critics {
+    pub(crate) fn polyak_from(self, online: &Critics, tau: f64) -> Critics {
         let nets = self
             .nets
             .into_iter()
@@ -72,7 +73,7 @@ impl Critics {
 
     /// Q of every agent's rows `ins[k]` (`[b, width]` each) stacked `[m·b, 1]`: the shared
     /// critic on them all with their indices, or agent k's critic on its rows.
-    fn forward(&self, ins: Vec<Tensor<2>>) -> Tensor<2> {
+    pub(crate) fn forward(&self, ins: Vec<Tensor<2>>) -> Tensor<2> {
         match self.nets.as_slice() {
             [shared] => shared.forward_indexed(ins),
             nets => Tensor::cat(nets.iter().zip(ins).map(|(q, x)| q.forward(x)).collect(), 0),
@@ -80,7 +81,7 @@ impl Critics {
     }
 
     /// [`Critics::forward`] where every agent's rows are the same `x`.
-    fn forward_same(&self, x: Tensor<2>, m: usize) -> Tensor<2> {
+    pub(crate) fn forward_same(&self, x: Tensor<2>, m: usize) -> Tensor<2> {
         match self.nets.as_slice() {
             [shared] => shared.forward_indexed_same(x, m),
             _ => self.forward(vec![x; m]),
@@ -96,6 +97,85 @@ pub struct Twin {
     pub optim: ModuleOptimizer,
     pub settings: Matd3Config,
     due: bool,
+}
+
+impl Critics {
+    /// Fresh critics: `n` networks of shape `dims`, drawn from `rng` in order.
+    pub(crate) fn new(n: usize, dims: &[usize], rng: &mut Pcg64, device: &Device) -> Self {
+        Critics {
+            nets: (0..n).map(|_| Mlp::new(dims, rng, device)).collect(),
+        }
+    }
+
+    /// Q of each agent's critic input with its own action fresh, `[m·b, 1]`: the shared
+    /// critic on the replay row `x` with member k's action columns replaced by `fresh[k]`
+    /// (and its index), or member k's critic on its input assembled from `pieces[k]`.
+    pub(crate) fn forward_fresh(
+        &self,
+        x: &Tensor<2>,
+        fresh: Vec<Tensor<2>>,
+        g: &Group<'_>,
+        l: &Layout,
+        pieces: &[Vec<Piece>],
+    ) -> Tensor<2> {
+        match self.nets.as_slice() {
+            // the shared critic: agent k's action columns of the replay row replaced
+            [shared] => {
+                let cols = g.members.iter().map(|&j| l.total_obs + l.act_offsets[j]);
+                shared.forward_indexed_replacing(x.clone(), cols.zip(fresh).collect())
+            }
+            _ => {
+                let ins = fresh.into_iter().enumerate();
+                self.forward(
+                    ins.map(|(k, a)| assemble(&pieces[k], x, |_| a.clone()))
+                        .collect(),
+                )
+            }
+        }
+    }
+}
+
+/// A group's m agents' rows of a minibatch of b samples, stacked agent-major (member k's b
+/// rows at k·b): how a shared network sees the group.
+pub(crate) struct Group<'a> {
+    pub members: &'a [usize],
+    pub b: usize,
+}
+
+impl Group<'_> {
+    /// Agent j's position among the members, if it is one.
+    pub fn member(&self, j: usize) -> Option<usize> {
+        self.members.iter().position(|&g| g == j)
+    }
+
+    /// The members' columns of `t` (`[b, ·]`; `cols(j)`: agent j's offset and width) as one
+    /// block of m·b rows.
+    pub fn rows(&self, t: &Tensor<2>, cols: impl Fn(usize) -> (usize, usize)) -> Tensor<2> {
+        let b = self.b;
+        let parts = self.members.iter().map(|&j| {
+            let (o, d) = cols(j);
+            t.clone().slice([0..b, o..o + d])
+        });
+        Tensor::cat(parts.collect(), 0)
+    }
+
+    /// Member k's b rows of an `[m·b, ·]` block.
+    pub fn block(&self, t: &Tensor<2>, k: usize) -> Tensor<2> {
+        let (b, w) = (self.b, t.dims()[1]);
+        t.clone().slice([k * b..(k + 1) * b, 0..w])
+    }
+
+    /// Columns k·w..(k+1)·w of a `[b, m·w]` block (member k's, e.g. its noise) stacked as
+    /// `[m·b, w]`; w = 1 stacks a `[b, m]` block of rewards or flags into one column.
+    pub fn split(&self, t: &Tensor<2>, w: usize) -> Tensor<2> {
+        let (b, m) = (self.b, self.members.len());
+        Tensor::cat(
+            (0..m)
+                .map(|k| t.clone().slice([0..b, k * w..(k + 1) * w]))
+                .collect(),
+            0,
+        )
+    }
 }
 
 /// A group's shared MADDPG learner (MATD3's with [`SharedMaddpg::twin`]).
@@ -133,11 +213,7 @@ impl SharedMaddpg {
         };
         let actor_dims = [a.obs_dim + m, h, h, a.act_dim];
         let actor = Mlp::new(&actor_dims, rng, td);
-        let critic = |rng: &mut Pcg64, dev| Critics {
-            nets: (0..critics)
-                .map(|_| Mlp::new(&[width, h, h, 1], rng, dev))
-                .collect(),
-        };
+        let critic = |rng: &mut Pcg64, dev| Critics::new(critics, &[width, h, h, 1], rng, dev);
         let critics_online = critic(rng, td);
         let critics2 = twin.then(|| critic(rng, td));
         let target_actor = Mlp::new(&actor_dims, rng, d);
@@ -200,7 +276,7 @@ impl Offer for Indexed {
 /// Returns the checks the read-back looks at and, when `want_td`, each sample's largest |δ|
 /// among its m rows (its PER priority).
 #[allow(clippy::too_many_arguments)]
-fn critic_step(
+pub(crate) fn critic_step(
     critics: &mut Critics,
     optim: &mut ModuleOptimizer,
     u: &Update<'_>,
@@ -297,38 +373,21 @@ impl AgentLearner for SharedMaddpg {
         let (dev, b, l, cfg) = (u.device, u.batch, u.layout, u.cfg);
         let m = self.members.len();
         let lead = u.agent;
-        // every agent's rows of a [b, m] block stacked as one column [m·b, 1]
-        let stack = |t: &Tensor<2>| {
-            Tensor::cat(
-                (0..m).map(|k| t.clone().slice([0..b, k..k + 1])).collect(),
-                0,
-            )
+        let grp = Group {
+            members: &self.members,
+            b,
         };
-
-        // the group's agents' columns of `t` (`[b, ·]`, `cols(j)` agent j's) as one block of
-        // m·b rows, and back
-        let rows = |t: &Tensor<2>, cols: &dyn Fn(usize) -> (usize, usize)| {
-            let parts = self.members.iter().map(|&j| {
-                let (o, d) = cols(j);
-                t.clone().slice([0..b, o..o + d])
-            });
-            Tensor::cat(parts.collect(), 0)
-        };
-        let block = |t: &Tensor<2>, k: usize| {
-            let w = t.dims()[1];
-            t.clone().slice([k * b..(k + 1) * b, 0..w])
-        };
+        let (block, member) = (|t: &Tensor<2>, k| grp.block(t, k), |j| grp.member(j));
         let obs = |j: usize| (l.obs_offsets[j], l.obs_dims[j]);
         let head = &l.act_heads[lead];
         let ad = l.act_dims[lead];
-        let member = |j: usize| self.members.iter().position(|&g| g == j);
 
         // --- 1. target y_k = r_k + γ(1 − d_k)·Q'(o', a' ⊕ e_k); the group's target actions
         // once, as one batch through the shared target actor
         let logits = self
             .target_actor
-            .forward_stacked(rows(&u.inputs.next, &obs), m);
-        let noise = rows(&u.inputs.noise, &|j| (l.act_offsets[j], l.act_dims[j]));
+            .forward_stacked(grp.rows(&u.inputs.next, obs), m);
+        let noise = grp.rows(&u.inputs.noise, |j| (l.act_offsets[j], l.act_dims[j]));
         let next = head_action(logits.clone(), noise.clone(), cfg.temperature, head);
         let q_next = match &self.twin {
             None => {
@@ -343,14 +402,13 @@ impl AgentLearner for SharedMaddpg {
                 // MATD3: critic k's input has agent j_k's own target action smoothed, with
                 // ε_k (the extra noise's k-th action columns), the other members' as they are
                 let s = &t.settings;
-                let eps = u.inputs.extra.clone().expect("MATD3 draws its smoothing noise");
-                let eps = Tensor::cat(
-                    (0..m)
-                        .map(|k| eps.clone().slice([0..b, k * ad..(k + 1) * ad]))
-                        .collect(),
-                    0,
-                );
-                let smooth = eps
+                let eps = u
+                    .inputs
+                    .extra
+                    .as_ref()
+                    .expect("MATD3 draws its smoothing noise");
+                let smooth = grp
+                    .split(eps, ad)
                     .mul_scalar(s.target_noise)
                     .clamp(-s.noise_clip, s.noise_clip);
                 let smoothed = smoothed_action(logits, noise, Some(smooth), head, cfg.temperature);
@@ -376,8 +434,11 @@ impl AgentLearner for SharedMaddpg {
                 self.target_critics.forward(ins).min_pair(q2)
             }
         };
-        let y =
-            stack(&u.inputs.rew).add(stack(&u.inputs.not_done).mul(q_next).mul_scalar(cfg.gamma));
+        let (rew, not_done) = (
+            grp.split(&u.inputs.rew, 1),
+            grp.split(&u.inputs.not_done, 1),
+        );
+        let y = rew.add(not_done.mul(q_next).mul_scalar(cfg.gamma));
         mark(prof, Some("target Q"), dev);
 
         // --- 2. critic step(s) on all m·b rows, each set to the same y
@@ -394,7 +455,16 @@ impl AgentLearner for SharedMaddpg {
         let mut roles = vec![(&CRITIC, critic)];
         if let Some(t) = &mut self.twin {
             let phases = ["critic 2 forward", "critic 2 backward", "critic 2 step"];
-            let (c2, _) = critic_step(&mut t.critics, &mut t.optim, &u, y, m, self.lr, prof, phases);
+            let (c2, _) = critic_step(
+                &mut t.critics,
+                &mut t.optim,
+                &u,
+                y,
+                m,
+                self.lr,
+                prof,
+                phases,
+            );
             roles.push((&CRITIC2, c2));
             // MATD3's delay: the actor (and the targets) every policy_delay-th group update
             t.due = (u.step + 1) % t.settings.policy_delay as u64 == 0;
@@ -408,30 +478,12 @@ impl AgentLearner for SharedMaddpg {
         let x = &u.inputs.x;
         let g = Tensor::from_inner(u.inputs.g.clone());
         // every agent's observation rows as one batch (the actor's input, with their indices)
-        let logits = self.actor.forward_stacked(rows(x, &obs), m);
-        let g = Tensor::cat(
-            (0..m)
-                .map(|k| g.clone().slice([0..b, k * ad..(k + 1) * ad]))
-                .collect(),
-            0,
-        );
+        let logits = self.actor.forward_stacked(grp.rows(x, obs), m);
+        let g = grp.split(&g, ad);
         let a_hat = head_action(logits.clone(), g, cfg.temperature, head);
         let fresh: Vec<Tensor<2>> = (0..m).map(|k| block(&a_hat, k)).collect();
         let frozen = self.critics.clone().no_grad();
-        let q = match frozen.nets.as_slice() {
-            // the shared critic: agent k's action columns of the replay row replaced
-            [shared] => {
-                let cols = self.members.iter().map(|&j| l.total_obs + l.act_offsets[j]);
-                shared.forward_indexed_replacing(x.clone(), cols.zip(fresh).collect())
-            }
-            _ => {
-                let ins = fresh.into_iter().enumerate();
-                frozen.forward(
-                    ins.map(|(k, a)| assemble(&self.actor_pieces[k], x, |_| a.clone()))
-                        .collect(),
-                )
-            }
-        };
+        let q = frozen.forward_fresh(x, fresh, &grp, l, &self.actor_pieces);
         let p_reg = logits.square().mean().mul_scalar(cfg.p_reg);
         let loss = q.mean().neg().add(p_reg);
         let actor = adam_step(

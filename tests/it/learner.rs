@@ -723,7 +723,16 @@ fn parallel_agents_give_the_one_thread_run_bit_for_bit() {
         c.algo.kind = eamarl::algo::settings::AlgoKind::Matd3;
         c
     };
-    let cases: [(&str, fn() -> RunConfig, DeviceKind); 5] = [
+    // shared MASAC prey (one policy, twin critics and α for the two) beside shared MADDPG
+    let world_shared_masac = || {
+        let mut c = world(
+            "[teams.prey]\nkind = \"masac\"\n[teams.prey.ea]\ntimes = 2\n[teams.prey.per]\nenabled = true\n",
+        )
+        .unwrap();
+        c.algo.share_params = eamarl::algo::settings::ShareParams::All;
+        c
+    };
+    let cases: [(&str, fn() -> RunConfig, DeviceKind); 6] = [
         ("spread EA + PER", spread_ea_per, DeviceKind::Ndarray),
         ("spread EA + PER", spread_ea_per, DeviceKind::Flex),
         ("world, EA prey", world_teams, DeviceKind::Flex),
@@ -735,6 +744,11 @@ fn parallel_agents_give_the_one_thread_run_bit_for_bit() {
         (
             "world, shared MATD3 groups, EA + PER prey",
             world_shared_matd3,
+            DeviceKind::Flex,
+        ),
+        (
+            "world, shared MASAC prey (EA + PER)",
+            world_shared_masac,
             DeviceKind::Flex,
         ),
     ];

@@ -208,3 +208,202 @@ fn report_tells_masacs_alpha_from_the_scenarios_metrics() {
         assert!(!eamarl::algo::is_learner_column(m), "{m}");
     }
 }
+
+/// `x` with the one-hot of `k` among `m` appended (a shared network's input).
+fn indexed(x: &[f64], k: usize, m: usize) -> Vec<f64> {
+    let mut v = x.to_vec();
+    v.extend((0..m).map(|c| if c == k { 1.0 } else { 0.0 }));
+    v
+}
+
+/// One update of spread's three agents sharing MASAC's policy (and with "all" its twin
+/// critics) against the host's recomputation: the soft target per member with the others'
+/// sampled next actions, both critics on the m·b rows, the policy's expectation per member,
+/// the group's one α step, PER's largest |δ| per sample.
+fn shared_masac_update_follows_its_equations(share: &str) {
+    use eamarl::algo::shared_masac::SharedMasac;
+    let mut cfg = tiny(&format!("kind = \"masac\"\nshare_params = \"{share}\"\n"));
+    cfg.algo.batch_size = 8;
+    let t = warm_trainer(&cfg);
+    let mut algo = Learners::new(
+        &cfg.algo,
+        &resolved(&cfg).learners,
+        t.algo.layout.clone(),
+        &cfg.device.device(),
+        &mut Pcg64::from_seed_u64(5),
+    );
+    assert_eq!(algo.agents.len(), 1, "one learner for the group");
+    let l = algo.layout.clone();
+    let (m, to, ta, w, h) = (
+        3,
+        l.total_obs,
+        l.total_act,
+        l.critic_width(),
+        cfg.algo.hidden,
+    );
+    let (od, ad) = (l.obs_dims[0], l.act_dims[0]);
+    let all = share == "all";
+    let cw = if all { w + m } else { w };
+    let mut idx = Vec::new();
+    t.buffer
+        .sample_indices(8, &mut Pcg64::from_seed_u64(4), &mut idx);
+    let mut mb = Minibatch::default();
+    t.buffer.gather_each(&[0, 1, 2], &idx, None, &mut mb);
+    let b = mb.batch;
+    let s: &SharedMasac = algo.agents[0].as_any().downcast_ref().unwrap();
+    let flat = |c: &eamarl::algo::shared::Critics| -> Vec<Vec<f32>> {
+        c.nets.iter().map(|n| n.flat_params()).collect()
+    };
+    assert_eq!(s.critics.nets.len(), if all { 1 } else { 3 });
+    let actor = s.actor.flat_params();
+    let (q1, q2) = (flat(&s.critics), flat(&s.critics2));
+    let (tq1, tq2) = (flat(&s.target_critics), flat(&s.target_critics2));
+    assert_eq!((&q1, &q2), (&tq1, &tq2), "the targets start as copies");
+    let log_alpha = s.log_alpha.host() as f64;
+    let alpha = log_alpha.exp();
+    let h_target = s.target_entropy;
+
+    let rng = Pcg64::from_seed_u64(11);
+    let mut r = rng.clone();
+    let mut g_next = vec![0.0f32; b * ta];
+    gumbel_noise(&mut r, &mut g_next);
+    let f = |v: &[f32]| -> Vec<f64> { v.iter().map(|&x| x as f64).collect() };
+    let q = |nets: &[Vec<f32>], k: usize, x: &[f64]| {
+        if all {
+            host_mlp(&nets[0], &[cw, h, h, 1], &indexed(x, k, m))[0]
+        } else {
+            host_mlp(&nets[k], &[cw, h, h, 1], x)[0]
+        }
+    };
+    let min_q = |a: &[Vec<f32>], b: &[Vec<f32>], k: usize, x: &[f64]| q(a, k, x).min(q(b, k, x));
+    let pi = |k: usize, o: &[f64]| {
+        host_softmax(&host_mlp(&actor, &[od + m, h, h, ad], &indexed(o, k, m)))
+    };
+    let one_hot = |c: usize| -> Vec<f64> { (0..ad).map(|i| (i == c) as u8 as f64).collect() };
+    // 1. y_k per sample and member
+    let mut y = vec![[0.0f64; 3]; b];
+    for (row, y) in y.iter_mut().enumerate() {
+        let next = f(&mb.next_obs[row * to..(row + 1) * to]);
+        let mut q_in = next.clone();
+        for j in 0..m {
+            let (oo, ao) = (l.obs_offsets[j], l.act_offsets[j]);
+            let logits = host_mlp(
+                &actor,
+                &[od + m, h, h, ad],
+                &indexed(&next[oo..oo + od], j, m),
+            );
+            let z: Vec<f64> = (0..ad)
+                .map(|c| logits[c] + g_next[row * ta + ao + c] as f64)
+                .collect();
+            let best = (0..ad).fold(0, |a, c| if z[c] > z[a] { c } else { a });
+            q_in.extend(one_hot(best));
+        }
+        for (k, yk) in y.iter_mut().enumerate() {
+            let (oo, ao) = (l.obs_offsets[k], l.act_offsets[k]);
+            let p = pi(k, &next[oo..oo + od]);
+            let mut q_in = q_in.clone();
+            let v: f64 = (0..ad)
+                .map(|c| {
+                    q_in[to + ao..to + ao + ad].copy_from_slice(&one_hot(c));
+                    p[c] * (min_q(&tq1, &tq2, k, &q_in) - alpha * p[c].ln())
+                })
+                .sum();
+            let (rw, d) = (mb.rew[row * 3 + k] as f64, mb.done[row * 3 + k] as f64);
+            *yk = rw + cfg.algo.gamma * (1.0 - d) * v;
+        }
+    }
+    let x_of = |row: usize| f(&mb.critic_in[row * w..(row + 1) * w]);
+    let critic_loss = |nets: &[Vec<f32>]| -> f64 {
+        let mut sum = 0.0;
+        for (row, y) in y.iter().enumerate() {
+            for (k, yk) in y.iter().enumerate() {
+                sum += (q(nets, k, &x_of(row)) - yk).powi(2);
+            }
+        }
+        sum / (m * b) as f64
+    };
+    let stats = algo.update(0, &mb, true, &mut rng.clone()).unwrap();
+    for (col, nets) in [("critic_loss", &q1), ("critic2_loss", &q2)] {
+        let (want, got) = (critic_loss(nets), stats.loss(col).unwrap());
+        assert!(close(want, got), "{share} {col}: {want} vs {got}");
+    }
+    for (row, y) in y.iter().enumerate() {
+        let worst = (0..m).fold(0.0f64, |a, k| a.max((q(&q1, k, &x_of(row)) - y[k]).abs()));
+        assert!(
+            (worst - stats.td_abs[row] as f64).abs() < 1e-4 * (1.0 + worst),
+            "td {row}"
+        );
+    }
+
+    // 3. the policy's expectation through the updated critics, every member in its own slot
+    let s: &SharedMasac = algo.agents[0].as_any().downcast_ref().unwrap();
+    let (q1n, q2n) = (flat(&s.critics), flat(&s.critics2));
+    let (mut actor_loss, mut neg_entropy) = (0.0, 0.0);
+    for row in 0..b {
+        for k in 0..m {
+            let mut x = x_of(row);
+            let (oo, ao) = (l.obs_offsets[k], l.act_offsets[k]);
+            let p = pi(k, &x[oo..oo + od]);
+            for c in 0..ad {
+                x[to + ao..to + ao + ad].copy_from_slice(&one_hot(c));
+                let mq = min_q(&q1n, &q2n, k, &x);
+                actor_loss += p[c] * (alpha * p[c].ln() - mq) / (m * b) as f64;
+                neg_entropy += p[c] * p[c].ln() / (m * b) as f64;
+            }
+        }
+    }
+    let got = stats.loss("actor_loss").unwrap();
+    assert!(
+        close(actor_loss, got),
+        "{share} actor: {actor_loss} vs {got}"
+    );
+    // 4. the group's α: Adam's first step moves log α by lr against the gradient's sign
+    let grad = -alpha * (neg_entropy + h_target);
+    let want_alpha = (log_alpha - cfg.algo.lr * grad.signum()).exp();
+    let got = stats.loss("alpha").unwrap();
+    assert!(
+        (want_alpha - got as f64).abs() < 1e-5,
+        "{share} α: {want_alpha} vs {got}"
+    );
+}
+
+#[test]
+fn a_shared_masac_group_update_follows_its_equations() {
+    shared_masac_update_follows_its_equations("all");
+    shared_masac_update_follows_its_equations("actor");
+}
+
+/// A shared policy tells the agents apart by their index: agent k's greedy action is the
+/// argmax of π(·|o ⊕ e_k), computed on the host.
+#[test]
+fn a_shared_masac_policy_acts_by_the_agents_index() {
+    use eamarl::algo::shared_masac::SharedMasac;
+    let cfg = tiny("kind = \"masac\"\nshare_params = \"all\"\n");
+    let t = warm_trainer(&cfg);
+    let s: &SharedMasac = t.algo.agents[0].as_any().downcast_ref().unwrap();
+    let (h, od, ad) = (
+        cfg.algo.hidden,
+        t.algo.layout.obs_dims[0],
+        t.algo.layout.act_dims[0],
+    );
+    let params = s.actor.flat_params();
+    let dev = cfg.device.device().inner();
+    let o: Vec<f32> = (0..od).map(|c| (c as f32 * 0.37).sin()).collect();
+    let head = t.algo.layout.act_heads[0].clone();
+    let mut picks = Vec::new();
+    for k in 0..3 {
+        let obs = eamarl::nets::upload(o.clone(), 1, od, &dev);
+        let a = t.algo.agents[0].act(k, obs, &head, true, &mut Pcg64::from_seed_u64(1), &cfg.algo);
+        let a: Vec<f32> = a.into_data().try_to_vec().unwrap();
+        let logits = host_mlp(
+            &params,
+            &[od + 3, h, h, ad],
+            &indexed(&o.iter().map(|&v| v as f64).collect::<Vec<_>>(), k, 3),
+        );
+        let best = (0..ad).fold(0, |b, c| if logits[c] > logits[b] { c } else { b });
+        let want: Vec<f32> = (0..ad).map(|c| (c == best) as u8 as f32).collect();
+        assert_eq!(a, want, "agent {k}");
+        picks.push(best);
+    }
+    eprintln!("greedy choices per index: {picks:?}");
+}

@@ -177,11 +177,8 @@ fn share_params_is_refused_where_it_cannot_apply() {
     let err = crate::common::resolve_err;
     let base = "name = \"s\"\n[env]\nscenario = \"simple_spread\"\n[algo]\n";
     // a learner without a shared update: one line naming the key
-    let e = err(&format!("{base}kind = \"matd3\"\nshare_params = \"all\"\n"));
-    assert!(
-        e.contains("algo.share_params") && e.contains("matd3"),
-        "{e}"
-    );
+    let e = err(&format!("{base}kind = \"ddpg\"\nshare_params = \"all\"\n"));
+    assert!(e.contains("algo.share_params") && e.contains("ddpg"), "{e}");
     // not a value it takes
     let e = err(&format!("{base}kind = \"qmix\"\nshare_params = true\n"));
     assert!(e.contains("share_params") && e.contains("\"all\""), "{e}");

@@ -256,6 +256,8 @@ fn sigkill_at_random_points_then_resume_reproduces_the_run() {
             "matd3_shared.toml",
             "[algo.ea]\ntimes = 1\n[algo.per]\nenabled = true\nanneal_episodes = 120\n",
         ),
+        // MASAC with one policy, twin critics and α shared by spread's three agents, EA
+        ("masac_shared.toml", "[algo.ea]\ntimes = 1\n"),
         // MADDPG with one actor and one critic shared by spread's three agents, EA + PER
         (
             "shared.toml",
@@ -275,7 +277,8 @@ fn sigkill_at_random_points_then_resume_reproduces_the_run() {
     {
         let cfg = match file {
             "world.toml" | "world_qmix.toml" => world_resume_config(dir.path(), file, extra, 60),
-            "matd3.toml" | "masac.toml" | "qmix.toml" | "matd3_shared.toml" => {
+            "matd3.toml" | "masac.toml" | "qmix.toml" | "matd3_shared.toml"
+            | "masac_shared.toml" => {
                 let kind = file.trim_end_matches(".toml").trim_end_matches("_shared");
                 let shared = kind == "qmix" || file.contains("_shared");
                 let share = if shared { "\nshare_params = \"all\"" } else { "" };

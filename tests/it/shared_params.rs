@@ -75,7 +75,11 @@ fn group_update_follows_its_equations(kind: &str, share: &str) {
     assert_ne!(actor, p(&s.actor), "the actor stepped");
     if let Some(tw) = &s.twin {
         assert_ne!(critics2, critic_params(&tw.critics), "critics 2 stepped");
-        assert_ne!(target_critics2, critic_params(&tw.target_critics), "due: targets 2 moved");
+        assert_ne!(
+            target_critics2,
+            critic_params(&tw.target_critics),
+            "due: targets 2 moved"
+        );
     }
 
     let b = mb.batch;
@@ -170,7 +174,10 @@ fn group_update_follows_its_equations(kind: &str, share: &str) {
     );
     if td3 {
         let got_c2 = got("critic2_loss");
-        assert!(close(critic2_loss, got_c2), "{share}: {critic2_loss} vs {got_c2}");
+        assert!(
+            close(critic2_loss, got_c2),
+            "{share}: {critic2_loss} vs {got_c2}"
+        );
     } else {
         assert!(stats.loss("critic2_loss").is_none());
     }
@@ -247,31 +254,42 @@ fn a_shared_matd3_group_delays_its_actor_and_targets() {
 fn sharing_is_refused_where_it_cannot_apply() {
     let err = crate::common::resolve_err;
     let base = "name = \"s\"\n[env]\nscenario = \"simple_spread\"\n[algo]\n";
-    for kind in ["masac", "ddpg"] {
-        let e = err(&format!(
-            "{base}kind = \"{kind}\"\nshare_params = \"all\"\n"
-        ));
-        assert!(e.contains("algo.share_params") && e.contains(kind), "{e}");
-    }
+    // DDPG's critics read the agent's own columns only: no shared update (yet)
+    let e = err(&format!("{base}kind = \"ddpg\"\nshare_params = \"all\"\n"));
+    assert!(e.contains("algo.share_params") && e.contains("ddpg"), "{e}");
     let e = err(&format!(
         "{base}share_params = \"all\"\nupdate_order = \"simultaneous\"\nstacked = true\n"
     ));
     assert!(e.contains("algo.stacked"), "{e}");
 }
 
-/// UAV-MBS's two UAVs (one homogeneous group, bounded actions) share MADDPG's and MATD3's
-/// networks end to end: training writes the group's checkpoint files (MATD3 with its second
-/// critic) and `eval --run` reloads the shared policy.
+/// UAV-MBS's UAVs (one homogeneous group, bounded actions) share MADDPG's, MATD3's and
+/// MASAC's networks end to end: training writes the group's checkpoint files (MATD3 and MASAC
+/// with their second critic, MASAC its α) and `eval --run` reloads the shared policy.
 #[test]
-fn uav_trains_shared_maddpg_and_matd3_and_evaluates_them() {
+fn uav_trains_shared_maddpg_matd3_and_masac_and_evaluates_them() {
     let runs = crate::common::TempDir::new("uav-shared");
     let r = runs.path().to_str().unwrap();
-    for kind in ["maddpg", "matd3"] {
+    for kind in ["maddpg", "matd3", "masac"] {
         crate::common::eamarl_ok(&[
-            "train", "--config", "configs/uav/maddpg.toml", "--runs", r, "--name", kind,
-            "--episodes", "60", "--set", &format!("algo.kind=\"{kind}\""), "--set",
-            "algo.share_params=\"all\"", "--set", "algo.warmup=500", "--set",
-            "train.log_every=20", "--quiet",
+            "train",
+            "--config",
+            "configs/uav/maddpg.toml",
+            "--runs",
+            r,
+            "--name",
+            kind,
+            "--episodes",
+            "60",
+            "--set",
+            &format!("algo.kind=\"{kind}\""),
+            "--set",
+            "algo.share_params=\"all\"",
+            "--set",
+            "algo.warmup=500",
+            "--set",
+            "train.log_every=20",
+            "--quiet",
         ]);
         let ckpt = runs.path().join(kind).join("checkpoints/ep0000060");
         let mut files: Vec<String> = std::fs::read_dir(&ckpt)
@@ -281,12 +299,22 @@ fn uav_trains_shared_maddpg_and_matd3_and_evaluates_them() {
             .collect();
         files.sort();
         assert!(files.iter().all(|f| f.starts_with("group0_")), "{files:?}");
-        assert_eq!(files.contains(&"group0_critic2.bpk".to_string()), kind == "matd3");
+        let has = |f: &str| files.contains(&f.to_string());
+        assert_eq!(has("group0_critic2.bpk"), kind != "maddpg");
+        assert_eq!(has("group0_log_alpha.bpk"), kind == "masac");
         let run = runs.path().join(kind);
         let o = crate::common::eamarl_ok(&[
-            "eval", "--run", run.to_str().unwrap(), "--episodes", "3", "--greedy",
+            "eval",
+            "--run",
+            run.to_str().unwrap(),
+            "--episodes",
+            "3",
+            "--greedy",
         ]);
         let out = String::from_utf8_lossy(&o.stdout);
-        assert!(out.contains("coverage") && out.contains("60 training episodes"), "{out}");
+        assert!(
+            out.contains("coverage") && out.contains("60 training episodes"),
+            "{out}"
+        );
     }
 }
