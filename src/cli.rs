@@ -1,4 +1,6 @@
 //! Command line (clap derive).
+// The doc comments here are clap's help text, printed as written (`runs/<name>`), not Markdown.
+#![allow(rustdoc::invalid_html_tags)]
 
 use std::path::PathBuf;
 
@@ -489,7 +491,9 @@ pub fn one_line(text: &str) -> String {
 /// The environment variable that scales every command's episodes down to at most K, so that
 /// the manual's examples run as written in CI (its tests set it): each `--episodes N` becomes
 /// min(N, K), and a new `train`, a `sweep`, or a `report`/`plot` of a sweep without one trains
-/// or reads K. Unset (a user's shell): nothing changes.
+/// or reads K; a `train --resume` that extends a run to N episodes extends it to min(N, 2K),
+/// so that an example extending a run it trained still extends it. Unset (a user's shell):
+/// nothing changes.
 pub const EXAMPLE_EPISODES: &str = "EAMARL_EXAMPLE_EPISODES";
 
 impl Command {
@@ -510,8 +514,10 @@ impl Command {
         };
         match self {
             Command::Train(mut a) => {
-                if a.resume.is_none() || a.episodes.is_some() {
+                if a.resume.is_none() {
                     a.episodes = cap(a.episodes);
+                } else if let Some(e) = a.episodes {
+                    a.episodes = Some(e.min(2 * k));
                 }
                 Command::Train(a)
             }

@@ -126,6 +126,23 @@ pub struct Flags {
 /// file → `--set` → flags → one validated run: the only place a run's configuration is put
 /// together. A new run (`Source::File`) fixes PER's β schedule at its episodes
 /// ([`RunConfig::fix_anneal`]); a resumed one keeps its folder's config as it was written.
+///
+/// # Example
+///
+/// `eamarl train --config configs/spread/ea3.toml --set algo.share_params="all" --episodes 500`:
+///
+/// ```
+/// use eamarl::config::{Flags, Source, resolve};
+///
+/// let path = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/spread/ea3.toml"));
+/// let set = [("algo.share_params".to_string(), toml::Value::from("all"))];
+/// let flags = Flags { episodes: Some(500), ..Flags::default() };
+/// let run = resolve(Source::File { path, set: &set }, &flags)?;
+/// assert_eq!((run.cfg.name.as_str(), run.cfg.train.episodes), ("spread-ea3", 500));
+/// assert_eq!(run.spec.groups, vec![vec![0, 1, 2]]); // spread's three agents: one EA group
+/// assert_eq!(run.learners.len(), 3); // a learner per agent (sharing makes them one group's)
+/// # Ok::<(), eamarl::config::ConfigError>(())
+/// ```
 pub fn resolve(source: Source<'_>, flags: &Flags) -> Result<Resolved, ConfigError> {
     resolve_with(source, flags, None)
 }
@@ -230,7 +247,32 @@ impl Default for TrainConfig {
     }
 }
 
-/// Everything a run needs.
+/// Everything a run needs: the TOML file's tables (`[env]`, `[algo]`, `[train]`, `[eval]`,
+/// `[teams.<team>]`) as typed settings, every key with its default (docs/configs.md lists
+/// them all).
+///
+/// # Example
+///
+/// ```
+/// use eamarl::algo::settings::AlgoKind;
+/// use eamarl::config::RunConfig;
+///
+/// let text = "name = \"spread-ea3\"\n[env]\nscenario = \"simple_spread\"\n[algo.ea]\ntimes = 3\n";
+/// let cfg = RunConfig::from_toml(text, "ea3.toml")?;
+/// assert_eq!((cfg.algo.kind, cfg.algo.ea.times), (AlgoKind::Maddpg, 3));
+/// assert_eq!(cfg.algo.batch_size, 1024); // the paper's settings are the defaults
+/// // the file a run folder keeps: every key written out, read back the same
+/// assert_eq!(RunConfig::from_toml(&cfg.to_toml(), "config.toml")?, cfg);
+///
+/// // bad input is one line naming the file and the key
+/// let bad = |algo: &str| {
+///     let text = format!("name = \"x\"\n[env]\nscenario = \"simple_spread\"\n[algo]\n{algo}\n");
+///     RunConfig::from_toml(&text, "x.toml").unwrap_err().to_string()
+/// };
+/// assert!(bad("batchsize = 64").starts_with("x.toml: algo.batchsize: line 5: unknown field"));
+/// assert_eq!(bad("gamma = 1.5"), "x.toml: algo.gamma: 1.5 is outside (0, 1]");
+/// # Ok::<(), eamarl::config::ConfigError>(())
+/// ```
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RunConfig {
@@ -710,7 +752,7 @@ impl RunConfig {
     }
 }
 
-/// What a checkpoint must agree with ([`Config::setup`]): `keys`, as a checkpoint stores
+/// What a checkpoint must agree with ([`RunConfig::setup`]): `keys`, as a checkpoint stores
 /// them, and `defaults`, the value a key has had where a checkpoint lacks it (an option added
 /// after the checkpoint was written).
 #[derive(Clone, Debug, PartialEq)]

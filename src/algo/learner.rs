@@ -134,7 +134,7 @@ pub trait AgentLearner: Send {
     fn as_any_mut(&mut self) -> &mut dyn std::any::Any;
 }
 
-/// One update of agent `agent`, as [`Learners`] hands it to the agent's learner.
+/// One update of agent `agent`, as [`Learners`](crate::algo::Learners) hands it to the agent's learner.
 pub struct Update<'a> {
     pub agent: usize,
     pub cfg: &'a AlgoConfig,

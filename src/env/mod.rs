@@ -188,6 +188,37 @@ pub struct EnvError(pub String);
 ///   (`Pcg64::from_seed_u64(seed)`), so the same seed gives the same episode whatever came
 ///   before;
 /// - `step_metrics` returns one value per `spec.metrics` entry.
+///
+/// # Example
+///
+/// A built-in scenario behind the trait, as a run makes it: reset with a seed, then every
+/// agent's action (flat, `spec.act_offsets`) each step until the episode ends. A Rust user's
+/// own env implements the same methods (`examples/own_env.rs` trains one).
+///
+/// ```
+/// use eamarl::config::RunConfig;
+///
+/// let text = "name = \"doc\"\n[env]\nscenario = \"simple_spread\"\n";
+/// let run = RunConfig::from_toml(text, "doc.toml")?.resolve("doc.toml")?;
+/// let mut env = run.make_env(7)?;
+/// let spec = env.spec().clone();
+/// assert_eq!((spec.n_agents(), spec.total_act()), (3, 15)); // 3 agents, 5 movement choices each
+/// let first = env.reset(Some(7))?.to_vec();
+/// assert_eq!(first.len(), spec.total_obs());
+/// assert_eq!(env.reset(Some(7))?, &first[..], "the same seed, the same episode");
+/// let (mut steps, mut reward) = (0, 0.0);
+/// loop {
+///     let out = env.step(&vec![0.2f32; spec.total_act()])?;
+///     reward += out.rewards.iter().sum::<f64>();
+///     steps += 1;
+///     if out.ended() {
+///         break;
+///     }
+/// }
+/// assert_eq!(steps, spec.max_steps); // spread's episodes are truncated at 25 steps
+/// assert!(reward < 0.0); // its reward is minus the distances (and collisions)
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 pub trait Environment: Send {
     fn spec(&self) -> &EnvSpec;
     /// Start a new episode: `Some(seed)` re-seeds the reset RNG first, `None` continues its

@@ -276,6 +276,21 @@ impl LogWindow {
 }
 
 /// What a finished run reports in `summary.json`.
+///
+/// # Example
+///
+/// The summary of a committed reference run (Table 1's MADDPG at 10,000 episodes, seed 1):
+///
+/// ```
+/// use eamarl::run::metrics::Summary;
+///
+/// let file = concat!(env!("CARGO_MANIFEST_DIR"), "/runs/reference/spread/spread-maddpg-s1/summary.json");
+/// let s: Summary = serde_json::from_str(&std::fs::read_to_string(file)?)?;
+/// assert_eq!((s.status.as_str(), s.seed, s.episodes), ("finished", 1, 10_000));
+/// let reward = s.final_metrics.iter().find(|m| m.name == "reward").unwrap();
+/// assert!(reward.mean < 0.0 && reward.std > 0.0);
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
     pub name: String,

@@ -7,7 +7,7 @@
 //! runs/<name>/config.toml, metrics.csv, summary.json, checkpoints/
 //! ```
 //!
-//! eamarl only ever removes files it names itself (see [`is_ours`]), and a folder only when
+//! eamarl only ever removes files it names itself (see `is_ours` below), and a folder only when
 //! that leaves it empty: a user's notes inside a run folder survive `--force`.
 
 use std::collections::BTreeSet;

@@ -600,6 +600,34 @@ fn start_fresh(
 /// Errors: bad input (exit 2), [`Error::Diverged`] after a non-finite value (exit 3; the last
 /// good checkpoint is kept and `summary.json` says what happened), [`Error::Interrupted`] when
 /// `opts.stop` was set (exit 130, after writing a checkpoint).
+///
+/// # Example
+///
+/// What `eamarl train` does, from Rust: a config (here a small EA-MADDPG run on
+/// simple_spread), resolved once, trained into a runs folder, then trained on by a resume.
+///
+/// ```
+/// use eamarl::config::RunConfig;
+/// use eamarl::run::train::{TrainOptions, train};
+///
+/// let text = "name = \"doc-train\"\nseed = 1\n[env]\nscenario = \"simple_spread\"\n\
+///             [algo]\nwarmup = 200\n[algo.ea]\ntimes = 1\n[train]\nepisodes = 20\n\
+///             log_every = 10\nsave_every = 10\n";
+/// let mut cfg = RunConfig::from_toml(text, "doc.toml")?;
+/// let runs = std::env::temp_dir().join(format!("eamarl-doc-train-{}", std::process::id()));
+/// let summary = train(&cfg.clone().resolve("doc.toml")?, &TrainOptions::new(&runs))?;
+/// assert_eq!((summary.status.as_str(), summary.episodes), ("finished", 20));
+/// assert!(summary.final_metrics.iter().any(|m| m.name == "reward"));
+/// let metrics = std::fs::read_to_string(runs.join("doc-train/metrics.csv"))?;
+/// assert_eq!(metrics.lines().count(), 3); // the header, episodes 10 and 20
+///
+/// // ten more episodes from the run's latest checkpoint
+/// cfg.train.episodes = 30;
+/// let opts = TrainOptions { resume: true, ..TrainOptions::new(&runs) };
+/// assert_eq!(train(&cfg.resolve("doc.toml")?, &opts)?.episodes, 30);
+/// # std::fs::remove_dir_all(&runs)?;
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 pub fn train(resolved: &Resolved, opts: &TrainOptions) -> Result<Summary, Error> {
     let cfg = &resolved.cfg;
     cfg.device.open().map_err(Error::Usage)?;

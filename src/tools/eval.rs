@@ -157,6 +157,25 @@ pub fn load_trained(
 
 /// Evaluate `e.policy` on `cfg`: the checkpoint `e.checkpoint` of the run in `run_dir` for
 /// [`Policy::Trained`] (the only policy that needs a run), or a baseline.
+///
+/// # Example
+///
+/// `eamarl eval --random` on a config: baselines need no run folder.
+///
+/// ```
+/// use eamarl::config::RunConfig;
+/// use eamarl::tools::eval::{Episodes, Policy, eval};
+///
+/// let text = "name = \"doc\"\n[env]\nscenario = \"simple_spread\"\n";
+/// let run = RunConfig::from_toml(text, "doc.toml")?.resolve("doc.toml")?;
+/// let e = Episodes { policy: Policy::Random, checkpoint: "latest".into(), episodes: 20, seed: 0, greedy: false };
+/// let report = eval(&run, None, &e)?;
+/// assert_eq!(report.episodes, 20);
+/// let names: Vec<&str> = report.metrics.iter().map(|m| m.name.as_str()).collect();
+/// assert_eq!(names, ["distance", "collision", "reward"]);
+/// assert_eq!(eval(&run, None, &e)?, report, "the same seed, the same episodes");
+/// # Ok::<(), Box<dyn std::error::Error>>(())
+/// ```
 pub fn eval(run: &Resolved, run_dir: Option<&Path>, e: &Episodes) -> Result<EvalReport, Error> {
     rollout(run, run_dir, e, &mut |_, _| Ok(()))
 }

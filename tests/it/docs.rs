@@ -264,7 +264,9 @@ fn the_manuals_tagged_shell_examples_run_as_written() {
     let dir = crate::common::TempDir::new("examples");
     let bin = dir.path().join("bin");
     std::fs::create_dir_all(&bin).unwrap();
-    std::os::unix::fs::symlink(root().join("configs"), dir.path().join("configs")).unwrap();
+    for shared in ["configs", "tests"] {
+        std::os::unix::fs::symlink(root().join(shared), dir.path().join(shared)).unwrap();
+    }
     std::os::unix::fs::symlink(env!("CARGO_BIN_EXE_eamarl"), bin.join("eamarl")).unwrap();
     let shim = "#!/usr/bin/env bash\n\
         if [ \"$1 $2 $3\" = \"run --release --\" ]; then shift 3; exec eamarl \"$@\"; fi\n\
@@ -291,7 +293,15 @@ fn the_manuals_tagged_shell_examples_run_as_written() {
             String::from_utf8_lossy(&o.stderr)
         );
     }
-    // they did what they say: the run, and the sweep's figure
-    assert!(dir.path().join("runs/spread-maddpg/summary.json").is_file());
-    assert!(dir.path().join("table1.png").is_file());
+    // they did what they say: the runs (the resumed one extended to 2K), the sweep's figure,
+    // the renders, the job lists
+    let p = |f: &str| dir.path().join(f);
+    assert!(p("runs/spread-maddpg/summary.json").is_file());
+    let resumed = std::fs::read_to_string(p("runs/spread-ea3-shared/summary.json")).unwrap();
+    let resumed: serde_json::Value = serde_json::from_str(&resumed).unwrap();
+    assert_eq!(resumed["episodes"], 24, "{resumed}");
+    for f in ["table1.png", "spread-ea3-shared.gif", "uav-random.gif", "table1.sbatch", "jobs.txt"] {
+        assert!(p(f).is_file(), "{f}");
+    }
+    assert!(std::fs::read_dir(p("frames")).unwrap().count() > 1);
 }
