@@ -486,13 +486,15 @@ def test_one_agents_termination_does_not_cut_the_others_bootstrap(tmp_path):
     assert (done[last] == [1.0, 0.0]).all() and (done[~last] == 0.0).all()
 
 
-@pytest.mark.parametrize("kind", ["masac", "qmix", "vdn", "qmix-shared", "maddpg-shared"])
+@pytest.mark.parametrize("kind", ["masac", "qmix", "vdn", "qmix-shared", "maddpg-shared",
+                                  "masac-shared"])
 def test_the_new_learners_learn_a_discrete_task(tmp_path, kind):
     """MASAC (discrete SAC), QMIX and VDN (one team learner for p0 and p1) with EA(E=1) on a
     Discrete(3) env: the greedy policy picks the rewarded action (8 = 2 agents x 4 steps), far
     above the untrained one; eval.csv holds the greedy evaluations made while training.
-    qmix-shared, maddpg-shared: p0 and p1 (the declared group) share their networks
-    (share_params = "all": one Q-network; one actor and one critic, one update for both)."""
+    qmix-shared, maddpg-shared, masac-shared: p0 and p1 (the declared group) share their
+    networks (share_params = "all": one Q-network; one actor and one critic; one policy, twin
+    critics and α; one update for both)."""
     run = tmp_path / kind
     share = {"algo.share_params": "all"} if kind.endswith("-shared") else {}
     cfg = {**share, "algo.kind": kind.split("-")[0], "algo.hidden": 32, "algo.batch_size": 64, "algo.lr": 0.01,

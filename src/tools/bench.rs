@@ -26,9 +26,14 @@ pub struct BenchReport {
     pub s_per_1000_episodes: Stat,
     /// The same config with EA-times E = 3 (`algo.ea.times = 3`).
     pub ea3_s_per_1000_episodes: Stat,
-    /// Microseconds to sample and gather one minibatch from a full 10^6-slot buffer.
+    /// Microseconds to sample and gather one minibatch from a full buffer of
+    /// [`BenchReport::sample_slots`] slots.
     pub sample_uniform_us: Stat,
     pub sample_per_us: Stat,
+    /// The sampled buffer's slots: 10^6 (the paper's buffer), or the config's
+    /// `algo.buffer_capacity` where that is smaller (spread with 24 agents fills 28 GB at 10^6).
+    #[serde(default)]
+    pub sample_slots: usize,
 }
 
 /// Writing (and resuming from) one checkpoint whose new buffer segment holds `transitions`
@@ -85,8 +90,8 @@ impl BenchReport {
              ms per update round (all agents)    {:>14.2}\n\
              s per 1000 training episodes        {:>14.2}\n\
              s per 1000 episodes, EA(E=3)        {:>14.2}  ({:.2}x)\n\
-             us per minibatch, uniform (10^6)    {:>14.1}\n\
-             us per minibatch, PER (10^6)        {:>14.1}  ({:.2}x)\n",
+             {:<36}{:>14.1}\n\
+             {:<36}{:>14.1}  ({:.2}x)\n",
             self.config,
             self.device,
             self.repeats,
@@ -96,7 +101,9 @@ impl BenchReport {
             self.s_per_1000_episodes.median,
             self.ea3_s_per_1000_episodes.median,
             self.ea3_s_per_1000_episodes.median / self.s_per_1000_episodes.median,
+            format!("us per minibatch, uniform ({:.0e})", self.sample_slots as f64),
             self.sample_uniform_us.median,
+            format!("us per minibatch, PER ({:.0e})", self.sample_slots as f64),
             self.sample_per_us.median,
             self.sample_per_us.median / self.sample_uniform_us.median,
         )
@@ -233,7 +240,8 @@ pub fn bench(run: &Resolved, label: &str, sizes: &BenchSizes) -> Result<BenchRep
     warm_up(&mut ea, &mut rng).map_err(env_err)?;
     let ea_per_1000 = training_speed(&mut ea, sizes).map_err(stopped)?;
     drop(ea);
-    let (uniform_us, per_us) = sampling_speed(run, sizes);
+    let slots = sizes.sample_slots.min(run.cfg.algo.buffer_capacity);
+    let (uniform_us, per_us) = sampling_speed(run, sizes, slots);
     Ok(BenchReport {
         config: label.to_string(),
         device: cfg.device.to_string(),
@@ -245,6 +253,7 @@ pub fn bench(run: &Resolved, label: &str, sizes: &BenchSizes) -> Result<BenchRep
         ea3_s_per_1000_episodes: ea_per_1000,
         sample_uniform_us: uniform_us,
         sample_per_us: per_us,
+        sample_slots: slots,
     })
 }
 
@@ -518,26 +527,26 @@ fn dir_bytes(dir: &std::path::Path) -> u64 {
 }
 
 /// Microseconds per minibatch (indices + gather) from a full buffer: uniform vs. PER.
-fn sampling_speed(run: &Resolved, sizes: &BenchSizes) -> (Stat, Stat) {
+fn sampling_speed(run: &Resolved, sizes: &BenchSizes, slots: usize) -> (Stat, Stat) {
     let cfg = &run.cfg;
     let layout = Layout::new(&run.spec);
     let n = layout.n_agents();
-    let mut buf = ReplayBuffer::new(layout.clone(), sizes.sample_slots);
+    let mut buf = ReplayBuffer::new(layout.clone(), slots);
     let per_cfg = PerConfig {
         enabled: true,
         ..Default::default()
     };
-    let mut per = Prioritized::new(vec![per_cfg; n], sizes.sample_slots);
+    let mut per = Prioritized::new(vec![per_cfg; n], slots);
     let mut rng = Pcg64::from_seed_u64(cfg.seed);
     let obs: Vec<f64> = (0..layout.total_obs).map(|_| rng.next_double()).collect();
     let act: Vec<f32> = (0..layout.total_act).map(|_| rng.next_f32()).collect();
     let (rew, done) = (vec![0.0; n], vec![false; n]);
-    for _ in 0..sizes.sample_slots {
+    for _ in 0..slots {
         let k = buf.push(&obs, &act, &rew, &obs, &done);
         per.on_push(k);
     }
-    let all: Vec<usize> = (0..sizes.sample_slots).collect();
-    let td: Vec<f32> = (0..sizes.sample_slots).map(|_| rng.next_f32()).collect();
+    let all: Vec<usize> = (0..slots).collect();
+    let td: Vec<f32> = (0..slots).map(|_| rng.next_f32()).collect();
     per.update(0, &all, &td);
     let batch = cfg.algo.batch_size;
     let (mut idx, mut w, mut mb) = (Vec::new(), Vec::new(), Minibatch::default());
