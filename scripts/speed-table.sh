@@ -9,22 +9,24 @@
 #
 #   scripts/speed-table.sh [REPEATS]      (eamarl bench --repeats, default 3)
 #   SHARING=0 scripts/speed-table.sh      (without the parameter-sharing table)
+#   SHARING_ONLY=1 scripts/speed-table.sh (only the parameter-sharing table: no peers, no venv)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 repeats=${1:-3}
 venv=${PEERS_VENV:-target/peers-venv}
 out=target/speed-table
+[ "${SHARING_ONLY:-0}" = 1 ] && out=target/speed-sharing   # its own folder: no stale main table
 mkdir -p "$out"
 
-if [ ! -x "$venv/bin/python" ]; then
+cargo build --release -q
+if [ "${SHARING_ONLY:-0}" != 1 ] && [ ! -x "$venv/bin/python" ]; then
     python3 -m venv "$venv"
 fi
-"$venv/bin/pip" install -q torch==2.15.0 torchrl==0.11.1 tensordict==0.11.0 benchmarl==1.5.2 vmas==1.5.2 \
-    mpe2==1.1.1 pettingzoo==1.27.0 numpy
-cargo build --release -q
+[ "${SHARING_ONLY:-0}" = 1 ] || "$venv/bin/pip" install -q torch==2.15.0 torchrl==0.11.1 \
+    tensordict==0.11.0 benchmarl==1.5.2 vmas==1.5.2 mpe2==1.1.1 pettingzoo==1.27.0 numpy
 
 set_order='algo.update_order="simultaneous"'
-for threads in 1 2; do
+for threads in $([ "${SHARING_ONLY:-0}" = 1 ] || echo 1 2); do
     for device in flex ndarray; do
         echo "eamarl bench --device $device --threads $threads" >&2
         target/release/eamarl bench --device "$device" --threads "$threads" --set "$set_order" \

@@ -10,36 +10,39 @@ def med(d, k):
     return d[k]["median"]
 def f(x, digits=0):
     return "—" if x is None else f"{x:,.{digits}f}"
-rows = []
-for threads in (1, 2):
-    for device in ("flex", "ndarray"):
-        d = load(f"eamarl-{device}-t{threads}")
-        rows.append((f"eamarl, {device}", threads, med(d, "env_steps_per_s"),
-                     med(d, "acting_steps_per_s"), med(d, "update_round_ms"),
-                     med(d, "s_per_1000_episodes"), med(d, "ea3_s_per_1000_episodes")))
-for threads in (1, 2):
-    p = load(f"peers-t{threads}")
-    b = p["benchmarl_maddpg"]
-    rows.append((f"BenchMARL MADDPG (torch {b['torch'].split('+')[0]}) on mpe2", threads, None,
-                 b["acting_steps_per_s"], b["update_round_ms"], b["s_per_1000_episodes"], None))
-    v = p["benchmarl_maddpg_vmas"]
-    rows.append((f"BenchMARL MADDPG (torch {v['torch'].split('+')[0]}) on VMAS, {v['envs']} envs",
-                 threads, None, v["acting_steps_per_s"], v["update_round_ms"],
-                 v["s_per_1000_episodes"], None))
-    rows.append(("mpe2 1.1.1 env alone", threads, p["mpe2_env_steps_per_s"], None, None, None, None))
-rows.sort(key=lambda r: (r[0].startswith("BenchMARL") + 2 * r[0].startswith("mpe2"), r[0], r[1]))
-print("| implementation | threads | env joint steps/s | acting steps/s | ms per update round | s / 1000 episodes, MADDPG | s / 1000 episodes, EA(E=3) | MADDPG faster than the fastest peer |")
-print("| --- | --- | --- | --- | --- | --- | --- | --- |")
-# each eamarl row against the fastest peer run with the same threads (s / 1000 episodes)
-peer = {t: min(r[5] for r in rows if r[0].startswith("BenchMARL") and r[1] == t) for t in (1, 2)}
-for name, t, env, act, upd, ep, ea in rows:
-    if name.startswith("mpe2") and t == 2:
-        continue  # mpe2 is pure Python: one thread whatever torch is given
-    ratio = f"{peer[t] / ep:.1f}×" if name.startswith("eamarl") else "—"
-    print(f"| {name} | {t} | {f(env)} | {f(act)} | {f(upd, 1)} | {f(ep, 1)} | {f(ea, 1)} | {ratio} |")
+import math, os
+# the main table, when this folder has it (SHARING_ONLY=1 scripts/speed-table.sh writes only
+# the sharing table's files)
+if os.path.exists(f"{out}/eamarl-flex-t1.json"):
+    rows = []
+    for threads in (1, 2):
+        for device in ("flex", "ndarray"):
+            d = load(f"eamarl-{device}-t{threads}")
+            rows.append((f"eamarl, {device}", threads, med(d, "env_steps_per_s"),
+                         med(d, "acting_steps_per_s"), med(d, "update_round_ms"),
+                         med(d, "s_per_1000_episodes"), med(d, "ea3_s_per_1000_episodes")))
+    for threads in (1, 2):
+        p = load(f"peers-t{threads}")
+        b = p["benchmarl_maddpg"]
+        rows.append((f"BenchMARL MADDPG (torch {b['torch'].split('+')[0]}) on mpe2", threads, None,
+                     b["acting_steps_per_s"], b["update_round_ms"], b["s_per_1000_episodes"], None))
+        v = p["benchmarl_maddpg_vmas"]
+        rows.append((f"BenchMARL MADDPG (torch {v['torch'].split('+')[0]}) on VMAS, {v['envs']} envs",
+                     threads, None, v["acting_steps_per_s"], v["update_round_ms"],
+                     v["s_per_1000_episodes"], None))
+        rows.append(("mpe2 1.1.1 env alone", threads, p["mpe2_env_steps_per_s"], None, None, None, None))
+    rows.sort(key=lambda r: (r[0].startswith("BenchMARL") + 2 * r[0].startswith("mpe2"), r[0], r[1]))
+    print("| implementation | threads | env joint steps/s | acting steps/s | ms per update round | s / 1000 episodes, MADDPG | s / 1000 episodes, EA(E=3) | MADDPG faster than the fastest peer |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    # each eamarl row against the fastest peer run with the same threads (s / 1000 episodes)
+    peer = {t: min(r[5] for r in rows if r[0].startswith("BenchMARL") and r[1] == t) for t in (1, 2)}
+    for name, t, env, act, upd, ep, ea in rows:
+        if name.startswith("mpe2") and t == 2:
+            continue  # mpe2 is pure Python: one thread whatever torch is given
+        ratio = f"{peer[t] / ep:.1f}×" if name.startswith("eamarl") else "—"
+        print(f"| {name} | {t} | {f(env)} | {f(act)} | {f(upd, 1)} | {f(ep, 1)} | {f(ea, 1)} | {ratio} |")
 
 # parameter sharing as the agents grow, when scripts/speed-table.sh measured it
-import math, os
 ns = [n for n in (3, 6, 12, 24) if all(os.path.exists(f"{out}/sharing-n{n}-{s}.json") for s in ("false", "all"))]
 if ns:
     print()
