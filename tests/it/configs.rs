@@ -75,6 +75,8 @@ fn every_experiment_file_expands() {
         ("mpe2_scenarios", 4 * 3), // the new mpe2 scenarios, 3 seeds x 5,000 episodes
         ("formation_line", 4 * 3), // formation and line, MADDPG and EA3, 3 seeds x 5,000
         ("collect_treasure", 2 * 3), // MADDPG and EA3, 3 seeds x 5,000
+        // shared MADDPG/EA3 at N = 3, all four at N = 6, 3 seeds x 10,000
+        ("sharing", 6 * 3),
     ];
     for (name, n) in cells {
         let f = root().join(format!("configs/experiments/{name}.toml"));
@@ -82,6 +84,8 @@ fn every_experiment_file_expands() {
         assert_eq!(g.cells.len(), n, "{name}");
         if ["mpe2_scenarios", "formation_line", "collect_treasure"].contains(&name) {
             assert!(g.cells.iter().all(|c| c.episodes == 5_000 && c.seed <= 3));
+        } else if name == "sharing" {
+            assert!(g.cells.iter().all(|c| c.episodes == 10_000 && c.seed <= 3));
         } else if name != "smoke" {
             assert!(g.cells.iter().all(|c| c.episodes == 80_000), "{name}");
             assert_eq!(g.cells.iter().map(|c| c.seed).max(), Some(10), "{name}");
