@@ -101,7 +101,10 @@ impl BenchReport {
             self.s_per_1000_episodes.median,
             self.ea3_s_per_1000_episodes.median,
             self.ea3_s_per_1000_episodes.median / self.s_per_1000_episodes.median,
-            format!("us per minibatch, uniform ({:.0e})", self.sample_slots as f64),
+            format!(
+                "us per minibatch, uniform ({:.0e})",
+                self.sample_slots as f64
+            ),
             self.sample_uniform_us.median,
             format!("us per minibatch, PER ({:.0e})", self.sample_slots as f64),
             self.sample_per_us.median,

@@ -300,7 +300,13 @@ fn the_manuals_tagged_shell_examples_run_as_written() {
     let resumed = std::fs::read_to_string(p("runs/spread-ea3-shared/summary.json")).unwrap();
     let resumed: serde_json::Value = serde_json::from_str(&resumed).unwrap();
     assert_eq!(resumed["episodes"], 24, "{resumed}");
-    for f in ["table1.png", "spread-ea3-shared.gif", "uav-random.gif", "table1.sbatch", "jobs.txt"] {
+    for f in [
+        "table1.png",
+        "spread-ea3-shared.gif",
+        "uav-random.gif",
+        "table1.sbatch",
+        "jobs.txt",
+    ] {
         assert!(p(f).is_file(), "{f}");
     }
     assert!(std::fs::read_dir(p("frames")).unwrap().count() > 1);

@@ -22,19 +22,31 @@ fn close(a: f64, b: f32) -> bool {
     (a - b as f64).abs() <= 1e-4 * (1.0 + a.abs())
 }
 
-#[test]
-fn masac_update_follows_its_equations() {
-    let mut cfg = tiny("kind = \"masac\"\n");
+/// A MASAC config (batch 8, `extra` [algo] lines), a trainer with a warm buffer, and fresh
+/// learners (no update yet: α = alpha_init, a first Adam step) on that buffer's layout.
+fn fresh_masac(
+    extra: &str,
+) -> (
+    eamarl::config::RunConfig,
+    eamarl::run::train::Trainer,
+    Learners,
+) {
+    let mut cfg = tiny(&format!("kind = \"masac\"\n{extra}"));
     cfg.algo.batch_size = 8;
     let t = warm_trainer(&cfg);
-    // fresh learners (no update yet: α = alpha_init, a first Adam step), the warm buffer
-    let mut algo = Learners::new(
+    let algo = Learners::new(
         &cfg.algo,
         &resolved(&cfg).learners,
         t.algo.layout.clone(),
         &cfg.device.device(),
         &mut Pcg64::from_seed_u64(5),
     );
+    (cfg, t, algo)
+}
+
+#[test]
+fn masac_update_follows_its_equations() {
+    let (cfg, t, mut algo) = fresh_masac("");
     let (h, i) = (cfg.algo.hidden, 1);
     let l = algo.layout.clone();
     let (n, to, ta, w) = (l.n_agents(), l.total_obs, l.total_act, l.critic_width());
@@ -222,16 +234,7 @@ fn indexed(x: &[f64], k: usize, m: usize) -> Vec<f64> {
 /// the group's one α step, PER's largest |δ| per sample.
 fn shared_masac_update_follows_its_equations(share: &str) {
     use eamarl::algo::shared_masac::SharedMasac;
-    let mut cfg = tiny(&format!("kind = \"masac\"\nshare_params = \"{share}\"\n"));
-    cfg.algo.batch_size = 8;
-    let t = warm_trainer(&cfg);
-    let mut algo = Learners::new(
-        &cfg.algo,
-        &resolved(&cfg).learners,
-        t.algo.layout.clone(),
-        &cfg.device.device(),
-        &mut Pcg64::from_seed_u64(5),
-    );
+    let (cfg, t, mut algo) = fresh_masac(&format!("share_params = \"{share}\"\n"));
     assert_eq!(algo.agents.len(), 1, "one learner for the group");
     let l = algo.layout.clone();
     let (m, to, ta, w, h) = (
