@@ -254,12 +254,11 @@ impl Default for TrainConfig {
 /// # Example
 ///
 /// ```
-/// use eamarl::algo::settings::AlgoKind;
 /// use eamarl::config::RunConfig;
 ///
 /// let text = "name = \"spread-ea3\"\n[env]\nscenario = \"simple_spread\"\n[algo.ea]\ntimes = 3\n";
 /// let cfg = RunConfig::from_toml(text, "ea3.toml")?;
-/// assert_eq!((cfg.algo.kind, cfg.algo.ea.times), (AlgoKind::Maddpg, 3));
+/// assert_eq!((cfg.algo.kind.name().as_str(), cfg.algo.ea.times), ("maddpg", 3));
 /// assert_eq!(cfg.algo.batch_size, 1024); // the paper's settings are the defaults
 /// // the file a run folder keeps: every key written out, read back the same
 /// assert_eq!(RunConfig::from_toml(&cfg.to_toml(), "config.toml")?, cfg);

@@ -142,6 +142,31 @@ pub(crate) struct Policy {
 }
 
 impl Policy {
+    /// The noise its samples read, one value per action column: Gaussian for a bounded head,
+    /// Gumbel for a categorical one.
+    pub fn noise(&self) -> Noise {
+        if self.tanh {
+            Noise::Normal
+        } else {
+            Noise::Gumbel
+        }
+    }
+
+    /// An action for one observation row `obs` (`[1, obs_dim]`): a sample with `act_dim`
+    /// noise values drawn from `rng`, or greedy (zero noise: the most likely choice, or
+    /// `tanh μ`).
+    pub fn act(&self, obs: Tensor<2>, act_dim: usize, greedy: bool, rng: &mut Pcg64) -> Tensor<2> {
+        let device = obs.device();
+        let mut noise = vec![0.0f32; act_dim];
+        if !greedy {
+            match self.noise() {
+                Noise::Normal => normal_noise(rng, &mut noise),
+                Noise::Gumbel => gumbel_noise(rng, &mut noise),
+            }
+        }
+        self.sample(obs, upload(noise, 1, act_dim, &device)).0
+    }
+
     /// `(a, log π(a|o))` for observation rows `obs` and noise `noise` (`[b, act_dim]`).
     pub fn sample(&self, obs: Tensor<2>, noise: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
         let out = self.net.forward(with_index(obs, self.index));
@@ -279,15 +304,11 @@ impl AgentLearner for MasacAgent {
 
     /// Its own next action and its actor step sample with Gaussian noise when bounded.
     fn next_noise(&self, _agent: usize) -> Noise {
-        if self.tanh() {
-            Noise::Normal
-        } else {
-            Noise::Gumbel
-        }
+        self.policy().noise()
     }
 
     fn actor_noise(&self) -> Noise {
-        self.next_noise(0)
+        self.policy().noise()
     }
 
     /// A sample of the policy (the one-hot of a Gumbel-max draw, or `tanh(μ + σε)`); greedy:
@@ -301,18 +322,7 @@ impl AgentLearner for MasacAgent {
         rng: &mut Pcg64,
         _cfg: &AlgoConfig,
     ) -> Tensor<2> {
-        let device = obs.device();
-        let ad = self.act_dim;
-        // greedy: zero noise, so the sample is the most likely choice, or tanh μ
-        let mut noise = vec![0.0f32; ad];
-        if !greedy {
-            if self.tanh() {
-                normal_noise(rng, &mut noise);
-            } else {
-                gumbel_noise(rng, &mut noise);
-            }
-        }
-        self.policy().sample(obs, upload(noise, 1, ad, &device)).0
+        self.policy().act(obs, self.act_dim, greedy, rng)
     }
 
     /// A sample of its current policy (not a target one: SAC's next actions are the current

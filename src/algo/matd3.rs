@@ -154,7 +154,7 @@ impl AgentLearner for Matd3Agent {
         let mut roles = vec![(&CRITIC, c1), (&CRITIC2, c2)];
 
         // --- 3. the delayed actor step, through the updated critic 1
-        self.due = (u.step + 1) % s.policy_delay as u64 == 0;
+        self.due = s.due(u.step);
         if self.due {
             let loss = actor_loss(&u, &self.actor, &self.critic);
             let actor = adam_step(

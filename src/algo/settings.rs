@@ -344,6 +344,12 @@ impl Default for Matd3Config {
 }
 
 impl Matd3Config {
+    /// Whether an update after `step` earlier ones steps the actor and the targets: every
+    /// `policy_delay`-th.
+    pub fn due(&self, step: u64) -> bool {
+        (step + 1) % self.policy_delay as u64 == 0
+    }
+
     /// The first impossible value, as (key under `algo.matd3`, message).
     pub fn check(&self) -> Result<(), (&'static str, String)> {
         if !(1..=1000).contains(&self.policy_delay) {

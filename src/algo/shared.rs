@@ -142,10 +142,31 @@ pub(crate) struct Group<'a> {
     pub b: usize,
 }
 
+/// Agent `agent`'s one-hot index in a group of `members`, as (position, group size).
+pub(crate) fn member_index(members: &[usize], agent: usize) -> (usize, usize) {
+    let k = members.iter().position(|&j| j == agent);
+    (k.expect("an agent of the group"), members.len())
+}
+
 impl Group<'_> {
     /// Agent j's position among the members, if it is one.
     pub fn member(&self, j: usize) -> Option<usize> {
         self.members.iter().position(|&g| g == j)
+    }
+
+    /// Every agent's next action that `u`'s target critic input reads (`None` for the
+    /// others): member k's block of the group's `sample` (`[m·b, act]`), any other agent's
+    /// offer.
+    pub fn next_actions(&self, u: &Update<'_>, sample: &Tensor<2>) -> Vec<Option<Tensor<2>>> {
+        let targets = u.input.target_agents();
+        (0..u.layout.n_agents())
+            .map(|j| {
+                targets.contains(&j).then(|| match self.member(j) {
+                    Some(k) => self.block(sample, k),
+                    None => u.offered(j),
+                })
+            })
+            .collect()
     }
 
     /// The members' columns of `t` (`[b, ·]`; `cols(j)`: agent j's offset and width) as one
@@ -246,8 +267,7 @@ impl SharedMaddpg {
 
     /// Agent `agent`'s index in the group, as (position, group size).
     fn index(&self, agent: usize) -> (usize, usize) {
-        let k = self.members.iter().position(|&j| j == agent);
-        (k.expect("an agent of the group"), self.members.len())
+        member_index(&self.members, agent)
     }
 }
 
@@ -377,7 +397,7 @@ impl AgentLearner for SharedMaddpg {
             members: &self.members,
             b,
         };
-        let (block, member) = (|t: &Tensor<2>, k| grp.block(t, k), |j| grp.member(j));
+        let block = |t: &Tensor<2>, k| grp.block(t, k);
         let obs = |j: usize| (l.obs_offsets[j], l.obs_dims[j]);
         let head = &l.act_heads[lead];
         let ad = l.act_dims[lead];
@@ -389,12 +409,11 @@ impl AgentLearner for SharedMaddpg {
             .forward_stacked(grp.rows(&u.inputs.next, obs), m);
         let noise = grp.rows(&u.inputs.noise, |j| (l.act_offsets[j], l.act_dims[j]));
         let next = head_action(logits.clone(), noise.clone(), cfg.temperature, head);
+        let plain = grp.next_actions(&u, &next);
+        let target_action = |j: usize| plain[j].clone().expect("a target agent's action");
         let q_next = match &self.twin {
             None => {
-                let q_next_in = assemble(&u.input.target, &u.inputs.next, |j| match member(j) {
-                    Some(k) => block(&next, k),
-                    None => u.offered(j),
-                });
+                let q_next_in = assemble(&u.input.target, &u.inputs.next, target_action);
                 mark(prof, Some("target actions"), dev);
                 self.target_critics.forward_same(q_next_in, m)
             }
@@ -412,20 +431,11 @@ impl AgentLearner for SharedMaddpg {
                     .mul_scalar(s.target_noise)
                     .clamp(-s.noise_clip, s.noise_clip);
                 let smoothed = smoothed_action(logits, noise, Some(smooth), head, cfg.temperature);
-                let targets = u.input.target_agents();
-                let plain: Vec<Option<Tensor<2>>> = (0..l.n_agents())
-                    .map(|j| {
-                        targets.contains(&j).then(|| match member(j) {
-                            Some(k) => block(&next, k),
-                            None => u.offered(j),
-                        })
-                    })
-                    .collect();
                 let ins: Vec<Tensor<2>> = (0..m)
                     .map(|k| {
-                        assemble(&u.input.target, &u.inputs.next, |j| match member(j) {
+                        assemble(&u.input.target, &u.inputs.next, |j| match grp.member(j) {
                             Some(kj) if kj == k => block(&smoothed, k),
-                            _ => plain[j].clone().expect("a target agent's action"),
+                            _ => target_action(j),
                         })
                     })
                     .collect();
@@ -467,7 +477,7 @@ impl AgentLearner for SharedMaddpg {
             );
             roles.push((&CRITIC2, c2));
             // MATD3's delay: the actor (and the targets) every policy_delay-th group update
-            t.due = (u.step + 1) % t.settings.policy_delay as u64 == 0;
+            t.due = t.settings.due(u.step);
             if !t.due {
                 return read_back(&u, roles, td_abs, prof);
             }

@@ -37,10 +37,10 @@ use crate::algo::learner::{
 };
 use crate::algo::masac::{ALPHA, Policy, alpha_step, one_hot, tanh_gaussian, target_entropy};
 use crate::algo::settings::{AlgoConfig, ShareParams};
-use crate::algo::shared::{Critics, Group, critic_step};
+use crate::algo::shared::{Critics, Group, critic_step, member_index};
 use crate::algo::steps::{ACTOR, CRITIC, CRITIC2, read_back};
 use crate::env::ActionHead;
-use crate::nets::{Mlp, Noise, gumbel_noise, normal_noise, one_hot_of_max, upload};
+use crate::nets::{Mlp, Noise, one_hot_of_max};
 use crate::rng::Pcg64;
 
 /// A group's shared MASAC learner.
@@ -124,8 +124,7 @@ impl SharedMasac {
 
     /// Agent `agent`'s index in the group, as (position, group size).
     fn index(&self, agent: usize) -> (usize, usize) {
-        let k = self.members.iter().position(|&j| j == agent);
-        (k.expect("an agent of the group"), self.members.len())
+        member_index(&self.members, agent)
     }
 
     /// The acting copy as agent `agent`'s sampling policy.
@@ -143,16 +142,12 @@ impl AgentLearner for SharedMasac {
         &[CRITIC.column, CRITIC2.column, ACTOR.column, ALPHA.column]
     }
 
-    fn next_noise(&self, _agent: usize) -> Noise {
-        if self.tanh() {
-            Noise::Normal
-        } else {
-            Noise::Gumbel
-        }
+    fn next_noise(&self, agent: usize) -> Noise {
+        self.policy(agent).noise()
     }
 
     fn actor_noise(&self) -> Noise {
-        self.next_noise(0)
+        self.policy(self.members[0]).noise()
     }
 
     /// Every member's fresh action in the actor step: m actions' noise per sample.
@@ -171,19 +166,7 @@ impl AgentLearner for SharedMasac {
         rng: &mut Pcg64,
         _cfg: &AlgoConfig,
     ) -> Tensor<2> {
-        let device = obs.device();
-        let ad = self.act_dim;
-        let mut noise = vec![0.0f32; ad];
-        if !greedy {
-            if self.tanh() {
-                normal_noise(rng, &mut noise);
-            } else {
-                gumbel_noise(rng, &mut noise);
-            }
-        }
-        self.policy(agent)
-            .sample(obs, upload(noise, 1, ad, &device))
-            .0
+        self.policy(agent).act(obs, self.act_dim, greedy, rng)
     }
 
     /// A sample of its current policy with the agent's index.
@@ -205,7 +188,6 @@ impl AgentLearner for SharedMasac {
         let obs = |j: usize| (l.obs_offsets[j], l.obs_dims[j]);
         let alpha = self.log_alpha.get().inner().exp(); // [1], plain device
         let alpha_rows = |w: usize| alpha.clone().unsqueeze_dim::<2>(0).expand([m * b, w]);
-        let targets = u.input.target_agents();
         // min(Q₁, Q₂) of member k's critic inputs `ins[k]`, stacked [m·b, 1]
         let min_q = |q1: &Critics, q2: &Critics, ins: Vec<Tensor<2>>| {
             q1.forward(ins.clone()).min_pair(q2.forward(ins))
@@ -217,20 +199,9 @@ impl AgentLearner for SharedMasac {
             .acting
             .forward_stacked(grp.rows(&u.inputs.next, obs), m);
         let noise = grp.rows(&u.inputs.noise, |j| (l.act_offsets[j], l.act_dims[j]));
-        // every target agent's next action: a member's sample, another agent's offer
-        let next_of = |sample: &Tensor<2>| -> Vec<Option<Tensor<2>>> {
-            (0..l.n_agents())
-                .map(|j| {
-                    targets.contains(&j).then(|| match grp.member(j) {
-                        Some(k) => grp.block(sample, k),
-                        None => u.offered(j),
-                    })
-                })
-                .collect()
-        };
         let v_next = if self.tanh() {
             let (a_next, logp) = tanh_gaussian(out, noise);
-            let next = next_of(&a_next);
+            let next = grp.next_actions(&u, &a_next);
             let q_in = assemble(&u.input.target, &u.inputs.next, |j| {
                 next[j].clone().expect("a target agent's action")
             });
@@ -241,7 +212,7 @@ impl AgentLearner for SharedMasac {
             q.sub(logp.mul(alpha_rows(1)))
         } else {
             let (p, logp) = (softmax(out.clone(), 1), log_softmax(out.clone(), 1));
-            let next = next_of(&one_hot_of_max(out.add(noise)));
+            let next = grp.next_actions(&u, &one_hot_of_max(out.add(noise)));
             // column c: min Q' with member k's own next action e_c in critic k's input
             let q = Tensor::cat(
                 (0..ad)

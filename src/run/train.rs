@@ -615,6 +615,7 @@ fn start_fresh(
 ///             log_every = 10\nsave_every = 10\n";
 /// let mut cfg = RunConfig::from_toml(text, "doc.toml")?;
 /// let runs = std::env::temp_dir().join(format!("eamarl-doc-train-{}", std::process::id()));
+/// # assert!(!runs.exists(), "a folder of this example's own, removed at its end");
 /// let summary = train(&cfg.clone().resolve("doc.toml")?, &TrainOptions::new(&runs))?;
 /// assert_eq!((summary.status.as_str(), summary.episodes), ("finished", 20));
 /// assert!(summary.final_metrics.iter().any(|m| m.name == "reward"));

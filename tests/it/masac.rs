@@ -10,6 +10,7 @@ use eamarl::rng::Pcg64;
 
 use crate::common::{resolved, tiny};
 use crate::learner::{host_mlp, host_softmax, net, warm_trainer};
+use crate::shared_params::indexed;
 
 fn masac(algo: &Learners, i: usize) -> &MasacAgent {
     algo.agents[i]
@@ -219,13 +220,6 @@ fn report_tells_masacs_alpha_from_the_scenarios_metrics() {
     for (m, _) in &resolved(&cfg).spec.metrics {
         assert!(!eamarl::algo::is_learner_column(m), "{m}");
     }
-}
-
-/// `x` with the one-hot of `k` among `m` appended (a shared network's input).
-fn indexed(x: &[f64], k: usize, m: usize) -> Vec<f64> {
-    let mut v = x.to_vec();
-    v.extend((0..m).map(|c| if c == k { 1.0 } else { 0.0 }));
-    v
 }
 
 /// One update of spread's three agents sharing MASAC's policy (and with "all" its twin

@@ -10,8 +10,8 @@ use eamarl::rng::Pcg64;
 use crate::common::tiny;
 use crate::learner::{host_mlp, host_softmax, warm_trainer};
 
-/// `x` with the one-hot of `k` among `m` appended.
-fn indexed(x: &[f64], k: usize, m: usize) -> Vec<f64> {
+/// `x` with the one-hot of `k` among `m` appended (a shared network's input).
+pub fn indexed(x: &[f64], k: usize, m: usize) -> Vec<f64> {
     let mut v = x.to_vec();
     v.extend((0..m).map(|c| if c == k { 1.0 } else { 0.0 }));
     v
