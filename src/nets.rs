@@ -73,8 +73,16 @@ impl Mlp {
     /// [`Mlp::forward_indexed`] where every agent's block is the same `x` (`[b, input − m]`):
     /// its first-layer product is computed once.
     pub fn forward_indexed_same(&self, x: Tensor<2>, m: usize) -> Tensor<2> {
-        let xw = x.matmul(self.split_first(m).0); // [b, h]
-        self.indexed_rest(Tensor::cat(vec![xw; m], 0), m)
+        let (wx, we) = self.split_first(m);
+        let xw = x.matmul(wx); // [b, h]
+        if we.is_tracked() {
+            return self.indexed_rest(Tensor::cat(vec![xw; m], 0), m);
+        }
+        // untracked (a target or frozen network): the m blocks of `xw + W_e[k]` in one
+        // broadcast add, without the m copies of `xw`
+        let [b, h] = xw.dims();
+        let z = xw.reshape([1, b, h]).add(we.reshape([m, 1, h]));
+        self.rest_from(z.reshape([m * b, h]))
     }
 
     /// [`Mlp::forward_indexed`] where agent k's block is `x` with its columns `c_k..c_k + d`
@@ -110,24 +118,40 @@ impl Mlp {
         (w.clone().slice([0..n - m, 0..h]), w.slice([n - m..n, 0..h]))
     }
 
-    /// `[m·b, h]`: row block k is W_e[k] (the index's contribution to the first layer).
-    fn index_rows(&self, m: usize, b: usize) -> Tensor<2> {
+    /// `xw + W_e[k]` on every row of block k of `xw` (`[m·b, h]`): the index's contribution
+    /// to the first layer. A network whose W_e takes a gradient (an online one) adds the
+    /// product of the rows' one-hots with W_e, so that W_e's gradient is that product's,
+    /// `e^T·dZ`; an untracked one (a target network, a frozen critic) adds W_e[k] by
+    /// broadcasting — the same values (a one-hot row times W_e is W_e[k] exactly) without the
+    /// `[m·b, m]` one-hots and their product.
+    fn add_index(&self, xw: Tensor<2>, m: usize) -> Tensor<2> {
+        let [mb, h] = xw.dims();
+        let b = mb / m;
         let we = self.split_first(m).1;
+        if !we.is_tracked() {
+            let z = xw.reshape([m, b, h]).add(we.reshape([m, 1, h]));
+            return z.reshape([mb, h]);
+        }
         let mut e = vec![0.0f32; m * b * m];
         for k in 0..m {
             for r in 0..b {
                 e[(k * b + r) * m + k] = 1.0;
             }
         }
-        upload(e, m * b, m, &we.device()).matmul(we)
+        xw.add(upload(e, m * b, m, &we.device()).matmul(we))
     }
 
     /// The network from `xw`, the inputs' first-layer product of m stacked blocks
     /// (`[m·b, h]`, block k agent k's): each block's index row and the bias added, then the
     /// first layer's activation and the layers after it.
     fn indexed_rest(&self, xw: Tensor<2>, m: usize) -> Tensor<2> {
-        let [mb, h] = xw.dims();
-        let z = xw.add(self.index_rows(m, mb / m));
+        self.rest_from(self.add_index(xw, m))
+    }
+
+    /// The network from `z`, its first layer's product with the index added: the bias, the
+    /// first layer's activation and the layers after it.
+    fn rest_from(&self, z: Tensor<2>) -> Tensor<2> {
+        let h = z.dims()[1];
         let z = match &self.layers[0].bias {
             Some(bias) => z.add(bias.val().reshape([1, h])),
             None => z,
@@ -479,6 +503,49 @@ pub fn with_index(o: Tensor<2>, index: Option<(usize, usize)>) -> Tensor<2> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// An online network adds its index by the one-hots' product (W_e's gradient), a target
+    /// or frozen one by broadcasting W_e[k]: the same bits either way.
+    #[test]
+    fn online_and_untracked_indexed_forwards_agree_bit_for_bit() {
+        let (plain_dev, ad) = (Device::default(), Device::default().autodiff());
+        let (b, n, m) = (4, 5, 3);
+        let online = Mlp::new(&[n + m, 7, 2], &mut Pcg64::from_seed_u64(5), &ad);
+        let plain = online.valid();
+        assert!(online.layers[0].weight.val().is_tracked());
+        assert!(!plain.layers[0].weight.val().is_tracked());
+        let x = |rows: usize, dev: &Device| {
+            let v = (0..rows * n).map(|i| (i as f32 * 0.37).cos()).collect();
+            upload(v, rows, n, dev)
+        };
+        let fresh = |dev: &Device| -> Vec<(usize, Tensor<2>)> {
+            let v = |k: usize| (0..b * 2).map(|i| (i + k) as f32 * 0.1 - 0.4).collect();
+            (0..m).map(|k| (k, upload(v(k), b, 2, dev))).collect()
+        };
+        let bits = |t: Tensor<2>| -> Vec<u32> {
+            let v = t.into_data().try_to_vec::<f32>().unwrap();
+            v.iter().map(|f| f.to_bits()).collect()
+        };
+        let pairs = [
+            (
+                online.forward_stacked(x(m * b, &ad), m).inner(),
+                plain.forward_stacked(x(m * b, &plain_dev), m),
+            ),
+            (
+                online.forward_indexed_same(x(b, &ad), m).inner(),
+                plain.forward_indexed_same(x(b, &plain_dev), m),
+            ),
+            (
+                online
+                    .forward_indexed_replacing(x(b, &ad), fresh(&ad))
+                    .inner(),
+                plain.forward_indexed_replacing(x(b, &plain_dev), fresh(&plain_dev)),
+            ),
+        ];
+        for (k, (a, p)) in pairs.into_iter().enumerate() {
+            assert_eq!(bits(a), bits(p), "forward {k}");
+        }
+    }
 
     #[test]
     fn indexed_forwards_are_the_network_on_the_inputs_with_their_one_hots() {

@@ -6,7 +6,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use crate::Error;
-use crate::config::{Resolved, RunConfig};
+use crate::config::Resolved;
 use crate::data::buffer::{Layout, Minibatch, ReplayBuffer};
 use crate::data::per::{PerConfig, Prioritized};
 use crate::env::EnvError;
@@ -272,8 +272,9 @@ pub struct ProfileReport {
     pub phases: Vec<(String, f64)>,
     /// The round's matrix products alone (every forward and backward GEMM of every update,
     /// same shapes, on the same device): the floor of the round without fusing or dropping work.
-    pub matmul_floor_ms: f64,
-    pub round_gflop: f64,
+    /// `None` where a learner's update is not modelled (kinds other than MADDPG and DDPG).
+    pub matmul_floor_ms: Option<f64>,
+    pub round_gflop: Option<f64>,
 }
 
 impl ProfileReport {
@@ -294,14 +295,21 @@ impl ProfileReport {
         for (name, ms) in &self.phases {
             s += &format!("{name:<28} {ms:>10.3} {:>6.1}%\n", 100.0 * ms / total);
         }
-        s += &format!(
-            "matrix products alone: {:.2} ms per round ({:.2} GFLOP, {:.0} GFLOP/s); the other {:.2} ms \
-             are elementwise ops, autodiff bookkeeping, copies and the optimiser\n",
-            self.matmul_floor_ms,
-            self.round_gflop,
-            self.round_gflop / self.matmul_floor_ms * 1000.0,
-            self.round_ms - self.matmul_floor_ms
-        );
+        match (self.matmul_floor_ms, self.round_gflop) {
+            (Some(floor), Some(gflop)) => {
+                s += &format!(
+                    "matrix products alone: {floor:.2} ms per round ({gflop:.2} GFLOP, {:.0} \
+                     GFLOP/s); the other {:.2} ms are elementwise ops, autodiff bookkeeping, \
+                     copies and the optimiser\n",
+                    gflop / floor * 1000.0,
+                    self.round_ms - floor
+                )
+            }
+            _ => {
+                s += "matrix products alone: not modelled for this learner kind (MADDPG and DDPG, \
+                       shared or not, are)\n"
+            }
+        }
         s
     }
 }
@@ -326,13 +334,12 @@ pub fn profile(run: &Resolved, label: &str, rounds: usize) -> Result<ProfileRepo
         tr.update_round().map_err(diverged)?;
     }
     let prof = tr.algo.profile.take().unwrap_or_default();
-    let shapes = round_gemms(&tr, cfg);
-    let round_gflop = shapes
-        .iter()
-        .map(|&(m, k, n)| 2.0 * (m * k * n) as f64)
-        .sum::<f64>()
-        / 1e9;
-    let matmul_floor_ms = gemm_ms(&shapes, &tr.algo.device, rounds.clamp(3, 11));
+    let shapes = round_gemms(&tr, run);
+    let round_gflop = shapes.as_ref().map(|shapes| {
+        let flop = shapes.iter().map(|&(m, k, n)| 2.0 * (m * k * n) as f64);
+        flop.sum::<f64>() / 1e9
+    });
+    let matmul_floor_ms = shapes.map(|s| gemm_ms(&s, &tr.algo.device, rounds.clamp(3, 11)));
     Ok(ProfileReport {
         config: label.to_string(),
         device: cfg.device.to_string(),
@@ -348,51 +355,104 @@ pub fn profile(run: &Resolved, label: &str, rounds: usize) -> Result<ProfileRepo
     })
 }
 
-/// Every matrix product `[m, k] x [k, n]` of one update round of `tr`: per update of agent i,
-/// the target actors its critic reads and its target critic (forward), its critic (forward,
-/// then weight and hidden-input gradients), its actor through the frozen critic (forward, the
-/// critic's input gradients all the way to the action, the actor's weight and hidden-input
-/// gradients).
-fn round_gemms(tr: &Trainer, cfg: &RunConfig) -> Vec<(usize, usize, usize)> {
+/// Every matrix product `[m, k] x [k, n]` of one update round of `tr`, for (shared or not)
+/// MADDPG and DDPG learners; `None` when some learner is of another kind (its update is not
+/// modelled here). Per update of an unshared agent i: the target actors its critic reads and its
+/// target critic (forward), its critic (forward, then weight and hidden-input gradients), its
+/// actor through the frozen critic (forward, the critic's input gradients all the way to the
+/// action, the actor's weight and hidden-input gradients). Per update of a shared group
+/// ([`crate::algo::shared`]): the same on the group's m·b rows, with a replay row's first-layer
+/// product once per sample, the index's product only where W_e takes a gradient.
+fn round_gemms(tr: &Trainer, run: &Resolved) -> Option<Vec<(usize, usize, usize)>> {
+    use crate::algo::settings::{AlgoKind, ShareParams};
     let l = tr.buffer.layout();
-    let (b, h) = (cfg.algo.batch_size, cfg.algo.hidden);
-    let fwd = |sizes: &[usize]| -> Vec<(usize, usize, usize)> {
-        sizes.windows(2).map(|w| (b, w[0], w[1])).collect()
+    let (b, h) = (run.cfg.algo.batch_size, run.cfg.algo.hidden);
+    // a network of layer widths `sizes` on `rows` rows: forward, and backward (weight gradients
+    // X^T·dY, input gradients dY·W^T from layer `from` on)
+    let fwd = |rows: usize, sizes: &[usize]| -> Vec<(usize, usize, usize)> {
+        sizes.windows(2).map(|w| (rows, w[0], w[1])).collect()
     };
-    // weight gradients X^T·dY, and input gradients dY·W^T from layer `from` on
-    let bwd = |sizes: &[usize], weights: bool, from: usize| -> Vec<(usize, usize, usize)> {
+    let bwd = |rows: usize, sizes: &[usize], weights: bool, from: usize| {
         let mut v = Vec::new();
         for (k, w) in sizes.windows(2).enumerate() {
             if weights {
-                v.push((w[0], b, w[1]));
+                v.push((w[0], rows, w[1]));
             }
             if k >= from {
-                v.push((b, w[1], w[0]));
+                v.push((rows, w[1], w[0]));
             }
         }
         v
     };
     let mut out = Vec::new();
-    for i in 0..l.n_agents() {
-        let actor = |j: usize| [l.obs_dims[j], h, h, l.act_dims[j]];
-        let critic = [tr.algo.critic_inputs[i].width, h, h, 1];
-        let updates = tr.schedule.updates_per_agent(i);
-        let mut one = Vec::new();
-        for j in tr.algo.critic_inputs[i].target_agents() {
-            one.extend(fwd(&actor(j)));
+    for members in &tr.algo.members {
+        let (i, m) = (members[0], members.len());
+        let learner = &run.learners[i];
+        if !matches!(learner.kind, AlgoKind::Maddpg | AlgoKind::Ddpg) {
+            return None;
         }
-        one.extend(fwd(&critic));
-        one.extend(fwd(&critic));
-        one.extend(bwd(&critic, true, 1));
-        one.extend(fwd(&actor(i)));
-        one.extend(fwd(&critic));
-        one.extend(bwd(&critic, false, 0));
-        one.extend(bwd(&actor(i), true, 1));
-        for _ in 0..updates {
+        let actor = |j: usize| [l.obs_dims[j], h, h, l.act_dims[j]];
+        let width = tr.algo.critic_inputs[i].width;
+        let critic = [width, h, h, 1];
+        let targets = tr.algo.critic_inputs[i].target_agents();
+        let mut one = Vec::new();
+        if m == 1 {
+            for &j in &targets {
+                one.extend(fwd(b, &actor(j)));
+            }
+            one.extend(fwd(b, &critic));
+            one.extend(fwd(b, &critic));
+            one.extend(bwd(b, &critic, true, 1));
+            one.extend(fwd(b, &actor(i)));
+            one.extend(fwd(b, &critic));
+            one.extend(bwd(b, &critic, false, 0));
+            one.extend(bwd(b, &actor(i), true, 1));
+        } else {
+            let (mb, (d_o, d_a)) = (m * b, (l.obs_dims[i], l.act_dims[i]));
+            let hidden = |out: usize| [(mb, h, h), (mb, h, out)];
+            let hidden_bwd = |out: usize| [(h, mb, h), (h, mb, out), (mb, h, h), (mb, out, h)];
+            // 1. the other target agents' offers on b rows, the members' target actions on m·b
+            for &j in targets.iter().filter(|j| !members.contains(j)) {
+                one.extend(fwd(b, &actor(j)));
+            }
+            one.push((mb, d_o, h));
+            one.extend(hidden(d_a));
+            // the actor step: its forward with the index's product, its gradients
+            let mut actor_step = vec![(mb, d_o, h), (mb, m, h)];
+            actor_step.extend(hidden(d_a));
+            actor_step.extend([(d_o, mb, h), (m, mb, h)]);
+            actor_step.extend(hidden_bwd(d_a));
+            if run.learners[i].share == ShareParams::All {
+                // target Q (x·W_x once per sample), critic forward and gradients, the frozen
+                // critic with each member's fresh action, its input gradients to the actions
+                one.push((b, width, h));
+                one.extend(hidden(1));
+                one.extend([(b, width, h), (mb, m, h)]);
+                one.extend(hidden(1));
+                one.extend([(width, b, h), (m, mb, h)]);
+                one.extend(hidden_bwd(1));
+                one.push((b, width, h));
+                one.extend((0..m).map(|_| (b, d_a, h)));
+                one.extend(hidden(1));
+                one.extend([(mb, 1, h), (mb, h, h)]);
+                one.extend((0..m).map(|_| (b, h, d_a)));
+            } else {
+                // each member's own critic on b rows, as an unshared agent's
+                for _ in 0..m {
+                    one.extend(fwd(b, &critic));
+                    one.extend(fwd(b, &critic));
+                    one.extend(bwd(b, &critic, true, 1));
+                    one.extend(fwd(b, &critic));
+                    one.extend(bwd(b, &critic, false, 0));
+                }
+            }
+            one.extend(actor_step);
+        }
+        for _ in 0..tr.schedule.updates_per_agent(i) {
             out.extend(one.iter().copied());
         }
     }
-    out
+    Some(out)
 }
 
 /// Median ms to compute every product of `shapes` once, on `device`, over `repeats` passes.

@@ -463,6 +463,28 @@ fn bench_quick_and_profile_measure_the_smoke_config() {
     assert!(p["round_gflop"].as_f64().unwrap() > 0.0, "{p}");
 }
 
+/// `bench --profile`'s matrix products follow the learner: a shared group's on its m·b rows
+/// (fewer than m unshared agents'), none claimed for a kind it does not model.
+#[test]
+fn profile_models_the_products_of_shared_groups_and_no_others() {
+    let gflop = |set: &str| {
+        let mut args = vec!["bench", "--config", "configs/smoke.toml", "--profile", "1"];
+        args.extend(["--json", "--set", set]);
+        let o = crate::common::eamarl_ok(&args);
+        let p: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        p["round_gflop"].as_f64()
+    };
+    let unshared = gflop("algo.share_params=false").unwrap();
+    let actor = gflop("algo.share_params=\"actor\"").unwrap();
+    let all = gflop("algo.share_params=\"all\"").unwrap();
+    // smoke: 3 agents, obs 18, actions 5, hidden 16, batch 32, critic input 69 wide; the
+    // shared critic's products per update (MACs): target Q 32·69·16 + 96·16·16 + 96·16, its
+    // forward the same plus the index's 96·3·16, … — 543,744 in all, 2 FLOP each
+    assert!((all - 2.0 * 543_744e-9).abs() < 1e-12, "{all}");
+    assert!(all < actor && actor < unshared, "{all} {actor} {unshared}");
+    assert_eq!(gflop("algo.kind=\"matd3\""), None);
+}
+
 #[test]
 fn flag_errors_are_one_line_naming_the_flag() {
     for (args, needles) in [
