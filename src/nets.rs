@@ -194,6 +194,13 @@ impl Mlp {
         Mlp { layers }
     }
 
+    /// Its layer widths: input, hidden layers, output.
+    pub fn widths(&self) -> Vec<usize> {
+        let mut w = vec![self.layers[0].weight.dims()[0]];
+        w.extend(self.layers.iter().map(|l| l.weight.dims()[1]));
+        w
+    }
+
     /// The sum of every parameter, as a one-element tensor on the plain device: finite exactly
     /// when every parameter is (short of the sum overflowing).
     pub fn param_sum(&self) -> Tensor<1> {

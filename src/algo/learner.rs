@@ -128,10 +128,53 @@ pub trait AgentLearner: Send {
     /// Its Adam learning rate.
     fn lr(&self) -> f64;
 
+    /// Every matrix product of one of its updates, forward and backward, as `(m, k, n)` for
+    /// `[m, k] × [k, n]`: what `eamarl bench --profile` prices as the floor of an update round.
+    /// `None` (the default): its update is not modelled.
+    fn products(&self, _of: &ProductsOf<'_>) -> Option<Vec<Product>> {
+        None
+    }
+
     /// The learner as `Any`, for fast paths written for one learner type (the stacked update
     /// downcasts to MADDPG's).
     fn as_any(&self) -> &dyn std::any::Any;
     fn as_any_mut(&mut self) -> &mut dyn std::any::Any;
+}
+
+/// A matrix product `[m, k] × [k, n]` as `(m, k, n)`.
+pub type Product = (usize, usize, usize);
+
+/// What [`AgentLearner::products`] reads: the minibatch size, the layout and the updating
+/// agent's critic input.
+pub struct ProductsOf<'a> {
+    pub batch: usize,
+    pub layout: &'a Layout,
+    pub input: &'a CriticInput,
+}
+
+/// The forward products of a network of layer widths `widths` on `rows` rows.
+pub fn forward_products(rows: usize, widths: &[usize]) -> Vec<Product> {
+    widths.windows(2).map(|w| (rows, w[0], w[1])).collect()
+}
+
+/// Its backward products: the weight gradients `X^T·dY` (with `weights`) and the input
+/// gradients `dY·W^T` of layer `from` on (layer 0's only where its input takes a gradient).
+pub fn backward_products(
+    rows: usize,
+    widths: &[usize],
+    weights: bool,
+    from: usize,
+) -> Vec<Product> {
+    let mut v = Vec::new();
+    for (k, w) in widths.windows(2).enumerate() {
+        if weights {
+            v.push((w[0], rows, w[1]));
+        }
+        if k >= from {
+            v.push((rows, w[1], w[0]));
+        }
+    }
+    v
 }
 
 /// One update of agent `agent`, as [`Learners`](crate::algo::Learners) hands it to the agent's learner.

@@ -26,7 +26,8 @@ use burn::tensor::Tensor;
 
 use crate::algo::critic::assemble;
 use crate::algo::learner::{
-    AgentLearner, NewAgent, NonFinite, Offer, Profile, Update, UpdateStats, adam, mark,
+    AgentLearner, NewAgent, NonFinite, Offer, Product, ProductsOf, Profile, Update, UpdateStats,
+    adam, backward_products, forward_products, mark,
 };
 use crate::algo::settings::AlgoConfig;
 use crate::algo::steps::{
@@ -160,6 +161,28 @@ impl AgentLearner for MaddpgAgent {
 
     fn lr(&self) -> f64 {
         self.lr
+    }
+
+    /// Per update, on b rows: the target actors its critic reads and its target critic
+    /// (forward), its critic (forward, then weight and hidden-input gradients), its actor
+    /// through the frozen critic (forward, the critic's input gradients all the way to the
+    /// action, the actor's weight and hidden-input gradients).
+    fn products(&self, of: &ProductsOf<'_>) -> Option<Vec<Product>> {
+        let (b, l) = (of.batch, of.layout);
+        let (actor, critic) = (self.actor.widths(), self.critic.widths());
+        let h = actor[1];
+        let mut p = Vec::new();
+        for j in of.input.target_agents() {
+            p.extend(forward_products(b, &[l.obs_dims[j], h, h, l.act_dims[j]]));
+        }
+        p.extend(forward_products(b, &critic));
+        p.extend(forward_products(b, &critic));
+        p.extend(backward_products(b, &critic, true, 1));
+        p.extend(forward_products(b, &actor));
+        p.extend(forward_products(b, &critic));
+        p.extend(backward_products(b, &critic, false, 0));
+        p.extend(backward_products(b, &actor, true, 1));
+        Some(p)
     }
 
     crate::learner_as_any!();

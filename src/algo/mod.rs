@@ -48,8 +48,8 @@ use crate::rng::Pcg64;
 use critic::CriticInput;
 use learner::mark;
 pub use learner::{
-    AgentLearner, NewAgent, NonFinite, Offer, Profile, Saved, Scalar, Update, UpdateInputs,
-    UpdateStats, adam,
+    AgentLearner, NewAgent, NonFinite, Offer, Product, ProductsOf, Profile, Saved, Scalar, Update,
+    UpdateInputs, UpdateStats, adam,
 };
 
 impl AlgoKind {

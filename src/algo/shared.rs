@@ -40,8 +40,8 @@ use burn::tensor::{Device, Tensor};
 
 use crate::algo::critic::{CriticInput, Piece, assemble};
 use crate::algo::learner::{
-    AgentLearner, NewAgent, NonFinite, Offer, Profile, Saved, Update, UpdateStats, adam, mark,
-    smoothed_action,
+    AgentLearner, NewAgent, NonFinite, Offer, Product, ProductsOf, Profile, Saved, Update,
+    UpdateStats, adam, backward_products, forward_products, mark, smoothed_action,
 };
 use crate::algo::settings::{AlgoConfig, Matd3Config, ShareParams};
 use crate::algo::steps::{ACTOR, CRITIC, CRITIC2, adam_step, deterministic_act, read_back};
@@ -564,6 +564,64 @@ impl AgentLearner for SharedMaddpg {
 
     fn lr(&self) -> f64 {
         self.lr
+    }
+
+    /// MADDPG's (MATD3's are not modelled) on the group's m·b rows: the other target agents'
+    /// offers on b rows; a replay row's first-layer product of the shared critic once per
+    /// sample; the index's product (`[m·b, m] × [m, h]`) only in the online networks, whose
+    /// W_e takes a gradient; with `"actor"` each member's own critic on b rows.
+    fn products(&self, of: &ProductsOf<'_>) -> Option<Vec<Product>> {
+        if self.twin.is_some() {
+            return None;
+        }
+        let (b, m, l) = (of.batch, self.members.len(), of.layout);
+        let mb = m * b;
+        let actor = self.actor.widths();
+        let (d_o, h, d_a) = (actor[0] - m, actor[1], actor[3]);
+        let hidden = |out: usize| [(mb, h, h), (mb, h, out)];
+        let hidden_bwd = |out: usize| [(h, mb, h), (h, mb, out), (mb, h, h), (mb, out, h)];
+        let mut p = Vec::new();
+        // 1. the other target agents' offers, the members' target actions
+        for j in of.input.target_agents() {
+            if !self.members.contains(&j) {
+                p.extend(forward_products(b, &[l.obs_dims[j], h, h, l.act_dims[j]]));
+            }
+        }
+        p.push((mb, d_o, h));
+        p.extend(hidden(d_a));
+        match self.critics.nets.as_slice() {
+            [shared] => {
+                let width = shared.widths()[0] - m;
+                // target Q; the critic's forward and gradients; the frozen critic with each
+                // member's fresh action and its input gradients down to the actions
+                p.push((b, width, h));
+                p.extend(hidden(1));
+                p.extend([(b, width, h), (mb, m, h)]);
+                p.extend(hidden(1));
+                p.extend([(width, b, h), (m, mb, h)]);
+                p.extend(hidden_bwd(1));
+                p.push((b, width, h));
+                p.extend((0..m).map(|_| (b, d_a, h)));
+                p.extend(hidden(1));
+                p.extend([(mb, 1, h), (mb, h, h)]);
+                p.extend((0..m).map(|_| (b, h, d_a)));
+            }
+            nets => {
+                for critic in nets.iter().map(|n| n.widths()) {
+                    p.extend(forward_products(b, &critic));
+                    p.extend(forward_products(b, &critic));
+                    p.extend(backward_products(b, &critic, true, 1));
+                    p.extend(forward_products(b, &critic));
+                    p.extend(backward_products(b, &critic, false, 0));
+                }
+            }
+        }
+        // 3. the actor step: forward with the index's product, its gradients
+        p.extend([(mb, d_o, h), (mb, m, h)]);
+        p.extend(hidden(d_a));
+        p.extend([(d_o, mb, h), (m, mb, h)]);
+        p.extend(hidden_bwd(d_a));
+        Some(p)
     }
 
     crate::learner_as_any!();

@@ -6,6 +6,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use crate::Error;
+use crate::algo::{Product, ProductsOf};
 use crate::config::Resolved;
 use crate::data::buffer::{Layout, Minibatch, ReplayBuffer};
 use crate::data::per::{PerConfig, Prioritized};
@@ -272,7 +273,7 @@ pub struct ProfileReport {
     pub phases: Vec<(String, f64)>,
     /// The round's matrix products alone (every forward and backward GEMM of every update,
     /// same shapes, on the same device): the floor of the round without fusing or dropping work.
-    /// `None` where a learner's update is not modelled (kinds other than MADDPG and DDPG).
+    /// `None` where a learner's update is not modelled ([`crate::algo::AgentLearner::products`]).
     pub matmul_floor_ms: Option<f64>,
     pub round_gflop: Option<f64>,
 }
@@ -334,7 +335,7 @@ pub fn profile(run: &Resolved, label: &str, rounds: usize) -> Result<ProfileRepo
         tr.update_round().map_err(diverged)?;
     }
     let prof = tr.algo.profile.take().unwrap_or_default();
-    let shapes = round_gemms(&tr, run);
+    let shapes = round_gemms(&tr);
     let round_gflop = shapes.as_ref().map(|shapes| {
         let flop = shapes.iter().map(|&(m, k, n)| 2.0 * (m * k * n) as f64);
         flop.sum::<f64>() / 1e9
@@ -355,99 +356,20 @@ pub fn profile(run: &Resolved, label: &str, rounds: usize) -> Result<ProfileRepo
     })
 }
 
-/// Every matrix product `[m, k] x [k, n]` of one update round of `tr`, for (shared or not)
-/// MADDPG and DDPG learners; `None` when some learner is of another kind (its update is not
-/// modelled here). Per update of an unshared agent i: the target actors its critic reads and its
-/// target critic (forward), its critic (forward, then weight and hidden-input gradients), its
-/// actor through the frozen critic (forward, the critic's input gradients all the way to the
-/// action, the actor's weight and hidden-input gradients). Per update of a shared group
-/// ([`crate::algo::shared`]): the same on the group's m·b rows, with a replay row's first-layer
-/// product once per sample, the index's product only where W_e takes a gradient.
-fn round_gemms(tr: &Trainer, run: &Resolved) -> Option<Vec<(usize, usize, usize)>> {
-    use crate::algo::settings::{AlgoKind, ShareParams};
-    let l = tr.buffer.layout();
-    let (b, h) = (run.cfg.algo.batch_size, run.cfg.algo.hidden);
-    // a network of layer widths `sizes` on `rows` rows: forward, and backward (weight gradients
-    // X^T·dY, input gradients dY·W^T from layer `from` on)
-    let fwd = |rows: usize, sizes: &[usize]| -> Vec<(usize, usize, usize)> {
-        sizes.windows(2).map(|w| (rows, w[0], w[1])).collect()
-    };
-    let bwd = |rows: usize, sizes: &[usize], weights: bool, from: usize| {
-        let mut v = Vec::new();
-        for (k, w) in sizes.windows(2).enumerate() {
-            if weights {
-                v.push((w[0], rows, w[1]));
-            }
-            if k >= from {
-                v.push((rows, w[1], w[0]));
-            }
-        }
-        v
-    };
+/// Every matrix product of one update round of `tr`: each learner's
+/// ([`crate::algo::AgentLearner::products`]) times its updates per round; `None` when some
+/// learner's update is not modelled.
+fn round_gemms(tr: &Trainer) -> Option<Vec<Product>> {
+    let a = &tr.algo;
     let mut out = Vec::new();
-    for members in &tr.algo.members {
-        let (i, m) = (members[0], members.len());
-        let learner = &run.learners[i];
-        if !matches!(learner.kind, AlgoKind::Maddpg | AlgoKind::Ddpg) {
-            return None;
-        }
-        let actor = |j: usize| [l.obs_dims[j], h, h, l.act_dims[j]];
-        let width = tr.algo.critic_inputs[i].width;
-        let critic = [width, h, h, 1];
-        let targets = tr.algo.critic_inputs[i].target_agents();
-        let mut one = Vec::new();
-        if m == 1 {
-            for &j in &targets {
-                one.extend(fwd(b, &actor(j)));
-            }
-            one.extend(fwd(b, &critic));
-            one.extend(fwd(b, &critic));
-            one.extend(bwd(b, &critic, true, 1));
-            one.extend(fwd(b, &actor(i)));
-            one.extend(fwd(b, &critic));
-            one.extend(bwd(b, &critic, false, 0));
-            one.extend(bwd(b, &actor(i), true, 1));
-        } else {
-            let (mb, (d_o, d_a)) = (m * b, (l.obs_dims[i], l.act_dims[i]));
-            let hidden = |out: usize| [(mb, h, h), (mb, h, out)];
-            let hidden_bwd = |out: usize| [(h, mb, h), (h, mb, out), (mb, h, h), (mb, out, h)];
-            // 1. the other target agents' offers on b rows, the members' target actions on m·b
-            for &j in targets.iter().filter(|j| !members.contains(j)) {
-                one.extend(fwd(b, &actor(j)));
-            }
-            one.push((mb, d_o, h));
-            one.extend(hidden(d_a));
-            // the actor step: its forward with the index's product, its gradients
-            let mut actor_step = vec![(mb, d_o, h), (mb, m, h)];
-            actor_step.extend(hidden(d_a));
-            actor_step.extend([(d_o, mb, h), (m, mb, h)]);
-            actor_step.extend(hidden_bwd(d_a));
-            if run.learners[i].share == ShareParams::All {
-                // target Q (x·W_x once per sample), critic forward and gradients, the frozen
-                // critic with each member's fresh action, its input gradients to the actions
-                one.push((b, width, h));
-                one.extend(hidden(1));
-                one.extend([(b, width, h), (mb, m, h)]);
-                one.extend(hidden(1));
-                one.extend([(width, b, h), (m, mb, h)]);
-                one.extend(hidden_bwd(1));
-                one.push((b, width, h));
-                one.extend((0..m).map(|_| (b, d_a, h)));
-                one.extend(hidden(1));
-                one.extend([(mb, 1, h), (mb, h, h)]);
-                one.extend((0..m).map(|_| (b, h, d_a)));
-            } else {
-                // each member's own critic on b rows, as an unshared agent's
-                for _ in 0..m {
-                    one.extend(fwd(b, &critic));
-                    one.extend(fwd(b, &critic));
-                    one.extend(bwd(b, &critic, true, 1));
-                    one.extend(fwd(b, &critic));
-                    one.extend(bwd(b, &critic, false, 0));
-                }
-            }
-            one.extend(actor_step);
-        }
+    for (learner, members) in a.agents.iter().zip(&a.members) {
+        let i = members[0];
+        let of = ProductsOf {
+            batch: a.cfg.batch_size,
+            layout: &a.layout,
+            input: &a.critic_inputs[i],
+        };
+        let one = learner.products(&of)?;
         for _ in 0..tr.schedule.updates_per_agent(i) {
             out.extend(one.iter().copied());
         }
@@ -456,7 +378,7 @@ fn round_gemms(tr: &Trainer, run: &Resolved) -> Option<Vec<(usize, usize, usize)
 }
 
 /// Median ms to compute every product of `shapes` once, on `device`, over `repeats` passes.
-fn gemm_ms(shapes: &[(usize, usize, usize)], device: &burn::tensor::Device, repeats: usize) -> f64 {
+fn gemm_ms(shapes: &[Product], device: &burn::tensor::Device, repeats: usize) -> f64 {
     use burn::tensor::{Distribution, Tensor};
     let pairs: Vec<(Tensor<2>, Tensor<2>)> = shapes
         .iter()
