@@ -73,21 +73,17 @@ impl Mlp {
     /// [`Mlp::forward_indexed`] where every agent's block is the same `x` (`[b, input − m]`):
     /// its first-layer product is computed once.
     pub fn forward_indexed_same(&self, x: Tensor<2>, m: usize) -> Tensor<2> {
-        let (wx, we) = self.split_first(m);
-        let xw = x.matmul(wx); // [b, h]
-        if we.is_tracked() {
-            return self.indexed_rest(Tensor::cat(vec![xw; m], 0), m);
-        }
-        // untracked (a target or frozen network): the m blocks of `xw + W_e[k]` in one
-        // broadcast add, without the m copies of `xw`
+        let xw = x.matmul(self.split_first(m).0); // [b, h]
         let [b, h] = xw.dims();
-        let z = xw.reshape([1, b, h]).add(we.reshape([m, 1, h]));
+        // the m blocks of `xw + index_k` in one broadcast add, without m copies of `xw`
+        let z = xw.reshape([1, b, h]).add(self.index_term(m, b));
         self.rest_from(z.reshape([m * b, h]))
     }
 
     /// [`Mlp::forward_indexed`] where agent k's block is `x` with its columns `c_k..c_k + d`
-    /// replaced by `replace[k] = (c_k, r_k)` (`r_k: [b, d]`): a critic's input with agent k's
-    /// action fresh. `x·W_x` is computed once and each block adds `(r_k − x_{c_k})·W_x[c_k]`.
+    /// replaced by `replace[k] = (c_k, r_k)` (`r_k: [b, d]`, one d for all): a critic's input
+    /// with agent k's action fresh. `x·W_x` is computed once and block k adds
+    /// `(r_k − x_{c_k})·W_x[c_k]`, the m products as one batched product.
     pub fn forward_indexed_replacing(
         &self,
         x: Tensor<2>,
@@ -98,16 +94,22 @@ impl Mlp {
         let [_, h] = self.layers[0].weight.dims();
         let wx = self.split_first(m).0;
         let base = x.clone().matmul(wx.clone());
-        let blocks = replace
+        let d = replace[0].1.dims()[1];
+        let (deltas, rows): (Vec<Tensor<3>>, Vec<Tensor<3>>) = replace
             .into_iter()
             .map(|(c, r)| {
-                let d = r.dims()[1];
+                assert_eq!(r.dims()[1], d, "every replaced block is {d} wide");
                 let old = x.clone().slice([0..b, c..c + d]);
-                base.clone()
-                    .add(r.sub(old).matmul(wx.clone().slice([c..c + d, 0..h])))
+                let w = wx.clone().slice([c..c + d, 0..h]);
+                (r.sub(old).reshape([1, b, d]), w.reshape([1, d, h]))
             })
-            .collect();
-        self.indexed_rest(Tensor::cat(blocks, 0), m)
+            .unzip();
+        let change = Tensor::cat(deltas, 0).matmul(Tensor::cat(rows, 0)); // [m, b, h]
+        let z = base
+            .reshape([1, b, h])
+            .add(change)
+            .add(self.index_term(m, b));
+        self.rest_from(z.reshape([m * b, h]))
     }
 
     /// The first layer's weight as (W_x, W_e): the rows of the inputs, the last `m` rows (the
@@ -119,18 +121,24 @@ impl Mlp {
     }
 
     /// `xw + W_e[k]` on every row of block k of `xw` (`[m·b, h]`): the index's contribution
-    /// to the first layer. A network whose W_e takes a gradient (an online one) adds the
-    /// product of the rows' one-hots with W_e, so that W_e's gradient is that product's,
-    /// `e^T·dZ`; an untracked one (a target network, a frozen critic) adds W_e[k] by
-    /// broadcasting — the same values (a one-hot row times W_e is W_e[k] exactly) without the
-    /// `[m·b, m]` one-hots and their product.
+    /// to the first layer.
     fn add_index(&self, xw: Tensor<2>, m: usize) -> Tensor<2> {
         let [mb, h] = xw.dims();
-        let b = mb / m;
+        let z = xw.reshape([m, mb / m, h]).add(self.index_term(m, mb / m));
+        z.reshape([mb, h])
+    }
+
+    /// The index's first-layer rows for m blocks of b rows, to add to their `[m, b, h]`
+    /// product. A network whose W_e takes a gradient (an online one) gives the product of the
+    /// rows' one-hots with W_e (`[m, b, h]`), so that W_e's gradient is that product's,
+    /// `e^T·dZ`; an untracked one (a target network, a frozen critic) gives W_e itself as
+    /// `[m, 1, h]`, broadcast over the rows — the same values (a one-hot row times W_e is
+    /// W_e[k] exactly) without the `[m·b, m]` one-hots and their product.
+    fn index_term(&self, m: usize, b: usize) -> Tensor<3> {
         let we = self.split_first(m).1;
+        let h = we.dims()[1];
         if !we.is_tracked() {
-            let z = xw.reshape([m, b, h]).add(we.reshape([m, 1, h]));
-            return z.reshape([mb, h]);
+            return we.reshape([m, 1, h]);
         }
         let mut e = vec![0.0f32; m * b * m];
         for k in 0..m {
@@ -138,7 +146,8 @@ impl Mlp {
                 e[(k * b + r) * m + k] = 1.0;
             }
         }
-        xw.add(upload(e, m * b, m, &we.device()).matmul(we))
+        let rows = upload(e, m * b, m, &we.device()).matmul(we);
+        rows.reshape([m, b, h])
     }
 
     /// The network from `xw`, the inputs' first-layer product of m stacked blocks
