@@ -66,8 +66,10 @@ impl Mlp {
 
     /// [`Mlp::forward_indexed`] on its blocks already stacked: `x: [m·b, input − m]`.
     pub fn forward_stacked(&self, x: Tensor<2>, m: usize) -> Tensor<2> {
-        let xw = x.matmul(self.split_first(m).0);
-        self.indexed_rest(xw, m)
+        let xw = x.matmul(self.split_first(m).0); // [m·b, h]
+        let [mb, h] = xw.dims();
+        let z = xw.reshape([m, mb / m, h]).add(self.index_term(m, mb / m));
+        self.rest_from(z.reshape([mb, h]))
     }
 
     /// [`Mlp::forward_indexed`] where every agent's block is the same `x` (`[b, input − m]`):
@@ -120,14 +122,6 @@ impl Mlp {
         (w.clone().slice([0..n - m, 0..h]), w.slice([n - m..n, 0..h]))
     }
 
-    /// `xw + W_e[k]` on every row of block k of `xw` (`[m·b, h]`): the index's contribution
-    /// to the first layer.
-    fn add_index(&self, xw: Tensor<2>, m: usize) -> Tensor<2> {
-        let [mb, h] = xw.dims();
-        let z = xw.reshape([m, mb / m, h]).add(self.index_term(m, mb / m));
-        z.reshape([mb, h])
-    }
-
     /// The index's first-layer rows for m blocks of b rows, to add to their `[m, b, h]`
     /// product. A network whose W_e takes a gradient (an online one) gives the product of the
     /// rows' one-hots with W_e (`[m, b, h]`), so that W_e's gradient is that product's,
@@ -148,13 +142,6 @@ impl Mlp {
         }
         let rows = upload(e, m * b, m, &we.device()).matmul(we);
         rows.reshape([m, b, h])
-    }
-
-    /// The network from `xw`, the inputs' first-layer product of m stacked blocks
-    /// (`[m·b, h]`, block k agent k's): each block's index row and the bias added, then the
-    /// first layer's activation and the layers after it.
-    fn indexed_rest(&self, xw: Tensor<2>, m: usize) -> Tensor<2> {
-        self.rest_from(self.add_index(xw, m))
     }
 
     /// The network from `z`, its first layer's product with the index added: the bias, the

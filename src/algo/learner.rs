@@ -177,6 +177,18 @@ pub fn backward_products(
     v
 }
 
+/// The products of one MADDPG critic of layer widths `critic` on `rows` rows in an update: its
+/// target's forward, its forward and gradients (weights, hidden inputs), and as the frozen
+/// critic of the actor step its forward and its input gradients down to the actions.
+pub fn critic_products(rows: usize, critic: &[usize]) -> Vec<Product> {
+    let mut p = forward_products(rows, critic);
+    p.extend(forward_products(rows, critic));
+    p.extend(backward_products(rows, critic, true, 1));
+    p.extend(forward_products(rows, critic));
+    p.extend(backward_products(rows, critic, false, 0));
+    p
+}
+
 /// One update of agent `agent`, as [`Learners`](crate::algo::Learners) hands it to the agent's learner.
 pub struct Update<'a> {
     pub agent: usize,

@@ -27,7 +27,7 @@ use burn::tensor::Tensor;
 use crate::algo::critic::assemble;
 use crate::algo::learner::{
     AgentLearner, NewAgent, NonFinite, Offer, Product, ProductsOf, Profile, Update, UpdateStats,
-    adam, backward_products, forward_products, mark,
+    adam, backward_products, critic_products, forward_products, mark,
 };
 use crate::algo::settings::AlgoConfig;
 use crate::algo::steps::{
@@ -175,12 +175,8 @@ impl AgentLearner for MaddpgAgent {
         for j in of.input.target_agents() {
             p.extend(forward_products(b, &[l.obs_dims[j], h, h, l.act_dims[j]]));
         }
-        p.extend(forward_products(b, &critic));
-        p.extend(forward_products(b, &critic));
-        p.extend(backward_products(b, &critic, true, 1));
+        p.extend(critic_products(b, &critic));
         p.extend(forward_products(b, &actor));
-        p.extend(forward_products(b, &critic));
-        p.extend(backward_products(b, &critic, false, 0));
         p.extend(backward_products(b, &actor, true, 1));
         Some(p)
     }

@@ -41,7 +41,7 @@ use burn::tensor::{Device, Tensor};
 use crate::algo::critic::{CriticInput, Piece, assemble};
 use crate::algo::learner::{
     AgentLearner, NewAgent, NonFinite, Offer, Product, ProductsOf, Profile, Saved, Update,
-    UpdateStats, adam, backward_products, forward_products, mark, smoothed_action,
+    UpdateStats, adam, critic_products, forward_products, mark, smoothed_action,
 };
 use crate::algo::settings::{AlgoConfig, Matd3Config, ShareParams};
 use crate::algo::steps::{ACTOR, CRITIC, CRITIC2, adam_step, deterministic_act, read_back};
@@ -607,12 +607,8 @@ impl AgentLearner for SharedMaddpg {
                 p.extend((0..m).map(|_| (b, h, d_a)));
             }
             nets => {
-                for critic in nets.iter().map(|n| n.widths()) {
-                    p.extend(forward_products(b, &critic));
-                    p.extend(forward_products(b, &critic));
-                    p.extend(backward_products(b, &critic, true, 1));
-                    p.extend(forward_products(b, &critic));
-                    p.extend(backward_products(b, &critic, false, 0));
+                for critic in nets {
+                    p.extend(critic_products(b, &critic.widths()));
                 }
             }
         }

@@ -307,8 +307,8 @@ impl ProfileReport {
                 )
             }
             _ => {
-                s += "matrix products alone: not modelled for this learner kind (MADDPG and DDPG, \
-                       shared or not, are)\n"
+                s += "matrix products alone: not modelled for this config's learners (MADDPG's \
+                       and DDPG's are, shared or not)\n"
             }
         }
         s
