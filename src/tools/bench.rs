@@ -24,6 +24,10 @@ pub struct BenchReport {
     pub env_steps_per_s: Stat,
     pub acting_steps_per_s: Stat,
     pub update_round_ms: Stat,
+    /// Minor page faults of the process per update round (the same rounds): memory the
+    /// allocator handed back to the kernel and faults in again, which a round should not do.
+    #[serde(default = "Stat::missing")]
+    pub update_round_page_faults: Stat,
     pub s_per_1000_episodes: Stat,
     /// The same config with EA-times E = 3 (`algo.ea.times = 3`).
     pub ea3_s_per_1000_episodes: Stat,
@@ -56,6 +60,11 @@ pub struct Stat {
 }
 
 impl Stat {
+    /// No samples (a report written before the measurement existed).
+    fn missing() -> Self {
+        Self::of(Vec::new())
+    }
+
     fn of(samples: Vec<f64>) -> Self {
         let mut s = samples.clone();
         s.sort_by(f64::total_cmp);
@@ -89,6 +98,7 @@ impl BenchReport {
              env joint steps/s (random actions)  {:>14.0}\n\
              acting steps/s (actors + env)       {:>14.0}\n\
              ms per update round (all agents)    {:>14.2}\n\
+             page faults per update round        {:>14.0}\n\
              s per 1000 training episodes        {:>14.2}\n\
              s per 1000 episodes, EA(E=3)        {:>14.2}  ({:.2}x)\n\
              {:<36}{:>14.1}\n\
@@ -99,6 +109,7 @@ impl BenchReport {
             self.env_steps_per_s.median,
             self.acting_steps_per_s.median,
             self.update_round_ms.median,
+            self.update_round_page_faults.median,
             self.s_per_1000_episodes.median,
             self.ea3_s_per_1000_episodes.median,
             self.ea3_s_per_1000_episodes.median / self.s_per_1000_episodes.median,
@@ -153,6 +164,19 @@ impl Default for BenchSizes {
             sample_draws: 200,
         }
     }
+}
+
+/// Minor page faults of this process so far (NaN where getrusage(2) is not available).
+fn minor_page_faults() -> f64 {
+    #[cfg(unix)]
+    // SAFETY: getrusage writes the struct it is given.
+    unsafe {
+        let mut u: libc::rusage = std::mem::zeroed();
+        if libc::getrusage(libc::RUSAGE_SELF, &mut u) == 0 {
+            return u.ru_minflt as f64;
+        }
+    }
+    f64::NAN
 }
 
 /// Soft random actions: a fresh probability vector per agent block.
@@ -227,13 +251,14 @@ pub fn bench(run: &Resolved, label: &str, sizes: &BenchSizes) -> Result<BenchRep
     // warm the buffer, then time update rounds
     warm_up(&mut tr, &mut rng).map_err(env_err)?;
     tr.update_round().map_err(diverged)?; // first round allocates optimiser state
-    let mut round_ms = Vec::new();
+    let (mut round_ms, mut round_faults) = (Vec::new(), Vec::new());
     for _ in 0..sizes.repeats {
-        let t = Instant::now();
+        let (t, faults) = (Instant::now(), minor_page_faults());
         for _ in 0..sizes.update_rounds {
             tr.update_round().map_err(diverged)?;
         }
         round_ms.push(1000.0 * t.elapsed().as_secs_f64() / sizes.update_rounds as f64);
+        round_faults.push((minor_page_faults() - faults) / sizes.update_rounds as f64);
     }
     let per_1000 = training_speed(&mut tr, sizes).map_err(stopped)?;
     drop(tr);
@@ -253,6 +278,7 @@ pub fn bench(run: &Resolved, label: &str, sizes: &BenchSizes) -> Result<BenchRep
         env_steps_per_s: Stat::of(env_rates),
         acting_steps_per_s: Stat::of(act_rates),
         update_round_ms: Stat::of(round_ms),
+        update_round_page_faults: Stat::of(round_faults),
         s_per_1000_episodes: per_1000,
         ea3_s_per_1000_episodes: ea_per_1000,
         sample_uniform_us: uniform_us,
