@@ -168,15 +168,22 @@ fn one_line(s: &str) -> String {
 /// allocate every op's output afresh (flex also copies each one once to align it); above glibc's
 /// mmap threshold (128 KiB at first, a `[1024, 32]` f32 tensor) every such buffer is a new
 /// mapping whose pages fault in on first touch and are unmapped again on free, and freed heap
-/// above 128 KiB is returned to the kernel. Buffers up to 32 MiB now come from the heap, and up
-/// to 64 MiB of freed heap is kept: a `[1024, 18] x [18, 128]` product on flex 450 -> 97 µs.
-/// Allocation only: no result changes. Call it first thing, before any thread starts.
+/// above 128 KiB is returned to the kernel. Buffers up to 32 MiB now come from the heap: a
+/// `[1024, 18] x [18, 128]` product on flex 450 -> 97 µs. Every thread allocates from the one
+/// main heap, and up to 1 GiB of it is kept when freed: the training loop runs on a worker
+/// thread, whose own glibc arena is made of 64 MiB heaps unmapped whenever they empty, and an
+/// update whose tensors outgrow 64 MiB (a shared group's `[m·b, 128]` activations, 6 MiB each at
+/// m = 12) had its memory mapped and faulted in afresh every round (`eamarl bench --quick` on
+/// spread with `share_params = "all"`: N = 12 3,237 -> 0 page faults and 128 -> 110 ms per
+/// round, N = 24 36,843 -> 0 and 406 -> 318 ms). Allocation only: no result changes. Call it
+/// first thing, before a second thread allocates (glibc fixes its arena limit then).
 pub fn keep_freed_buffers() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     // SAFETY: mallopt only changes glibc's allocation thresholds.
     unsafe {
         libc::mallopt(libc::M_MMAP_THRESHOLD, 32 << 20);
-        libc::mallopt(libc::M_TRIM_THRESHOLD, 64 << 20);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, 1 << 30);
+        libc::mallopt(libc::M_ARENA_MAX, 1);
     }
 }
 
@@ -216,6 +223,58 @@ mod tests {
         }
         let faults = minor_faults() - before;
         assert!(faults < 200, "{faults} page faults in 100 buffer cycles");
+    }
+
+    /// A worker thread's update-sized buffers: 16 fresh 6 MiB buffers written and freed, 96 MiB
+    /// in all (more than one glibc worker heap and than the old 64 MiB trim threshold), 10
+    /// times. Checked in a fresh process of this test binary: the arena limit must be set
+    /// before a second thread allocates, and this process's test threads have.
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    #[test]
+    fn a_worker_threads_large_freed_buffers_are_reused_not_faulted_in_again() {
+        let name = "device::tests::worker_buffers_in_a_fresh_process";
+        let out = std::process::Command::new(std::env::current_exe().unwrap())
+            .args([name, "--exact", "--include-ignored", "--test-threads=1"])
+            .args(["--nocapture"])
+            .env("EAMARL_WORKER_BUFFERS", "1")
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout) + String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{text}");
+        let faults: i64 = text
+            .split_once("worker buffers: ")
+            .and_then(|(_, rest)| rest.split(' ').next()?.parse().ok())
+            .unwrap_or_else(|| panic!("no fault count in {text}"));
+        // 10 cycles faulting in 96 MiB each would be 245,760 faults
+        assert!(faults < 1000, "{faults} page faults: {text}");
+    }
+
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    #[test]
+    #[ignore = "run in a fresh process by a_worker_threads_large_freed_buffers_are_reused_…"]
+    fn worker_buffers_in_a_fresh_process() {
+        if std::env::var_os("EAMARL_WORKER_BUFFERS").is_none() {
+            return;
+        }
+        keep_freed_buffers();
+        let faults = std::thread::spawn(|| {
+            let cycle = || {
+                let mut bufs: Vec<Vec<u8>> = (0..16).map(|_| vec![0u8; 6 << 20]).collect();
+                for v in &mut bufs {
+                    v.iter_mut().step_by(4096).for_each(|b| *b = 1);
+                }
+                std::hint::black_box(&bufs);
+            };
+            cycle();
+            let before = minor_faults();
+            for _ in 0..10 {
+                cycle();
+            }
+            minor_faults() - before
+        })
+        .join()
+        .unwrap();
+        println!("worker buffers: {faults} page faults in 10 cycles of 96 MiB");
     }
 
     #[test]
