@@ -422,6 +422,12 @@ fn bench_quick_and_profile_measure_the_smoke_config() {
         let m = v[key]["median"].as_f64().unwrap();
         assert!(m.is_finite() && m > 0.0, "{key}: {m}");
     }
+    // smoke's tensors fit the kept heap: no round faults memory in again
+    let faults = v["update_round_page_faults"]["median"].as_f64().unwrap();
+    assert!(
+        (0.0..100.0).contains(&faults),
+        "page faults per round: {faults}"
+    );
     let o = crate::common::eamarl_ok(&[
         "bench",
         "--config",
