@@ -209,8 +209,16 @@ mod tests {
     #[test]
     fn freed_buffers_are_reused_not_faulted_in_again() {
         keep_freed_buffers();
+        let faults = buffer_cycle_faults(4, 512 << 10, 100);
+        assert!(faults < 200, "{faults} page faults in 100 buffer cycles");
+    }
+
+    /// This thread's page faults over `cycles` rounds of `n` fresh `bytes`-sized buffers
+    /// written (a byte per page) and freed, after one round to warm up.
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    fn buffer_cycle_faults(n: usize, bytes: usize, cycles: usize) -> i64 {
         let cycle = || {
-            let mut bufs: Vec<Vec<u8>> = (0..4).map(|_| vec![0u8; 512 << 10]).collect();
+            let mut bufs: Vec<Vec<u8>> = (0..n).map(|_| vec![0u8; bytes]).collect();
             for v in &mut bufs {
                 v.iter_mut().step_by(4096).for_each(|b| *b = 1);
             }
@@ -218,11 +226,10 @@ mod tests {
         };
         cycle();
         let before = minor_faults();
-        for _ in 0..100 {
+        for _ in 0..cycles {
             cycle();
         }
-        let faults = minor_faults() - before;
-        assert!(faults < 200, "{faults} page faults in 100 buffer cycles");
+        minor_faults() - before
     }
 
     /// A worker thread's update-sized buffers: 16 fresh 6 MiB buffers written and freed, 96 MiB
@@ -257,23 +264,9 @@ mod tests {
             return;
         }
         keep_freed_buffers();
-        let faults = std::thread::spawn(|| {
-            let cycle = || {
-                let mut bufs: Vec<Vec<u8>> = (0..16).map(|_| vec![0u8; 6 << 20]).collect();
-                for v in &mut bufs {
-                    v.iter_mut().step_by(4096).for_each(|b| *b = 1);
-                }
-                std::hint::black_box(&bufs);
-            };
-            cycle();
-            let before = minor_faults();
-            for _ in 0..10 {
-                cycle();
-            }
-            minor_faults() - before
-        })
-        .join()
-        .unwrap();
+        let faults = std::thread::spawn(|| buffer_cycle_faults(16, 6 << 20, 10))
+            .join()
+            .unwrap();
         println!("worker buffers: {faults} page faults in 10 cycles of 96 MiB");
     }
 
