@@ -385,7 +385,13 @@ fn a_second_trainer_of_the_same_run_is_refused_and_a_crash_leaves_no_stale_lock(
     let held = RunDir::open(&run).unwrap();
     assert!(RunDir::open(&run).is_err());
     drop(held);
-    assert!(RunDir::open(&run).is_ok());
+    // free again — after at most a moment: a process another test spawns at the wrong instant
+    // holds a copy of this process's descriptors (the lock's too) from its fork to its exec
+    let t = Instant::now();
+    while RunDir::open(&run).is_err() && t.elapsed() < Duration::from_secs(5) {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert!(RunDir::open(&run).is_ok(), "the lock outlived its RunDir");
 }
 
 /// Every path below `dir`, relative, sorted.
