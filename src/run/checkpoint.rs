@@ -270,9 +270,7 @@ pub fn save(
         remove_ours(&fin)?;
     }
     fs::rename(&tmp, &fin).map_err(|e| io(&fin, e))?;
-    let latest_tmp = root.join(".latest.tmp");
-    fs::write(&latest_tmp, &name).map_err(|e| io(&latest_tmp, e))?;
-    fs::rename(&latest_tmp, root.join("latest")).map_err(|e| io(root, e))?;
+    point_latest(root, &name)?;
     // the renames themselves reach the disk only with their folders
     for dir in [root.to_path_buf(), root.join(BUFFER_DIR)] {
         if let Ok(d) = fs::File::open(&dir) {
@@ -425,6 +423,14 @@ pub fn setup_differences(checkpoint: &BTreeMap<String, String>, here: &Setup) ->
         })
         .collect::<Vec<_>>()
         .join("; ")
+}
+
+/// Point `root/latest` at the checkpoint folder `name` (written to a temporary name and
+/// renamed, so it always names a whole folder).
+pub fn point_latest(root: &Path, name: &str) -> Result<(), CheckpointError> {
+    let latest_tmp = root.join(".latest.tmp");
+    fs::write(&latest_tmp, name).map_err(|e| io(&latest_tmp, e))?;
+    fs::rename(&latest_tmp, root.join("latest")).map_err(|e| io(root, e))
 }
 
 /// Resolve `latest` or an episode number to a checkpoint folder under `root`.

@@ -550,6 +550,10 @@ fn resume_latest(
                     }
                 );
                 let metrics = MetricsWriter::resume(&csv, names, &losses, v.state.metrics_bytes)?;
+                // a process killed between a checkpoint's rename and `latest`'s left `latest`
+                // naming the one before; eval and Policy.load read it, so it names this one
+                let name = path.file_name().and_then(|n| n.to_str());
+                checkpoint::point_latest(&root, name.expect("checkpoint folders are epNNNNNNN"))?;
                 return Ok((t, metrics, window, v.state.wall_s));
             }
             Err(e @ CheckpointError::Foreign { .. }) => return Err(e.into()),

@@ -297,6 +297,32 @@ fn sigkill_at_random_points_then_resume_reproduces_the_run() {
     );
 }
 
+/// A process killed after renaming its last checkpoint into place but before pointing `latest`
+/// at it (and before its summary) leaves `latest` naming the checkpoint before: the resume that
+/// finishes the run points it at the checkpoint it resumed from, which eval then reads.
+#[test]
+fn a_resume_points_latest_at_the_checkpoint_it_resumed_from() {
+    let dir = TempDir::new("latest");
+    let cfg = resume_config(dir.path(), "c.toml", "", 30);
+    let (c, r) = (cfg.to_str().unwrap(), dir.path().to_str().unwrap());
+    eamarl_ok(&[
+        "train", "--config", c, "--runs", r, "--name", "run", "--quiet",
+    ]);
+    let run = dir.path().join("run");
+    let root = run.join("checkpoints");
+    let all = checkpoint::list(&root);
+    let name = |p: &Path| p.file_name().unwrap().to_str().unwrap().to_string();
+    let (newest, older) = (name(&all[0].1), name(&all[1].1));
+    std::fs::write(root.join("latest"), &older).unwrap();
+    std::fs::remove_file(run.join("summary.json")).unwrap();
+    let run_s = run.to_str().unwrap();
+    eamarl_ok(&["train", "--resume", run_s, "--quiet"]);
+    assert_eq!(name(&checkpoint::resolve(&root, "latest").unwrap()), newest);
+    let o = eamarl_ok(&["eval", "--run", run_s, "--episodes", "1", "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["checkpoint"], newest.as_str(), "{v}");
+}
+
 #[test]
 fn ctrl_c_checkpoints_and_says_how_to_resume() {
     let dir = TempDir::new("sigint");
