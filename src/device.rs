@@ -187,6 +187,20 @@ pub fn keep_freed_buffers() {
     }
 }
 
+/// Minor page faults so far of `who` (`libc::RUSAGE_SELF`: this process; `RUSAGE_THREAD`:
+/// the calling thread), NaN where getrusage(2) fails: memory faulted in again and again is what
+/// [`keep_freed_buffers`] prevents, and `eamarl bench` counts it per update round.
+pub fn minor_page_faults(who: libc::c_int) -> f64 {
+    // SAFETY: getrusage writes the struct it is given.
+    unsafe {
+        let mut u: libc::rusage = std::mem::zeroed();
+        if libc::getrusage(who, &mut u) == 0 {
+            return u.ru_minflt as f64;
+        }
+    }
+    f64::NAN
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -194,12 +208,7 @@ mod tests {
     /// Minor page faults of this thread so far.
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     fn minor_faults() -> i64 {
-        // SAFETY: getrusage writes the struct it is given.
-        unsafe {
-            let mut u: libc::rusage = std::mem::zeroed();
-            libc::getrusage(libc::RUSAGE_THREAD, &mut u);
-            u.ru_minflt
-        }
+        minor_page_faults(libc::RUSAGE_THREAD) as i64
     }
 
     /// 100 times four fresh 512 KiB buffers written and freed, as a few ops' outputs: with

@@ -10,6 +10,7 @@ use crate::algo::{Product, ProductsOf};
 use crate::config::Resolved;
 use crate::data::buffer::{Layout, Minibatch, ReplayBuffer};
 use crate::data::per::{PerConfig, Prioritized};
+use crate::device::minor_page_faults;
 use crate::env::EnvError;
 use crate::rng::Pcg64;
 use crate::run::checkpoint;
@@ -166,19 +167,6 @@ impl Default for BenchSizes {
     }
 }
 
-/// Minor page faults of this process so far (NaN where getrusage(2) is not available).
-fn minor_page_faults() -> f64 {
-    #[cfg(unix)]
-    // SAFETY: getrusage writes the struct it is given.
-    unsafe {
-        let mut u: libc::rusage = std::mem::zeroed();
-        if libc::getrusage(libc::RUSAGE_SELF, &mut u) == 0 {
-            return u.ru_minflt as f64;
-        }
-    }
-    f64::NAN
-}
-
 /// Soft random actions: a fresh probability vector per agent block.
 fn random_actions(rng: &mut Pcg64, dims: &[usize], out: &mut [f32]) {
     let mut o = 0;
@@ -253,12 +241,13 @@ pub fn bench(run: &Resolved, label: &str, sizes: &BenchSizes) -> Result<BenchRep
     tr.update_round().map_err(diverged)?; // first round allocates optimiser state
     let (mut round_ms, mut round_faults) = (Vec::new(), Vec::new());
     for _ in 0..sizes.repeats {
-        let (t, faults) = (Instant::now(), minor_page_faults());
+        let (t, faults) = (Instant::now(), minor_page_faults(libc::RUSAGE_SELF));
         for _ in 0..sizes.update_rounds {
             tr.update_round().map_err(diverged)?;
         }
         round_ms.push(1000.0 * t.elapsed().as_secs_f64() / sizes.update_rounds as f64);
-        round_faults.push((minor_page_faults() - faults) / sizes.update_rounds as f64);
+        let faulted = minor_page_faults(libc::RUSAGE_SELF) - faults;
+        round_faults.push(faulted / sizes.update_rounds as f64);
     }
     let per_1000 = training_speed(&mut tr, sizes).map_err(stopped)?;
     drop(tr);
