@@ -8,6 +8,11 @@
 
 mod pyenv;
 
+/// See Cargo.toml: the extension's Rust allocations (burn's tensors among them) come from
+/// mimalloc, which keeps freed memory for reuse; Python's and numpy's own come from the host.
+#[global_allocator]
+static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 use std::borrow::Cow;
 use std::path::Path;
 
