@@ -1,6 +1,6 @@
 //! Actor and critic networks, Gumbel-softmax, and the polyak (soft target) update.
 
-use burn::module::{Module, Param};
+use burn::module::{Module, Param, ParamId};
 use burn::nn::Linear;
 use burn::optim::GradientsParams;
 use burn::tensor::activation::{relu, softmax, tanh};
@@ -22,17 +22,36 @@ pub struct Mlp {
 
 /// One `y = x·W + b` layer with `W ~ U(±sqrt(6/(fan_in + fan_out)))` and `b = 0`.
 fn glorot_linear(fan_in: usize, fan_out: usize, rng: &mut Pcg64, device: &Device) -> Linear {
+    let (weight_id, bias_id) = layer_ids(rng);
     let limit = (6.0 / (fan_in + fan_out) as f64).sqrt();
     let w: Vec<f32> = (0..fan_in * fan_out)
         .map(|_| rng.uniform(-limit, limit) as f32)
         .collect();
+    let w = Tensor::from_data(TensorData::new(w, [fan_in, fan_out]), device);
+    let b = Tensor::zeros([fan_out], device);
     Linear {
-        weight: Param::from_tensor(Tensor::from_data(
-            TensorData::new(w, [fan_in, fan_out]),
-            device,
-        )),
-        bias: Some(Param::from_tensor(Tensor::zeros([fan_out], device))),
+        weight: with_id(Param::from_tensor(w), weight_id),
+        bias: Some(with_id(Param::from_tensor(b), bias_id)),
     }
+}
+
+/// `p` (a trainable parameter as `Param::from_tensor` makes it) under the id `id`.
+pub(crate) fn with_id<const D: usize>(mut p: Param<Tensor<D>>, id: ParamId) -> Param<Tensor<D>> {
+    p.id = id;
+    p
+}
+
+/// A layer's two parameter ids, read off the RNG's state without drawing from it (the draws, and
+/// so every result, are as before). burn would take them from its own unseeded generator, and the
+/// ids are written into every checkpoint (and key Adam's state): the same seed then gave
+/// checkpoints that differed in those bytes. Unique as burn's are: the next layer's ids come from
+/// a state `fan_in · fan_out` draws on.
+fn layer_ids(rng: &Pcg64) -> (ParamId, ParamId) {
+    let peek = rng.clone().next_u64();
+    (
+        ParamId::from(peek),
+        ParamId::from(peek ^ 0x9E37_79B9_7F4A_7C15),
+    )
 }
 
 impl Mlp {

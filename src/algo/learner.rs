@@ -7,7 +7,7 @@
 use std::path::Path;
 
 use burn::grad_clipping::GradientClippingConfig;
-use burn::module::{Module, Param};
+use burn::module::{Module, Param, ParamId};
 use burn::optim::{AdamConfig, ModuleOptimizer};
 use burn::store::RecordError;
 use burn::tensor::{Device, Tensor, TensorData};
@@ -422,8 +422,13 @@ pub struct Scalar {
 impl Scalar {
     pub fn new(v: f64, device: &Device) -> Self {
         let t = Tensor::from_data(TensorData::new(vec![v as f32], [1]), device);
+        // a fixed id, not burn's unseeded one, so the same seed gives the same checkpoint bytes;
+        // unique where ids must be: a scalar is its own module with its own optimiser
         Self {
-            value: Param::from_tensor(t),
+            value: crate::nets::with_id(
+                Param::from_tensor(t),
+                ParamId::from(0x5343_414c_4152_0001),
+            ),
         }
     }
 

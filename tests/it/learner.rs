@@ -148,6 +148,51 @@ fn identically_seeded_training_runs_agree_exactly() {
     assert_ne!(m1, m3);
 }
 
+#[test]
+fn the_same_seed_writes_the_same_network_files_byte_for_byte() {
+    // burn gives each parameter an id from its own unseeded generator and writes it into the
+    // file; eamarl's ids come from the seeded RNG's state, so a trained network's file (its
+    // checksum) is the seed's. Optimiser files keep burn's hash-map order of their entries.
+    for (kind, extra) in [
+        ("maddpg", vec![]),
+        ("masac", vec!["--set", "algo.kind=\"masac\""]),
+        ("shared", vec!["--set", "algo.share_params=\"all\""]),
+    ] {
+        let files = |tag: &str| {
+            let runs = TempDir::new(tag);
+            crate::common::train_smoke(runs.path().to_str().unwrap(), &extra);
+            let ckpt = runs.path().join("smoke/checkpoints/ep0000020");
+            let mut nets: Vec<(String, Vec<u8>)> = std::fs::read_dir(&ckpt)
+                .unwrap()
+                .map(|e| e.unwrap().path())
+                .filter(|p| p.extension().is_some_and(|x| x == "bpk"))
+                .filter(|p| !p.to_string_lossy().ends_with("_optim.bpk"))
+                .map(|p| {
+                    (
+                        p.file_name().unwrap().to_string_lossy().into(),
+                        std::fs::read(&p).unwrap(),
+                    )
+                })
+                .collect();
+            nets.sort();
+            nets
+        };
+        let (a, b) = (files(&format!("{kind}-a")), files(&format!("{kind}-b")));
+        assert!(
+            a.len() >= 2,
+            "{kind}: {:?}",
+            a.iter().map(|f| &f.0).collect::<Vec<_>>()
+        );
+        for ((name, x), (_, y)) in a.iter().zip(&b) {
+            assert!(
+                x == y,
+                "{kind}: {name} differs between two runs of one seed"
+            );
+        }
+        assert_eq!(a.len(), b.len());
+    }
+}
+
 /// Plain MADDPG driven by hand, without the schedule: act, step, store, and every
 /// `train_every` steps one update per agent in index order on a fresh uniform minibatch.
 fn plain_maddpg_by_hand(cfg: &RunConfig, episodes: usize) -> (Vec<f64>, Vec<Vec<f32>>) {
