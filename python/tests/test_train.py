@@ -587,19 +587,13 @@ def test_training_reuses_freed_tensor_memory(tmp_path):
     """The extension's Rust heap is mimalloc's, which keeps freed memory for reuse: with glibc's
     malloc every update round's tensors (above its 128 KiB mmap threshold) were mapped afresh and
     faulted in page by page, on a worker thread whose arena also unmaps its heaps as they empty.
-    In a fresh process (the faults depend on what it allocated before), 300 episodes of spread
-    (56 update rounds) took ≈ 226,000 minor page faults that way and ≈ 9,000 this way."""
-    code = f"""
-import json, resource, eamarl
-from eamarl.mpe import simple_spread_v3
-f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-s = eamarl.train(simple_spread_v3.parallel_env, {{"algo.warmup": 2000}}, run_dir={str(tmp_path / "run")!r},
-                 groups={SPREAD!r}, episodes=300, seed=1, device="flex", threads=1, progress=False)
-print(json.dumps({{"faults": resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0,
-                  "rounds": s["update_rounds"]}}))
-"""
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    python/benchmarks/train_memory.py counts them in a fresh process (they depend on what the
+    process allocated before): 300 episodes of spread (56 update rounds) took 226,000-406,000
+    minor page faults that way and about 9,000 this way."""
+    script = os.path.join(os.path.dirname(__file__), "..", "benchmarks", "train_memory.py")
+    out = subprocess.run([sys.executable, script, "--episodes", "300", "--runs-dir", str(tmp_path)],
+                         capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     got = json.loads(out.stdout.strip().splitlines()[-1])
-    assert got["rounds"] >= 50, got
-    assert got["faults"] < 50_000, got
+    assert got["update_rounds"] >= 50, got
+    assert got["page_faults"] < 50_000, got
