@@ -1,5 +1,6 @@
 //! The README and the manual in docs/: the README stays short, and every relative link (a file,
-//! or a heading of a Markdown file) points at something that exists.
+//! or a heading of a Markdown file) points at something that exists; the results tables under
+//! runs/reference are what `eamarl report` prints from the committed runs.
 
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
@@ -310,4 +311,176 @@ fn the_manuals_tagged_shell_examples_run_as_written() {
         assert!(p(f).is_file(), "{f}");
     }
     assert!(std::fs::read_dir(p("frames")).unwrap().count() > 1);
+}
+
+/// The run folders under `dir` whose names start with `prefix`, in name order (what the shell's
+/// `dir/prefix*` gives `eamarl report`, less the files).
+fn runs_named(dir: &str, prefix: &str) -> Vec<String> {
+    let mut out: Vec<String> = std::fs::read_dir(root().join(dir))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.is_dir() && p.file_name().unwrap().to_str().unwrap().starts_with(prefix))
+        .map(|p| {
+            p.strip_prefix(root())
+                .unwrap()
+                .to_str()
+                .unwrap()
+                .to_string()
+        })
+        .collect();
+    out.sort();
+    assert!(!out.is_empty(), "no runs {dir}/{prefix}*");
+    out
+}
+
+/// Every results table committed under runs/reference is what `eamarl report` prints from the
+/// committed run folders, with the command its section gives: a table cannot be edited by
+/// hand, and a change to `report` or to a committed run that moves a number fails here until
+/// the table is regenerated. Table 1 at the protocol is also checked inside its section.
+#[test]
+fn every_committed_results_table_is_what_report_prints_from_the_committed_runs() {
+    let tmp = crate::common::TempDir::new("tables");
+    let spread = "--runs-dir runs/reference/spread --episodes 10000 --seeds 3";
+    let mpe2 = "--runs-dir runs/reference/mpe2 --baseline reference-maddpg";
+    let sweep = |exp: &str, s: &str, eval: bool| -> Vec<String> {
+        let mut a = vec![
+            "--sweep".to_string(),
+            format!("configs/experiments/{exp}.toml"),
+        ];
+        a.extend(s.split(' ').map(str::to_string));
+        if eval {
+            a.push("--eval".into());
+        }
+        a
+    };
+    let opts = |runs: Vec<String>, rest: &str| -> Vec<String> {
+        runs.into_iter()
+            .chain(rest.split(' ').map(str::to_string))
+            .collect()
+    };
+    let n3: Vec<String> = ["maddpg", "ea3"]
+        .iter()
+        .flat_map(|g| (1..=3).map(move |s| format!("runs/reference/spread/spread-{g}-s{s}")))
+        .chain(runs_named("runs/reference/sharing", "spread-"))
+        .collect();
+    let fl = "runs/reference/formation_line";
+    let ct = "runs/reference/collect_treasure";
+    let minimize = "--metric distance --minimize";
+    let cases: Vec<(Vec<String>, String)> = vec![
+        (
+            runs_named("runs/reference/table1-80k", "spread-"),
+            "runs/reference/table1-80k/table1".into(),
+        ),
+        (
+            sweep("table1", spread, false),
+            "runs/reference/spread/table1".into(),
+        ),
+        (
+            sweep("table4", spread, false),
+            "runs/reference/spread/table4".into(),
+        ),
+        (
+            sweep("matd3", spread, false),
+            "runs/reference/spread/matd3".into(),
+        ),
+        (
+            sweep("learners", spread, false),
+            "runs/reference/spread/learners".into(),
+        ),
+        (
+            sweep("learners", spread, true),
+            "runs/reference/spread/learners-eval".into(),
+        ),
+        (
+            sweep("mpe2_scenarios", mpe2, false),
+            "runs/reference/mpe2/mpe2_scenarios".into(),
+        ),
+        (
+            sweep("mpe2_scenarios", mpe2, true),
+            "runs/reference/mpe2/mpe2_scenarios-eval".into(),
+        ),
+        (
+            opts(n3, "--baseline spread-maddpg"),
+            "runs/reference/sharing/n3".into(),
+        ),
+        (
+            opts(
+                runs_named("runs/reference/sharing", "spread6-"),
+                "--baseline spread6-maddpg",
+            ),
+            "runs/reference/sharing/n6".into(),
+        ),
+        (
+            opts(
+                runs_named(fl, "formation-"),
+                &format!("--baseline formation-maddpg {minimize}"),
+            ),
+            format!("{fl}/formation"),
+        ),
+        (
+            opts(
+                runs_named(fl, "formation-"),
+                &format!("--eval --baseline formation-maddpg {minimize}"),
+            ),
+            format!("{fl}/formation-eval"),
+        ),
+        (
+            opts(
+                runs_named(fl, "line-"),
+                &format!("--baseline line-maddpg {minimize}"),
+            ),
+            format!("{fl}/line"),
+        ),
+        (
+            opts(
+                runs_named(fl, "line-"),
+                &format!("--eval --baseline line-maddpg {minimize}"),
+            ),
+            format!("{fl}/line-eval"),
+        ),
+        (
+            opts(
+                runs_named(ct, "treasure-"),
+                "--baseline treasure-maddpg --metric collected",
+            ),
+            format!("{ct}/collect_treasure"),
+        ),
+        (
+            opts(
+                runs_named(ct, "treasure-"),
+                "--eval --baseline treasure-maddpg --metric collected",
+            ),
+            format!("{ct}/collect_treasure-eval"),
+        ),
+    ];
+    let mut stale = Vec::new();
+    for (i, (args, table)) in cases.iter().enumerate() {
+        let csv = tmp.path().join(format!("{i}.csv"));
+        let mut a: Vec<&str> = vec!["report"];
+        a.extend(args.iter().map(String::as_str));
+        a.extend(["--csv", csv.to_str().unwrap()]);
+        let out = crate::common::eamarl_ok(&a);
+        let committed = std::fs::read_to_string(root().join(format!("{table}.csv"))).unwrap();
+        if std::fs::read_to_string(&csv).unwrap() != committed {
+            stale.push(format!("{table}.csv"));
+        }
+        let md = root().join(format!("{table}.md"));
+        if md.exists()
+            && std::fs::read_to_string(&md).unwrap() != String::from_utf8_lossy(&out.stdout)
+        {
+            stale.push(format!("{table}.md"));
+        }
+    }
+    assert!(
+        stale.is_empty(),
+        "not what `eamarl report` prints from the committed runs: {stale:?}"
+    );
+    // the protocol section shows its report as printed (less the scenario heading)
+    let t1 = std::fs::read_to_string(root().join("runs/reference/table1-80k/table1.md")).unwrap();
+    let t1 = t1.trim().trim_start_matches("### simple_spread").trim();
+    let section = std::fs::read_to_string(root().join("runs/reference/README.md")).unwrap();
+    assert!(
+        section.contains(t1),
+        "runs/reference/README.md does not show table1-80k/table1.md"
+    );
 }
