@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Table 1 at the paper's own protocol (configs/experiments/table1.toml: MADDPG, DDPG, PER-MADDPG,
-# EA3; 10 seeds x 80,000 episodes, ~24 core-hours here), trained OUTSIDE the work tree so that it
-# survives checkouts and sessions, and resumed wherever it stopped.
+# EA3; 10 seeds x 80,000 episodes; its 40 runs' wall times summed to 21.8 core-hours here),
+# trained OUTSIDE the work tree so that it survives checkouts and sessions, and resumed wherever
+# it stopped.
 #
 #   scripts/protocol-grid.sh start     # (re)start: two one-thread sweeps side by side, niced
 #   scripts/protocol-grid.sh status    # every cell: new / running / interrupted / finished
