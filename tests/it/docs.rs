@@ -313,162 +313,104 @@ fn the_manuals_tagged_shell_examples_run_as_written() {
     assert!(std::fs::read_dir(p("frames")).unwrap().count() > 1);
 }
 
-/// The run folders under `dir` whose names start with `prefix`, in name order (what the shell's
-/// `dir/prefix*` gives `eamarl report`, less the files).
-fn runs_named(dir: &str, prefix: &str) -> Vec<String> {
-    let mut out: Vec<String> = std::fs::read_dir(root().join(dir))
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.is_dir() && p.file_name().unwrap().to_str().unwrap().starts_with(prefix))
-        .map(|p| {
-            p.strip_prefix(root())
-                .unwrap()
-                .to_str()
-                .unwrap()
-                .to_string()
-        })
-        .collect();
-    out.sort();
-    assert!(!out.is_empty(), "no runs {dir}/{prefix}*");
+/// `eamarl report`'s arguments as its section writes them, with each word ending in `*` (a
+/// run-folder glob, `dir/prefix*`) expanded as the shell does, less the files.
+fn report_args(line: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    for w in line.split_whitespace() {
+        let Some(pattern) = w.strip_suffix('*') else {
+            out.push(w.to_string());
+            continue;
+        };
+        let (dir, prefix) = pattern.rsplit_once('/').unwrap();
+        let mut runs: Vec<String> = std::fs::read_dir(root().join(dir))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().into_string().unwrap())
+            .filter(|n| n.starts_with(prefix) && root().join(dir).join(n).is_dir())
+            .map(|n| format!("{dir}/{n}"))
+            .collect();
+        runs.sort();
+        assert!(!runs.is_empty(), "no run folder matches {w}");
+        out.extend(runs);
+    }
     out
 }
 
 /// Every results table committed under runs/reference is what `eamarl report` prints from the
 /// committed run folders, with the command its section gives: a table cannot be edited by
 /// hand, and a change to `report` or to a committed run that moves a number fails here until
-/// the table is regenerated. Table 1 at the protocol is also checked inside its section.
+/// the table is regenerated. Table 1 at the protocol is also checked inside its section, and the
+/// formation/line pages (two reports and prose) hold their reports as printed.
 #[test]
 fn every_committed_results_table_is_what_report_prints_from_the_committed_runs() {
+    // the table under runs/reference (its .csv, and its .md where there is one) | report's arguments
+    let cases = "
+        table1-80k/table1 | runs/reference/table1-80k/spread-*
+        spread/table1 | --sweep configs/experiments/table1.toml $SPREAD
+        spread/table4 | --sweep configs/experiments/table4.toml $SPREAD
+        spread/matd3 | --sweep configs/experiments/matd3.toml $SPREAD
+        spread/learners | --sweep configs/experiments/learners.toml $SPREAD
+        spread/learners-eval | --eval --sweep configs/experiments/learners.toml $SPREAD
+        mpe2/mpe2_scenarios | --sweep configs/experiments/mpe2_scenarios.toml $MPE2
+        mpe2/mpe2_scenarios-eval | --eval --sweep configs/experiments/mpe2_scenarios.toml $MPE2
+        sharing/n3 | $R/spread/spread-maddpg-s* $R/spread/spread-ea3-s* $R/sharing/spread-* \
+            --baseline spread-maddpg
+        sharing/n6 | $R/sharing/spread6-* --baseline spread6-maddpg
+        formation_line/formation | $R/formation_line/formation-* --baseline formation-maddpg $MIN
+        formation_line/formation-eval | $R/formation_line/formation-* --eval \
+            --baseline formation-maddpg $MIN
+        formation_line/line | $R/formation_line/line-* --baseline line-maddpg $MIN
+        formation_line/line-eval | $R/formation_line/line-* --eval --baseline line-maddpg $MIN
+        collect_treasure/collect_treasure | $R/collect_treasure/treasure-* \
+            --baseline treasure-maddpg --metric collected
+        collect_treasure/collect_treasure-eval | $R/collect_treasure/treasure-* --eval \
+            --baseline treasure-maddpg --metric collected
+        uav/table2 | $R/uav-maddpg-s* $R/uav-ea3-s* $R/uav/uav-* --metric coverage
+        uav-ablation/ablation | --sweep configs/experiments/ablation.toml \
+            --runs-dir $R/uav-ablation --episodes 20000 --seeds 3 --metric coverage
+        world-40k/table3-predators | $R/world-40k/world-maddpg_vs_maddpg-* \
+            $R/world-40k/world-maddpg_vs_ea3-* --metric caught --baseline world-maddpg_vs_maddpg
+        world-40k/table3-prey | $R/world-40k/world-maddpg_vs_maddpg-* \
+            $R/world-40k/world-ea3_vs_maddpg-* --metric caught --baseline world-maddpg_vs_maddpg
+        update_order/update_order | $R/spread/spread-maddpg-s* \
+            $R/update_order/spread-maddpg-update_ordersimultaneous-* $R/spread/spread-ea3-s* \
+            $R/update_order/spread-ea3-update_ordersimultaneous-*
+    "
+    .replace("$SPREAD", "--runs-dir $R/spread --episodes 10000 --seeds 3")
+    .replace("$MPE2", "--runs-dir $R/mpe2 --baseline reference-maddpg")
+    .replace("$MIN", "--metric distance --minimize")
+    .replace("$R", "runs/reference");
     let tmp = crate::common::TempDir::new("tables");
-    let spread = "--runs-dir runs/reference/spread --episodes 10000 --seeds 3";
-    let mpe2 = "--runs-dir runs/reference/mpe2 --baseline reference-maddpg";
-    let sweep = |exp: &str, s: &str, eval: bool| -> Vec<String> {
-        let mut a = vec![
-            "--sweep".to_string(),
-            format!("configs/experiments/{exp}.toml"),
-        ];
-        a.extend(s.split(' ').map(str::to_string));
-        if eval {
-            a.push("--eval".into());
-        }
-        a
-    };
-    let opts = |runs: Vec<String>, rest: &str| -> Vec<String> {
-        runs.into_iter()
-            .chain(rest.split(' ').map(str::to_string))
-            .collect()
-    };
-    let n3: Vec<String> = ["maddpg", "ea3"]
-        .iter()
-        .flat_map(|g| (1..=3).map(move |s| format!("runs/reference/spread/spread-{g}-s{s}")))
-        .chain(runs_named("runs/reference/sharing", "spread-"))
-        .collect();
-    let fl = "runs/reference/formation_line";
-    let ct = "runs/reference/collect_treasure";
-    let minimize = "--metric distance --minimize";
-    let cases: Vec<(Vec<String>, String)> = vec![
-        (
-            runs_named("runs/reference/table1-80k", "spread-"),
-            "runs/reference/table1-80k/table1".into(),
-        ),
-        (
-            sweep("table1", spread, false),
-            "runs/reference/spread/table1".into(),
-        ),
-        (
-            sweep("table4", spread, false),
-            "runs/reference/spread/table4".into(),
-        ),
-        (
-            sweep("matd3", spread, false),
-            "runs/reference/spread/matd3".into(),
-        ),
-        (
-            sweep("learners", spread, false),
-            "runs/reference/spread/learners".into(),
-        ),
-        (
-            sweep("learners", spread, true),
-            "runs/reference/spread/learners-eval".into(),
-        ),
-        (
-            sweep("mpe2_scenarios", mpe2, false),
-            "runs/reference/mpe2/mpe2_scenarios".into(),
-        ),
-        (
-            sweep("mpe2_scenarios", mpe2, true),
-            "runs/reference/mpe2/mpe2_scenarios-eval".into(),
-        ),
-        (
-            opts(n3, "--baseline spread-maddpg"),
-            "runs/reference/sharing/n3".into(),
-        ),
-        (
-            opts(
-                runs_named("runs/reference/sharing", "spread6-"),
-                "--baseline spread6-maddpg",
-            ),
-            "runs/reference/sharing/n6".into(),
-        ),
-        (
-            opts(
-                runs_named(fl, "formation-"),
-                &format!("--baseline formation-maddpg {minimize}"),
-            ),
-            format!("{fl}/formation"),
-        ),
-        (
-            opts(
-                runs_named(fl, "formation-"),
-                &format!("--eval --baseline formation-maddpg {minimize}"),
-            ),
-            format!("{fl}/formation-eval"),
-        ),
-        (
-            opts(
-                runs_named(fl, "line-"),
-                &format!("--baseline line-maddpg {minimize}"),
-            ),
-            format!("{fl}/line"),
-        ),
-        (
-            opts(
-                runs_named(fl, "line-"),
-                &format!("--eval --baseline line-maddpg {minimize}"),
-            ),
-            format!("{fl}/line-eval"),
-        ),
-        (
-            opts(
-                runs_named(ct, "treasure-"),
-                "--baseline treasure-maddpg --metric collected",
-            ),
-            format!("{ct}/collect_treasure"),
-        ),
-        (
-            opts(
-                runs_named(ct, "treasure-"),
-                "--eval --baseline treasure-maddpg --metric collected",
-            ),
-            format!("{ct}/collect_treasure-eval"),
-        ),
-    ];
+    let read = |p: &str| std::fs::read_to_string(root().join(p)).unwrap();
+    let mut printed = std::collections::BTreeMap::new();
     let mut stale = Vec::new();
-    for (i, (args, table)) in cases.iter().enumerate() {
+    for (i, case) in cases.lines().filter(|l| !l.trim().is_empty()).enumerate() {
+        let (table, line) = case.split_once('|').unwrap();
+        let table = format!("runs/reference/{}", table.trim());
         let csv = tmp.path().join(format!("{i}.csv"));
-        let mut a: Vec<&str> = vec!["report"];
-        a.extend(args.iter().map(String::as_str));
-        a.extend(["--csv", csv.to_str().unwrap()]);
-        let out = crate::common::eamarl_ok(&a);
-        let committed = std::fs::read_to_string(root().join(format!("{table}.csv"))).unwrap();
-        if std::fs::read_to_string(&csv).unwrap() != committed {
+        let mut args = vec!["report".to_string()];
+        args.extend(report_args(line));
+        args.extend(["--csv".into(), csv.to_str().unwrap().into()]);
+        let out = crate::common::eamarl_ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        if std::fs::read_to_string(&csv).unwrap() != read(&format!("{table}.csv")) {
             stale.push(format!("{table}.csv"));
         }
-        let md = root().join(format!("{table}.md"));
-        if md.exists()
-            && std::fs::read_to_string(&md).unwrap() != String::from_utf8_lossy(&out.stdout)
-        {
-            stale.push(format!("{table}.md"));
+        let stdout = String::from_utf8(out.stdout).unwrap();
+        let md = format!("{table}.md");
+        if root().join(&md).exists() && read(&md) != stdout {
+            stale.push(md);
+        }
+        printed.insert(table, stdout);
+    }
+    for (page, tables) in [
+        ("formation_line.md", ["formation", "line"]),
+        ("formation_line-eval.md", ["formation-eval", "line-eval"]),
+    ] {
+        let text = read(&format!("runs/reference/formation_line/{page}"));
+        for t in tables {
+            if !text.contains(printed[&format!("runs/reference/formation_line/{t}")].trim()) {
+                stale.push(format!("{page} ({t})"));
+            }
         }
     }
     assert!(
@@ -476,9 +418,9 @@ fn every_committed_results_table_is_what_report_prints_from_the_committed_runs()
         "not what `eamarl report` prints from the committed runs: {stale:?}"
     );
     // the protocol section shows its report as printed (less the scenario heading)
-    let t1 = std::fs::read_to_string(root().join("runs/reference/table1-80k/table1.md")).unwrap();
+    let t1 = &printed["runs/reference/table1-80k/table1"];
     let t1 = t1.trim().trim_start_matches("### simple_spread").trim();
-    let section = std::fs::read_to_string(root().join("runs/reference/README.md")).unwrap();
+    let section = read("runs/reference/README.md");
     assert!(
         section.contains(t1),
         "runs/reference/README.md does not show table1-80k/table1.md"
