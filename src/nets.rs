@@ -586,7 +586,7 @@ mod tests {
                 .enumerate()
                 .map(|(k, x)| net.forward(with_index(x.clone(), Some((k, m)))))
                 .collect();
-            Tensor::cat(rows, 0).into_data().to_vec::<f32>().unwrap()
+            Tensor::cat(rows, 0).into_data().try_to_vec::<f32>().unwrap()
         };
         let close = |a: Vec<f32>, b: Vec<f32>| {
             a.len() == b.len() && a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-5)
@@ -595,14 +595,14 @@ mod tests {
         let got = net
             .forward_indexed(blocks.clone())
             .into_data()
-            .to_vec::<f32>()
+            .try_to_vec::<f32>()
             .unwrap();
         assert!(close(got, want(&blocks)));
         let same = vec![block(0); m];
         let got = net
             .forward_indexed_same(block(0), m)
             .into_data()
-            .to_vec::<f32>()
+            .try_to_vec::<f32>()
             .unwrap();
         assert!(close(got.clone(), want(&same)));
         // block k is block 0 with its columns k..k + 2 replaced
@@ -616,7 +616,7 @@ mod tests {
         let got = net
             .forward_indexed_replacing(block(0), (0..m).map(|k| (k, fresh(k))).collect())
             .into_data()
-            .to_vec::<f32>()
+            .try_to_vec::<f32>()
             .unwrap();
         assert!(close(got.clone(), want(&replaced)));
         assert!(!close(got, want(&same)), "the replacement changes the rows");
