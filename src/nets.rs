@@ -586,7 +586,10 @@ mod tests {
                 .enumerate()
                 .map(|(k, x)| net.forward(with_index(x.clone(), Some((k, m)))))
                 .collect();
-            Tensor::cat(rows, 0).into_data().try_to_vec::<f32>().unwrap()
+            Tensor::cat(rows, 0)
+                .into_data()
+                .try_to_vec::<f32>()
+                .unwrap()
         };
         let close = |a: Vec<f32>, b: Vec<f32>| {
             a.len() == b.len() && a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-5)
