@@ -5,7 +5,7 @@
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
-use crate::common::root;
+use crate::common::{TempDir, eamarl_ok, root};
 
 /// The lines of a Markdown text outside its fenced code blocks.
 fn prose(text: &str) -> Vec<&str> {
@@ -262,7 +262,7 @@ fn the_manuals_tagged_shell_examples_run_as_written() {
     // episodes scaled down by EAMARL_EXAMPLE_EPISODES (the text is not edited)
     let blocks = tagged("sh");
     assert!(blocks.len() >= 3, "{blocks:?}");
-    let dir = crate::common::TempDir::new("examples");
+    let dir = TempDir::new("examples");
     let bin = dir.path().join("bin");
     std::fs::create_dir_all(&bin).unwrap();
     for shared in ["configs", "tests"] {
@@ -325,8 +325,10 @@ fn report_args(line: &str) -> Vec<String> {
         let (dir, prefix) = pattern.rsplit_once('/').unwrap();
         let mut runs: Vec<String> = std::fs::read_dir(root().join(dir))
             .unwrap()
-            .map(|e| e.unwrap().file_name().into_string().unwrap())
-            .filter(|n| n.starts_with(prefix) && root().join(dir).join(n).is_dir())
+            .map(Result::unwrap)
+            .filter(|e| e.file_type().unwrap().is_dir())
+            .map(|e| e.file_name().into_string().unwrap())
+            .filter(|n| n.starts_with(prefix))
             .map(|n| format!("{dir}/{n}"))
             .collect();
         runs.sort();
@@ -380,7 +382,7 @@ fn every_committed_results_table_is_what_report_prints_from_the_committed_runs()
     .replace("$MPE2", "--runs-dir $R/mpe2 --baseline reference-maddpg")
     .replace("$MIN", "--metric distance --minimize")
     .replace("$R", "runs/reference");
-    let tmp = crate::common::TempDir::new("tables");
+    let tmp = TempDir::new("tables");
     let read = |p: &str| std::fs::read_to_string(root().join(p)).unwrap();
     let mut printed = std::collections::BTreeMap::new();
     let mut stale = Vec::new();
@@ -391,7 +393,7 @@ fn every_committed_results_table_is_what_report_prints_from_the_committed_runs()
         let mut args = vec!["report".to_string()];
         args.extend(report_args(line));
         args.extend(["--csv".into(), csv.to_str().unwrap().into()]);
-        let out = crate::common::eamarl_ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        let out = eamarl_ok(&args.iter().map(String::as_str).collect::<Vec<_>>());
         if std::fs::read_to_string(&csv).unwrap() != read(&format!("{table}.csv")) {
             stale.push(format!("{table}.csv"));
         }
