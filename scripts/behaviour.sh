@@ -2,7 +2,7 @@
 # The behaviour check a redesign must pass: every run of scripts/behaviour.list trained for 120
 # episodes (warm-up 500 transitions, a metrics row every 20 episodes), and one checksum per run:
 # the first 16 hex digits of the MD5 of its metrics.csv without the wall_s column, followed by
-# its eval.csv when the run evaluates. Same code, same CPU kernels: same checksums.
+# its eval.csv (also without wall_s) when the run evaluates. Same code, same CPU kernels: same checksums.
 #
 #   scripts/behaviour.sh                       checksums of target/release/eamarl (built if missing)
 #   scripts/behaviour.sh --bin PATH            ... of another binary
@@ -11,6 +11,12 @@
 #                                              (its own target folder: the first time, a full
 #                                              burn build), check it, then compare this tree's
 #                                              binary with it
+#   scripts/behaviour.sh --halfway DIR         train every run to episode 60 only, with a checkpoint
+#                                              there, into DIR (a new folder), to resume later (PER
+#                                              anneals over 120 episodes, as the whole run does)
+#   scripts/behaviour.sh --resume DIR          resume copies of DIR's runs to episode 120 and give
+#                                              their checksums: a binary that loads the checkpoints
+#                                              another one wrote gives the uninterrupted runs'
 #   --jobs N (default 2)  --only LABEL (repeatable)
 #
 # The checksums depend on the CPU's matrix kernels (AVX2 and AVX-512 machines differ): compare
@@ -25,6 +31,8 @@ jobs=2
 against=""
 commit=""
 only=()
+halfway=""
+resume=""
 while [ $# -gt 0 ]; do
     case "$1" in
         --bin) bin="$2"; shift 2 ;;
@@ -33,6 +41,8 @@ while [ $# -gt 0 ]; do
         --against) against="$2"; shift 2 ;;
         --against-commit) commit="$2"; shift 2 ;;
         --only) only+=("$2"); shift 2 ;;
+        --halfway) halfway="$2"; shift 2 ;;
+        --resume) resume=$(realpath "$2"); shift 2 ;;
         *) echo "behaviour.sh: unknown argument $1 (see the comment at the top)" >&2; exit 2 ;;
     esac
 done
@@ -61,6 +71,14 @@ if [ "$bin" = target/release/eamarl ]; then
     cargo build --release --quiet
 fi
 bin=$(realpath "$bin")
+if [ -n "$halfway" ]; then
+    if [ -e "$halfway" ]; then
+        echo "behaviour.sh: $halfway exists; --halfway writes a new folder" >&2
+        exit 2
+    fi
+    mkdir -p "$halfway"
+    halfway=$(realpath "$halfway")
+fi
 
 tmp=$(mktemp -d "${TMPDIR:-/tmp}/eamarl-behaviour.XXXXXX")
 trap 'rm -rf "$tmp"' EXIT
@@ -80,28 +98,44 @@ one() {
     shift 2
     local sets=(--set algo.warmup=500 --set train.log_every=20)
     for kv in "$@"; do sets+=(--set "$kv"); done
-    if ! "$bin" train --config "$config" --episodes 120 --runs "$tmp/runs" --name "$label" \
+    local dir="$tmp/runs/$label"
+    if [ -n "$halfway" ]; then
+        if "$bin" train --config "$config" --episodes 60 --runs "$halfway" --name "$label" \
+            --quiet "${sets[@]}" --set train.save_every=60 --set algo.per.anneal_episodes=120 \
+            > "$tmp/$label.log" 2>&1; then
+            echo "$label at episode 60"
+        else
+            echo "$label FAILED: $(tail -1 "$tmp/$label.log")"
+        fi
+        return 0
+    elif [ -n "$resume" ]; then
+        mkdir -p "$tmp/runs"
+        cp -r "$resume/$label" "$dir"
+        if ! "$bin" train --resume "$dir" --episodes 120 --quiet > "$tmp/$label.log" 2>&1; then
+            echo "$label FAILED: $(tail -1 "$tmp/$label.log")"
+            return 0
+        fi
+    elif ! "$bin" train --config "$config" --episodes 120 --runs "$tmp/runs" --name "$label" \
         --quiet "${sets[@]}" > "$tmp/$label.log" 2>&1; then
         echo "$label FAILED: $(tail -1 "$tmp/$label.log")"
         return 0
     fi
-    local dir="$tmp/runs/$label"
     local sum
     sum=$({
         cut -d, -f1,2,4- "$dir/metrics.csv"
-        [ -f "$dir/eval.csv" ] && cat "$dir/eval.csv"
+        [ -f "$dir/eval.csv" ] && cut -d, -f1,2,4- "$dir/eval.csv"
         true
     } | md5sum | cut -c1-16)
     echo "$label $sum"
 }
 export -f one
-export bin tmp
+export bin tmp halfway resume
 # one line per job, split into words by the shell (no quote processing: values keep their quotes)
 xargs -P "$jobs" -d '\n' -n 1 bash -c 'one $1' _ < "$tmp/jobs" > "$tmp/out"
 # in the list's order
 while read -r label _; do grep "^$label " "$tmp/out"; done < "$tmp/jobs" > "$tmp/sums"
 
-if [ -z "$against" ]; then
+if [ -z "$against" ] || [ -n "$halfway" ]; then
     cat "$tmp/sums"
     grep -q FAILED "$tmp/sums" && exit 1
     exit 0
