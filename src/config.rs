@@ -201,49 +201,33 @@ pub fn resolve_with(
     cfg.resolve_with(&source, maker)
 }
 
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct TrainConfig {
-    /// Training episodes.
-    pub episodes: usize,
-    /// Episodes per metrics.csv row.
-    pub log_every: usize,
-    /// Episodes between checkpoints (one more is written at the end).
-    pub save_every: usize,
-    /// Keep the newest K valid checkpoints (unset: all).
-    pub keep_checkpoints: Option<usize>,
-    /// Persist the replay buffer with each checkpoint (incrementally), so `--resume` continues
-    /// exactly; false: resume refills the buffer by warm-up.
-    pub save_buffer: bool,
-    /// Evaluate every K training episodes, and at the end: `eval_episodes` episodes with
-    /// exploration off on an env of their own, one `eval.csv` row each; 0: no evaluation.
-    pub eval_every: usize,
-    /// Episodes per evaluation (the same episodes every time: those of `eval_seed`).
-    pub eval_episodes: usize,
-    /// Evaluate with exploration off (softmax mode, tanh without noise); false: sampled
-    /// actions, from the evaluation seed's own noise stream.
-    pub eval_greedy: bool,
-    /// Seed of the evaluation episodes (`eamarl eval --seed`); unset: the run's seed + 1000.
-    pub eval_seed: Option<u64>,
-    /// Write TensorBoard event files (`runs/<name>/events.out.tfevents.eamarl`): every
-    /// metrics.csv and eval.csv column as a scalar, the episode as the step.
-    pub tensorboard: bool,
-}
-
-impl Default for TrainConfig {
-    fn default() -> Self {
-        Self {
-            episodes: 20_000,
-            log_every: 1000,
-            save_every: 5000,
-            keep_checkpoints: None,
-            save_buffer: true,
-            eval_every: 0,
-            eval_episodes: 10,
-            eval_greedy: true,
-            eval_seed: None,
-            tensorboard: false,
-        }
+crate::settings! {
+    
+    pub struct TrainConfig {
+        /// Training episodes.
+        pub episodes: usize = 20_000,
+        /// Episodes per metrics.csv row.
+        pub log_every: usize = 1000,
+        /// Episodes between checkpoints (one more is written at the end).
+        pub save_every: usize = 5000,
+        /// Keep the newest K valid checkpoints (unset: all).
+        pub keep_checkpoints: Option<usize> = None,
+        /// Persist the replay buffer with each checkpoint (incrementally), so `--resume` continues
+        /// exactly; false: resume refills the buffer by warm-up.
+        pub save_buffer: bool = true,
+        /// Evaluate every K training episodes, and at the end: `eval_episodes` episodes with
+        /// exploration off on an env of their own, one `eval.csv` row each; 0: no evaluation.
+        pub eval_every: usize = 0,
+        /// Episodes per evaluation (the same episodes every time: those of `eval_seed`).
+        pub eval_episodes: usize = 10,
+        /// Evaluate with exploration off (softmax mode, tanh without noise); false: sampled
+        /// actions, from the evaluation seed's own noise stream.
+        pub eval_greedy: bool = true,
+        /// Seed of the evaluation episodes (`eamarl eval --seed`); unset: the run's seed + 1000.
+        pub eval_seed: Option<u64> = None,
+        /// Write TensorBoard event files (`runs/<name>/events.out.tfevents.eamarl`): every
+        /// metrics.csv and eval.csv column as a scalar, the episode as the step.
+        pub tensorboard: bool = false,
     }
 }
 
@@ -525,8 +509,7 @@ impl RunConfig {
         check_buffer_memory(&spec, self.algo.buffer_capacity).map_err(at)?;
         // every agent's learner ([algo], or its team's section): EA, PER, lr
         let learners = self.learners_of(&spec, file)?;
-        crate::algo::check_capabilities(&self.algo, &spec, &learners).map_err(at)?;
-        check_stacking(&self.algo, &spec, &learners).map_err(at)?;
+        crate::algo::check_capabilities(&spec, &learners).map_err(at)?;
         Ok(Resolved {
             spec,
             learners,
@@ -624,31 +607,8 @@ impl RunConfig {
                 ));
             }
             let per = t.per.unwrap_or_else(|| a.per.clone());
-            if per.enabled {
-                if !(per.alpha >= 0.0 && per.alpha <= 1.0) {
-                    return Err(err(
-                        format!("{per_key}.alpha"),
-                        format!("{} is outside [0, 1]", per.alpha),
-                    ));
-                }
-                if !(per.beta0 >= 0.0 && per.beta0 <= 1.0) {
-                    return Err(err(
-                        format!("{per_key}.beta0"),
-                        format!("{} is outside [0, 1]", per.beta0),
-                    ));
-                }
-                if !(per.eps > 0.0 && per.eps.is_finite()) {
-                    return Err(err(
-                        format!("{per_key}.eps"),
-                        format!("{} must be a positive number", per.eps),
-                    ));
-                }
-                if per.anneal_episodes == Some(0) {
-                    return Err(err(
-                        format!("{per_key}.anneal_episodes"),
-                        "must be at least 1".into(),
-                    ));
-                }
+            if let Err((key, m)) = per.check() {
+                return Err(err(format!("{per_key}.{key}"), m));
             }
             let share = t.share_params.unwrap_or(a.share_params);
             let shared: Vec<Vec<usize>> = spec
@@ -800,50 +760,6 @@ fn check_buffer_memory(spec: &EnvSpec, capacity: usize) -> Result<(), (String, S
                 limit as f64 / 1e9
             ),
         ));
-    }
-    Ok(())
-}
-
-/// `algo.stacked` needs the simultaneous order and MADDPG/DDPG agents whose networks stack.
-fn check_stacking(
-    a: &AlgoConfig,
-    spec: &EnvSpec,
-    learners: &[Learner],
-) -> Result<(), (String, String)> {
-    if !a.stacked {
-        return Ok(());
-    }
-    let err = |m: String| Err(("algo.stacked".to_string(), m));
-    if a.update_order != UpdateOrder::Simultaneous {
-        return err(
-            "needs algo.update_order = \"simultaneous\" (the reference order updates the agents \
-             one after another)"
-                .into(),
-        );
-    }
-    let same = |v: &[String]| v.iter().all(|x| *x == v[0]);
-    let shapes: [(&str, Vec<String>); 3] = [
-        (
-            "observation sizes",
-            spec.obs_dims.iter().map(|d| d.to_string()).collect(),
-        ),
-        (
-            "action heads",
-            spec.act_heads.iter().map(|h| format!("{h:?}")).collect(),
-        ),
-        (
-            "critic kinds",
-            learners.iter().map(|l| format!("{:?}", l.kind)).collect(),
-        ),
-    ];
-    for (what, v) in shapes {
-        if !same(&v) {
-            return err(format!(
-                "the agents of {} differ in {what} ({}): their networks do not stack",
-                spec.scenario,
-                v.join(", ")
-            ));
-        }
     }
     Ok(())
 }

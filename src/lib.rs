@@ -1,5 +1,5 @@
 //! eamarl: Experience Augmentation for off-policy multi-agent RL, on an MPE-exact particle
-//! world, with MADDPG/DDPG/MATD3 learners built on burn.
+//! world, with MADDPG, DDPG, MATD3, MASAC, QMIX and VDN learners built on burn.
 //!
 //! Arrows point one way: `commands` (one file per CLI command) → `tools` (conformance, bench,
 //! report, plot, render, sweep, eval) → `run` (the training loop, run folders, checkpoints,
@@ -12,6 +12,7 @@ pub mod cli;
 pub mod commands;
 pub mod config;
 pub mod data;
+pub mod defaults;
 pub mod device;
 pub mod env;
 pub mod nets;

@@ -263,52 +263,6 @@ impl Mlp {
     }
 }
 
-/// Several MLPs of one shape run as one: each layer's weights stacked along a leading
-/// network dimension, so one batched matmul per layer computes every network on its own rows
-/// (the simultaneous update's stacked actors and critics). Built from the networks' current
-/// values each time: stacking autodiff parameters keeps them in the graph, so a backward pass
-/// gives every network its own gradients, as if it had run alone.
-pub struct Stacked {
-    /// Per layer: weights `[nets, in, out]` and biases `[nets, 1, out]`.
-    layers: Vec<(Tensor<3>, Tensor<3>)>,
-}
-
-impl Stacked {
-    /// Stack `nets` (same layer sizes, all with biases). `frozen`: detached copies, through
-    /// which gradients reach the input but no parameter.
-    pub fn of(nets: &[&Mlp], frozen: bool) -> Self {
-        let val = |p: &Param<Tensor<2>>| {
-            let v = p.val();
-            if frozen { v.detach() } else { v }
-        };
-        let layers = (0..nets[0].layers.len())
-            .map(|k| {
-                let w = nets.iter().map(|n| val(&n.layers[k].weight)).collect();
-                let b = nets
-                    .iter()
-                    .map(|n| {
-                        let b = n.layers[k].bias.as_ref().expect("layers have biases").val();
-                        let b = if frozen { b.detach() } else { b };
-                        b.unsqueeze_dim::<2>(0)
-                    })
-                    .collect();
-                (Tensor::stack(w, 0), Tensor::stack(b, 0))
-            })
-            .collect();
-        Self { layers }
-    }
-
-    /// # Shapes
-    /// `x: [nets, batch, input]` → `[nets, batch, output]`: network k on rows `x[k]`.
-    pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
-        let last = self.layers.len() - 1;
-        self.layers.iter().enumerate().fold(x, |x, (k, (w, b))| {
-            let y = x.matmul(w.clone()).add(b.clone());
-            if k < last { relu(y) } else { y }
-        })
-    }
-}
-
 /// Fill `out` with standard Gumbel noise `g = −ln(−ln u)`, `u ~ U(0, 1)`.
 ///
 /// `u = (k + 1/2)·2⁻⁵²` for a random 52-bit `k` is transformed in f64: every such value is

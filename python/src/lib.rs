@@ -589,7 +589,7 @@ impl Policy {
             return Err(err(format!("observations: {x} is not a finite number")));
         }
         let mut out = vec![0.0f32; self.spec.total_act()];
-        self.learners.act(obs, greedy, &mut self.rng, &mut out);
+        self.learners.act(obs, greedy, 0, &mut self.rng, &mut out);
         Ok(Array1::from_vec(out).into_pyarray(py))
     }
 }

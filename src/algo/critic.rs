@@ -1,13 +1,83 @@
-//! Which columns of the joint replay row `[o_0..o_{N−1} | a_0..a_{N−1}]` an agent's critic
-//! reads (centralised: all of them; local, DDPG: its own observation and action), as the
-//! pieces each of an update's three critic inputs is assembled from. Fixed per agent at
-//! start-up from its learner's kind, so no update branches on the algorithm.
+//! A critic is a part a learner is given: [`Critic`] is what MADDPG, MATD3 and MASAC ask of
+//! one (Q of each of a group's members on the target, replay and fresh-action rows; its
+//! soft update and its checks), so that a new critic kind is one module that every
+//! centralised learner can use. [`crate::algo::mlp_critic`] is the MLP on the joint row.
+//!
+//! The rows a critic reads are cut from the joint replay row `[o_0..o_{N−1} | a_0..a_{N−1}]`
+//! ([`CriticInput`]: centralised, all of them; local, DDPG: the agent's own observation and
+//! action), as the pieces each of an update's three critic inputs is assembled from. Fixed per
+//! agent at start-up from its learner's kind, so no update branches on the algorithm.
 
 use std::ops::Range;
 
-use burn::tensor::Tensor;
+use burn::module::Module;
+use burn::optim::GradientsParams;
+use burn::tensor::{Device, Tensor};
 
+use crate::algo::group::Group;
+use crate::algo::learner::Product;
+use crate::algo::saved::Saved;
 use crate::data::buffer::Layout;
+use crate::rng::Pcg64;
+
+/// What a critic kind is built from: the group it serves and the columns each member reads.
+pub struct CriticSpec<'a> {
+    pub layout: &'a Layout,
+    pub group: &'a Group,
+    /// Its rows read every agent's observation and action (else the member's own: DDPG).
+    pub centralised: bool,
+    /// The members share one critic (`share_params = "all"`, m > 1), else one each.
+    pub shared: bool,
+    /// Hidden width.
+    pub hidden: usize,
+}
+
+/// The critics of a group of m members: Q_k of each member k, one network shared by the
+/// group or one each (m = 1: the agent's own). Every Q comes back stacked `[m·b, 1]`, member
+/// k's b rows at k·b.
+///
+/// The three rows an update reads: the target's (next observations, every agent's next
+/// action), the replay's (the minibatch row as stored) and the actor step's (the replay row
+/// with member k's own action fresh).
+pub trait Critic: Module + Saved + Clone + std::fmt::Debug + Send + Sync + 'static {
+    /// Fresh networks for `spec`, drawn from `rng` (on `device`: online or target).
+    fn new(spec: &CriticSpec<'_>, rng: &mut Pcg64, device: &Device) -> Self;
+
+    /// The agents whose actions its rows read (the target actions an update must compute).
+    fn reads(&self) -> Vec<usize>;
+
+    /// `Q'_k(o', a')` of every member k: `action(k, j)` is agent j's next action in member
+    /// k's row; `same` says it does not depend on k (one row for all members).
+    fn target(
+        &self,
+        next: &Tensor<2>,
+        action: &dyn Fn(usize, usize) -> Tensor<2>,
+        same: bool,
+    ) -> Tensor<2>;
+
+    /// `Q_k(o, a)` of every member on the replay rows `x`.
+    fn replay(&self, x: &Tensor<2>) -> Tensor<2>;
+
+    /// `Q_k(o, a_{..â_k..})`: member k's row is `x` with its own action replaced by
+    /// `fresh[k]` (`[b, act]`).
+    fn fresh(&self, x: &Tensor<2>, fresh: Vec<Tensor<2>>) -> Tensor<2>;
+
+    /// Its networks (one per member: its loss is the sum of theirs).
+    fn networks(&self) -> usize;
+
+    /// `θ' ← (1 − τ)θ' + τθ` towards `online`, parameter ids kept.
+    fn polyak_from(self, online: &Self, tau: f64) -> Self;
+
+    /// The squared global norm of its gradients in `grads`, `[1]`.
+    fn grad_sq_norm(&self, grads: &GradientsParams) -> Tensor<1>;
+
+    /// The sum of its parameters, `[1]` (finite exactly when every one is).
+    fn param_sum(&self) -> Tensor<1>;
+
+    /// The matrix products of one update on `batch` rows: the target's forward, the replay
+    /// forward and its gradients, the actor step's forward and input gradients.
+    fn products(&self, batch: usize) -> Vec<Product>;
+}
 
 /// A piece of a critic's input row.
 #[derive(Clone, Debug, PartialEq)]

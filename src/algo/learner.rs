@@ -1,37 +1,26 @@
-//! The learner seam: what a learner is ([`AgentLearner`]: one agent's, or a team's), what an
-//! update hands it ([`Update`]) and gives back ([`UpdateStats`]: named losses), what it offers
-//! other agents' critics ([`Offer`]: its next action), what it saves ([`Saved`]: any module,
-//! scalar or optimiser by name), and what every update shares (its one upload's blocks, the
-//! non-finite guard, the profile, Adam as openai/maddpg).
+//! The learner seam: what a learner is ([`AgentLearner`]: a group's of m ≥ 1 agents, or a
+//! team's), what acting hands it ([`Acting`]), what an update hands it ([`Update`]) and gives
+//! back ([`UpdateStats`]: named losses), what it offers other agents' critics ([`Offer`]: its
+//! next action), which noise its update draws ([`Noises`]), and the non-finite guard and the
+//! profile every update shares. What a learner saves is in [`crate::algo::saved`].
 
-use std::path::Path;
+use std::cell::RefCell;
 
-use burn::grad_clipping::GradientClippingConfig;
-use burn::module::{Module, Param, ParamId};
-use burn::optim::{AdamConfig, ModuleOptimizer};
-use burn::store::RecordError;
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::tensor::{Device, Tensor};
 
-use crate::algo::critic::CriticInput;
+use crate::algo::saved::Saved;
 use crate::algo::settings::AlgoConfig;
 use crate::data::buffer::Layout;
-use crate::env::ActionHead;
-use crate::nets::{Mlp, Noise, head_action};
+use crate::nets::Noise;
 use crate::rng::Pcg64;
 
-/// What a learner's constructor gets: the shapes of the agent it learns for (a team learner:
-/// its team's first agent, the others' in `layout`) and its learner settings.
+/// What a learner's constructor gets: the agents it learns for, their shapes and its settings.
 pub struct NewAgent<'a> {
     pub cfg: &'a AlgoConfig,
-    /// The agent (a team learner: its team's first agent).
-    pub agent: usize,
-    /// Every agent it learns for, in agent order: `[agent]`, or the team's agents.
+    /// Every agent it learns for, in agent order: `[i]`, a group sharing its networks, or a
+    /// team learner's team. The first one leads (its updates are the learner's).
     pub members: &'a [usize],
     pub layout: &'a Layout,
-    pub obs_dim: usize,
-    pub act_dim: usize,
-    /// The columns its critic reads.
-    pub critic_width: usize,
     /// Adam learning rate of its learner.
     pub lr: f64,
     /// Which networks the agents of each of `shared` share (`share_params`).
@@ -44,60 +33,40 @@ pub struct NewAgent<'a> {
     pub train_device: &'a Device,
 }
 
-/// A learning rule: one agent's (MADDPG, MATD3, MASAC) or a team's (QMIX: one joint update
-/// for all the team's agents), with its networks, optimisers, noise, acting and update.
+impl NewAgent<'_> {
+    /// The leading agent.
+    pub fn lead(&self) -> usize {
+        self.members[0]
+    }
+
+    /// Its members' one-hot index width when they share networks (m > 1), else 0.
+    pub fn index_width(&self) -> usize {
+        if self.members.len() > 1 {
+            self.members.len()
+        } else {
+            0
+        }
+    }
+}
+
+/// A learning rule for a group of m ≥ 1 agents that share (or, m = 1, do not share) its
+/// networks — MADDPG, DDPG, MATD3, MASAC — or for a team (QMIX, VDN: one joint update for all
+/// the team's agents), with its networks, optimisers, noise, acting and update.
 ///
-/// The noise of an update is drawn at staging, in this order, from the run's RNG: the noise
-/// of every agent's offered next action, row by row ([`AgentLearner::next_noise`] of each
-/// agent's learner gives its columns' kind), then the updated learner's actor noise
-/// ([`AgentLearner::actor_noise`]), then its extra noise ([`AgentLearner::draw_noise`]).
+/// The noise of an update is drawn at staging, in this order, from the run's RNG: the noise of
+/// every agent's offered next action, row by row (each agent's learner's [`Noises::next`]),
+/// then the updated learner's actor noise, then its extra noise ([`Noises`]).
 pub trait AgentLearner: Send {
     /// The losses [`AgentLearner::update`] reports, in column order (`metrics.csv`).
     fn loss_names(&self) -> &'static [&'static str];
 
-    /// Noise columns per sample its update needs besides the offered next actions' and the
-    /// actor's (MATD3: its target smoothing noise); drawn by [`AgentLearner::draw_noise`].
-    fn extra_noise(&self, _act_dim: usize) -> usize {
-        0
-    }
-
-    /// Fill `out` with the extra noise, from `rng`, after the actor's noise.
-    fn draw_noise(&self, _rng: &mut Pcg64, _out: &mut [f32]) {}
-
-    /// The noise agent `agent`'s offered next action reads ([`Offer::next_action`]), one value
-    /// per action column: Gumbel unless the learner samples otherwise.
-    fn next_noise(&self, _agent: usize) -> Noise {
-        Noise::Gumbel
-    }
-
-    /// The noise of its actor step's fresh action, one value per action column.
-    fn actor_noise(&self) -> Noise {
-        Noise::Gumbel
-    }
-
-    /// Columns of actor noise per sample for an agent of `act_dim` action columns: one
-    /// action's, or each of a shared group's agents' (their fresh actions in one step).
-    fn actor_cols(&self, act_dim: usize) -> usize {
-        act_dim
-    }
-
-    /// Before acting: the environment steps trained so far, for an exploration schedule
-    /// (QMIX's ε anneal).
-    fn at_env_step(&mut self, _steps: u64) {}
+    /// The noise its updates and its offered next actions read.
+    fn noises(&self) -> Noises;
 
     /// Agent `agent`'s action (one of the agents it learns for) for one observation row `obs`
-    /// (`[1, obs_dim]`, plain device) as a `[1, act_dim]` tensor: exploring with the
-    /// learner's own noise, drawn from `rng`, or greedy (exploration off: what evaluation acts
-    /// with).
-    fn act(
-        &self,
-        agent: usize,
-        obs: Tensor<2>,
-        head: &ActionHead,
-        greedy: bool,
-        rng: &mut Pcg64,
-        cfg: &AlgoConfig,
-    ) -> Tensor<2>;
+    /// (`[1, obs_dim]`, plain device) as a `[1, act_dim]` tensor: exploring with the learner's
+    /// own noise, drawn from `how.rng`, or greedy (exploration off: what evaluation acts with).
+    fn act(&self, agent: usize, obs: Tensor<2>, how: &mut Acting<'_>) -> Tensor<2>;
 
     /// The next action agent `agent` offers the other agents' critics (MADDPG: its target
     /// actor's; MASAC: a sample of its current policy; QMIX: its target Q's greedy action), as
@@ -105,52 +74,62 @@ pub trait AgentLearner: Send {
     fn offer(&self, agent: usize) -> Box<dyn Offer>;
 
     /// The online steps of one update (its target networks stay as they are).
-    fn update(
-        &mut self,
-        u: Update<'_>,
-        prof: &mut Option<Profile>,
-    ) -> Result<UpdateStats, NonFinite>;
+    fn update(&mut self, u: Update<'_>) -> Result<UpdateStats, NonFinite>;
 
     /// The soft target update that follows an update (a learner with delayed targets applies
     /// it only after the updates that earned it).
     fn soft_update(&mut self, tau: f64);
 
-    /// Everything it saves in a checkpoint, by name, in file order: its modules (networks,
-    /// mixers, scalars such as log α; online first, then targets), then its optimisers. A
-    /// checkpoint loads into these same objects, so optimisers resume as the learner built
-    /// them.
+    /// Everything it saves in a checkpoint, by name: its modules (networks, mixers, scalars
+    /// such as log α), then its optimisers. A checkpoint loads into these same objects, so
+    /// optimisers resume as the learner built them and an acting copy refreshes itself.
     fn records(&self) -> Vec<(&'static str, &dyn Saved)>;
     fn records_mut(&mut self) -> Vec<(&'static str, &mut dyn Saved)>;
 
-    /// After its records were loaded: refresh what is derived from them (the acting copy).
-    fn loaded(&mut self);
-
-    /// Its Adam learning rate.
-    fn lr(&self) -> f64;
-
-    /// Every matrix product of one of its updates, forward and backward, as `(m, k, n)` for
-    /// `[m, k] × [k, n]`: what `eamarl bench --profile` prices as the floor of an update round.
-    /// `None` (the default): its update is not modelled.
-    fn products(&self, _of: &ProductsOf<'_>) -> Option<Vec<Product>> {
+    /// Every matrix product of one of its updates on minibatches of `batch` rows, forward and
+    /// backward, as `(m, k, n)` for `[m, k] × [k, n]`: what `eamarl bench --profile` prices as
+    /// the floor of an update round. `None` (the default): its update is not modelled.
+    fn products(&self, _batch: usize, _layout: &Layout) -> Option<Vec<Product>> {
         None
     }
+}
 
-    /// The learner as `Any`, for fast paths written for one learner type (the stacked update
-    /// downcasts to MADDPG's).
-    fn as_any(&self) -> &dyn std::any::Any;
-    fn as_any_mut(&mut self) -> &mut dyn std::any::Any;
+/// The noise a learner's updates draw, per sample.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Noises {
+    /// The noise of its agents' offered next actions, one value per action column.
+    pub next: Noise,
+    /// The noise of its actor step's fresh actions.
+    pub actor: Noise,
+    /// Columns of actor noise: one action's, or each of a group's m agents' (their fresh
+    /// actions in one step).
+    pub actor_cols: usize,
+    /// Columns of standard normal noise besides (MATD3's target smoothing), drawn in pairs.
+    pub extra: usize,
+}
+
+impl Noises {
+    /// Gumbel noise for the next and the fresh actions of `actor_cols` columns, nothing else.
+    pub fn gumbel(actor_cols: usize) -> Self {
+        Self {
+            next: Noise::Gumbel,
+            actor: Noise::Gumbel,
+            actor_cols,
+            extra: 0,
+        }
+    }
+}
+
+/// How to act now: exploring with noise from `rng` or `greedy`, after `env_steps`
+/// environment steps of training (an exploration schedule reads them: QMIX's ε).
+pub struct Acting<'a> {
+    pub greedy: bool,
+    pub rng: &'a mut Pcg64,
+    pub env_steps: u64,
 }
 
 /// A matrix product `[m, k] × [k, n]` as `(m, k, n)`.
 pub type Product = (usize, usize, usize);
-
-/// What [`AgentLearner::products`] reads: the minibatch size, the layout and the updating
-/// agent's critic input.
-pub struct ProductsOf<'a> {
-    pub batch: usize,
-    pub layout: &'a Layout,
-    pub input: &'a CriticInput,
-}
 
 /// The forward products of a network of layer widths `widths` on `rows` rows.
 pub fn forward_products(rows: usize, widths: &[usize]) -> Vec<Product> {
@@ -177,35 +156,25 @@ pub fn backward_products(
     v
 }
 
-/// The products of one MADDPG critic of layer widths `critic` on `rows` rows in an update: its
-/// target's forward, its forward and gradients (weights, hidden inputs), and as the frozen
-/// critic of the actor step its forward and its input gradients down to the actions.
-pub fn critic_products(rows: usize, critic: &[usize]) -> Vec<Product> {
-    let mut p = forward_products(rows, critic);
-    p.extend(forward_products(rows, critic));
-    p.extend(backward_products(rows, critic, true, 1));
-    p.extend(forward_products(rows, critic));
-    p.extend(backward_products(rows, critic, false, 0));
-    p
-}
-
-/// One update of agent `agent`, as [`Learners`](crate::algo::Learners) hands it to the agent's learner.
+/// One update of a learner, led by agent `agent`, as [`Learners`](crate::algo::Learners) hands
+/// it over: the minibatch's tensors, every other agent's offered next action, the update's
+/// index and, when measuring, the profile.
 pub struct Update<'a> {
     pub agent: usize,
     pub cfg: &'a AlgoConfig,
     pub layout: &'a Layout,
-    /// The columns the agent's critic reads.
-    pub input: &'a CriticInput,
     pub device: &'a Device,
     pub batch: usize,
-    /// Updates this agent did before this one (MATD3's policy delay counts them).
+    /// Updates this learner did before this one (MATD3's policy delay counts them).
     pub step: u64,
     /// Return |δ| per sample (PER priorities).
     pub want_td: bool,
-    pub inputs: UpdateInputs<2>,
+    pub inputs: UpdateInputs,
     /// The next action every other agent offers ([`AgentLearner::offer`]; `None` at
     /// `agent`: the learner computes its own).
     pub targets: Vec<Option<&'a dyn Offer>>,
+    /// Time per phase, when measuring (`eamarl bench --profile`).
+    pub prof: Option<&'a Profile>,
 }
 
 impl Update<'_> {
@@ -223,56 +192,17 @@ impl Update<'_> {
         self.inputs.noise.clone().slice([0..b, a..a + k])
     }
 
-    /// The next action agent j (not the updated agent) offers, from the update's noise.
+    /// The next action agent j (not the updated learner's) offers, from the update's noise.
     pub fn offered(&self, j: usize) -> Tensor<2> {
-        let offer = self.targets[j].expect("the updated agent computes its own next action");
-        offer.next_action(
-            self.next_obs(j),
-            self.next_noise(j),
-            &self.layout.act_heads[j],
-            self.cfg,
-        )
+        let offer = self.targets[j].expect("the updated learner computes its own next action");
+        offer.next_action(self.next_obs(j), self.next_noise(j))
     }
 
-    /// Agent j's target action `a'_j = softmax(μ'_j(o'_j) + g'_j)` per action segment, from
-    /// the update's Gumbel noise (`tanh μ'_j(o'_j)` for a bounded head): the next action j
-    /// offers, or for the updated agent its target actor `own`'s, with `smooth` extra noise
-    /// (MATD3): added to the logits of a soft head, to the action of a bounded one (clipped
-    /// back to [−1, 1], as TD3).
-    pub fn target_action(&self, j: usize, own: &Mlp, smooth: Option<Tensor<2>>) -> Tensor<2> {
-        if j != self.agent {
-            return self.offered(j);
+    /// When profiling, charge the time since the last mark to `phase`.
+    pub fn mark(&self, phase: &'static str) {
+        if let Some(p) = self.prof {
+            p.mark(Some(phase), self.device);
         }
-        let logits = own.forward(self.next_obs(j));
-        let head = &self.layout.act_heads[j];
-        smoothed_action(
-            logits,
-            self.next_noise(j),
-            smooth,
-            head,
-            self.cfg.temperature,
-        )
-    }
-}
-
-/// A target action from its actor's `logits` and Gumbel noise, with MATD3's `smooth` noise
-/// when given: added to the logits of a soft head, to the action of a bounded one (clipped
-/// back to [−1, 1], as TD3).
-pub(crate) fn smoothed_action(
-    logits: Tensor<2>,
-    gumbel: Tensor<2>,
-    smooth: Option<Tensor<2>>,
-    head: &ActionHead,
-    temperature: f64,
-) -> Tensor<2> {
-    match (smooth, head) {
-        (Some(s), ActionHead::Tanh) => head_action(logits, gumbel, temperature, head)
-            .add(s)
-            .clamp(-1.0, 1.0),
-        (Some(s), ActionHead::Soft(_) | ActionHead::Hard(_)) => {
-            head_action(logits.add(s), gumbel, temperature, head)
-        }
-        (None, _) => head_action(logits, gumbel, temperature, head),
     }
 }
 
@@ -280,167 +210,8 @@ pub(crate) fn smoothed_action(
 /// reads (cheap: parameters are shared, not copied).
 pub trait Offer: Send + Sync {
     /// The action for next-observation rows `obs` (`[batch, obs_dim]`, plain device) with the
-    /// noise drawn for it (`[batch, act_dim]`, of the kind [`AgentLearner::next_noise`] gives).
-    fn next_action(
-        &self,
-        obs: Tensor<2>,
-        noise: Tensor<2>,
-        head: &ActionHead,
-        cfg: &AlgoConfig,
-    ) -> Tensor<2>;
-}
-
-/// A deterministic target actor offers `softmax(μ'(o') + g)` per segment (`tanh μ'(o')` for
-/// a bounded head): MADDPG's target actions.
-impl Offer for Mlp {
-    fn next_action(
-        &self,
-        obs: Tensor<2>,
-        noise: Tensor<2>,
-        head: &ActionHead,
-        cfg: &AlgoConfig,
-    ) -> Tensor<2> {
-        head_action(self.forward(obs), noise, cfg.temperature, head)
-    }
-}
-
-/// Something a learner saves in a checkpoint and loads back in place (a module, a scalar, an
-/// optimiser): one burnpack file each.
-pub trait Saved: Send {
-    fn save_to(&self, path: &Path) -> Result<(), RecordError>;
-    /// Load into this object as built (an optimiser keeps its settings; a module its device).
-    fn load_from(&mut self, path: &Path) -> Result<(), RecordError>;
-    /// Every parameter value in order (none for an optimiser), for comparisons.
-    fn flat_params(&self) -> Vec<f32>;
-    fn as_any(&self) -> &dyn std::any::Any;
-    fn as_any_mut(&mut self) -> &mut dyn std::any::Any;
-}
-
-/// [`Saved`] for modules: `saved_module!(Mlp, Scalar)`.
-#[macro_export]
-macro_rules! saved_module {
-    ($($t:ty),*) => {$(
-        impl $crate::algo::learner::Saved for $t {
-            fn save_to(&self, path: &std::path::Path) -> Result<(), burn::store::RecordError> {
-                burn::module::Module::save_file(self.clone(), path)
-            }
-            fn load_from(
-                &mut self,
-                path: &std::path::Path,
-            ) -> Result<(), burn::store::RecordError> {
-                *self = burn::module::Module::try_load_file(self.clone(), path)?;
-                Ok(())
-            }
-            fn flat_params(&self) -> Vec<f32> {
-                $crate::algo::learner::flat_module(self)
-            }
-            fn as_any(&self) -> &dyn std::any::Any {
-                self
-            }
-            fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
-                self
-            }
-        }
-    )*};
-}
-
-saved_module!(Mlp, Scalar);
-
-impl Saved for ModuleOptimizer {
-    fn save_to(&self, path: &Path) -> Result<(), RecordError> {
-        self.save(path)
-    }
-    fn load_from(&mut self, path: &Path) -> Result<(), RecordError> {
-        *self = self.clone().load(path)?;
-        Ok(())
-    }
-    fn flat_params(&self) -> Vec<f32> {
-        Vec::new()
-    }
-    fn as_any(&self) -> &dyn std::any::Any {
-        self
-    }
-    fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
-        self
-    }
-}
-
-/// A learner's [`AgentLearner::records`] and `records_mut` from one list of
-/// `"checkpoint name" => field`, in file order.
-#[macro_export]
-macro_rules! records {
-    ($($name:literal => $field:ident),* $(,)?) => {
-        fn records(&self) -> Vec<(&'static str, &dyn $crate::algo::learner::Saved)> {
-            vec![$(($name, &self.$field)),*]
-        }
-        fn records_mut(
-            &mut self,
-        ) -> Vec<(&'static str, &mut dyn $crate::algo::learner::Saved)> {
-            vec![$(($name, &mut self.$field)),*]
-        }
-    };
-}
-
-/// A learner's `as_any` and `as_any_mut` (for fast paths and tests that know its type).
-#[macro_export]
-macro_rules! learner_as_any {
-    () => {
-        fn as_any(&self) -> &dyn std::any::Any {
-            self
-        }
-        fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
-            self
-        }
-    };
-}
-
-/// Every float parameter of `m`, in visiting order, flattened.
-pub fn flat_module<M: Module>(m: &M) -> Vec<f32> {
-    struct Collect(Vec<f32>);
-    impl burn::module::ModuleVisitor for Collect {
-        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-            let v = param
-                .val()
-                .into_data()
-                .try_to_vec::<f32>()
-                .expect("f32 params");
-            self.0.extend(v);
-        }
-    }
-    let mut c = Collect(Vec::new());
-    m.visit(&mut c);
-    c.0
-}
-
-/// One learned scalar (MASAC's log α) as a module, so that Adam steps it and a checkpoint
-/// saves it like any network.
-#[derive(Module, Debug)]
-pub struct Scalar {
-    pub value: Param<Tensor<1>>,
-}
-
-impl Scalar {
-    pub fn new(v: f64, device: &Device) -> Self {
-        let t = Tensor::from_data(TensorData::new(vec![v as f32], [1]), device);
-        // a fixed id, not burn's unseeded one, so the same seed gives the same checkpoint bytes;
-        // unique where ids must be: a scalar is its own module with its own optimiser
-        Self {
-            value: crate::nets::with_id(
-                Param::from_tensor(t),
-                ParamId::from(0x5343_414c_4152_0001),
-            ),
-        }
-    }
-
-    /// The value as a `[1]` tensor (on the module's device, with its gradient).
-    pub fn get(&self) -> Tensor<1> {
-        self.value.val()
-    }
-
-    /// The value on the host.
-    pub fn host(&self) -> f32 {
-        self.value.val().into_data().as_slice::<f32>().expect("f32")[0]
-    }
+    /// noise drawn for it (`[batch, act_dim]`, of the kind its learner's [`Noises::next`] gives).
+    fn next_action(&self, obs: Tensor<2>, noise: Tensor<2>) -> Tensor<2>;
 }
 
 /// Losses of one update, by name, and |δ| when asked for.
@@ -483,58 +254,58 @@ pub fn finite(agent: usize, quantity: &'static str, value: f32) -> Result<f32, N
 
 /// Wall time per phase of the updates (`eamarl bench --profile`): the device is synchronised at
 /// every phase boundary, so a GPU's queued work is charged to the phase that queued it (which
-/// makes a profiled update slower than an unprofiled one there; not on the CPU devices).
-#[derive(Clone, Debug, Default)]
+/// makes a profiled update slower than an unprofiled one there; not on the CPU devices). Marks
+/// go through a shared reference, so an update reads it from its [`Update`].
+#[derive(Debug, Default)]
 pub struct Profile {
     /// Phase name and total seconds, in the order phases first ran.
-    pub phases: Vec<(&'static str, f64)>,
-    last: Option<std::time::Instant>,
+    phases: RefCell<Vec<(&'static str, f64)>>,
+    last: RefCell<Option<std::time::Instant>>,
 }
 
 impl Profile {
     /// Charge the time since the last mark to `phase` (`None`: start the clock).
-    pub fn mark(&mut self, phase: Option<&'static str>, device: &Device) {
+    pub fn mark(&self, phase: Option<&'static str>, device: &Device) {
         let _ = device.sync();
         let now = std::time::Instant::now();
-        if let (Some(p), Some(last)) = (phase, self.last) {
+        let last = self.last.replace(Some(now));
+        if let (Some(p), Some(last)) = (phase, last) {
             let dt = (now - last).as_secs_f64();
-            match self.phases.iter_mut().find(|(n, _)| *n == p) {
+            let mut phases = self.phases.borrow_mut();
+            match phases.iter_mut().find(|(n, _)| *n == p) {
                 Some((_, t)) => *t += dt,
-                None => self.phases.push((p, dt)),
+                None => phases.push((p, dt)),
             }
         }
-        self.last = Some(now);
+    }
+
+    /// Phase name and total seconds, in the order phases first ran.
+    pub fn phases(&self) -> Vec<(&'static str, f64)> {
+        self.phases.borrow().clone()
     }
 }
 
-/// [`Profile::mark`] when profiling.
-pub fn mark(prof: &mut Option<Profile>, phase: Option<&'static str>, device: &Device) {
-    if let Some(p) = prof {
-        p.mark(phase, device);
-    }
+/// An update's inputs, cut from its one upload in the order the staging writes them: next
+/// observations, critic input rows (on the autodiff device), rewards, 1 − done, the next
+/// actions' noise, the actor's, the learner's extra noise where it draws any, and the PER
+/// weights where there are any.
+pub struct UpdateInputs {
+    pub next: Tensor<2>,
+    pub x: Tensor<2>,
+    pub rew: Tensor<2>,
+    pub not_done: Tensor<2>,
+    pub noise: Tensor<2>,
+    pub g: Tensor<2>,
+    pub extra: Option<Tensor<2>>,
+    pub w: Option<Tensor<2>>,
 }
 
-/// An update's inputs, cut from its one upload in the order both updates write them: next
-/// observations, critic input rows (on the autodiff device), rewards, 1 − done, the target
-/// actors' Gumbel noise, the actor's, the learner's extra noise where it draws any, and the PER
-/// weights where there are any. `block(k)` takes the next block of k columns (`[b, k]` agent by
-/// agent, `[m, b, k]` stacked).
-pub struct UpdateInputs<const D: usize> {
-    pub next: Tensor<D>,
-    pub x: Tensor<D>,
-    pub rew: Tensor<D>,
-    pub not_done: Tensor<D>,
-    pub noise: Tensor<D>,
-    pub g: Tensor<D>,
-    pub extra: Option<Tensor<D>>,
-    pub w: Option<Tensor<D>>,
-}
-
-impl<const D: usize> UpdateInputs<D> {
-    /// The column counts: all observations, the critic input, rewards (1, or a shared
-    /// group's agents), all actions, the actor noise, the extra noise (0: none).
+impl UpdateInputs {
+    /// The blocks of `b` rows, taken in order by `block`: all observations (`to` columns), the
+    /// critic input (`width`), rewards and flags (`r`: 1, or a group's agents), all actions'
+    /// noise (`ta`), the actor noise (`ad`), the extra noise (`extra`, 0: none).
     pub fn cut(
-        mut block: impl FnMut(usize) -> Tensor<D>,
+        mut block: impl FnMut(usize) -> Tensor<2>,
         [to, width, r, ta, ad, extra]: [usize; 6],
         weighted: bool,
     ) -> Self {
@@ -549,12 +320,4 @@ impl<const D: usize> UpdateInputs<D> {
             w: weighted.then(|| block(1)),
         }
     }
-}
-
-/// Adam with TensorFlow's epsilon and per-tensor gradient-norm clipping, as openai/maddpg.
-pub fn adam(cfg: &AlgoConfig) -> ModuleOptimizer {
-    AdamConfig::new()
-        .with_epsilon(cfg.adam_eps as f32)
-        .with_grad_clipping(Some(GradientClippingConfig::Norm(cfg.grad_clip as f32)))
-        .init()
 }

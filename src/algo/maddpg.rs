@@ -1,70 +1,139 @@
-//! MADDPG and DDPG, exactly as openai/maddpg trains them (`mpe-spec.md` §7), as burn steps.
+//! MADDPG, DDPG and MATD3 for a group of m ≥ 1 agents, as openai/maddpg trains MADDPG
+//! (`mpe-spec.md` §7) and Ackermann et al. 2019 ("Reducing Overestimation Bias in Multi-Agent
+//! Domains Using Double Centralized Critics") change it — one update, written once.
 //!
-//! Per agent i: an actor μ_i(o_i) → logits, a critic Q_i, their target copies (initialised
-//! independently, pulled in only by polyak averaging), and two Adam optimisers with per-tensor
-//! gradient clipping. One update of agent i on a minibatch (o, a, r_i, o', d_i):
+//! The group j_0 … j_{m−1} is one agent (m = 1: every agent its own learner) or a homogeneous
+//! group sharing its networks (`share_params`): one actor μ and, with `"all"`, one critic,
+//! each reading member k's one-hot index e_k after its inputs (`"actor"`: member k has its own
+//! critic Q_k; m = 1: no index). The group trains in one update on one minibatch, its members'
+//! rows at once (m·b rows per network), each member with its own reward r_k and flag d_k:
 //!
 //! ```text
-//! 1. target:  a'_j = softmax(μ'_j(o'_j) + g_j) for every agent j,
-//!             y = r_i + γ·(1 − d_i)·Q'_i(o', a')
-//! 2. critic:  L_Q = mean (Q_i(o, a) − y)²                       → Adam step on Q_i
-//! 3. actor:   â_i = softmax(μ_i(o_i) + g),
-//!             L_π = −mean Q_i(o, a_0..â_i..a_{N−1}) + p_reg·mean(μ_i(o_i)²) → Adam step on μ_i
-//! 4. targets: μ'_i ← (1−τ)μ'_i + τμ_i, then Q'_i likewise.
+//! 1. target:  a'_j = softmax(μ'(o'_j ⊕ e_j) + g_j) for the members, the other agents' offered
+//!             next actions (their target actors');
+//!             y_k = r_k + γ(1 − d_k)·Q'_k(o', a')
+//! 2. critic:  L_Q = mean over k and samples of w·(Q_k(o, a) − y_k)²     → one Adam step
+//! 3. actor:   â_k = softmax(μ(o_{j_k} ⊕ e_k) + g_k) in member k's action slot (the replay's
+//!             elsewhere), L_π = −mean over k, samples of Q_k(o, a_{..â_k..})
+//!             + p_reg·mean μ(o_{j_k} ⊕ e_k)²                                  → one Adam step
+//! 4. targets: μ' ← (1−τ)μ' + τμ, then Q' likewise.
 //! ```
 //!
-//! DDPG is the same with a local critic Q_i(o_i, a_i): which columns a critic reads is data
-//! ([`CriticInput`](crate::algo::critic::CriticInput)), fixed per agent at start-up from its
-//! learner (its team's `kind`). The update only sees a minibatch: whoever gathers it (plain
-//! sampling, the shuffle trick, PER) does not change the math. Its steps (the critic's loss,
-//! an Adam step, the actor's loss, the read-back) are written once in
-//! [`crate::algo::steps`], where MATD3 and MASAC call them too.
+//! For m = 1 this is openai/maddpg's update of agent i exactly. DDPG is the same with a local
+//! critic Q_i(o_i, a_i) (which columns a critic reads is its [`CriticInput`]). MATD3 is TD3's
+//! three changes, as data of the same update ([`Td3`]):
+//!
+//! ```text
+//! 1. a'_{j_k} in member k's target row is smoothed, softmax(μ'(o'_{j_k} ⊕ e_k)
+//!    + clip(σ·ε_k, −c, c) + g), ε ~ N(0, 1) (the other members' unsmoothed, as an unshared
+//!    MATD3 agent sees its peers'); y_k = r_k + γ(1 − d_k)·min(Q'_k1, Q'_k2)(o', a')
+//! 2. both critics regress to the same y                              → an Adam step each
+//! 3, 4. the actor step (through critic 1) and every soft target update only on every
+//!    `policy_delay`-th update of the group.
+//! ```
+//!
+//! Smoothing for a Gumbel-softmax actor: TD3 adds clipped Gaussian noise to the continuous
+//! target action so that the target value is an average over a small neighbourhood of it; our
+//! actions are points on a simplex, where additive noise would leave it, so the noise is added
+//! to μ'_i's logits before the softmax (a bounded head's to its action, clipped to [−1, 1]).
+//!
+//! The critic is a part the learner is given ([`Critic`]): the MLP on the joint row
+//! ([`crate::algo::mlp_critic`]) or another kind. E extra updates (EA) are E more such group
+//! updates on shuffled minibatches: the shuffle σ permutes the group's agents inside the
+//! sampled transition, and e_k is the slot's, so the agent σ puts at slot k is agent k of the
+//! relabelled transition. PER samples a group's minibatch with its first agent's priorities
+//! and gives a sample the largest |δ| of its m rows (critic 1's).
+//!
+//! [`CriticInput`]: crate::algo::critic::CriticInput
 
-use burn::module::Module;
 use burn::optim::ModuleOptimizer;
 use burn::tensor::Tensor;
 
-use crate::algo::critic::assemble;
+use crate::algo::critic::{Critic, CriticSpec};
+use crate::algo::group::{Actor, Group};
 use crate::algo::learner::{
-    AgentLearner, NewAgent, NonFinite, Offer, Product, ProductsOf, Profile, Update, UpdateStats,
-    adam, backward_products, critic_products, forward_products, mark,
+    Acting, AgentLearner, NewAgent, Noises, NonFinite, Offer, Product, Update, UpdateStats,
+    backward_products, forward_products,
 };
-use crate::algo::settings::AlgoConfig;
+use crate::algo::saved::adam;
+use crate::algo::settings::{Matd3Config, ShareParams};
 use crate::algo::steps::{
-    ACTOR, CRITIC, actor_loss, adam_step, critic_loss, deterministic_act, read_back, target_y,
+    ACTOR, CRITIC, CRITIC2, adam_step, critic_step, deterministic_act, read_back, smoothed_action,
 };
+use crate::data::buffer::Layout;
 use crate::env::ActionHead;
-use crate::nets::Mlp;
+use crate::nets::{Mlp, head_action, with_index};
 use crate::rng::Pcg64;
 
-/// One MADDPG agent's networks and optimisers.
-pub struct MaddpgAgent {
-    /// Online actor, on the autodiff device.
-    pub actor: Mlp,
-    /// Online critic, on the autodiff device.
-    pub critic: Mlp,
-    /// Target actor, on the plain device.
+/// A group's MADDPG (DDPG, MATD3) learner with critics of kind `C`.
+pub struct Maddpg<C: Critic> {
+    pub group: Group,
+    /// The members' action head and width (a group is homogeneous).
+    head: ActionHead,
+    act_dim: usize,
+    /// μ, on the autodiff device, and its acting copy.
+    pub actor: Actor,
+    pub critic: C,
+    /// μ' and Q', on the plain device.
     pub target_actor: Mlp,
-    /// Target critic, on the plain device.
-    pub target_critic: Mlp,
-    /// A plain-device copy of the actor for acting, refreshed after each actor step.
-    pub acting: Mlp,
+    pub target_critic: C,
     pub actor_optim: ModuleOptimizer,
     pub critic_optim: ModuleOptimizer,
-    /// Adam learning rate of this agent's learner.
-    pub lr: f64,
+    lr: f64,
+    /// Gumbel-softmax temperature; σ of a bounded head's exploration noise.
+    temperature: f64,
+    action_noise: f64,
+    /// MATD3's changes (`None`: MADDPG, DDPG).
+    pub td3: Option<Td3<C>>,
 }
 
-impl MaddpgAgent {
-    /// Fresh networks drawn from `rng`: actor, critic, target actor, target critic.
-    pub fn new(a: &NewAgent<'_>, rng: &mut Pcg64) -> Self {
-        let (h, td, d) = (a.cfg.hidden, a.train_device, a.device);
-        let actor = Mlp::new(&[a.obs_dim, h, h, a.act_dim], rng, td);
-        let critic = Mlp::new(&[a.critic_width, h, h, 1], rng, td);
-        let target_actor = Mlp::new(&[a.obs_dim, h, h, a.act_dim], rng, d);
-        let target_critic = Mlp::new(&[a.critic_width, h, h, 1], rng, d);
+/// MATD3's second critic, its target and optimiser, the smoothing and delay settings, and
+/// whether the last update stepped the actor (so that the soft target update is due).
+pub struct Td3<C: Critic> {
+    pub critic: C,
+    pub target_critic: C,
+    pub optim: ModuleOptimizer,
+    pub settings: Matd3Config,
+    due: bool,
+}
+
+impl<C: Critic> Maddpg<C> {
+    /// Fresh networks drawn from `rng`, in openai/maddpg's order: actor, critic, (MATD3:
+    /// critic 2,) target actor, target critic (, target critic 2). `centralised`: the critic
+    /// reads every agent's observation and action (DDPG: the agent's own); `td3`: MATD3.
+    pub fn new(a: &NewAgent<'_>, centralised: bool, td3: bool, rng: &mut Pcg64) -> Self {
+        let (h, td, d, l) = (a.cfg.hidden, a.train_device, a.device, a.layout);
+        let group = Group::new(a.members);
+        let lead = a.lead();
+        let actor_dims = [
+            l.obs_dims[lead] + group.index_width(),
+            h,
+            h,
+            l.act_dims[lead],
+        ];
+        let spec = CriticSpec {
+            layout: l,
+            group: &group,
+            centralised,
+            shared: a.share == ShareParams::All,
+            hidden: h,
+        };
+        let actor = Actor::new(&actor_dims, rng, td);
+        let critic = C::new(&spec, rng, td);
+        let critic2 = td3.then(|| C::new(&spec, rng, td));
+        let target_actor = Mlp::new(&actor_dims, rng, d);
+        let target_critic = C::new(&spec, rng, d);
+        let td3 = critic2.map(|critic| Td3 {
+            critic,
+            target_critic: C::new(&spec, rng, d),
+            optim: adam(a.cfg),
+            settings: a.cfg.matd3.clone(),
+            due: false,
+        });
         Self {
-            acting: actor.valid(),
+            head: l.act_heads[lead].clone(),
+            act_dim: l.act_dims[lead],
+            group,
             actor,
             critic,
             target_actor,
@@ -72,77 +141,155 @@ impl MaddpgAgent {
             actor_optim: adam(a.cfg),
             critic_optim: adam(a.cfg),
             lr: a.lr,
+            temperature: a.cfg.temperature,
+            action_noise: a.cfg.action_noise,
+            td3,
         }
     }
 }
 
-impl AgentLearner for MaddpgAgent {
+/// A target actor offers agent j's target action `softmax(μ'(o'_j ⊕ e_j) + g)` per segment
+/// (`tanh μ'(o'_j)` for a bounded head).
+struct TargetAction {
+    net: Mlp,
+    index: Option<(usize, usize)>,
+    head: ActionHead,
+    temperature: f64,
+}
+
+impl Offer for TargetAction {
+    fn next_action(&self, obs: Tensor<2>, noise: Tensor<2>) -> Tensor<2> {
+        let logits = self.net.forward(with_index(obs, self.index));
+        head_action(logits, noise, self.temperature, &self.head)
+    }
+}
+
+impl<C: Critic> AgentLearner for Maddpg<C> {
     fn loss_names(&self) -> &'static [&'static str] {
-        &[CRITIC.column, ACTOR.column]
+        match self.td3 {
+            None => &[CRITIC.column, ACTOR.column],
+            Some(_) => &[CRITIC.column, CRITIC2.column, ACTOR.column],
+        }
     }
 
-    fn act(
-        &self,
-        _agent: usize,
-        obs: Tensor<2>,
-        head: &ActionHead,
-        greedy: bool,
-        rng: &mut Pcg64,
-        cfg: &AlgoConfig,
-    ) -> Tensor<2> {
-        deterministic_act(&self.acting, obs, head, greedy, rng, cfg)
+    /// Gumbel noise for the members' fresh actions (m actions per sample); MATD3: ε for the
+    /// smoothing of every member's own target action.
+    fn noises(&self) -> Noises {
+        let cols = self.act_dim * self.group.m();
+        Noises {
+            extra: if self.td3.is_some() { cols } else { 0 },
+            ..Noises::gumbel(cols)
+        }
     }
 
-    /// Its target actor's action (the snapshot shares the parameters).
-    fn offer(&self, _agent: usize) -> Box<dyn Offer> {
-        Box::new(self.target_actor.clone())
+    fn act(&self, agent: usize, obs: Tensor<2>, how: &mut Acting<'_>) -> Tensor<2> {
+        let logits = self.actor.acting_logits(obs, self.group.index(agent));
+        deterministic_act(logits, &self.head, self.temperature, self.action_noise, how)
     }
 
-    fn update(
-        &mut self,
-        u: Update<'_>,
-        prof: &mut Option<Profile>,
-    ) -> Result<UpdateStats, NonFinite> {
-        let dev = u.device;
-        // --- 1. target y = r + γ(1 − d)·Q'_i(o', a'), all on the plain device
-        let q_next_in = assemble(&u.input.target, &u.inputs.next, |j| {
-            u.target_action(j, &self.target_actor, None)
-        });
-        mark(prof, Some("target actions"), dev);
-        let y = target_y(&u, self.target_critic.forward(q_next_in));
-        mark(prof, Some("target Q"), dev);
+    fn offer(&self, agent: usize) -> Box<dyn Offer> {
+        Box::new(TargetAction {
+            net: self.target_actor.clone(),
+            index: self.group.index(agent),
+            head: self.head.clone(),
+            temperature: self.temperature,
+        })
+    }
 
-        // --- 2. critic step: L_Q = mean w·(Q_i(o, a) − y)²
-        let (loss, td_abs) = critic_loss(&u, &self.critic, y);
-        let critic = adam_step(
+    fn update(&mut self, u: Update<'_>) -> Result<UpdateStats, NonFinite> {
+        let (l, cfg, g) = (u.layout, u.cfg, &self.group);
+        let (m, head) = (g.m(), &self.head);
+        let ad = l.act_dims[u.agent];
+        let obs = |j: usize| (l.obs_offsets[j], l.obs_dims[j]);
+
+        // --- 1. target y_k = r_k + γ(1 − d_k)·Q'_k(o', a'); the members' target actions once,
+        // as one batch through the target actor
+        let logits = g.forward(&self.target_actor, g.rows(&u.inputs.next, obs));
+        let noise = g.rows(&u.inputs.noise, |j| (l.act_offsets[j], l.act_dims[j]));
+        let next = head_action(logits.clone(), noise.clone(), cfg.temperature, head);
+        let plain = g.next_actions(&u, &next, &self.critic.reads());
+        let action = |j: usize| plain[j].clone().expect("a target agent's action");
+        let q_next = match &self.td3 {
+            None => {
+                u.mark("target actions");
+                self.target_critic.target(&u.inputs.next, &|_, j| action(j), true)
+            }
+            Some(t) => {
+                // MATD3: member k's row has its own target action smoothed with ε_k (the extra
+                // noise's k-th action columns), the other members' as they are
+                let s = &t.settings;
+                let eps = u.inputs.extra.as_ref().expect("MATD3 draws its smoothing noise");
+                let smooth = g
+                    .split(eps, ad)
+                    .mul_scalar(s.target_noise)
+                    .clamp(-s.noise_clip, s.noise_clip);
+                let smoothed = smoothed_action(logits, noise, Some(smooth), head, cfg.temperature);
+                let own = |k: usize, j: usize| match g.member(j) {
+                    Some(kj) if kj == k => g.block(&smoothed, k),
+                    _ => action(j),
+                };
+                u.mark("target actions");
+                let q2 = t.target_critic.target(&u.inputs.next, &own, false);
+                self.target_critic.target(&u.inputs.next, &own, false).min_pair(q2)
+            }
+        };
+        let (rew, not_done) = (g.split(&u.inputs.rew, 1), g.split(&u.inputs.not_done, 1));
+        let y = rew.add(not_done.mul(q_next).mul_scalar(cfg.gamma));
+        u.mark("target Q");
+
+        // --- 2. the critic (MATD3: both critics) regress to y on all m·b rows
+        let (c1, td_abs) = critic_step(
             &mut self.critic,
             &mut self.critic_optim,
             self.lr,
-            loss,
-            prof,
-            dev,
-            ["critic forward", "critic backward", "critic step"],
+            &u,
+            y.clone(),
+            &CRITIC,
         );
+        let mut roles = vec![(&CRITIC, c1)];
+        if let Some(t) = &mut self.td3 {
+            let (c2, _) = critic_step(&mut t.critic, &mut t.optim, self.lr, &u, y, &CRITIC2);
+            roles.push((&CRITIC2, c2));
+            // MATD3's delay: the actor (and the targets) every policy_delay-th update
+            t.due = t.settings.due(u.step);
+            if !t.due {
+                return read_back(&u, roles, td_abs);
+            }
+        }
 
-        // --- 3. actor step through the updated critic (its parameters take no gradient)
-        let loss = actor_loss(&u, &self.actor, &self.critic);
+        // --- 3. actor step: every member's fresh action in its own slot, through the updated
+        // critic (its parameters take no gradient)
+        let x = &u.inputs.x;
+        let gumbel = g.split(&Tensor::from_inner(u.inputs.g.clone()), ad);
+        let logits = g.forward(&self.actor.net, g.rows(x, obs));
+        let a_hat = head_action(logits.clone(), gumbel, cfg.temperature, head);
+        let fresh = (0..m).map(|k| g.block(&a_hat, k)).collect();
+        let q = self.critic.clone().no_grad().fresh(x, fresh);
+        let p_reg = logits.square().mean().mul_scalar(cfg.p_reg);
+        let loss = q.mean().neg().add(p_reg);
         let actor = adam_step(
-            &mut self.actor,
+            &mut self.actor.net,
             &mut self.actor_optim,
             self.lr,
             loss,
-            prof,
-            dev,
-            ["actor forward", "actor backward", "actor step"],
+            &u,
+            &ACTOR,
         );
-        self.acting = self.actor.valid();
-
-        read_back(&u, vec![(&CRITIC, critic), (&ACTOR, actor)], td_abs, prof)
+        self.actor.refresh();
+        roles.push((&ACTOR, actor));
+        read_back(&u, roles, td_abs)
     }
 
-    /// Step 4: μ'_i ← (1−τ)μ'_i + τμ_i, then Q'_i likewise.
+    /// Step 4: μ' ← (1−τ)μ' + τμ, then the critic(s) likewise (MATD3: only after the updates
+    /// that stepped the actor).
     fn soft_update(&mut self, tau: f64) {
-        self.target_actor = self.target_actor.clone().polyak_from(&self.actor, tau);
+        if let Some(t) = &mut self.td3 {
+            if !std::mem::take(&mut t.due) {
+                return;
+            }
+            t.target_critic = t.target_critic.clone().polyak_from(&t.critic, tau);
+        }
+        self.target_actor = self.target_actor.clone().polyak_from(&self.actor.net, tau);
         self.target_critic = self.target_critic.clone().polyak_from(&self.critic, tau);
     }
 
@@ -152,34 +299,40 @@ impl AgentLearner for MaddpgAgent {
         "target_actor" => target_actor,
         "target_critic" => target_critic,
         "actor_optim" => actor_optim,
-        "critic_optim" => critic_optim,
+        "critic_optim" => critic_optim;
+        if let Some(t) = td3 {
+            "critic2" => critic,
+            "target_critic2" => target_critic,
+            "critic2_optim" => optim,
+        }
     );
 
-    fn loaded(&mut self) {
-        self.acting = self.actor.valid();
-    }
-
-    fn lr(&self) -> f64 {
-        self.lr
-    }
-
-    /// Per update, on b rows: the target actors its critic reads and its target critic
-    /// (forward), its critic (forward, then weight and hidden-input gradients), its actor
-    /// through the frozen critic (forward, the critic's input gradients all the way to the
-    /// action, the actor's weight and hidden-input gradients).
-    fn products(&self, of: &ProductsOf<'_>) -> Option<Vec<Product>> {
-        let (b, l) = (of.batch, of.layout);
-        let (actor, critic) = (self.actor.widths(), self.critic.widths());
+    /// MADDPG's (MATD3's are not modelled), on the group's m·b rows: the other target agents'
+    /// offers on b rows, the members' target actions, the critic's ([`Critic::products`]), the
+    /// actor's forward and gradients (with the index's product when shared: its W_e takes a
+    /// gradient).
+    fn products(&self, b: usize, l: &Layout) -> Option<Vec<Product>> {
+        if self.td3.is_some() {
+            return None;
+        }
+        let g = &self.group;
+        let (mb, e) = (g.m() * b, g.index_width());
+        let widths = self.actor.net.widths();
+        let actor = [widths[0] - e, widths[1], widths[2], widths[3]];
         let h = actor[1];
         let mut p = Vec::new();
-        for j in of.input.target_agents() {
-            p.extend(forward_products(b, &[l.obs_dims[j], h, h, l.act_dims[j]]));
+        for j in self.critic.reads() {
+            if g.member(j).is_none() {
+                p.extend(forward_products(b, &[l.obs_dims[j], h, h, l.act_dims[j]]));
+            }
         }
-        p.extend(critic_products(b, &critic));
-        p.extend(forward_products(b, &actor));
-        p.extend(backward_products(b, &actor, true, 1));
+        p.extend(forward_products(mb, &actor));
+        p.extend(self.critic.products(b));
+        p.extend(forward_products(mb, &actor));
+        p.extend(backward_products(mb, &actor, true, 1));
+        if e > 0 {
+            p.extend([(mb, e, h), (e, mb, h)]);
+        }
         Some(p)
     }
-
-    crate::learner_as_any!();
 }

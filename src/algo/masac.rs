@@ -1,11 +1,17 @@
-//! MASAC: soft actor-critic (Haarnoja et al. 2018) per agent, with the learned temperature of
-//! "Soft Actor-Critic Algorithms and Applications" (Haarnoja et al. 2018b), twin centralised
-//! critics as MATD3's, and the other agents' next actions from their *current* policies.
+//! MASAC: soft actor-critic (Haarnoja et al. 2018) for a group of m ≥ 1 agents, with the
+//! learned temperature of "Soft Actor-Critic Algorithms and Applications" (Haarnoja et al.
+//! 2018b), twin centralised critics as MATD3's, and the other agents' next actions from their
+//! *current* policies — one update, written once.
 //!
-//! Per agent i: a policy π_i(·|o_i), critics Q_i1, Q_i2 over every agent's observation and
-//! action, their targets Q'_i1, Q'_i2 (initialised as copies, pulled in by polyak averaging),
-//! and log α_i. One update of agent i on a minibatch (o, a, r_i, o', d_i), with α = exp log α_i
-//! as the update starts:
+//! The group is one agent (m = 1) or a homogeneous group sharing its networks
+//! (`share_params`): one policy π(·|o ⊕ e_k), with `"all"` one pair of twin critics
+//! Q₁, Q₂(o, a ⊕ e_k) (`"actor"`: member k's own pair), one temperature α; it trains in one
+//! update on its members' rows at once, each with its own reward and flag, as
+//! [`crate::algo::maddpg`] does. Below for m = 1 (agent i; for a group, each equation holds for
+//! every member k, with e_k after its inputs, and the means run over the m·b rows): a policy
+//! π_i(·|o_i), critics Q_i1, Q_i2 over every agent's observation and action, their targets
+//! Q'_i1, Q'_i2 (initialised as copies, pulled in by polyak averaging), and log α_i. One update
+//! on a minibatch (o, a, r_i, o', d_i), with α = exp log α_i as the update starts:
 //!
 //! ```text
 //! bounded (tanh-Gaussian) heads, π_i = tanh N(μ_i(o_i), σ_i(o_i)), log σ clamped to [−20, 2]:
@@ -38,20 +44,20 @@
 //! asks the policy to stay within 2 % of uniform entropy: in spread an agent that must commit
 //! to one landmark then moves nearly at random; half of the maximum leaves it room to commit
 //! while α still keeps it from collapsing early.
+//!
+//! One α for a group: its agents share one policy, so one entropy to steer. PER's priorities
+//! are critic 1's largest |δ| among a sample's m rows.
 
-use burn::module::Module;
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::activation::{log_softmax, softmax};
 use burn::tensor::{Device, Tensor, TensorData};
 
-use crate::algo::critic::assemble;
-use crate::algo::learner::{
-    AgentLearner, NewAgent, NonFinite, Offer, Profile, Scalar, Update, UpdateStats, adam, mark,
-};
-use crate::algo::settings::AlgoConfig;
-use crate::algo::steps::{
-    ACTOR, CRITIC, CRITIC2, Role, adam_step, read_back, target_y, twin_critic_steps,
-};
+use crate::algo::critic::{Critic, CriticSpec};
+use crate::algo::group::{Actor, Group};
+use crate::algo::learner::{Acting, AgentLearner, NewAgent, Noises, NonFinite, Offer, Update, UpdateStats};
+use crate::algo::saved::{Scalar, adam};
+use crate::algo::settings::{AlgoConfig, ShareParams};
+use crate::algo::steps::{ACTOR, CRITIC, CRITIC2, Role, adam_step, critic_step, read_back};
 use crate::env::ActionHead;
 use crate::nets::{Mlp, Noise, gumbel_noise, normal_noise, one_hot_of_max, upload, with_index};
 use crate::rng::Pcg64;
@@ -62,6 +68,7 @@ pub(crate) const ALPHA: Role = Role {
     loss: "alpha",
     grad: "alpha gradient norm",
     params: "log alpha",
+    phases: ["alpha step"; 3],
 };
 
 /// Bounds of a Gaussian policy's log σ (Haarnoja et al.'s implementation).
@@ -69,52 +76,58 @@ const LOG_STD: (f64, f64) = (-20.0, 2.0);
 /// Keeps `log(1 − tanh²)` finite at the bounds (the SAC paper's ε).
 const TANH_EPS: f64 = 1e-6;
 
-/// One MASAC agent's networks, temperature and optimisers.
-pub struct MasacAgent {
-    /// Policy network on the autodiff device: logits (categorical) or `[μ | log σ]` (bounded).
-    pub actor: Mlp,
-    pub critic: Mlp,
-    pub critic2: Mlp,
-    pub target_critic: Mlp,
-    pub target_critic2: Mlp,
+/// A group's MASAC learner with critics of kind `C`.
+pub struct Masac<C: Critic> {
+    pub group: Group,
+    /// The policy on the autodiff device: logits (categorical) or `[μ | log σ]` (bounded),
+    /// and its copy for acting and offering.
+    pub actor: Actor,
+    pub critic: C,
+    pub critic2: C,
+    pub target_critic: C,
+    pub target_critic2: C,
     /// log α, on the autodiff device.
     pub log_alpha: Scalar,
-    /// A plain-device copy of the policy for acting and offering, refreshed after each step.
-    pub acting: Mlp,
     pub actor_optim: ModuleOptimizer,
     pub critic_optim: ModuleOptimizer,
     pub critic2_optim: ModuleOptimizer,
     pub alpha_optim: ModuleOptimizer,
-    pub lr: f64,
+    lr: f64,
     /// Adam learning rate of log α.
-    pub alpha_lr: f64,
-    /// Its action head and the entropy H̄ its temperature aims at.
+    alpha_lr: f64,
+    /// The members' action head and width, and the entropy H̄ its temperature aims at.
     pub head: ActionHead,
     pub act_dim: usize,
     pub target_entropy: f64,
 }
 
-impl MasacAgent {
-    /// Fresh networks drawn from `rng`: policy, critic 1, critic 2; the target critics start
-    /// as copies of the critics.
+impl<C: Critic> Masac<C> {
+    /// Fresh networks drawn from `rng`: the policy, critic 1, critic 2; the target critics
+    /// start as copies of the critics.
     pub fn new(a: &NewAgent<'_>, rng: &mut Pcg64) -> Self {
-        let (h, td, d) = (a.cfg.hidden, a.train_device, a.device);
-        let head = a.layout.act_heads[a.agent].clone();
-        let ad = a.act_dim;
+        let (h, td, d, l) = (a.cfg.hidden, a.train_device, a.device, a.layout);
+        let group = Group::new(a.members);
+        let lead = a.lead();
+        let head = l.act_heads[lead].clone();
+        let ad = l.act_dims[lead];
         let out = if head == ActionHead::Tanh { 2 * ad } else { ad };
-        let actor = Mlp::new(&[a.obs_dim, h, h, out], rng, td);
-        let critic_shape = [a.critic_width, h, h, 1];
-        let critic = Mlp::new(&critic_shape, rng, td);
-        let critic2 = Mlp::new(&critic_shape, rng, td);
+        let actor = Actor::new(&[l.obs_dims[lead] + group.index_width(), h, h, out], rng, td);
+        let spec = CriticSpec {
+            layout: l,
+            group: &group,
+            centralised: true,
+            shared: a.share == ShareParams::All,
+            hidden: h,
+        };
+        let critic = C::new(&spec, rng, td);
+        let critic2 = C::new(&spec, rng, td);
         // a target starts equal to its critic (τ = 1), keeping parameter ids of its own
-        let copy =
-            |c: &Mlp| Mlp::new(&critic_shape, &mut Pcg64::from_seed_u64(0), d).polyak_from(c, 1.0);
+        let copy = |c: &C| C::new(&spec, &mut Pcg64::from_seed_u64(0), d).polyak_from(c, 1.0);
         let s = &a.cfg.masac;
-        let target_entropy = target_entropy(&head, ad, a.cfg);
         Self {
-            acting: actor.valid(),
             target_critic: copy(&critic),
             target_critic2: copy(&critic2),
+            group,
             actor,
             critic,
             critic2,
@@ -125,9 +138,22 @@ impl MasacAgent {
             alpha_optim: adam(a.cfg),
             lr: a.lr,
             alpha_lr: s.alpha_lr.unwrap_or(a.lr),
+            target_entropy: target_entropy(&head, ad, a.cfg),
             head,
             act_dim: ad,
-            target_entropy,
+        }
+    }
+
+    fn tanh(&self) -> bool {
+        self.head == ActionHead::Tanh
+    }
+
+    /// The acting copy as agent `agent`'s sampling policy.
+    fn policy(&self, agent: usize) -> Policy {
+        Policy {
+            net: self.actor.acting.clone(),
+            tanh: self.tanh(),
+            index: self.group.index(agent),
         }
     }
 }
@@ -181,13 +207,7 @@ impl Policy {
 }
 
 impl Offer for Policy {
-    fn next_action(
-        &self,
-        obs: Tensor<2>,
-        noise: Tensor<2>,
-        _head: &ActionHead,
-        _cfg: &AlgoConfig,
-    ) -> Tensor<2> {
+    fn next_action(&self, obs: Tensor<2>, noise: Tensor<2>) -> Tensor<2> {
         self.sample(obs, noise).0
     }
 }
@@ -219,57 +239,16 @@ pub(crate) fn one_hot(b: usize, k: usize, c: usize, device: &Device) -> Tensor<2
     Tensor::from_data(TensorData::new(v, [b, k]), device)
 }
 
-impl MasacAgent {
-    fn tanh(&self) -> bool {
-        self.head == ActionHead::Tanh
-    }
-
-    /// The acting copy as a sampling policy.
-    fn policy(&self) -> Policy {
-        Policy {
-            net: self.acting.clone(),
-            tanh: self.tanh(),
-            index: None,
-        }
-    }
-}
-
-/// `min(Q1, Q2)` over the own action's every choice: `[b, k]`, column c the critics' minimum
-/// with agent i's action `e_c` in `pieces` (other columns from `x` or `others`).
-fn min_q_per_choice<const AUTODIFF: bool>(
-    u: &Update<'_>,
-    pieces: &[crate::algo::critic::Piece],
-    x: &Tensor<2>,
-    others: &dyn Fn(usize) -> Tensor<2>,
-    critics: [&Mlp; 2],
-) -> Tensor<2> {
-    let (i, b) = (u.agent, u.batch);
-    let k = u.layout.act_dims[i];
-    let cols: Vec<Tensor<2>> = (0..k)
-        .map(|c| {
-            let e = one_hot(b, k, c, u.device);
-            let e = if AUTODIFF { Tensor::from_inner(e) } else { e };
-            let q_in = assemble(pieces, x, |j| if j == i { e.clone() } else { others(j) });
-            let q1 = critics[0].forward(q_in.clone());
-            let q2 = critics[1].forward(q_in);
-            let m = q1.min_pair(q2);
-            if AUTODIFF { m.inner() } else { m }
-        })
-        .collect();
-    Tensor::cat(cols, 1)
-}
-
 /// Step 4: an Adam step of log α on `L_α = −mean(α·(log π + H̄))` over the rows of
 /// `entropy_term` (log π of the sampled action, or Σ_k π log π: `[n, 1]`, held fixed). Returns
 /// the read-back's checks: α after the step, the squared gradient norm, log α.
-pub(crate) fn alpha_step(
+fn alpha_step(
     log_alpha: &mut Scalar,
     optim: &mut ModuleOptimizer,
     lr: f64,
     entropy_term: Tensor<2>,
     target_entropy: f64,
-    prof: &mut Option<Profile>,
-    dev: &Device,
+    u: &Update<'_>,
 ) -> [Tensor<1>; 3] {
     let n = entropy_term.dims()[0];
     let gap = Tensor::from_inner(entropy_term.add_scalar(target_entropy));
@@ -279,10 +258,10 @@ pub(crate) fn alpha_step(
     let grad_sq = grads
         .get::<1>(log_alpha.value.id)
         .map(|g| g.square().sum())
-        .unwrap_or_else(|| Tensor::zeros([1], dev));
+        .unwrap_or_else(|| Tensor::zeros([1], u.device));
     *log_alpha = optim.step(lr, log_alpha.clone(), grads);
     let la = log_alpha.get().inner();
-    mark(prof, Some("alpha step"), dev);
+    u.mark(ALPHA.phases[0]);
     [la.clone().exp(), grad_sq, la]
 }
 
@@ -297,129 +276,121 @@ pub(crate) fn target_entropy(head: &ActionHead, act_dim: usize, cfg: &AlgoConfig
     }
 }
 
-impl AgentLearner for MasacAgent {
+impl<C: Critic> AgentLearner for Masac<C> {
     fn loss_names(&self) -> &'static [&'static str] {
         &[CRITIC.column, CRITIC2.column, ACTOR.column, ALPHA.column]
     }
 
-    /// Its own next action and its actor step sample with Gaussian noise when bounded.
-    fn next_noise(&self, _agent: usize) -> Noise {
-        self.policy().noise()
+    /// Its next actions and its actor step sample with Gaussian noise when bounded; the actor
+    /// step samples every member's fresh action (m actions per sample).
+    fn noises(&self) -> Noises {
+        let kind = self.policy(self.group.members[0]).noise();
+        Noises {
+            next: kind,
+            actor: kind,
+            actor_cols: self.act_dim * self.group.m(),
+            extra: 0,
+        }
     }
 
-    fn actor_noise(&self) -> Noise {
-        self.policy().noise()
-    }
-
-    /// A sample of the policy (the one-hot of a Gumbel-max draw, or `tanh(μ + σε)`); greedy:
-    /// the most likely choice, or `tanh μ`.
-    fn act(
-        &self,
-        _agent: usize,
-        obs: Tensor<2>,
-        _head: &ActionHead,
-        greedy: bool,
-        rng: &mut Pcg64,
-        _cfg: &AlgoConfig,
-    ) -> Tensor<2> {
-        self.policy().act(obs, self.act_dim, greedy, rng)
+    /// A sample of the policy with the agent's index (the one-hot of a Gumbel-max draw, or
+    /// `tanh(μ + σε)`); greedy: the most likely choice, or `tanh μ`.
+    fn act(&self, agent: usize, obs: Tensor<2>, how: &mut Acting<'_>) -> Tensor<2> {
+        self.policy(agent).act(obs, self.act_dim, how.greedy, how.rng)
     }
 
     /// A sample of its current policy (not a target one: SAC's next actions are the current
     /// policy's).
-    fn offer(&self, _agent: usize) -> Box<dyn Offer> {
-        Box::new(self.policy())
+    fn offer(&self, agent: usize) -> Box<dyn Offer> {
+        Box::new(self.policy(agent))
     }
 
-    fn update(
-        &mut self,
-        u: Update<'_>,
-        prof: &mut Option<Profile>,
-    ) -> Result<UpdateStats, NonFinite> {
-        let (dev, i, b) = (u.device, u.agent, u.batch);
+    fn update(&mut self, u: Update<'_>) -> Result<UpdateStats, NonFinite> {
+        let (dev, b, l, cfg, g) = (u.device, u.batch, u.layout, u.cfg, &self.group);
+        let (m, ad) = (g.m(), self.act_dim);
+        let obs = |j: usize| (l.obs_offsets[j], l.obs_dims[j]);
         let alpha = self.log_alpha.get().inner().exp(); // [1], plain device
-        let alpha_b = || alpha.clone().unsqueeze_dim::<2>(0).expand([b, 1]);
-        // the other agents' offered next actions, once for every use below
-        let offered: Vec<Option<Tensor<2>>> = (0..u.layout.n_agents())
-            .map(|j| (j != i && u.input.target_agents().contains(&j)).then(|| u.offered(j)))
-            .collect();
-        let others = |j: usize| offered[j].clone().expect("an offered next action");
+        let alpha_rows = |w: usize| alpha.clone().unsqueeze_dim::<2>(0).expand([m * b, w]);
+        let reads = self.critic.reads();
 
-        // --- 1. target y = r + γ(1 − d)·soft V'(o')
-        let next_i = u.next_obs(i);
+        // --- 1. target y_k = r_k + γ(1 − d_k)·V'_k, the members' next actions once from the
+        // current policy
+        let out = g.forward(&self.actor.acting, g.rows(&u.inputs.next, obs));
+        let noise = g.rows(&u.inputs.noise, |j| (l.act_offsets[j], l.act_dims[j]));
+        let (tc1, tc2) = (&self.target_critic, &self.target_critic2);
         let v_next = if self.tanh() {
-            let (a_next, logp) = tanh_gaussian(self.acting.forward(next_i), u.next_noise(i));
-            let q_in = assemble(&u.input.target, &u.inputs.next, |j| {
-                if j == i { a_next.clone() } else { others(j) }
-            });
-            let q = self
-                .target_critic
-                .forward(q_in.clone())
-                .min_pair(self.target_critic2.forward(q_in));
-            q.sub(logp.mul(alpha_b()))
+            let (a_next, logp) = tanh_gaussian(out, noise);
+            let next = g.next_actions(&u, &a_next, &reads);
+            let action = |_: usize, j: usize| next[j].clone().expect("a target agent's action");
+            let q = tc1
+                .target(&u.inputs.next, &action, true)
+                .min_pair(tc2.target(&u.inputs.next, &action, true));
+            q.sub(logp.mul(alpha_rows(1)))
         } else {
-            let logits = self.acting.forward(next_i);
-            let (p, logp) = (softmax(logits.clone(), 1), log_softmax(logits, 1));
-            let critics = [&self.target_critic, &self.target_critic2];
-            let q =
-                min_q_per_choice::<false>(&u, &u.input.target, &u.inputs.next, &others, critics);
-            let k = p.dims()[1];
-            p.mul(q.sub(logp.mul(alpha_b().expand([b, k])))).sum_dim(1)
+            let (p, logp) = (softmax(out.clone(), 1), log_softmax(out.clone(), 1));
+            let next = g.next_actions(&u, &one_hot_of_max(out.add(noise)), &reads);
+            // column c: min Q' with member k's own next action e_c in its row
+            let q = Tensor::cat(
+                (0..ad)
+                    .map(|c| {
+                        let e = one_hot(b, ad, c, dev);
+                        let action = |k: usize, j: usize| match g.member(j) {
+                            Some(kj) if kj == k => e.clone(),
+                            _ => next[j].clone().expect("a target agent's action"),
+                        };
+                        let q1 = tc1.target(&u.inputs.next, &action, false);
+                        q1.min_pair(tc2.target(&u.inputs.next, &action, false))
+                    })
+                    .collect(),
+                1,
+            );
+            p.mul(q.sub(logp.mul(alpha_rows(ad)))).sum_dim(1)
         };
-        mark(prof, Some("target actions"), dev);
-        let y = target_y(&u, v_next);
-        mark(prof, Some("target Q"), dev);
+        u.mark("target actions");
+        let (rew, not_done) = (g.split(&u.inputs.rew, 1), g.split(&u.inputs.not_done, 1));
+        let y = rew.add(not_done.mul(v_next).mul_scalar(cfg.gamma));
+        u.mark("target Q");
 
-        // --- 2. both critics regress to the same y
-        let ([c1, c2], td_abs) = twin_critic_steps(
-            &u,
-            [&mut self.critic, &mut self.critic2],
-            [&mut self.critic_optim, &mut self.critic2_optim],
-            self.lr,
-            y,
-            prof,
-        );
+        // --- 2. both critics regress to the same y on all m·b rows
+        let lr = self.lr;
+        let (c1, td_abs) =
+            critic_step(&mut self.critic, &mut self.critic_optim, lr, &u, y.clone(), &CRITIC);
+        let (c2, _) = critic_step(&mut self.critic2, &mut self.critic2_optim, lr, &u, y, &CRITIC2);
 
-        // --- 3. actor step through the updated critics (their parameters take no gradient)
-        let l = u.layout;
-        let (oo, od) = (l.obs_offsets[i], l.obs_dims[i]);
+        // --- 3. policy step through the updated critics (their parameters take no gradient)
         let x = &u.inputs.x;
-        let out = self.actor.forward(x.clone().slice([0..b, oo..oo + od]));
-        let alpha_ad = Tensor::from_inner(alpha_b());
+        let out = g.forward(&self.actor.net, g.rows(x, obs));
+        let (f1, f2) = (self.critic.clone().no_grad(), self.critic2.clone().no_grad());
+        let alpha_ad = Tensor::from_inner(alpha_rows(1));
         let (loss, entropy_term) = if self.tanh() {
-            let g = Tensor::from_inner(u.inputs.g.clone());
-            let (a_hat, logp) = tanh_gaussian(out, g);
-            let q_in = assemble(&u.input.actor, x, |_| a_hat.clone());
-            let q1 = self.critic.clone().no_grad().forward(q_in.clone());
-            let q2 = self.critic2.clone().no_grad().forward(q_in);
-            let loss = logp.clone().mul(alpha_ad).sub(q1.min_pair(q2)).mean();
+            let gauss = g.split(&Tensor::from_inner(u.inputs.g.clone()), ad);
+            let (a_hat, logp) = tanh_gaussian(out, gauss);
+            let fresh: Vec<Tensor<2>> = (0..m).map(|k| g.block(&a_hat, k)).collect();
+            let q = f1.fresh(x, fresh.clone()).min_pair(f2.fresh(x, fresh));
+            let loss = logp.clone().mul(alpha_ad).sub(q).mean();
             (loss, logp.inner())
         } else {
             let (p, logp) = (softmax(out.clone(), 1), log_softmax(out, 1));
-            let (q1, q2) = (
-                self.critic.clone().no_grad(),
-                self.critic2.clone().no_grad(),
+            // column c: min Q with every member's own action e_c in its row
+            let q = Tensor::cat(
+                (0..ad)
+                    .map(|c| {
+                        let e = Tensor::from_inner(one_hot(b, ad, c, dev));
+                        let q1 = f1.fresh(x, vec![e.clone(); m]);
+                        q1.min_pair(f2.fresh(x, vec![e; m])).inner()
+                    })
+                    .collect(),
+                1,
             );
-            let replay = |_: usize| -> Tensor<2> { unreachable!("the actor pieces are replay") };
-            let q = min_q_per_choice::<true>(&u, &u.input.actor, x, &replay, [&q1, &q2]);
-            let k = p.dims()[1];
             let inner = logp
                 .clone()
-                .mul(alpha_ad.expand([b, k]))
+                .mul(alpha_ad.expand([m * b, ad]))
                 .sub(Tensor::from_inner(q));
             let loss = p.clone().mul(inner).sum_dim(1).mean();
             (loss, p.inner().mul(logp.inner()).sum_dim(1))
         };
-        let actor = adam_step(
-            &mut self.actor,
-            &mut self.actor_optim,
-            self.lr,
-            loss,
-            prof,
-            dev,
-            ["actor forward", "actor backward", "actor step"],
-        );
-        self.acting = self.actor.valid();
+        let actor = adam_step(&mut self.actor.net, &mut self.actor_optim, lr, loss, &u, &ACTOR);
+        self.actor.refresh();
 
         // --- 4. temperature step: L_α = −mean(α·(log π + H̄)), log π held fixed
         let alpha_role = alpha_step(
@@ -428,21 +399,15 @@ impl AgentLearner for MasacAgent {
             self.alpha_lr,
             entropy_term,
             self.target_entropy,
-            prof,
-            dev,
-        );
-
-        read_back(
             &u,
-            vec![
-                (&CRITIC, c1),
-                (&CRITIC2, c2),
-                (&ACTOR, actor),
-                (&ALPHA, alpha_role),
-            ],
-            td_abs,
-            prof,
-        )
+        );
+        let roles = vec![
+            (&CRITIC, c1),
+            (&CRITIC2, c2),
+            (&ACTOR, actor),
+            (&ALPHA, alpha_role),
+        ];
+        read_back(&u, roles, td_abs)
     }
 
     /// Step 5: Q'_ik ← (1 − τ)Q'_ik + τQ_ik.
@@ -463,14 +428,4 @@ impl AgentLearner for MasacAgent {
         "critic2_optim" => critic2_optim,
         "alpha_optim" => alpha_optim,
     );
-
-    fn loaded(&mut self) {
-        self.acting = self.actor.valid();
-    }
-
-    fn lr(&self) -> f64 {
-        self.lr
-    }
-
-    crate::learner_as_any!();
 }

@@ -48,11 +48,11 @@ use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor};
 
 use crate::algo::learner::{
-    AgentLearner, NewAgent, NonFinite, Offer, Profile, Update, UpdateStats, adam, mark,
+    Acting, AgentLearner, NewAgent, Noises, NonFinite, Offer, Update, UpdateStats,
 };
-use crate::algo::settings::{AlgoConfig, QmixConfig};
+use crate::algo::saved::{Saved, adam};
+use crate::algo::settings::QmixConfig;
 use crate::algo::steps::{Role, read_back, target_y};
-use crate::env::ActionHead;
 use crate::nets::{Mlp, one_hot_of_max, with_index};
 use crate::rng::Pcg64;
 
@@ -61,6 +61,7 @@ const Q: Role = Role {
     loss: "Q loss",
     grad: "Q gradient norm",
     params: "Q parameters",
+    phases: ["Q forward", "Q backward", "Q step"],
 };
 
 /// `elu(x) = x` for x > 0, `eˣ − 1` otherwise, as `relu(x) + e^min(x, 0) − 1`: the same values
@@ -167,17 +168,56 @@ pub struct QmixTeam {
     pub net: Vec<usize>,
     /// Per member: its one-hot index (position, group size) when its network is shared.
     pub index: Vec<Option<(usize, usize)>>,
-    /// Online networks, on the autodiff device.
-    pub online: QNets,
+    /// Online networks, on the autodiff device, and their acting copies.
+    pub online: Online,
     /// Target networks, on the plain device.
     pub target: QNets,
-    /// Plain-device copies of the online Q-networks, for acting and the double-Q choice.
-    pub acting: Vec<Mlp>,
     pub optim: ModuleOptimizer,
-    pub lr: f64,
+    lr: f64,
+    /// Action columns of its first agent (the actor noise an update draws, unread).
+    act_dim: usize,
     pub settings: QmixConfig,
-    /// ε now (set from the environment steps trained, before acting).
-    epsilon: f64,
+}
+
+/// The online networks and plain-device copies of their Q-networks, for acting and the
+/// double-Q choice: refreshed after every step and on load.
+pub struct Online {
+    pub nets: QNets,
+    pub acting: Vec<Mlp>,
+}
+
+impl Online {
+    fn new(nets: QNets) -> Self {
+        Self {
+            acting: nets.qs.iter().map(|q| q.valid()).collect(),
+            nets,
+        }
+    }
+
+    fn refresh(&mut self) {
+        self.acting = self.nets.qs.iter().map(|q| q.valid()).collect();
+    }
+}
+
+/// The online networks save as their `QNets` file; loading them refreshes the acting copies.
+impl Saved for Online {
+    fn save_to(&self, path: &std::path::Path) -> Result<(), burn::store::RecordError> {
+        self.nets.save_to(path)
+    }
+    fn load_from(&mut self, path: &std::path::Path) -> Result<(), burn::store::RecordError> {
+        self.nets.load_from(path)?;
+        self.refresh();
+        Ok(())
+    }
+    fn flat_params(&self) -> Vec<f32> {
+        self.nets.flat_params()
+    }
+    fn as_any(&self) -> &dyn std::any::Any {
+        &self.nets
+    }
+    fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
+        &mut self.nets
+    }
 }
 
 impl QmixTeam {
@@ -225,14 +265,21 @@ impl QmixTeam {
             members: a.members.to_vec(),
             net,
             index,
-            acting: online.qs.iter().map(|q| q.valid()).collect(),
-            online,
+            online: Online::new(online),
             target,
             optim: adam(a.cfg),
             lr: a.lr,
+            act_dim: l.act_dims[a.members[0]],
             settings: c.clone(),
-            epsilon: c.epsilon_start,
         }
+    }
+
+    /// ε after `steps` environment steps of training:
+    /// ε(t) = max(finish, start − (start − finish)·t / anneal).
+    pub fn epsilon(&self, steps: u64) -> f64 {
+        let s = &self.settings;
+        let frac = (steps as f64 / s.epsilon_anneal_steps.max(1) as f64).min(1.0);
+        s.epsilon_start + (s.epsilon_finish - s.epsilon_start) * frac
     }
 
     fn slot(&self, agent: usize) -> usize {
@@ -248,13 +295,7 @@ impl QmixTeam {
 struct Greedy(Mlp, Option<(usize, usize)>);
 
 impl Offer for Greedy {
-    fn next_action(
-        &self,
-        obs: Tensor<2>,
-        _noise: Tensor<2>,
-        _head: &ActionHead,
-        _cfg: &AlgoConfig,
-    ) -> Tensor<2> {
+    fn next_action(&self, obs: Tensor<2>, _noise: Tensor<2>) -> Tensor<2> {
         one_hot_of_max(self.0.forward(with_index(obs, self.1)))
     }
 }
@@ -264,31 +305,22 @@ impl AgentLearner for QmixTeam {
         &[Q.column]
     }
 
-    /// ε(t) = max(finish, start − (start − finish)·t / anneal).
-    fn at_env_step(&mut self, steps: u64) {
-        let s = &self.settings;
-        let frac = (steps as f64 / s.epsilon_anneal_steps.max(1) as f64).min(1.0);
-        self.epsilon = s.epsilon_start + (s.epsilon_finish - s.epsilon_start) * frac;
+    /// The actor noise an update draws (none of it read: QMIX has no actor step).
+    fn noises(&self) -> Noises {
+        Noises::gumbel(self.act_dim)
     }
 
-    /// ε-greedy: with probability ε a uniform choice (two draws: the coin, the choice), else
-    /// (and when `greedy`) the argmax of Q_j(o_j) (one draw: the coin); the choice's one-hot.
-    fn act(
-        &self,
-        agent: usize,
-        obs: Tensor<2>,
-        _head: &ActionHead,
-        greedy: bool,
-        rng: &mut Pcg64,
-        _cfg: &AlgoConfig,
-    ) -> Tensor<2> {
+    /// ε-greedy, ε from the environment steps trained ([`QmixTeam::epsilon`]): with
+    /// probability ε a uniform choice (two draws: the coin, the choice), else (and when
+    /// greedy) the argmax of Q_j(o_j) (one draw: the coin); the choice's one-hot.
+    fn act(&self, agent: usize, obs: Tensor<2>, how: &mut Acting<'_>) -> Tensor<2> {
         let device = obs.device();
         let k = self.slot(agent);
-        let q = self.acting[self.net[k]].forward(with_index(obs, self.index[k]));
+        let q = self.online.acting[self.net[k]].forward(with_index(obs, self.index[k]));
         let k = q.dims()[1];
-        let explore = !greedy && rng.next_double() < self.epsilon;
+        let explore = !how.greedy && how.rng.next_double() < self.epsilon(how.env_steps);
         let choice = if explore {
-            rng.below(k as u64) as usize
+            how.rng.below(k as u64) as usize
         } else {
             let v = q.into_data();
             let v = v.as_slice::<f32>().expect("f32 Q");
@@ -304,12 +336,8 @@ impl AgentLearner for QmixTeam {
         Box::new(Greedy(self.target.qs[self.net[k]].clone(), self.index[k]))
     }
 
-    fn update(
-        &mut self,
-        u: Update<'_>,
-        prof: &mut Option<Profile>,
-    ) -> Result<UpdateStats, NonFinite> {
-        let (dev, b, l) = (u.device, u.batch, u.layout);
+    fn update(&mut self, u: Update<'_>) -> Result<UpdateStats, NonFinite> {
+        let (b, l) = (u.batch, u.layout);
         let to = l.total_obs;
         // --- 1. target: the online nets choose a*_j, the target nets value it (double Q)
         let q_next: Vec<Tensor<2>> = self
@@ -318,13 +346,13 @@ impl AgentLearner for QmixTeam {
             .enumerate()
             .map(|(k, &j)| {
                 let o = with_index(u.next_obs(j), self.index[k]);
-                let pick = one_hot_of_max(self.acting[self.net[k]].forward(o.clone()));
+                let pick = one_hot_of_max(self.online.acting[self.net[k]].forward(o.clone()));
                 self.target.qs[self.net[k]].forward(o).mul(pick).sum_dim(1)
             })
             .collect();
         let s_next = u.inputs.next.clone();
         let y = target_y(&u, self.target.mix(Tensor::cat(q_next, 1), s_next));
-        mark(prof, Some("target Q"), dev);
+        u.mark("target Q");
 
         // --- 2. joint TD loss through the mixer: L = mean w·(Q_tot(q(o, a); s) − y)²
         let x = &u.inputs.x;
@@ -336,13 +364,14 @@ impl AgentLearner for QmixTeam {
                 let (oo, od) = (l.obs_offsets[j], l.obs_dims[j]);
                 let (ao, ad) = (to + l.act_offsets[j], l.act_dims[j]);
                 let o = with_index(x.clone().slice([0..b, oo..oo + od]), self.index[k]);
-                let q = self.online.qs[self.net[k]].forward(o);
+                let q = self.online.nets.qs[self.net[k]].forward(o);
                 q.mul(x.clone().slice([0..b, ao..ao + ad])).sum_dim(1)
             })
             .collect();
         let s = x.clone().slice([0..b, 0..to]);
         let td = self
             .online
+            .nets
             .mix(Tensor::cat(chosen, 1), s)
             .sub(Tensor::from_inner(y));
         let td_abs = u.want_td.then(|| td.clone().inner().abs().reshape([b]));
@@ -352,25 +381,23 @@ impl AgentLearner for QmixTeam {
             None => sq.mean(),
         };
         let value = loss.clone().inner();
-        mark(prof, Some("Q forward"), dev);
-        let grads = GradientsParams::from_grads(loss.backward(), &self.online);
-        let nets = self.online.nets();
+        u.mark(Q.phases[0]);
+        let online = &mut self.online;
+        let grads = GradientsParams::from_grads(loss.backward(), &online.nets);
+        let nets = online.nets.nets();
         let grad_sq = Tensor::cat(nets.iter().map(|n| n.grad_sq_norm(&grads)).collect(), 0).sum();
-        mark(prof, Some("Q backward"), dev);
-        self.online = self.optim.step(self.lr, self.online.clone(), grads);
-        let sum = Tensor::cat(
-            self.online.nets().iter().map(|n| n.param_sum()).collect(),
-            0,
-        )
-        .sum();
-        self.acting = self.online.qs.iter().map(|q| q.valid()).collect();
-        mark(prof, Some("Q step"), dev);
-        read_back(&u, vec![(&Q, [value, grad_sq, sum])], td_abs, prof)
+        u.mark(Q.phases[1]);
+        online.nets = self.optim.step(self.lr, online.nets.clone(), grads);
+        let sums = online.nets.nets().iter().map(|n| n.param_sum()).collect();
+        let sum = Tensor::cat(sums, 0).sum();
+        online.refresh();
+        u.mark(Q.phases[2]);
+        read_back(&u, vec![(&Q, [value, grad_sq, sum])], td_abs)
     }
 
     /// Step 3: every target network ← (1 − τ)·target + τ·online.
     fn soft_update(&mut self, tau: f64) {
-        self.target = self.target.clone().polyak_from(&self.online, tau);
+        self.target = self.target.clone().polyak_from(&self.online.nets, tau);
     }
 
     crate::records!(
@@ -378,14 +405,4 @@ impl AgentLearner for QmixTeam {
         "target_q" => target,
         "optim" => optim,
     );
-
-    fn loaded(&mut self) {
-        self.acting = self.online.qs.iter().map(|q| q.valid()).collect();
-    }
-
-    fn lr(&self) -> f64 {
-        self.lr
-    }
-
-    crate::learner_as_any!();
 }

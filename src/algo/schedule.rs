@@ -33,9 +33,6 @@ pub struct Schedule {
     pub agents: Vec<(EaConfig, Groups, bool)>,
     pub batch: usize,
     pub order: UpdateOrder,
-    /// Under the simultaneous order, run each slot's updates as one stacked update (when the
-    /// agents' networks stack; `algo.stacked`): the same math as agent by agent.
-    pub stack: bool,
     /// Per agent: whether it runs updates ([`Learners::leads`]; all do unless a team learner
     /// trains some through another's update). Set from the learners when they are built.
     pub leads: Vec<bool>,
@@ -70,7 +67,6 @@ impl Schedule {
             agents,
             batch,
             order,
-            stack: false,
             slot: Slot::default(),
             scratch,
         }
@@ -90,9 +86,7 @@ impl Schedule {
     ///
     /// `reference`: agent 0 does all its updates (each with its soft target update), then
     /// agent 1, …. `simultaneous`: update k of every agent, then every agent's soft target
-    /// update, then update k + 1: every agent's targets come from the same target networks;
-    /// with [`Schedule::stack`] (and networks that stack) the agents' update k runs as one
-    /// stacked update.
+    /// update, then update k + 1: every agent's targets come from the same target networks.
     pub fn interval(
         &mut self,
         algo: &mut Learners,
@@ -120,8 +114,6 @@ impl Schedule {
                     .collect()
             }
         };
-        self.slot.stacked =
-            self.stack && self.order == UpdateOrder::Simultaneous && algo.stackable();
         for (k, agents) in slots {
             let mut wanted = Vec::with_capacity(agents.len());
             for &i in &agents {

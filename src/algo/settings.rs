@@ -6,17 +6,31 @@ use serde::{Deserialize, Serialize};
 use crate::data::augment::{Groups, PermutationMode};
 use crate::data::per::PerConfig;
 
-/// An agent's learner (the registry that builds each is [`AlgoKind::learner`]).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum AlgoKind {
+/// The learner kinds, with [`AlgoKind::ALL`] made from the same list (so it names every kind).
+macro_rules! kinds {
+    ($($(#[$doc:meta])* $kind:ident,)*) => {
+        /// An agent's learner (the registry that builds each is [`AlgoKind::learner`]).
+        #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+        #[serde(rename_all = "lowercase")]
+        pub enum AlgoKind {
+            $($(#[$doc])* $kind,)*
+        }
+
+        impl AlgoKind {
+            /// Every kind, in declaration order.
+            pub const ALL: &'static [AlgoKind] = &[$(AlgoKind::$kind,)*];
+        }
+    };
+}
+
+kinds! {
     /// MADDPG: centralised critic Q_i(o_0..o_{N−1}, a_0..a_{N−1}).
     Maddpg,
     /// DDPG: MADDPG with a local critic Q_i(o_i, a_i).
     Ddpg,
     /// MATD3: twin centralised critics, target smoothing, delayed actor and targets.
     Matd3,
-    /// MASAC: soft actor-critic per agent, twin centralised critics, learned temperature.
+    /// MASAC: soft actor-critic, twin centralised critics, learned temperature.
     Masac,
     /// QMIX: per-agent Q-networks mixed monotonically on the state; one learner per team.
     Qmix,
@@ -34,97 +48,88 @@ pub enum EaMinibatch {
     Own,
 }
 
-/// Experience Augmentation settings.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct EaConfig {
-    /// E: extra updates per agent per interval on shuffled experience (0 = plain MADDPG).
-    pub times: usize,
-    /// `per_sample` (each sample its own σ) or `per_batch`.
-    pub permutation: PermutationMode,
-    /// Allow σ = identity among the shuffles.
-    pub include_identity: bool,
-    /// `fresh` minibatches for the extra updates, or the agent's `own`.
-    pub minibatch: EaMinibatch,
-    /// Override of the scenario's homogeneous groups (agent indices); must be homogeneous.
-    pub groups: Option<Vec<Vec<usize>>>,
-    /// Permute only the groups of the agent's own team (opponents stay in place).
-    pub own_team: bool,
-}
-
-impl Default for EaConfig {
-    fn default() -> Self {
-        Self {
-            times: 0,
-            permutation: PermutationMode::PerSample,
-            include_identity: false,
-            minibatch: EaMinibatch::Fresh,
-            groups: None,
-            own_team: false,
-        }
+crate::settings! {
+    /// Experience Augmentation settings (`[algo.ea]`).
+    pub struct EaConfig {
+        /// E: extra updates per agent per interval on shuffled experience (0 = plain MADDPG).
+        pub times: usize = 0,
+        /// `per_sample` (each sample its own σ) or `per_batch`.
+        pub permutation: PermutationMode = PermutationMode::PerSample,
+        /// Allow σ = identity among the shuffles.
+        pub include_identity: bool = false,
+        /// `fresh` minibatches for the extra updates, or the agent's `own`.
+        pub minibatch: EaMinibatch = EaMinibatch::Fresh,
+        /// Override of the scenario's homogeneous groups (agent indices); must be homogeneous.
+        pub groups: Option<Vec<Vec<usize>>> = None,
+        /// Permute only the groups of the agent's own team (opponents stay in place).
+        pub own_team: bool = false,
     }
 }
 
-/// The learner: MADDPG / DDPG hyper-parameters (`mpe-spec.md` §7, `paper-spec.md` §2).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct AlgoConfig {
-    /// `maddpg` (centralised critic), `ddpg` (local critic), `matd3` (twin centralised
-    /// critics), `masac` (soft actor-critic), `qmix` or `vdn` (a team's Q-networks, mixed).
-    pub kind: AlgoKind,
-    /// Width of both hidden layers of every actor and critic.
-    pub hidden: usize,
-    /// Adam learning rate (actor and critic).
-    pub lr: f64,
-    /// Discount γ.
-    pub gamma: f64,
-    /// Transitions per minibatch.
-    pub batch_size: usize,
-    /// Polyak factor: `target ← (1 − tau)·target + tau·online`.
-    pub tau: f64,
-    /// Per-tensor gradient-norm clip.
-    pub grad_clip: f64,
-    /// Coefficient of the mean squared actor logits.
-    pub p_reg: f64,
-    /// Gumbel-softmax temperature.
-    pub temperature: f64,
-    /// σ of the Gaussian exploration noise of bounded (`Box`) actions, in units of half the
-    /// action range (TD3's 0.1); the noisy action is clipped to the bounds. Soft actions
-    /// explore by their Gumbel noise and ignore it.
-    pub action_noise: f64,
-    /// Adam epsilon (TensorFlow's 1e-8).
-    pub adam_eps: f64,
-    /// Replay capacity (joint transitions).
-    pub buffer_capacity: usize,
-    /// Transitions in the buffer before the first update (MADDPG: batch_size · 25).
-    pub warmup: usize,
-    /// Environment steps between update rounds (the training interval τ).
-    pub train_every: usize,
-    /// Ordinary updates per agent per interval.
-    pub updates_per_interval: usize,
-    /// Do those updates all on one minibatch (the paper's 1x4) instead of fresh ones (1+1+1+1).
-    pub repeat_minibatch: bool,
-    /// Experience Augmentation: E extra updates on shuffled experience.
-    pub ea: EaConfig,
-    /// Proportional prioritized replay.
-    pub per: PerConfig,
-    /// `reference` (openai/maddpg: agent by agent, each with its soft target update) or
-    /// `simultaneous` (every agent's update k from the same target networks, then all soft
-    /// target updates, as BenchMARL and most PyTorch ports do).
-    pub update_order: UpdateOrder,
-    /// Under the simultaneous order, run each slot's updates of all agents as one update with
-    /// each role's networks stacked (batched matmuls; the same results bit for bit on the CPU
-    /// devices). Needs MADDPG or DDPG agents of one shape.
-    pub stacked: bool,
-    /// MATD3's settings (used by agents whose learner is `matd3`).
-    pub matd3: Matd3Config,
-    /// MASAC's settings (`masac` learners).
-    pub masac: MasacConfig,
-    /// QMIX's and VDN's settings (`qmix`, `vdn` learners).
-    pub qmix: QmixConfig,
-    /// Parameter sharing within each homogeneous group of a team: `false`, `"actor"` or
-    /// `"all"` (see [`ShareParams`]).
-    pub share_params: ShareParams,
+crate::settings! {
+    /// `[algo]`: the settings every learner kind reads (MADDPG's numbers as openai/maddpg and
+    /// the paper set them: `mpe-spec.md` §7, `paper-spec.md` §2), the schedule, EA and PER,
+    /// then each kind's own table.
+    pub struct AlgoConfig {
+        /// `maddpg` (centralised critic), `ddpg` (local critic), `matd3` (twin centralised
+        /// critics), `masac` (soft actor-critic), `qmix` or `vdn` (a team's Q-networks, mixed).
+        pub kind: AlgoKind = AlgoKind::Maddpg,
+        /// Width of both hidden layers of every network (actors, critics, Q-networks).
+        pub hidden: usize = 128,
+        /// Adam learning rate (every network of the learner).
+        pub lr: f64 = 1e-3,
+        /// Discount γ.
+        pub gamma: f64 = 0.95,
+        /// Transitions per minibatch.
+        pub batch_size: usize = 1024,
+        /// Polyak factor: `target ← (1 − tau)·target + tau·online`.
+        pub tau: f64 = 0.01,
+        /// Per-tensor gradient-norm clip.
+        pub grad_clip: f64 = 0.5,
+        /// Coefficient of the mean squared actor logits.
+        pub p_reg: f64 = 1e-3,
+        /// Gumbel-softmax temperature.
+        pub temperature: f64 = 1.0,
+        /// σ of the Gaussian exploration noise of bounded (`Box`) actions, in units of half the
+        /// action range (TD3's 0.1); the noisy action is clipped to the bounds. Soft actions
+        /// explore by their Gumbel noise and ignore it.
+        pub action_noise: f64 = 0.1,
+        /// Adam epsilon (TensorFlow's 1e-8).
+        pub adam_eps: f64 = 1e-8,
+        /// Replay capacity (joint transitions).
+        pub buffer_capacity: usize = 1_000_000,
+        /// Transitions in the buffer before the first update (MADDPG: batch_size · 25).
+        pub warmup: usize = 25_600,
+        /// Environment steps between update rounds (the training interval τ).
+        pub train_every: usize = 100,
+        /// Ordinary updates per agent per interval.
+        pub updates_per_interval: usize = 1,
+        /// Do those updates all on one minibatch (the paper's 1x4) instead of fresh ones (1+1+1+1).
+        pub repeat_minibatch: bool = false,
+        /// Experience Augmentation: E extra updates on shuffled experience.
+        pub ea: EaConfig = EaConfig::default(),
+        /// Proportional prioritized replay.
+        pub per: PerConfig = PerConfig::default(),
+        /// `reference` (openai/maddpg: agent by agent, each with its soft target update) or
+        /// `simultaneous` (every agent's update k from the same target networks, then all soft
+        /// target updates, as BenchMARL and most PyTorch ports do).
+        pub update_order: UpdateOrder = UpdateOrder::Reference,
+        /// Retired: the stacked update (every agent's update of a slot as one, each role's
+        /// networks stacked) was slower than agent by agent on both CPU devices and a third copy
+        /// of MADDPG's update. `false`, which run folders written before hold, is accepted and no
+        /// longer written; `true` is refused with one line ([`AlgoConfig::check`]).
+        #[serde(skip_serializing_if = "std::ops::Not::not")]
+        pub stacked: bool = false,
+        /// MATD3's settings (used by agents whose learner is `matd3`).
+        pub matd3: Matd3Config = Matd3Config::default(),
+        /// MASAC's settings (`masac` learners).
+        pub masac: MasacConfig = MasacConfig::default(),
+        /// QMIX's and VDN's settings (`qmix`, `vdn` learners).
+        pub qmix: QmixConfig = QmixConfig::default(),
+        /// Parameter sharing within each homogeneous group of a team: `false`, `"actor"` or
+        /// `"all"` (see [`ShareParams`]).
+        pub share_params: ShareParams = ShareParams::No,
+    }
 }
 
 /// Which networks the agents of a homogeneous group share (`share_params`): none (`false`,
@@ -194,37 +199,6 @@ pub enum UpdateOrder {
     #[default]
     Reference,
     Simultaneous,
-}
-
-impl Default for AlgoConfig {
-    fn default() -> Self {
-        Self {
-            kind: AlgoKind::Maddpg,
-            hidden: 128,
-            lr: 1e-3,
-            gamma: 0.95,
-            batch_size: 1024,
-            tau: 0.01,
-            grad_clip: 0.5,
-            p_reg: 1e-3,
-            temperature: 1.0,
-            action_noise: 0.1,
-            adam_eps: 1e-8,
-            buffer_capacity: 1_000_000,
-            warmup: 25_600,
-            train_every: 100,
-            updates_per_interval: 1,
-            repeat_minibatch: false,
-            ea: EaConfig::default(),
-            per: PerConfig::default(),
-            update_order: UpdateOrder::Reference,
-            stacked: false,
-            matd3: Matd3Config::default(),
-            masac: MasacConfig::default(),
-            qmix: QmixConfig::default(),
-            share_params: ShareParams::No,
-        }
-    }
 }
 
 impl AlgoConfig {
@@ -302,6 +276,16 @@ impl AlgoConfig {
                 format!("{} is more than 1000", a.updates_per_interval),
             );
         }
+        if a.stacked {
+            return err(
+                "algo.stacked",
+                "the stacked update was retired (slower than the agent-by-agent update on both \
+                 CPU devices, a third copy of MADDPG's update): remove the key; \
+                 update_order = \"simultaneous\" with threads > 1 runs the agents' updates in \
+                 parallel, share_params batches a group's"
+                    .into(),
+            );
+        }
         if !(a.action_noise >= 0.0 && a.action_noise.is_finite()) {
             return err(
                 "algo.action_noise",
@@ -321,25 +305,15 @@ impl AlgoConfig {
     }
 }
 
-/// MATD3's settings (`[algo.matd3]`).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct Matd3Config {
-    /// Critic updates per actor update (and per soft target update).
-    pub policy_delay: usize,
-    /// σ of the Gaussian smoothing noise on the agent's own target logits.
-    pub target_noise: f64,
-    /// The smoothing noise is clipped to [−noise_clip, noise_clip].
-    pub noise_clip: f64,
-}
-
-impl Default for Matd3Config {
-    fn default() -> Self {
-        Self {
-            policy_delay: 2,
-            target_noise: 0.2,
-            noise_clip: 0.5,
-        }
+crate::settings! {
+    /// MATD3's settings (`[algo.matd3]`).
+    pub struct Matd3Config {
+        /// Critic updates per actor update (and per soft target update).
+        pub policy_delay: usize = 2,
+        /// σ of the Gaussian smoothing noise on the agent's own target logits.
+        pub target_noise: f64 = 0.2,
+        /// The smoothing noise is clipped to [−noise_clip, noise_clip].
+        pub noise_clip: f64 = 0.5,
     }
 }
 
@@ -370,31 +344,21 @@ impl Matd3Config {
     }
 }
 
-/// MASAC's settings (`[algo.masac]`).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct MasacConfig {
-    /// α at the start (log α is what Adam steps). 0.1, not SAC's 1: spread's rewards are
-    /// O(1) per step, so α = 1 weighs the entropy bonus (up to ln 5 per step) like the whole
-    /// reward, and Adam's steps of `lr` on log α take thousands of episodes to bring it down
-    /// (measured: α = 0.43 after 5,000 episodes from 1, against 0.061 from 0.1, and a greedy
-    /// return of −3.65 against −3.09).
-    pub alpha_init: f64,
-    /// A categorical head's target entropy as a fraction of its maximum ln|A| (a bounded
-    /// head's is −dim(A)).
-    pub entropy_fraction: f64,
-    /// Adam learning rate of log α (unset: the learner's `lr`).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub alpha_lr: Option<f64>,
-}
-
-impl Default for MasacConfig {
-    fn default() -> Self {
-        Self {
-            alpha_init: 0.1,
-            entropy_fraction: 0.5,
-            alpha_lr: None,
-        }
+crate::settings! {
+    /// MASAC's settings (`[algo.masac]`).
+    pub struct MasacConfig {
+        /// α at the start (log α is what Adam steps). 0.1, not SAC's 1: spread's rewards are
+        /// O(1) per step, so α = 1 weighs the entropy bonus (up to ln 5 per step) like the whole
+        /// reward, and Adam's steps of `lr` on log α take thousands of episodes to bring it down
+        /// (measured: α = 0.43 after 5,000 episodes from 1, against 0.061 from 0.1, and a greedy
+        /// return of −3.65 against −3.09).
+        pub alpha_init: f64 = 0.1,
+        /// A categorical head's target entropy as a fraction of its maximum ln|A| (a bounded
+        /// head's is −dim(A)).
+        pub entropy_fraction: f64 = 0.5,
+        /// Adam learning rate of log α (unset: the learner's `lr`).
+        #[serde(skip_serializing_if = "Option::is_none")]
+        pub alpha_lr: Option<f64> = None,
     }
 }
 
@@ -418,31 +382,19 @@ impl MasacConfig {
     }
 }
 
-/// QMIX's and VDN's settings (`[algo.qmix]`).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct QmixConfig {
-    /// ε of ε-greedy acting at the start of training.
-    pub epsilon_start: f64,
-    /// ε after the anneal, and from then on.
-    pub epsilon_finish: f64,
-    /// Environment steps over which ε falls linearly from start to finish.
-    pub epsilon_anneal_steps: usize,
-    /// Width of the mixer's hidden layer (QMIX's `mixing_embed_dim`).
-    pub mixing_embed: usize,
-    /// Width of the hypernetworks' hidden layer (`hypernet_embed`).
-    pub hypernet_embed: usize,
-}
-
-impl Default for QmixConfig {
-    fn default() -> Self {
-        Self {
-            epsilon_start: 1.0,
-            epsilon_finish: 0.05,
-            epsilon_anneal_steps: 50_000,
-            mixing_embed: 32,
-            hypernet_embed: 64,
-        }
+crate::settings! {
+    /// QMIX's and VDN's settings (`[algo.qmix]`).
+    pub struct QmixConfig {
+        /// ε of ε-greedy acting at the start of training.
+        pub epsilon_start: f64 = 1.0,
+        /// ε after the anneal, and from then on.
+        pub epsilon_finish: f64 = 0.05,
+        /// Environment steps over which ε falls linearly from start to finish.
+        pub epsilon_anneal_steps: usize = 50_000,
+        /// Width of the mixer's hidden layer (QMIX's `mixing_embed_dim`).
+        pub mixing_embed: usize = 32,
+        /// Width of the hypernetworks' hidden layer (`hypernet_embed`).
+        pub hypernet_embed: usize = 64,
     }
 }
 

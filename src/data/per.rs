@@ -6,35 +6,43 @@
 //! w_k = (len · P(k))^−β are normalised by the minibatch maximum.
 
 use crate::rng::Pcg64;
-use serde::{Deserialize, Serialize};
 
-/// PER settings.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct PerConfig {
-    /// Use prioritized replay.
-    pub enabled: bool,
-    /// Priority exponent α.
-    pub alpha: f64,
-    /// Initial importance exponent β, annealed linearly to 1 over the run.
-    pub beta0: f64,
-    /// Added to |δ| so no transition gets zero priority.
-    pub eps: f64,
-    /// Episodes over which β anneals to 1. Unset in a config: the run's `train.episodes`,
-    /// fixed when the run starts, so extending a run (`--resume --episodes N`) keeps β's
-    /// schedule and continues at β = 1 past it.
-    pub anneal_episodes: Option<usize>,
+crate::settings! {
+    /// PER settings.
+    pub struct PerConfig {
+        /// Use prioritized replay.
+        pub enabled: bool = false,
+        /// Priority exponent α.
+        pub alpha: f64 = 0.6,
+        /// Initial importance exponent β, annealed linearly to 1 over the run.
+        pub beta0: f64 = 0.4,
+        /// Added to |δ| so no transition gets zero priority.
+        pub eps: f64 = 1e-6,
+        /// Episodes over which β anneals to 1. Unset in a config: the run's `train.episodes`,
+        /// fixed when the run starts, so extending a run (`--resume --episodes N`) keeps β's
+        /// schedule and continues at β = 1 past it.
+        pub anneal_episodes: Option<usize> = None,
+    }
 }
 
-impl Default for PerConfig {
-    fn default() -> Self {
-        Self {
-            enabled: false,
-            alpha: 0.6,
-            beta0: 0.4,
-            eps: 1e-6,
-            anneal_episodes: None,
+impl PerConfig {
+    /// The first impossible value where PER is on, as (key under its table, message).
+    pub fn check(&self) -> Result<(), (&'static str, String)> {
+        if !self.enabled {
+            return Ok(());
         }
+        for (key, v) in [("alpha", self.alpha), ("beta0", self.beta0)] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err((key, format!("{v} is outside [0, 1]")));
+            }
+        }
+        if !(self.eps > 0.0 && self.eps.is_finite()) {
+            return Err(("eps", format!("{} must be a positive number", self.eps)));
+        }
+        if self.anneal_episodes == Some(0) {
+            return Err(("anneal_episodes", "must be at least 1".into()));
+        }
+        Ok(())
     }
 }
 

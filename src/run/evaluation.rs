@@ -130,10 +130,13 @@ impl Evaluator {
         let mut env = run.make_env(self.seed)?;
         let mut rng = Pcg64::derived(self.seed, STREAM_EVAL_ACT);
         let greedy = self.greedy;
+        // an exploration schedule (QMIX's ε) where the episode's last action left it: after
+        // `step − 1` environment steps
+        let trained = (step as u64).saturating_sub(1);
         let rows = play(
             env.as_mut(),
             self.episodes,
-            &mut |obs, out| algo.act(obs, greedy, &mut rng, out),
+            &mut |obs, out| algo.act(obs, greedy, trained, &mut rng, out),
             &mut |_, _| Ok(()),
         )?;
         let values = mean_std(&self.names, &rows);

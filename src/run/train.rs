@@ -148,7 +148,6 @@ impl Trainer {
             a.batch_size,
             a.update_order,
         );
-        schedule.stack = a.stacked;
         schedule.leads = (0..layout.n_agents()).map(|i| algo.leads(i)).collect();
         let per = learners.iter().any(|l| l.per.enabled).then(|| {
             Prioritized::new(
@@ -223,9 +222,9 @@ impl Trainer {
         let mut updates = Vec::new();
         let every = self.cfg.algo.train_every;
         loop {
-            self.algo.env_steps = self.step as u64;
+            let trained = self.step as u64;
             self.algo
-                .act(&self.obs, false, &mut self.act_rng, &mut self.actions);
+                .act(&self.obs, false, trained, &mut self.act_rng, &mut self.actions);
             let out = self.env.step(&self.actions)?;
             let ended = out.ended();
             let slot = self.buffer.push(

@@ -6,7 +6,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use crate::Error;
-use crate::algo::{Product, ProductsOf};
+use crate::algo::Product;
 use crate::config::Resolved;
 use crate::data::buffer::{Layout, Minibatch, ReplayBuffer};
 use crate::data::per::{PerConfig, Prioritized};
@@ -225,7 +225,7 @@ pub fn bench(run: &Resolved, label: &str, sizes: &BenchSizes) -> Result<BenchRep
     for _ in 0..sizes.repeats {
         let t = Instant::now();
         for _ in 0..sizes.acting_steps {
-            tr.algo.act(&obs, false, &mut tr.act_rng, &mut actions);
+            tr.algo.act(&obs, false, 0, &mut tr.act_rng, &mut actions);
             let out = tr.env.step(&actions).map_err(env_err)?;
             let ended = out.ended();
             obs.copy_from_slice(out.observations);
@@ -362,7 +362,7 @@ pub fn profile(run: &Resolved, label: &str, rounds: usize) -> Result<ProfileRepo
         rounds,
         round_ms: Stat::of(plain).median,
         phases: prof
-            .phases
+            .phases()
             .into_iter()
             .map(|(n, t)| (n.to_string(), 1000.0 * t / rounds as f64))
             .collect(),
@@ -379,12 +379,7 @@ fn round_gemms(tr: &Trainer) -> Option<Vec<Product>> {
     let mut out = Vec::new();
     for (learner, members) in a.agents.iter().zip(&a.members) {
         let i = members[0];
-        let of = ProductsOf {
-            batch: a.cfg.batch_size,
-            layout: &a.layout,
-            input: &a.critic_inputs[i],
-        };
-        let one = learner.products(&of)?;
+        let one = learner.products(a.cfg.batch_size, &a.layout)?;
         for _ in 0..tr.schedule.updates_per_agent(i) {
             out.extend(one.iter().copied());
         }

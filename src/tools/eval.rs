@@ -216,7 +216,7 @@ pub fn rollout(
         env.as_mut(),
         episodes,
         &mut |obs, out| match trained.as_mut() {
-            Some(algo) => algo.act(obs, greedy, &mut rng, out),
+            Some(algo) => algo.act(obs, greedy, 0, &mut rng, out),
             None => baseline_action(policy, &layout, &mut rng, out),
         },
         on_state,

@@ -98,12 +98,12 @@ fn imports(mods: &BTreeMap<String, String>) -> BTreeMap<String, BTreeSet<String>
 #[test]
 fn no_module_imports_one_that_imports_it_back() {
     let mods = modules();
-    assert!(mods.contains_key("algo::matd3") && mods.contains_key("run::train"));
+    assert!(mods.contains_key("algo::maddpg") && mods.contains_key("run::train"));
     let g = imports(&mods);
     assert!(
-        g["algo::matd3"].contains("algo::learner"),
+        g["algo::maddpg"].contains("algo::learner"),
         "{:?}",
-        g["algo::matd3"]
+        g["algo::maddpg"]
     );
     // a circle is a path from a module's import back to the module
     let mut circles = Vec::new();
@@ -152,13 +152,26 @@ fn main_parses_dispatches_and_maps_errors() {
 #[test]
 fn no_module_outside_algo_names_a_learner_kind() {
     // capabilities are declared by the learner (algo::AlgoKind::capabilities) and checked by
-    // capability: a new kind needs no branch elsewhere
-    for (m, code) in modules() {
-        if m == "algo" || m.starts_with("algo::") {
-            continue;
-        }
-        for kind in ["AlgoKind::Maddpg", "AlgoKind::Ddpg", "AlgoKind::Matd3"] {
-            assert!(!code.contains(kind), "{m} names {kind}");
+    // capability: a new kind needs no branch elsewhere. Every registered kind, by its variant
+    // and by its name in configs, whatever kinds the registry holds
+    let mut code: Vec<(String, String)> = modules()
+        .into_iter()
+        .filter(|(m, _)| m != "algo" && !m.starts_with("algo::"))
+        .collect();
+    for f in ["python/src/lib.rs", "python/src/pyenv.rs"] {
+        let text = std::fs::read_to_string(root().join(f)).unwrap();
+        code.push((f.into(), text.split("#[cfg(test)]").next().unwrap_or("").into()));
+    }
+    // the one name allowed: `report`'s default baseline is the group of runs *named* maddpg
+    // (the paper's rows), a label of run folders, not a learner
+    let label = ("tools::report", "\"maddpg\"");
+    assert!(eamarl::algo::settings::AlgoKind::ALL.len() >= 6);
+    for (m, code) in &code {
+        for &k in eamarl::algo::settings::AlgoKind::ALL {
+            for named in [format!("AlgoKind::{k:?}"), format!("\"{}\"", k.name())] {
+                let allowed = (m.as_str(), named.as_str()) == label;
+                assert!(allowed || !code.contains(&named), "{m} names {named}");
+            }
         }
     }
 }

@@ -20,14 +20,20 @@ pub fn all_params(algo: &Learners) -> Vec<Vec<f32>> {
         .collect()
 }
 
-/// Agent i's network `name` (its checkpoint name).
-pub fn net<'a>(algo: &'a Learners, i: usize, name: &str) -> &'a Mlp {
-    algo.agents[i]
+/// Learner k's network `name` (its checkpoint name).
+pub fn net<'a>(algo: &'a Learners, k: usize, name: &str) -> &'a Mlp {
+    record(algo, k, name)
+}
+
+/// Learner k's record `name` (its checkpoint name) as the type it is: a network, a group's
+/// critics, log α, QMIX's Q-networks.
+pub fn record<'a, T: 'static>(algo: &'a Learners, k: usize, name: &str) -> &'a T {
+    algo.agents[k]
         .records()
         .into_iter()
         .find(|(n, _)| *n == name)
-        .and_then(|(_, r)| r.as_any().downcast_ref::<Mlp>())
-        .unwrap_or_else(|| panic!("agent {i} has no network {name}"))
+        .and_then(|(_, r)| r.as_any().downcast_ref::<T>())
+        .unwrap_or_else(|| panic!("learner {k} has no {name} of that type"))
 }
 
 /// Learner k's optimisers, in record order.
@@ -205,7 +211,7 @@ fn plain_maddpg_by_hand(cfg: &RunConfig, episodes: usize) -> (Vec<f64>, Vec<Vec<
     let mut step = 0;
     for _ in 0..episodes {
         loop {
-            t.algo.act(&obs, false, &mut t.act_rng, &mut actions);
+            t.algo.act(&obs, false, 0, &mut t.act_rng, &mut actions);
             let out = t.env.step(&actions).unwrap();
             let truncated = out.truncated;
             rewards.push(out.rewards[0]);
@@ -454,8 +460,8 @@ fn reloaded_checkpoint_acts_and_trains_identically(kind: &str) {
     let obs = t.env.observations().to_vec();
     let (mut a1, mut a2) = (vec![0.0f32; 15], vec![0.0f32; 15]);
     let rng = Pcg64::from_seed_u64(5);
-    t.algo.act(&obs, false, &mut rng.clone(), &mut a1);
-    other.act(&obs, false, &mut rng.clone(), &mut a2);
+    t.algo.act(&obs, false, 0, &mut rng.clone(), &mut a1);
+    other.act(&obs, false, 0, &mut rng.clone(), &mut a2);
     assert_eq!(a1, a2);
     // one further update (Adam moments included) gives bit-identical parameters
     let mut idx = Vec::new();
@@ -517,7 +523,7 @@ fn world_comm_leader_acts_with_one_soft_categorical_per_segment() {
     let mut a = vec![0.0f32; l.total_act];
     for greedy in [false, true] {
         t.algo
-            .act(&obs, greedy, &mut Pcg64::from_seed_u64(3), &mut a);
+            .act(&obs, greedy, 0, &mut Pcg64::from_seed_u64(3), &mut a);
         for (i, head) in l.act_heads.iter().enumerate() {
             let ActionHead::Soft(segs) = head else {
                 panic!("agent {i}: MPE actions are soft")
@@ -606,8 +612,8 @@ fn teams_get_their_own_learners() {
     let first_layer = |i: usize| net(&t.algo, i, "critic").layers[0].weight.val().dims()[0];
     assert_eq!(first_layer(0), width);
     assert_eq!(first_layer(4), 25 + 5);
-    assert_eq!(t.algo.agents[4].lr(), 0.01);
-    assert_eq!(t.algo.agents[0].lr(), cfg.algo.lr);
+    assert_eq!(t.algo.lr(4), 0.01);
+    assert_eq!(t.algo.lr(0), cfg.algo.lr);
     for _ in 0..8 {
         let r = t.run_episode().unwrap();
         assert!(
@@ -689,61 +695,23 @@ fn the_simultaneous_order_differs_from_the_reference_only_by_its_target_snapshot
 }
 
 #[test]
-fn the_stacked_simultaneous_update_is_the_agent_by_agent_one() {
-    // under the simultaneous order the agents' updates of a slot run as one stacked update;
-    // it must train what the agent-by-agent update trains (the same draws, the same math),
-    // for MADDPG, E = 1 (shuffled minibatches), PER (weights and priorities) and DDPG (local
-    // critics, whose inputs differ per agent)
-    let variants = [
-        "",
-        "[algo.ea]\ntimes = 1",
-        "[algo.per]\nenabled = true",
-        "kind = \"ddpg\"",
-    ];
-    for (extra, device) in variants
-        .iter()
-        .map(|v| (v, DeviceKind::Ndarray))
-        .chain([(&variants[1], DeviceKind::Flex)])
-    {
-        let mut cfg = tiny(&format!("update_order = \"simultaneous\"\n{extra}"));
-        cfg.device = device;
-        let run = |stacked: bool| {
-            let mut cfg = cfg.clone();
-            cfg.algo.stacked = stacked;
-            let mut t = Trainer::new(&resolved(&cfg)).unwrap();
-            assert!(t.algo.stackable() && t.schedule.stack == stacked);
-            for _ in 0..12 {
-                t.run_episode().unwrap();
-            }
-            all_params(&t.algo)
-        };
-        // bit for bit: the batched kernels sum in the per-agent order on the CPU devices (a
-        // 0.1% change of p_reg in the stacked update alone moves parameters by ~4e-6)
-        assert!(run(true) == run(false), "{extra:?} on {device}");
-    }
-}
-
-#[test]
-fn stacking_agents_of_different_shapes_is_refused() {
-    // world_comm's leader has a move + say action, its prey other observations
-    let text = "name = \"w\"\n[env]\nscenario = \"simple_world_comm\"\n[algo]\n\
+fn the_retired_stacked_update_is_refused_and_its_old_default_accepted() {
+    // `stacked = true` names an update that no longer exists: one line naming the key
+    let text = "name = \"s\"\n[env]\nscenario = \"simple_spread\"\n[algo]\n\
                 update_order = \"simultaneous\"\nstacked = true\n";
-    let e = RunConfig::from_toml(text, "w.toml")
+    let e = RunConfig::from_toml(text, "s.toml")
         .unwrap_err()
         .to_string();
     assert!(
-        e.contains("w.toml") && e.contains("algo.stacked") && e.contains("do not stack"),
+        e.contains("s.toml") && e.contains("algo.stacked") && e.contains("retired"),
         "{e}"
     );
-    // the same agents under the reference order: the option needs the simultaneous one
-    let spread = "name = \"s\"\n[env]\nscenario = \"simple_spread\"\n[algo]\nstacked = true\n";
-    let e = RunConfig::from_toml(spread, "s.toml")
-        .unwrap_err()
-        .to_string();
-    assert!(
-        e.contains("algo.stacked") && e.contains("simultaneous"),
-        "{e}"
-    );
+    assert_eq!(e.lines().count(), 1, "{e}");
+    // `stacked = false`, which every run folder written before the retirement holds, loads,
+    // and a run written now no longer names the key
+    let old = "name = \"s\"\n[env]\nscenario = \"simple_spread\"\n[algo]\nstacked = false\n";
+    let cfg = RunConfig::from_toml(old, "s.toml").unwrap();
+    assert!(!toml::to_string(&cfg).unwrap().contains("stacked"));
 }
 
 #[test]
@@ -841,14 +809,14 @@ fn tanh_heads_act_in_bounds_and_train() {
         let n = layout.total_act;
         let (mut greedy, mut again, mut noisy) =
             (vec![0.0f32; n], vec![0.0f32; n], vec![0.0f32; n]);
-        algo.act(&obs, true, &mut Pcg64::from_seed_u64(1), &mut greedy);
-        algo.act(&obs, true, &mut Pcg64::from_seed_u64(2), &mut again);
+        algo.act(&obs, true, 0, &mut Pcg64::from_seed_u64(1), &mut greedy);
+        algo.act(&obs, true, 0, &mut Pcg64::from_seed_u64(2), &mut again);
         assert_eq!(greedy, again, "greedy actions draw no noise");
         let mut spread = 0.0f64;
         let draws = 200;
         let mut rng = Pcg64::from_seed_u64(4);
         for _ in 0..draws {
-            algo.act(&obs, false, &mut rng, &mut noisy);
+            algo.act(&obs, false, 0, &mut rng, &mut noisy);
             assert!(noisy.iter().all(|a| (-1.0..=1.0).contains(a)), "{noisy:?}");
             spread += noisy
                 .iter()
@@ -879,30 +847,18 @@ fn tanh_heads_act_in_bounds_and_train() {
 fn capabilities_are_checked_by_capability_not_by_name() {
     use eamarl::algo::settings::AlgoKind;
     use eamarl::algo::{Capabilities, check_capabilities_with};
-    // the declarations: DDPG's critic is local, MATD3 does not stack
+    // the declarations: DDPG's critic is local, MADDPG's centralised
     assert!(!AlgoKind::Ddpg.capabilities().centralised && AlgoKind::Maddpg.centralised());
-    assert!(!AlgoKind::Matd3.capabilities().stackable && AlgoKind::Maddpg.capabilities().stackable);
-    let e = RunConfig::from_toml(
-        "name = \"m\"\n[env]\nscenario = \"simple_spread\"\n[algo]\nkind = \"matd3\"\n\
-         update_order = \"simultaneous\"\nstacked = true\n",
-        "m.toml",
-    )
-    .unwrap_err()
-    .to_string();
-    assert!(
-        e.contains("algo.stacked") && e.contains("matd3 agents do not stack"),
-        "{e}"
-    );
     // a kind declaring less is refused by what it lacks, whatever its name
     let run = resolved(&tiny("[algo.per]\nenabled = true\n"));
-    let (a, heads, learners) = (&run.cfg.algo, &run.spec, &run.learners);
+    let (heads, learners) = (&run.spec, &run.learners);
     let all = |_| AlgoKind::Maddpg.capabilities();
-    assert_eq!(check_capabilities_with(all, a, heads, learners), Ok(()));
+    assert_eq!(check_capabilities_with(all, heads, learners), Ok(()));
     let no_td = |_| Capabilities {
         gives_td: false,
         ..AlgoKind::Maddpg.capabilities()
     };
-    let (key, m) = check_capabilities_with(no_td, a, heads, learners).unwrap_err();
+    let (key, m) = check_capabilities_with(no_td, heads, learners).unwrap_err();
     assert!(
         key == "algo.per.enabled" && m.contains("maddpg gives no |δ|"),
         "{key}: {m}"
@@ -911,7 +867,7 @@ fn capabilities_are_checked_by_capability_not_by_name() {
         soft_heads: false,
         ..AlgoKind::Maddpg.capabilities()
     };
-    let (key, m) = check_capabilities_with(no_soft, a, heads, learners).unwrap_err();
+    let (key, m) = check_capabilities_with(no_soft, heads, learners).unwrap_err();
     assert!(
         key == "algo.kind" && m.contains("agent 0's soft (categorical) action"),
         "{key}: {m}"
@@ -949,12 +905,12 @@ fn capabilities_are_checked_by_capability_not_by_name() {
         let run = resolved(&RunConfig::from_toml(&text, "s.toml").unwrap());
         let caps = |k: AlgoKind| k.capabilities();
         assert_eq!(
-            check_capabilities_with(caps, &run.cfg.algo, &run.spec, &run.learners),
+            check_capabilities_with(caps, &run.spec, &run.learners),
             Ok(())
         );
         let mut spec = run.spec.clone();
         spec.cooperative = vec![false];
-        let r = check_capabilities_with(caps, &run.cfg.algo, &spec, &run.learners);
+        let r = check_capabilities_with(caps, &spec, &run.learners);
         if refused {
             let (key, m) = r.unwrap_err();
             assert!(

@@ -2,21 +2,24 @@
 //! recomputed on the host (the soft target with the other agents' offered actions, both
 //! critics, the actor's expectation, α's step), and its acting.
 
-use eamarl::algo::Learners;
-use eamarl::algo::masac::MasacAgent;
+use eamarl::algo::mlp_critic::Critics;
+use eamarl::algo::{Learners, Scalar};
 use eamarl::data::buffer::Minibatch;
 use eamarl::nets::gumbel_noise;
 use eamarl::rng::Pcg64;
 
 use crate::common::{resolved, tiny};
-use crate::learner::{host_mlp, host_softmax, net, warm_trainer};
+use crate::learner::{host_mlp, host_softmax, net, record, warm_trainer};
 use crate::shared_params::indexed;
 
-fn masac(algo: &Learners, i: usize) -> &MasacAgent {
-    algo.agents[i]
-        .as_any()
-        .downcast_ref()
-        .expect("a MASAC agent")
+/// Learner k's log α on the host.
+fn log_alpha_of(algo: &Learners, k: usize) -> f32 {
+    record::<Scalar>(algo, k, "log_alpha").host()
+}
+
+/// The target entropy of a categorical head of `ad` choices: `entropy_fraction`·ln|A|.
+fn target_entropy(cfg: &eamarl::config::RunConfig, ad: usize) -> f64 {
+    cfg.algo.masac.entropy_fraction * (ad as f64).ln()
 }
 
 fn close(a: f64, b: f32) -> bool {
@@ -67,13 +70,13 @@ fn masac_update_follows_its_equations() {
     let actors: Vec<Vec<f32>> = (0..n).map(|j| p(&algo, j, "actor")).collect();
     let (tq1, tq2) = (p(&algo, i, "target_critic"), p(&algo, i, "target_critic2"));
     let (q1, q2) = (p(&algo, i, "critic"), p(&algo, i, "critic2"));
-    let log_alpha = masac(&algo, i).log_alpha.host() as f64;
+    let log_alpha = log_alpha_of(&algo, i) as f64;
     let alpha = log_alpha.exp();
     assert!(
         (alpha - cfg.algo.masac.alpha_init).abs() < 1e-7,
         "α starts at alpha_init"
     );
-    let h_target = masac(&algo, i).target_entropy;
+    let h_target = target_entropy(&cfg, l.act_dims[i]);
     assert!((h_target - 0.5 * (ad as f64).ln()).abs() < 1e-12);
 
     // the noise, as staged: every agent's offered next action (Gumbel), then the actor's
@@ -161,20 +164,20 @@ fn masac_update_follows_its_equations() {
         (want_alpha - got as f64).abs() < 1e-5,
         "α after its first step: {want_alpha} vs {got} (gradient {grad})"
     );
-    assert_eq!(masac(&algo, i).log_alpha.host().exp(), got);
+    assert_eq!(log_alpha_of(&algo, i).exp(), got);
 }
 
 #[test]
 fn masac_acts_with_one_hot_samples_and_greedily_with_the_mode() {
     let cfg = tiny("kind = \"masac\"\n");
-    let mut t = warm_trainer(&cfg);
+    let t = warm_trainer(&cfg);
     let l = t.algo.layout.clone();
     let obs = vec![0.25f64; l.total_obs];
     let mut out = vec![0.0f32; l.total_act];
     let mut seen = std::collections::HashSet::new();
     let mut rng = Pcg64::from_seed_u64(9);
     for _ in 0..200 {
-        t.algo.act(&obs, false, &mut rng, &mut out);
+        t.algo.act(&obs, false, 0, &mut rng, &mut out);
         for j in 0..l.n_agents() {
             let a = &out[l.act_offsets[j]..l.act_offsets[j] + l.act_dims[j]];
             assert_eq!(a.iter().filter(|&&v| v == 1.0).count(), 1, "{a:?}");
@@ -188,7 +191,7 @@ fn masac_acts_with_one_hot_samples_and_greedily_with_the_mode() {
     );
     // greedy: always the policy's most likely choice, no draw
     let before = rng.clone();
-    t.algo.act(&obs, true, &mut rng, &mut out);
+    t.algo.act(&obs, true, 0, &mut rng, &mut out);
     assert_eq!(rng, before, "greedy acting draws nothing");
     let h = cfg.algo.hidden;
     for j in 0..l.n_agents() {
@@ -227,7 +230,6 @@ fn report_tells_masacs_alpha_from_the_scenarios_metrics() {
 /// sampled next actions, both critics on the m·b rows, the policy's expectation per member,
 /// the group's one α step, PER's largest |δ| per sample.
 fn shared_masac_update_follows_its_equations(share: &str) {
-    use eamarl::algo::shared_masac::SharedMasac;
     let (cfg, t, mut algo) = fresh_masac(&format!("share_params = \"{share}\"\n"));
     assert_eq!(algo.agents.len(), 1, "one learner for the group");
     let l = algo.layout.clone();
@@ -247,18 +249,19 @@ fn shared_masac_update_follows_its_equations(share: &str) {
     let mut mb = Minibatch::default();
     t.buffer.gather_each(&[0, 1, 2], &idx, None, &mut mb);
     let b = mb.batch;
-    let s: &SharedMasac = algo.agents[0].as_any().downcast_ref().unwrap();
-    let flat = |c: &eamarl::algo::shared::Critics| -> Vec<Vec<f32>> {
+    // learner 0's critic set `name`, one parameter vector per network
+    let flat = |algo: &Learners, name: &str| -> Vec<Vec<f32>> {
+        let c: &Critics = record(algo, 0, name);
         c.nets.iter().map(|n| n.flat_params()).collect()
     };
-    assert_eq!(s.critics.nets.len(), if all { 1 } else { 3 });
-    let actor = s.actor.flat_params();
-    let (q1, q2) = (flat(&s.critics), flat(&s.critics2));
-    let (tq1, tq2) = (flat(&s.target_critics), flat(&s.target_critics2));
+    assert_eq!(record::<Critics>(&algo, 0, "critic").nets.len(), if all { 1 } else { 3 });
+    let actor = net(&algo, 0, "actor").flat_params();
+    let (q1, q2) = (flat(&algo, "critic"), flat(&algo, "critic2"));
+    let (tq1, tq2) = (flat(&algo, "target_critic"), flat(&algo, "target_critic2"));
     assert_eq!((&q1, &q2), (&tq1, &tq2), "the targets start as copies");
-    let log_alpha = s.log_alpha.host() as f64;
+    let log_alpha = log_alpha_of(&algo, 0) as f64;
     let alpha = log_alpha.exp();
-    let h_target = s.target_entropy;
+    let h_target = target_entropy(&cfg, ad);
 
     let rng = Pcg64::from_seed_u64(11);
     let mut r = rng.clone();
@@ -333,8 +336,7 @@ fn shared_masac_update_follows_its_equations(share: &str) {
     }
 
     // 3. the policy's expectation through the updated critics, every member in its own slot
-    let s: &SharedMasac = algo.agents[0].as_any().downcast_ref().unwrap();
-    let (q1n, q2n) = (flat(&s.critics), flat(&s.critics2));
+    let (q1n, q2n) = (flat(&algo, "critic"), flat(&algo, "critic2"));
     let (mut actor_loss, mut neg_entropy) = (0.0, 0.0);
     for row in 0..b {
         for k in 0..m {
@@ -374,23 +376,25 @@ fn a_shared_masac_group_update_follows_its_equations() {
 /// argmax of π(·|o ⊕ e_k), computed on the host.
 #[test]
 fn a_shared_masac_policy_acts_by_the_agents_index() {
-    use eamarl::algo::shared_masac::SharedMasac;
     let cfg = tiny("kind = \"masac\"\nshare_params = \"all\"\n");
     let t = warm_trainer(&cfg);
-    let s: &SharedMasac = t.algo.agents[0].as_any().downcast_ref().unwrap();
     let (h, od, ad) = (
         cfg.algo.hidden,
         t.algo.layout.obs_dims[0],
         t.algo.layout.act_dims[0],
     );
-    let params = s.actor.flat_params();
+    let params = net(&t.algo, 0, "actor").flat_params();
     let dev = cfg.device.device().inner();
     let o: Vec<f32> = (0..od).map(|c| (c as f32 * 0.37).sin()).collect();
-    let head = t.algo.layout.act_heads[0].clone();
     let mut picks = Vec::new();
     for k in 0..3 {
         let obs = eamarl::nets::upload(o.clone(), 1, od, &dev);
-        let a = t.algo.agents[0].act(k, obs, &head, true, &mut Pcg64::from_seed_u64(1), &cfg.algo);
+        let mut how = eamarl::algo::Acting {
+            greedy: true,
+            rng: &mut Pcg64::from_seed_u64(1),
+            env_steps: 0,
+        };
+        let a = t.algo.agents[0].act(k, obs, &mut how);
         let a: Vec<f32> = a.into_data().try_to_vec().unwrap();
         let logits = host_mlp(
             &params,

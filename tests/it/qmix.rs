@@ -4,15 +4,16 @@
 
 use burn::tensor::{Tensor, TensorData};
 use eamarl::algo::Learners;
-use eamarl::algo::qmix::{Mixer, QmixTeam};
+use eamarl::algo::qmix::{Mixer, QNets};
 use eamarl::data::buffer::Minibatch;
 use eamarl::rng::Pcg64;
 
 use crate::common::{resolved, tiny};
-use crate::learner::{host_mlp, warm_trainer};
+use crate::learner::{host_mlp, record, warm_trainer};
 
-fn team(algo: &Learners) -> &QmixTeam {
-    algo.agents[0].as_any().downcast_ref().expect("a QMIX team")
+/// The team learner's online (`"q"`) or target (`"target_q"`) networks.
+fn qnets<'a>(algo: &'a Learners, name: &str) -> &'a QNets {
+    record(algo, 0, name)
 }
 
 fn host_elu(x: f64) -> f64 {
@@ -68,11 +69,12 @@ fn joint_update_follows_its_equations(kind: &str, shared: bool) {
         assert_eq!(mb.rew[row], rew[0] + rew[1] + rew[2]);
         assert_eq!(mb.done[row], done.iter().cloned().fold(1.0, f32::min));
     }
-    let q = team(&t.algo);
-    assert_eq!(q.online.qs.len(), if shared { 1 } else { 3 });
-    let net = q.net.clone();
-    let online: Vec<Vec<f32>> = q.online.qs.iter().map(|m| m.flat_params()).collect();
-    let target: Vec<Vec<f32>> = q.target.qs.iter().map(|m| m.flat_params()).collect();
+    let (q_online, q_target) = (qnets(&t.algo, "q"), qnets(&t.algo, "target_q"));
+    assert_eq!(q_online.qs.len(), if shared { 1 } else { 3 });
+    // each agent's Q-network: the group's one, or its own
+    let net: Vec<usize> = if shared { vec![0; 3] } else { vec![0, 1, 2] };
+    let online: Vec<Vec<f32>> = q_online.qs.iter().map(|m| m.flat_params()).collect();
+    let target: Vec<Vec<f32>> = q_target.qs.iter().map(|m| m.flat_params()).collect();
     let b = mb.batch;
     let w = l.critic_width();
     let f = |v: &[f32]| -> Vec<f64> { v.iter().map(|&x| x as f64).collect() };
@@ -90,7 +92,7 @@ fn joint_update_follows_its_equations(kind: &str, shared: bool) {
         Some(m) => host_mix(m, qs, s, he, me),
         None => qs.iter().sum(),
     };
-    assert_eq!(q.online.mixer.is_some(), kind == "qmix");
+    assert_eq!(q_online.mixer.is_some(), kind == "qmix");
     let mut loss = 0.0;
     for row in 0..b {
         let next = f(&mb.next_obs[row * to..(row + 1) * to]);
@@ -111,10 +113,10 @@ fn joint_update_follows_its_equations(kind: &str, shared: bool) {
             qc.push((0..ad).map(|k| qo[k] * a[k]).sum());
         }
         let y = mb.rew[row] as f64
-            + cfg.algo.gamma * (1.0 - mb.done[row] as f64) * mix(&q.target, &qn, &next);
-        loss += (mix(&q.online, &qc, &x[..to]) - y).powi(2) / b as f64;
+            + cfg.algo.gamma * (1.0 - mb.done[row] as f64) * mix(q_target, &qn, &next);
+        loss += (mix(q_online, &qc, &x[..to]) - y).powi(2) / b as f64;
     }
-    let before = team(&t.algo).online.qs[net[2]].flat_params();
+    let before = qnets(&t.algo, "q").qs[net[2]].flat_params();
     let stats = t
         .algo
         .update(0, &mb, false, &mut Pcg64::from_seed_u64(1))
@@ -126,7 +128,7 @@ fn joint_update_follows_its_equations(kind: &str, shared: bool) {
     );
     assert_ne!(
         before,
-        team(&t.algo).online.qs[net[2]].flat_params(),
+        qnets(&t.algo, "q").qs[net[2]].flat_params(),
         "one joint step trains every agent's Q"
     );
 }
@@ -142,15 +144,14 @@ fn a_shared_q_network_tells_the_agents_apart_by_their_index() {
     // the same observation for every agent: their greedy choices may differ, and each is the
     // argmax of the shared network on that observation with the agent's own one-hot index
     let cfg = tiny("kind = \"qmix\"\nshare_params = \"actor\"\n");
-    let mut algo = warm_trainer(&cfg).algo;
-    let q = team(&algo);
-    assert_eq!(
-        (q.online.qs.len(), q.index.clone()),
-        (1, vec![Some((0, 3)), Some((1, 3)), Some((2, 3))])
-    );
+    let algo = warm_trainer(&cfg).algo;
+    let q = qnets(&algo, "q");
     let l = algo.layout.clone();
+    // one network for the group, reading the agent's index after its observation
+    assert_eq!(q.qs.len(), 1);
+    assert_eq!(q.qs[0].widths()[0], l.obs_dims[0] + 3);
     let h = cfg.algo.hidden;
-    let p = q.online.qs[0].flat_params();
+    let p = q.qs[0].flat_params();
     let o: Vec<f64> = (0..l.obs_dims[0])
         .map(|k| (k as f64 * 0.37).sin())
         .collect();
@@ -159,7 +160,7 @@ fn a_shared_q_network_tells_the_agents_apart_by_their_index() {
         obs.extend(&o);
     }
     let mut act = vec![0.0f32; l.total_act];
-    algo.act(&obs, true, &mut Pcg64::from_seed_u64(0), &mut act);
+    algo.act(&obs, true, 0, &mut Pcg64::from_seed_u64(0), &mut act);
     let mut picks = Vec::new();
     for j in 0..3 {
         let mut x = o.clone();
@@ -206,7 +207,7 @@ fn vdn_joint_update_sums_the_agents_qs() {
 fn the_mixer_is_monotonic_in_every_agents_q() {
     let cfg = tiny("kind = \"qmix\"\n");
     let t = warm_trainer(&cfg);
-    let mixer = team(&t.algo).target.mixer.as_ref().unwrap();
+    let mixer = qnets(&t.algo, "target_q").mixer.as_ref().unwrap();
     let dev = cfg.device.device();
     let (b, n, st) = (256, 3, t.algo.layout.total_obs);
     let mut rng = Pcg64::from_seed_u64(2);
@@ -244,7 +245,7 @@ fn qmix_acts_epsilon_greedily_with_an_annealed_epsilon() {
     let cfg = tiny(
         "kind = \"qmix\"\n[algo.qmix]\nepsilon_start = 1.0\nepsilon_finish = 0.0\nepsilon_anneal_steps = 1000\n",
     );
-    let mut algo = Learners::new(
+    let algo = Learners::new(
         &cfg.algo,
         &resolved(&cfg).learners,
         warm_trainer(&cfg).algo.layout.clone(),
@@ -254,18 +255,17 @@ fn qmix_acts_epsilon_greedily_with_an_annealed_epsilon() {
     let l = algo.layout.clone();
     let obs = vec![0.5f64; l.total_obs];
     let mut out = vec![0.0f32; l.total_act];
-    let greedy = |algo: &mut Learners, out: &mut Vec<f32>| {
-        algo.act(&obs, true, &mut Pcg64::from_seed_u64(0), out);
+    let greedy = |algo: &Learners, out: &mut Vec<f32>| {
+        algo.act(&obs, true, 0, &mut Pcg64::from_seed_u64(0), out);
         out.clone()
     };
-    let g = greedy(&mut algo, &mut out);
+    let g = greedy(&algo, &mut out);
     // the share of greedy choices as ε falls from 1 to 0 over 1000 steps
-    let mut share = |algo: &mut Learners, steps: u64| {
-        algo.env_steps = steps;
+    let mut share = |algo: &Learners, steps: u64| {
         let mut rng = Pcg64::from_seed_u64(steps);
         let mut same = 0;
         for _ in 0..400 {
-            algo.act(&obs, false, &mut rng, &mut out);
+            algo.act(&obs, false, steps, &mut rng, &mut out);
             same += (0..l.n_agents())
                 .filter(|&j| {
                     let (a, d) = (l.act_offsets[j], l.act_dims[j]);
@@ -276,9 +276,9 @@ fn qmix_acts_epsilon_greedily_with_an_annealed_epsilon() {
         same as f64 / (400 * l.n_agents()) as f64
     };
     let (start, half, end) = (
-        share(&mut algo, 0),
-        share(&mut algo, 500),
-        share(&mut algo, 5000),
+        share(&algo, 0),
+        share(&algo, 500),
+        share(&algo, 5000),
     );
     // ε = 1: uniform over 5 moves (1/5 greedy by chance); ε = 0.5: 0.5 + 0.5/5; ε = 0: all
     assert!((start - 0.2).abs() < 0.05, "{start}");
@@ -296,7 +296,7 @@ fn the_mixer_has_finite_gradients_where_its_hidden_layer_is_large() {
     use burn::optim::GradientsParams;
     let cfg = tiny("kind = \"qmix\"\n");
     let t = warm_trainer(&cfg);
-    let online = &team(&t.algo).online;
+    let online = qnets(&t.algo, "q");
     let mixer = online.mixer.as_ref().unwrap();
     let dev = cfg.device.device().autodiff();
     let (b, n, st) = (4, 3, t.algo.layout.total_obs);

@@ -2,13 +2,14 @@
 //! equations recomputed on the host, MATD3's delay, the refusals, and what a shared run does
 //! end to end.
 
-use eamarl::algo::shared::SharedMaddpg;
+use eamarl::algo::Learners;
+use eamarl::algo::mlp_critic::Critics;
 use eamarl::data::buffer::Minibatch;
 use eamarl::nets::{gumbel_noise, normal_noise};
 use eamarl::rng::Pcg64;
 
 use crate::common::tiny;
-use crate::learner::{host_mlp, host_softmax, warm_trainer};
+use crate::learner::{host_mlp, host_softmax, net, record, warm_trainer};
 
 /// `x` with the one-hot of `k` among `m` appended (a shared network's input).
 pub fn indexed(x: &[f64], k: usize, m: usize) -> Vec<f64> {
@@ -17,8 +18,14 @@ pub fn indexed(x: &[f64], k: usize, m: usize) -> Vec<f64> {
     v
 }
 
-/// The parameters of a group's critics ("all": one, "actor": one per agent), flattened.
-fn critic_params(c: &eamarl::algo::shared::Critics) -> Vec<Vec<f32>> {
+/// The parameters of learner 0's critics `name` ("all": one, "actor": one per agent),
+/// flattened, or none where it has no such record (MADDPG's critic 2).
+fn critic_params(algo: &Learners, name: &str) -> Vec<Vec<f32>> {
+    let has = algo.agents[0].records().iter().any(|(n, _)| *n == name);
+    if !has {
+        return Vec::new();
+    }
+    let c: &Critics = record(algo, 0, name);
     c.nets.iter().map(|n| n.flat_params()).collect()
 }
 
@@ -53,33 +60,27 @@ fn group_update_follows_its_equations(kind: &str, share: &str) {
         );
         assert_eq!(&mb.done[row * 3..row * 3 + 3], done);
     }
-    let s: &SharedMaddpg = t.algo.agents[0].as_any().downcast_ref().unwrap();
     let all = share == "all";
-    assert_eq!(s.critics.nets.len(), if all { 1 } else { 3 });
-    assert_eq!(s.twin.is_some(), td3);
+    assert_eq!(critic_params(&t.algo, "critic").len(), if all { 1 } else { 3 });
+    assert_eq!(!critic_params(&t.algo, "critic2").is_empty(), td3);
     let cw = if all { w + m } else { w };
-    let p = |n: &eamarl::nets::Mlp| n.flat_params();
-    let (actor, target_actor) = (p(&s.actor), p(&s.target_actor));
-    let critics = critic_params(&s.critics);
-    let target_critics = critic_params(&s.target_critics);
+    let p = |algo: &Learners, name: &str| net(algo, 0, name).flat_params();
+    let (actor, target_actor) = (p(&t.algo, "actor"), p(&t.algo, "target_actor"));
+    let critics = critic_params(&t.algo, "critic");
+    let target_critics = critic_params(&t.algo, "target_critic");
     // MATD3's critics 2 (MADDPG: none, and the minimum below is Q' itself)
-    let (critics2, target_critics2) = match &s.twin {
-        Some(t) => (critic_params(&t.critics), critic_params(&t.target_critics)),
-        None => (Vec::new(), Vec::new()),
-    };
+    let critics2 = critic_params(&t.algo, "critic2");
+    let target_critics2 = critic_params(&t.algo, "target_critic2");
     let rng = Pcg64::from_seed_u64(11);
     let stats = t.algo.update(0, &mb, true, &mut rng.clone()).unwrap();
-    let s: &SharedMaddpg = t.algo.agents[0].as_any().downcast_ref().unwrap();
-    let critics_after = critic_params(&s.critics);
+    let critics_after = critic_params(&t.algo, "critic");
     assert_ne!(critics, critics_after, "the critic stepped");
-    assert_ne!(actor, p(&s.actor), "the actor stepped");
-    if let Some(tw) = &s.twin {
-        assert_ne!(critics2, critic_params(&tw.critics), "critics 2 stepped");
-        assert_ne!(
-            target_critics2,
-            critic_params(&tw.target_critics),
-            "due: targets 2 moved"
-        );
+    assert_ne!(actor, p(&t.algo, "actor"), "the actor stepped");
+    if td3 {
+        let c2 = critic_params(&t.algo, "critic2");
+        assert_ne!(critics2, c2, "critics 2 stepped");
+        let moved = critic_params(&t.algo, "target_critic2");
+        assert_ne!(target_critics2, moved, "due: targets 2 moved");
     }
 
     let b = mb.batch;
@@ -209,14 +210,12 @@ fn a_shared_matd3_group_delays_its_actor_and_targets() {
     let mut mb = Minibatch::default();
     t.buffer.gather_each(&[0, 1, 2], &idx, None, &mut mb);
     let snapshot = |t: &eamarl::run::train::Trainer| {
-        let s: &SharedMaddpg = t.algo.agents[0].as_any().downcast_ref().unwrap();
-        let tw = s.twin.as_ref().unwrap();
         (
-            s.actor.flat_params(),
-            s.target_actor.flat_params(),
-            critic_params(&s.target_critics),
-            critic_params(&tw.target_critics),
-            critic_params(&s.critics),
+            net(&t.algo, 0, "actor").flat_params(),
+            net(&t.algo, 0, "target_actor").flat_params(),
+            critic_params(&t.algo, "target_critic"),
+            critic_params(&t.algo, "target_critic2"),
+            critic_params(&t.algo, "critic"),
         )
     };
     // two updates in a row: one of them is due (whatever the warm-up did), the other not
