@@ -53,6 +53,14 @@ pub enum Error {
 }
 
 impl Error {
+    /// An I/O failure on `path`.
+    pub fn io(path: &std::path::Path, e: impl std::fmt::Display) -> Self {
+        Error::Io {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        }
+    }
+
     /// Process exit code: 2 for bad input (config, checkpoint, trace, usage), 1 for I/O or
     /// failed sweep runs,
     /// 3 for a diverged run, 130 for an interrupted one.

@@ -206,14 +206,7 @@ impl Learners {
     /// action vector): each agent's learner acts ([`AgentLearner::act`]: exploring with its own
     /// noise, drawn from `rng` in agent order, or greedy), after `env_steps` environment steps
     /// of training (an exploration schedule reads them).
-    pub fn act(
-        &self,
-        obs: &[f64],
-        greedy: bool,
-        env_steps: u64,
-        rng: &mut Pcg64,
-        out: &mut [f32],
-    ) {
+    pub fn act(&self, obs: &[f64], greedy: bool, env_steps: u64, rng: &mut Pcg64, out: &mut [f32]) {
         let l = &self.layout;
         let mut how = Acting {
             greedy,

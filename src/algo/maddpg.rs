@@ -212,13 +212,18 @@ impl<C: Critic> AgentLearner for Maddpg<C> {
         let q_next = match &self.td3 {
             None => {
                 u.mark("target actions");
-                self.target_critic.target(&u.inputs.next, &|_, j| action(j), true)
+                self.target_critic
+                    .target(&u.inputs.next, &|_, j| action(j), true)
             }
             Some(t) => {
                 // MATD3: member k's row has its own target action smoothed with ε_k (the extra
                 // noise's k-th action columns), the other members' as they are
                 let s = &t.settings;
-                let eps = u.inputs.extra.as_ref().expect("MATD3 draws its smoothing noise");
+                let eps = u
+                    .inputs
+                    .extra
+                    .as_ref()
+                    .expect("MATD3 draws its smoothing noise");
                 let smooth = g
                     .split(eps, ad)
                     .mul_scalar(s.target_noise)
@@ -230,7 +235,9 @@ impl<C: Critic> AgentLearner for Maddpg<C> {
                 };
                 u.mark("target actions");
                 let q2 = t.target_critic.target(&u.inputs.next, &own, false);
-                self.target_critic.target(&u.inputs.next, &own, false).min_pair(q2)
+                self.target_critic
+                    .target(&u.inputs.next, &own, false)
+                    .min_pair(q2)
             }
         };
         let (rew, not_done) = (g.split(&u.inputs.rew, 1), g.split(&u.inputs.not_done, 1));

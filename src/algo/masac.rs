@@ -54,7 +54,9 @@ use burn::tensor::{Device, Tensor, TensorData};
 
 use crate::algo::critic::{Critic, CriticSpec};
 use crate::algo::group::{Actor, Group};
-use crate::algo::learner::{Acting, AgentLearner, NewAgent, Noises, NonFinite, Offer, Update, UpdateStats};
+use crate::algo::learner::{
+    Acting, AgentLearner, NewAgent, Noises, NonFinite, Offer, Update, UpdateStats,
+};
 use crate::algo::saved::{Scalar, adam};
 use crate::algo::settings::{AlgoConfig, ShareParams};
 use crate::algo::steps::{ACTOR, CRITIC, CRITIC2, Role, adam_step, critic_step, read_back};
@@ -111,7 +113,11 @@ impl<C: Critic> Masac<C> {
         let head = l.act_heads[lead].clone();
         let ad = l.act_dims[lead];
         let out = if head == ActionHead::Tanh { 2 * ad } else { ad };
-        let actor = Actor::new(&[l.obs_dims[lead] + group.index_width(), h, h, out], rng, td);
+        let actor = Actor::new(
+            &[l.obs_dims[lead] + group.index_width(), h, h, out],
+            rng,
+            td,
+        );
         let spec = CriticSpec {
             layout: l,
             group: &group,
@@ -296,7 +302,8 @@ impl<C: Critic> AgentLearner for Masac<C> {
     /// A sample of the policy with the agent's index (the one-hot of a Gumbel-max draw, or
     /// `tanh(μ + σε)`); greedy: the most likely choice, or `tanh μ`.
     fn act(&self, agent: usize, obs: Tensor<2>, how: &mut Acting<'_>) -> Tensor<2> {
-        self.policy(agent).act(obs, self.act_dim, how.greedy, how.rng)
+        self.policy(agent)
+            .act(obs, self.act_dim, how.greedy, how.rng)
     }
 
     /// A sample of its current policy (not a target one: SAC's next actions are the current
@@ -353,14 +360,30 @@ impl<C: Critic> AgentLearner for Masac<C> {
 
         // --- 2. both critics regress to the same y on all m·b rows
         let lr = self.lr;
-        let (c1, td_abs) =
-            critic_step(&mut self.critic, &mut self.critic_optim, lr, &u, y.clone(), &CRITIC);
-        let (c2, _) = critic_step(&mut self.critic2, &mut self.critic2_optim, lr, &u, y, &CRITIC2);
+        let (c1, td_abs) = critic_step(
+            &mut self.critic,
+            &mut self.critic_optim,
+            lr,
+            &u,
+            y.clone(),
+            &CRITIC,
+        );
+        let (c2, _) = critic_step(
+            &mut self.critic2,
+            &mut self.critic2_optim,
+            lr,
+            &u,
+            y,
+            &CRITIC2,
+        );
 
         // --- 3. policy step through the updated critics (their parameters take no gradient)
         let x = &u.inputs.x;
         let out = g.forward(&self.actor.net, g.rows(x, obs));
-        let (f1, f2) = (self.critic.clone().no_grad(), self.critic2.clone().no_grad());
+        let (f1, f2) = (
+            self.critic.clone().no_grad(),
+            self.critic2.clone().no_grad(),
+        );
         let alpha_ad = Tensor::from_inner(alpha_rows(1));
         let (loss, entropy_term) = if self.tanh() {
             let gauss = g.split(&Tensor::from_inner(u.inputs.g.clone()), ad);
@@ -389,7 +412,14 @@ impl<C: Critic> AgentLearner for Masac<C> {
             let loss = p.clone().mul(inner).sum_dim(1).mean();
             (loss, p.inner().mul(logp.inner()).sum_dim(1))
         };
-        let actor = adam_step(&mut self.actor.net, &mut self.actor_optim, lr, loss, &u, &ACTOR);
+        let actor = adam_step(
+            &mut self.actor.net,
+            &mut self.actor_optim,
+            lr,
+            loss,
+            &u,
+            &ACTOR,
+        );
         self.actor.refresh();
 
         // --- 4. temperature step: L_α = −mean(α·(log π + H̄)), log π held fixed

@@ -62,9 +62,10 @@ impl Critics {
             [own] => own.forward(rows.into_iter().next().expect("a row")),
             nets => {
                 let one = (same && rows.len() == 1).then(|| rows[0].clone());
-                let qs = nets.iter().enumerate().map(|(k, q)| {
-                    q.forward(one.clone().unwrap_or_else(|| rows[k].clone()))
-                });
+                let qs = nets
+                    .iter()
+                    .enumerate()
+                    .map(|(k, q)| q.forward(one.clone().unwrap_or_else(|| rows[k].clone())));
                 Tensor::cat(qs.collect(), 0)
             }
         }
@@ -146,9 +147,10 @@ impl Critic for Critics {
                 shared.forward_indexed_replacing(x.clone(), cols.zip(fresh).collect())
             }
             _ => {
-                let rows = fresh.into_iter().enumerate().map(|(k, a)| {
-                    assemble(&self.view.inputs[k].actor, x, |_| a.clone())
-                });
+                let rows = fresh
+                    .into_iter()
+                    .enumerate()
+                    .map(|(k, a)| assemble(&self.view.inputs[k].actor, x, |_| a.clone()));
                 self.each(rows.collect(), false)
             }
         }

@@ -173,4 +173,3 @@ pub fn check_capabilities_with(
     }
     Ok(())
 }
-

@@ -11,13 +11,6 @@ use serde::{Deserialize, Serialize};
 
 use crate::Error;
 
-fn io_err(path: &Path, e: impl std::fmt::Display) -> Error {
-    Error::Io {
-        path: path.display().to_string(),
-        message: e.to_string(),
-    }
-}
-
 /// Appends rows to a run's `metrics.csv` and knows its length (for checkpoints).
 pub struct MetricsWriter {
     path: PathBuf,
@@ -39,7 +32,7 @@ impl MetricsWriter {
     /// A new file holding only the header.
     pub fn create(path: &Path, names: &[&str], losses: &[&str]) -> Result<Self, Error> {
         let header = Self::header(names, losses);
-        fs::write(path, &header).map_err(|e| io_err(path, e))?;
+        fs::write(path, &header).map_err(|e| Error::io(path, e))?;
         let bytes = header.len() as u64;
         Self::open(path, header, bytes)
     }
@@ -48,7 +41,7 @@ impl MetricsWriter {
     /// the next checkpoint) are cut off, so none appears twice.
     pub fn resume(path: &Path, names: &[&str], losses: &[&str], bytes: u64) -> Result<Self, Error> {
         let header = Self::header(names, losses);
-        let text = fs::read(path).map_err(|e| io_err(path, e))?;
+        let text = fs::read(path).map_err(|e| Error::io(path, e))?;
         if (text.len() as u64) < bytes || !text.starts_with(header.as_bytes()) {
             return Err(Error::Usage(format!(
                 "{}: does not match the checkpoint ({} bytes, the checkpoint saw {bytes}, header {}); it was edited or replaced",
@@ -64,8 +57,8 @@ impl MetricsWriter {
         let f = OpenOptions::new()
             .write(true)
             .open(path)
-            .map_err(|e| io_err(path, e))?;
-        f.set_len(bytes).map_err(|e| io_err(path, e))?;
+            .map_err(|e| Error::io(path, e))?;
+        f.set_len(bytes).map_err(|e| Error::io(path, e))?;
         Self::open(path, header, bytes)
     }
 
@@ -73,7 +66,7 @@ impl MetricsWriter {
         let file = OpenOptions::new()
             .append(true)
             .open(path)
-            .map_err(|e| io_err(path, e))?;
+            .map_err(|e| Error::io(path, e))?;
         Ok(Self {
             path: path.to_path_buf(),
             file,
@@ -90,7 +83,7 @@ impl MetricsWriter {
     /// Flush the file to disk (before a checkpoint records its length, so that a power cut
     /// cannot leave it shorter than a checkpoint says it is).
     pub fn sync(&self) -> Result<(), Error> {
-        self.file.sync_data().map_err(|e| io_err(&self.path, e))
+        self.file.sync_data().map_err(|e| Error::io(&self.path, e))
     }
 
     /// Bytes written so far (header included).
@@ -122,7 +115,7 @@ impl MetricsWriter {
         self.file
             .write_all(line.as_bytes())
             .and_then(|_| self.file.flush())
-            .map_err(|e| io_err(&self.path, e))?;
+            .map_err(|e| Error::io(&self.path, e))?;
         self.bytes += line.len() as u64;
         Ok(line)
     }

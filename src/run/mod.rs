@@ -3,6 +3,8 @@ pub mod checkpoint;
 pub mod evaluation;
 pub mod metrics;
 pub mod own;
+pub mod resume;
 pub mod rundir;
 pub mod tensorboard;
 pub mod train;
+pub mod trainer;

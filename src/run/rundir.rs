@@ -45,13 +45,6 @@ struct Marker {
     created_by: String,
 }
 
-fn io_err(path: &Path, e: impl std::fmt::Display) -> Error {
-    Error::Io {
-        path: path.display().to_string(),
-        message: e.to_string(),
-    }
-}
-
 /// Whether `dir` is recognisably a run eamarl made: its `config.toml` exists and its marker
 /// (or, for runs made before markers, a `summary.json` or `checkpoints/latest`) is there.
 pub fn is_run(dir: &Path) -> bool {
@@ -178,7 +171,7 @@ impl RunDir {
             // a lock planted as a link to someone's file is refused, never truncated
             .custom_flags(libc::O_NOFOLLOW)
             .open(&p)
-            .map_err(|e| io_err(&p, e))?;
+            .map_err(|e| Error::io(&p, e))?;
         match f.try_lock() {
             Ok(()) => {}
             Err(fs::TryLockError::WouldBlock) => {
@@ -190,13 +183,13 @@ impl RunDir {
                     holder.trim()
                 )));
             }
-            Err(fs::TryLockError::Error(e)) => return Err(io_err(&p, e)),
+            Err(fs::TryLockError::Error(e)) => return Err(Error::io(&p, e)),
         }
         f.set_len(0)
             .and_then(|_| f.rewind())
             .and_then(|_| write!(f, "{}", std::process::id()))
             .and_then(|_| f.flush())
-            .map_err(|e| io_err(&p, e))?;
+            .map_err(|e| Error::io(&p, e))?;
         Ok(f)
     }
 
@@ -238,7 +231,7 @@ impl RunDir {
                 lock
             }
         } else {
-            fs::create_dir_all(&dir).map_err(|e| io_err(&dir, e))?;
+            fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
             Self::lock(&dir)?
         };
         let marker = Marker {
@@ -250,7 +243,7 @@ impl RunDir {
             &p,
             serde_json::to_string_pretty(&marker).expect("marker serialises"),
         )
-        .map_err(|e| io_err(&p, e))?;
+        .map_err(|e| Error::io(&p, e))?;
         Ok(Self {
             path: dir,
             _lock: lock,
@@ -334,7 +327,7 @@ impl RunDir {
                 && !name.starts_with(".tmp-")
                 && !kept_segments.contains(&name)
             {
-                fs::remove_file(e.path()).map_err(|err| io_err(&e.path(), err))?;
+                fs::remove_file(e.path()).map_err(|err| Error::io(&e.path(), err))?;
                 removed.push(e.path());
             }
         }

@@ -68,13 +68,6 @@ pub struct SummaryValue {
     pub simple_value: Option<f32>,
 }
 
-fn io_err(path: &Path, e: impl std::fmt::Display) -> Error {
-    Error::Io {
-        path: path.display().to_string(),
-        message: e.to_string(),
-    }
-}
-
 /// TFRecord's checksum: CRC-32C, rotated and offset.
 fn masked_crc(data: &[u8]) -> u32 {
     let c = crc32c::crc32c(data);
@@ -95,7 +88,7 @@ fn record(data: &[u8]) -> Vec<u8> {
 /// The events of a file, in order, checking every checksum. A truncated last record (a crash
 /// while it was written) ends the list; a checksum that fails is an error naming the file.
 pub fn read(path: &Path) -> Result<Vec<Event>, Error> {
-    let bytes = fs::read(path).map_err(|e| io_err(path, e))?;
+    let bytes = fs::read(path).map_err(|e| Error::io(path, e))?;
     let bad = |at: usize, what: &str| {
         Error::Usage(format!(
             "{}: not a TensorBoard event file ({what} at byte {at})",
@@ -134,7 +127,7 @@ struct Csv {
 
 impl Csv {
     fn read(path: &Path) -> Result<Self, Error> {
-        let text = fs::read_to_string(path).map_err(|e| io_err(path, e))?;
+        let text = fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
         let mut lines = text.lines();
         let columns = lines
             .next()
@@ -218,11 +211,11 @@ impl EventWriter {
         let tmp = dir.join(EVENTS_TMP);
         fs::write(&tmp, &bytes)
             .and_then(|_| fs::rename(&tmp, &path))
-            .map_err(|e| io_err(&path, e))?;
+            .map_err(|e| Error::io(&path, e))?;
         let file = OpenOptions::new()
             .append(true)
             .open(&path)
-            .map_err(|e| io_err(&path, e))?;
+            .map_err(|e| Error::io(&path, e))?;
         Ok(Self { path, file, start })
     }
 
@@ -236,7 +229,7 @@ impl EventWriter {
         };
         self.file
             .write_all(&record(&e.encode_to_vec()))
-            .map_err(|e| io_err(&self.path, e))
+            .map_err(|e| Error::io(&self.path, e))
     }
 }
 
