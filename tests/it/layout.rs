@@ -160,7 +160,10 @@ fn no_module_outside_algo_names_a_learner_kind() {
         .collect();
     for f in ["python/src/lib.rs", "python/src/pyenv.rs"] {
         let text = std::fs::read_to_string(root().join(f)).unwrap();
-        code.push((f.into(), text.split("#[cfg(test)]").next().unwrap_or("").into()));
+        code.push((
+            f.into(),
+            text.split("#[cfg(test)]").next().unwrap_or("").into(),
+        ));
     }
     // the one name allowed: `report`'s default baseline is the group of runs *named* maddpg
     // (the paper's rows), a label of run folders, not a learner

@@ -254,7 +254,10 @@ fn shared_masac_update_follows_its_equations(share: &str) {
         let c: &Critics = record(algo, 0, name);
         c.nets.iter().map(|n| n.flat_params()).collect()
     };
-    assert_eq!(record::<Critics>(&algo, 0, "critic").nets.len(), if all { 1 } else { 3 });
+    assert_eq!(
+        record::<Critics>(&algo, 0, "critic").nets.len(),
+        if all { 1 } else { 3 }
+    );
     let actor = net(&algo, 0, "actor").flat_params();
     let (q1, q2) = (flat(&algo, "critic"), flat(&algo, "critic2"));
     let (tq1, tq2) = (flat(&algo, "target_critic"), flat(&algo, "target_critic2"));

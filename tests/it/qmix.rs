@@ -275,11 +275,7 @@ fn qmix_acts_epsilon_greedily_with_an_annealed_epsilon() {
         }
         same as f64 / (400 * l.n_agents()) as f64
     };
-    let (start, half, end) = (
-        share(&algo, 0),
-        share(&algo, 500),
-        share(&algo, 5000),
-    );
+    let (start, half, end) = (share(&algo, 0), share(&algo, 500), share(&algo, 5000));
     // ε = 1: uniform over 5 moves (1/5 greedy by chance); ε = 0.5: 0.5 + 0.5/5; ε = 0: all
     assert!((start - 0.2).abs() < 0.05, "{start}");
     assert!((half - 0.6).abs() < 0.05, "{half}");

@@ -61,7 +61,10 @@ fn group_update_follows_its_equations(kind: &str, share: &str) {
         assert_eq!(&mb.done[row * 3..row * 3 + 3], done);
     }
     let all = share == "all";
-    assert_eq!(critic_params(&t.algo, "critic").len(), if all { 1 } else { 3 });
+    assert_eq!(
+        critic_params(&t.algo, "critic").len(),
+        if all { 1 } else { 3 }
+    );
     assert_eq!(!critic_params(&t.algo, "critic2").is_empty(), td3);
     let cw = if all { w + m } else { w };
     let p = |algo: &Learners, name: &str| net(algo, 0, name).flat_params();
