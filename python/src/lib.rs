@@ -1,12 +1,16 @@
 //! `eamarl._eamarl`: eamarl for Python. [`Worlds`]: `num_envs` copies of one scenario stepped
 //! together, numpy arrays in and out; the PettingZoo environments (`eamarl.mpe.*`,
-//! `eamarl.uav_mbs`) are one `Worlds` of one env, `eamarl.mpe.VecEnv` is many. [`Policy`]: a
-//! trained run's actors (`eamarl.Policy`). [`pyenv`]: the other direction, eamarl's trainer on
+//! `eamarl.uav_mbs`) are one `Worlds` of one env, `eamarl.mpe.VecEnv` is many. [`policy::Policy`]: a
+//! trained run's actors (`eamarl.Policy`). [`pyenv`] and [`entry`]: the other direction, eamarl's trainer on
 //! any PettingZoo ParallelEnv (`eamarl.train`, `eamarl.evaluate`). The physics, the scenarios,
 //! their seeding, the trainer and the networks are the eamarl library's (the worlds mpe2
 //! 1.1.1's bit for bit); this crate only moves numbers across.
 
+mod entry;
+mod factory;
+mod policy;
 mod pyenv;
+mod spaces;
 
 /// See Cargo.toml: the extension's Rust allocations (burn's tensors among them) come from
 /// mimalloc, which keeps freed memory for reuse; Python's and numpy's own come from the host.
@@ -17,20 +21,14 @@ use std::borrow::Cow;
 use std::path::Path;
 
 use numpy::ndarray::{Array1, Array2, Array3, ArrayView2};
-use numpy::{
-    IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2,
-    PyUntypedArrayMethods,
-};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
-use eamarl::algo::Learners;
 use eamarl::config::{Flags, ScenarioKind, Source, resolve};
-use eamarl::data::buffer::Layout;
 use eamarl::env::npexp::{Dot, Exp, svml_atan2, svml_exp};
 use eamarl::env::scenario::Scenario;
-use eamarl::env::{ActionHead, Env, EnvSpec};
-use eamarl::rng::Pcg64;
+use eamarl::env::{Env, EnvSpec};
 
 /// What a step returns: observations `[num_envs, obs]` float32, rewards `[num_envs, n_agents]`
 /// float64, truncated `[num_envs]`.
@@ -73,7 +71,7 @@ fn contiguous<T: Copy>(a: ArrayView2<'_, T>) -> Cow<'_, [T]> {
     }
 }
 
-fn err(e: impl std::fmt::Display) -> PyErr {
+pub(crate) fn err(e: impl std::fmt::Display) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
 
@@ -472,138 +470,6 @@ impl Worlds {
     }
 }
 
-/// A trained run's policy: its actors, loaded from one of its checkpoints.
-#[pyclass(module = "eamarl._eamarl", unsendable)]
-struct Policy {
-    learners: Learners,
-    rng: Pcg64,
-    spec: EnvSpec,
-    /// A Python-env run's action spaces (its actions go to the env as the env takes them).
-    spaces: Option<Vec<pyenv::ActSpace>>,
-    #[pyo3(get)]
-    checkpoint: String,
-    #[pyo3(get)]
-    trained_episodes: usize,
-    #[pyo3(get)]
-    run_dir: String,
-}
-
-#[pymethods]
-impl Policy {
-    /// `Policy.load(run_dir, checkpoint="latest", seed=0, env_fn=None, trust_env=False)`: the
-    /// run's networks from its checkpoint `latest`, `best` or a folder name, on the run's
-    /// device; `seed` seeds the noise of non-greedy actions as `eamarl eval --seed` does. A run
-    /// on a Python env makes its env once (`env_fn`, or with `trust_env` its recorded import
-    /// path) to read the action spaces.
-    #[staticmethod]
-    #[pyo3(signature = (run_dir, checkpoint="latest", seed=0, env_fn=None, trust_env=false))]
-    fn load(
-        py: Python<'_>,
-        run_dir: &str,
-        checkpoint: &str,
-        seed: u64,
-        env_fn: Option<Py<PyAny>>,
-        trust_env: bool,
-    ) -> PyResult<Self> {
-        let dir = Path::new(run_dir);
-        let failure = pyenv::Failure::default();
-        let env_fn = pyenv::EnvFn {
-            given: env_fn,
-            trust: trust_env,
-        };
-        let second = env_fn.again(py);
-        let run = pyenv::resolve_run(py, dir, &Flags::default(), env_fn, &failure)?;
-        let spaces = pyenv::spaces_of(py, &run, dir, second)?;
-        let spec = run.spec.clone();
-        let t = eamarl::tools::eval::load_trained(&run, dir, checkpoint, Layout::new(&spec), seed)
-            .map_err(|e| pyenv::to_py(e, &failure))?;
-        Ok(Self {
-            learners: t.learners,
-            rng: Pcg64::derived(seed, 7),
-            spec,
-            spaces,
-            checkpoint: t.checkpoint,
-            trained_episodes: t.episodes,
-            run_dir: run_dir.to_string(),
-        })
-    }
-
-    /// Whether the run trained on a Python env (`env_actions` gives its actions).
-    #[getter]
-    fn python_env(&self) -> bool {
-        self.spaces.is_some()
-    }
-
-    /// A Python-env run's flat actor output (`act`'s) as the env's actions dict: the index of
-    /// each Discrete segment's largest entry, Box values scaled from [−1, 1] to the bounds.
-    fn env_actions<'py>(
-        &self,
-        py: Python<'py>,
-        flat: PyReadonlyArray1<'py, f32>,
-    ) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
-        let spaces = self
-            .spaces
-            .as_ref()
-            .ok_or_else(|| err("env_actions: the run trained on one of eamarl's worlds"))?;
-        let flat = flat.as_slice().map_err(err)?;
-        sized("env_actions", flat.len(), self.spec.total_act(), "act with")?;
-        pyenv::env_actions(py, &self.spec, spaces, flat)
-    }
-
-    #[getter]
-    fn agent_names(&self) -> Vec<String> {
-        self.spec.agent_names.clone()
-    }
-    #[getter]
-    fn obs_dims(&self) -> Vec<usize> {
-        self.spec.obs_dims.clone()
-    }
-    /// Per agent, its soft action segments (empty for a Box action's tanh head).
-    #[getter]
-    fn act_segments(&self) -> Vec<Vec<usize>> {
-        self.spec
-            .act_heads
-            .iter()
-            .map(|h| match h {
-                ActionHead::Soft(s) | ActionHead::Hard(s) => s.clone(),
-                ActionHead::Tanh => Vec::new(),
-            })
-            .collect()
-    }
-    #[getter]
-    fn act_dims(&self) -> Vec<usize> {
-        self.spec.act_dims.clone()
-    }
-
-    /// Every agent's action from the flat observations (agents in order): the softmax of its
-    /// logits per action segment when `greedy`, else a Gumbel-softmax sample; flat float32.
-    fn act<'py>(
-        &mut self,
-        py: Python<'py>,
-        observations: PyReadonlyArray1<'py, f64>,
-        greedy: bool,
-    ) -> PyResult<Bound<'py, PyArray1<f32>>> {
-        let obs = observations.as_slice().map_err(err)?;
-        sized("observations", obs.len(), self.spec.total_obs(), "observe")?;
-        if let Some(x) = obs.iter().find(|x| !x.is_finite()) {
-            return Err(err(format!("observations: {x} is not a finite number")));
-        }
-        let mut out = vec![0.0f32; self.spec.total_act()];
-        self.learners.act(obs, greedy, 0, &mut self.rng, &mut out);
-        Ok(Array1::from_vec(out).into_pyarray(py))
-    }
-}
-
-/// `Err` naming `what` unless it has the `want` values the run's agents `verb`.
-fn sized(what: &str, got: usize, want: usize, verb: &str) -> PyResult<()> {
-    if got == want {
-        return Ok(());
-    }
-    Err(err(format!(
-        "{what}: {got} values, the run's agents {verb} {want}"
-    )))
-}
-
 /// `np.linalg.norm([x, y])` fused and plain ([`Dot`]), for `eamarl._env`'s probe.
 #[pyfunction]
 fn norm_variants(x: f64, y: f64) -> (f64, f64) {
@@ -626,13 +492,13 @@ fn atan2_variants(y: f64, x: f64) -> (f64, f64) {
 #[pymodule]
 fn _eamarl(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Worlds>()?;
-    m.add_class::<Policy>()?;
+    m.add_class::<policy::Policy>()?;
     m.add_function(wrap_pyfunction!(exp_variants, m)?)?;
     m.add_function(wrap_pyfunction!(norm_variants, m)?)?;
     m.add_function(wrap_pyfunction!(atan2_variants, m)?)?;
-    m.add_function(wrap_pyfunction!(pyenv::train, m)?)?;
-    m.add_function(wrap_pyfunction!(pyenv::evaluate, m)?)?;
-    m.add_function(wrap_pyfunction!(pyenv::recorded_env, m)?)?;
+    m.add_function(wrap_pyfunction!(entry::train, m)?)?;
+    m.add_function(wrap_pyfunction!(entry::evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(entry::recorded_env, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

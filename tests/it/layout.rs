@@ -40,6 +40,19 @@ fn modules() -> BTreeMap<String, String> {
     out
 }
 
+/// Every source file of the Python extension (`python/src/*.rs`), relative to the root.
+fn python_sources() -> Vec<String> {
+    let mut out: Vec<String> = std::fs::read_dir(root().join("python/src"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().to_string())
+        .filter(|n| n.ends_with(".rs"))
+        .map(|n| format!("python/src/{n}"))
+        .collect();
+    out.sort();
+    assert!(out.len() >= 2, "{out:?}");
+    out
+}
+
 /// The module a path (`algo::maddpg::MaddpgAgent`) names: its longest prefix that is one.
 fn module_of(path: &str, mods: &BTreeMap<String, String>) -> String {
     let parts: Vec<&str> = path.split("::").collect();
@@ -158,12 +171,9 @@ fn no_module_outside_algo_names_a_learner_kind() {
         .into_iter()
         .filter(|(m, _)| m != "algo" && !m.starts_with("algo::"))
         .collect();
-    for f in ["python/src/lib.rs", "python/src/pyenv.rs"] {
-        let text = std::fs::read_to_string(root().join(f)).unwrap();
-        code.push((
-            f.into(),
-            text.split("#[cfg(test)]").next().unwrap_or("").into(),
-        ));
+    for f in python_sources() {
+        let text = std::fs::read_to_string(root().join(&f)).unwrap();
+        code.push((f, text.split("#[cfg(test)]").next().unwrap_or("").into()));
     }
     // the one name allowed: `report`'s default baseline is the group of runs *named* maddpg
     // (the paper's rows), a label of run folders, not a learner
@@ -188,12 +198,9 @@ fn no_module_outside_the_scenarios_names_a_scenario() {
         .into_iter()
         .filter(|(m, _)| !m.starts_with("env::scenarios"))
         .collect();
-    for f in ["python/src/lib.rs", "python/src/pyenv.rs"] {
-        let text = std::fs::read_to_string(root().join(f)).unwrap();
-        code.push((
-            f.into(),
-            text.split("#[cfg(test)]").next().unwrap_or("").into(),
-        ));
+    for f in python_sources() {
+        let text = std::fs::read_to_string(root().join(&f)).unwrap();
+        code.push((f, text.split("#[cfg(test)]").next().unwrap_or("").into()));
     }
     for (m, code) in &code {
         for &k in eamarl::config::ScenarioKind::ALL {
