@@ -103,6 +103,86 @@ pub(crate) fn claim(
     Ok(out)
 }
 
+/// The EA groups of `cfg`: named, disjoint, each of one observation and one action space; the
+/// agents of no group each a group of one.
+fn groups_of(
+    cfg: &PythonEnvConfig,
+    names: &[String],
+    obs_spaces: &[Bound<'_, PyAny>],
+    act_spaces: &[Bound<'_, PyAny>],
+) -> PyResult<Vec<Vec<usize>>> {
+    let mut grouped = vec![false; names.len()];
+    let mut groups = Vec::new();
+    for g in &cfg.groups {
+        let idx = claim("groups", g, names, &mut grouped)?;
+        for &i in &idx {
+            let j = idx[0];
+            for (what, s) in [("observation", obs_spaces), ("action", act_spaces)] {
+                if !s[i].eq(&s[j])? {
+                    return Err(PyValueError::new_err(format!(
+                        "groups: {:?} and {:?} have different {what} spaces ({} vs {}): EA \
+                         shuffles only interchangeable agents",
+                        names[j], names[i], s[j], s[i]
+                    )));
+                }
+            }
+        }
+        groups.push(idx);
+    }
+    groups.extend((0..names.len()).filter(|&i| !grouped[i]).map(|i| vec![i]));
+    Ok(groups)
+}
+
+/// The teams of `cfg` (a partition of the agents, one team by default) and whether each is
+/// cooperative (not named in `competitive`).
+#[allow(clippy::type_complexity)]
+fn teams_of(
+    cfg: &PythonEnvConfig,
+    names: &[String],
+) -> PyResult<(Vec<(String, Vec<usize>)>, Vec<bool>)> {
+    let teams: Vec<(String, Vec<usize>)> = if cfg.teams.is_empty() {
+        vec![("agents".to_string(), (0..names.len()).collect())]
+    } else {
+        let mut teamed = vec![false; names.len()];
+        let mut out = Vec::new();
+        for (t, members) in &cfg.teams {
+            out.push((t.clone(), claim("teams", members, names, &mut teamed)?));
+        }
+        if let Some(i) = teamed.iter().position(|t| !t) {
+            return Err(PyValueError::new_err(format!(
+                "teams: agent {:?} is in no team (teams must cover every agent)",
+                names[i]
+            )));
+        }
+        out
+    };
+    let mut cooperative = vec![true; teams.len()];
+    for t in &cfg.competitive {
+        let Some(k) = teams.iter().position(|(name, _)| name == t) else {
+            let known: Vec<&str> = teams.iter().map(|(name, _)| name.as_str()).collect();
+            return Err(PyValueError::new_err(format!(
+                "competitive: {t:?} is not a team (the teams are {})",
+                known.join(", ")
+            )));
+        };
+        cooperative[k] = false;
+    }
+    Ok((teams, cooperative))
+}
+
+/// A Python env's metrics: the summed reward, each team's with several teams, the length.
+fn metrics_of(teams: &[(String, Vec<usize>)]) -> Vec<(&'static str, Agg)> {
+    let mut metrics = vec![("reward", Agg::Sum)];
+    if teams.len() > 1 {
+        let each = teams
+            .iter()
+            .map(|(t, _)| (intern(format!("{t}_reward")), Agg::Sum));
+        metrics.extend(each);
+    }
+    metrics.push(("length", Agg::Sum));
+    metrics
+}
+
 impl PyEnv {
     /// `factory(**kwargs)`, checked against the contract, its spec built from `cfg` (groups and
     /// teams by agent name) and `max_steps`, reset with `seed`.
@@ -143,69 +223,15 @@ impl PyEnv {
             obs_spaces.push(os);
             act_spaces.push(as_);
         }
-        // groups: named, disjoint, each of one observation and one action space
-        let mut grouped = vec![false; names.len()];
-        let mut groups = Vec::new();
-        for g in &cfg.groups {
-            let idx = claim("groups", g, &names, &mut grouped)?;
-            for &i in &idx {
-                let j = idx[0];
-                for (what, s) in [("observation", &obs_spaces), ("action", &act_spaces)] {
-                    if !s[i].eq(&s[j])? {
-                        return Err(PyValueError::new_err(format!(
-                            "groups: {:?} and {:?} have different {what} spaces ({} vs {}): EA \
-                             shuffles only interchangeable agents",
-                            names[j], names[i], s[j], s[i]
-                        )));
-                    }
-                }
-            }
-            groups.push(idx);
-        }
-        groups.extend((0..names.len()).filter(|&i| !grouped[i]).map(|i| vec![i]));
-        // teams: a partition of the agents, one team by default
-        let teams: Vec<(String, Vec<usize>)> = if cfg.teams.is_empty() {
-            vec![("agents".to_string(), (0..names.len()).collect())]
-        } else {
-            let mut teamed = vec![false; names.len()];
-            let mut out = Vec::new();
-            for (t, members) in &cfg.teams {
-                out.push((t.clone(), claim("teams", members, &names, &mut teamed)?));
-            }
-            if let Some(i) = teamed.iter().position(|t| !t) {
-                return Err(PyValueError::new_err(format!(
-                    "teams: agent {:?} is in no team (teams must cover every agent)",
-                    names[i]
-                )));
-            }
-            out
-        };
-        let mut cooperative = vec![true; teams.len()];
-        for t in &cfg.competitive {
-            let Some(k) = teams.iter().position(|(name, _)| name == t) else {
-                let known: Vec<&str> = teams.iter().map(|(name, _)| name.as_str()).collect();
-                return Err(PyValueError::new_err(format!(
-                    "competitive: {t:?} is not a team (the teams are {})",
-                    known.join(", ")
-                )));
-            };
-            cooperative[k] = false;
-        }
+        let groups = groups_of(cfg, &names, &obs_spaces, &act_spaces)?;
+        let (teams, cooperative) = teams_of(cfg, &names)?;
         let mut team_of = vec![0; names.len()];
         for (k, (_, members)) in teams.iter().enumerate() {
             for &i in members {
                 team_of[i] = k;
             }
         }
-        let mut metrics = vec![("reward", Agg::Sum)];
-        if teams.len() > 1 {
-            metrics.extend(
-                teams
-                    .iter()
-                    .map(|(t, _)| (intern(format!("{t}_reward")), Agg::Sum)),
-            );
-        }
-        metrics.push(("length", Agg::Sum));
+        let metrics = metrics_of(&teams);
         let act_dims: Vec<usize> = spaces.iter().map(ActSpace::dim).collect();
         let spec = EnvSpec {
             scenario: "python".into(),

@@ -4,6 +4,7 @@
 //! [`EnvSpec`] gives each agent's offsets. Episodes are truncated after `max_steps` world
 //! steps, as MPE does, or end earlier where a scenario says so (mpe2's `terminate_on_success`).
 
+pub mod geometry;
 pub mod npexp;
 pub mod scenario;
 pub mod scenarios;

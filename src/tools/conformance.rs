@@ -253,7 +253,7 @@ pub fn check_file(path: &Path) -> Result<Report, TraceError> {
 
 /// Replay the parsed trace `d` with `numpy_math` as the world's `exp` / `atan2`.
 fn replay(t: &Trace<'_>, d: &Value, numpy_math: Exp) -> Result<Report, TraceError> {
-    let (scenario, max_steps, original) = scenario_of(&t, &d)?;
+    let (scenario, max_steps, original) = scenario_of(t, d)?;
     let scenario_name = scenario.name().to_string();
     // an mpe2 trace's reset seed draws what the trace does not record the way mpe2 did (the
     // line's targets) and leaves the reset RNG where mpe2's was (collect_treasure draws
@@ -261,42 +261,73 @@ fn replay(t: &Trace<'_>, d: &Value, numpy_math: Exp) -> Result<Report, TraceErro
     let seed = if original {
         0
     } else {
-        t.get(&d, "env.reset_seed")?
+        t.get(d, "env.reset_seed")?
             .as_u64()
             .ok_or_else(|| t.err("env.reset_seed", "not a non-negative integer"))?
     };
     let mut env = Env::new(scenario, max_steps, seed);
     env.world.exp = numpy_math;
-    let spec = env.spec().clone();
     let names: Vec<String> = t
-        .get(&d, "agent_order")?
+        .get(d, "agent_order")?
         .as_array()
         .ok_or_else(|| t.err("agent_order", "not an array"))?
         .iter()
         .map(|v| v.as_str().unwrap_or("").to_string())
         .collect();
-    if names.len() != spec.n_agents() {
-        return Err(t.err(
-            "agent_order",
-            format!(
-                "{} agents, the scenario has {}",
-                names.len(),
-                spec.n_agents()
-            ),
-        ));
+    check_static(t, d, &env, &names)?;
+    let mut r = Replayed::default();
+    load_state(t, &mut env, t.get(d, "initial.state")?, "initial.state")?;
+    // what the reset drew that the trace does not record (a goal, a key): the scenario
+    // finds it in the recorded first observations
+    let first: Vec<Vec<f64>> = names
+        .iter()
+        .map(|name| t.vec(d, &format!("initial.obs_f64.{name}")))
+        .collect::<Result<_, _>>()?;
+    env.restore_hidden(&first)
+        .map_err(|m| t.err("initial.obs_f64", &m))?;
+    env.observe();
+    for (i, want) in first.iter().enumerate() {
+        dev(&mut r.max_abs[5], env.obs(i), want);
     }
-    // static properties must match the world we built
+    let steps = t
+        .get(d, "steps")?
+        .as_array()
+        .ok_or_else(|| t.err("steps", "not an array"))?;
+    for k in 0..steps.len() {
+        r.step(t, d, k, &mut env, &names, original)?;
+    }
+    Ok(Report {
+        file: t.file.to_string(),
+        scenario: scenario_name,
+        steps: steps.len(),
+        max_abs: r.max_abs,
+        reward_rel: r.reward_rel,
+        flags_ok: r.flags_ok,
+        numpy_math,
+    })
+}
+
+/// The trace's agents (`names`, in its order) and landmarks must be the world's: the same
+/// count, sizes, accelerations, speeds, observation and action sizes.
+fn check_static(t: &Trace<'_>, d: &Value, env: &Env, names: &[String]) -> Result<(), TraceError> {
+    let spec = env.spec();
+    if names.len() != spec.n_agents() {
+        let m = format!(
+            "{} agents, the scenario has {}",
+            names.len(),
+            spec.n_agents()
+        );
+        return Err(t.err("agent_order", m));
+    }
     for (i, name) in names.iter().enumerate() {
         let p = format!("static.agents.{i}");
-        let a = t.get(&d, &p)?;
+        let a = t.get(d, &p)?;
         let e = &env.world.entities[i];
         let opt = |k: &str| a.get(k).and_then(Value::as_f64);
         if t.f64(a, "size")? != e.size || opt("accel") != e.accel || opt("max_speed") != e.max_speed
         {
-            return Err(t.err(
-                &p,
-                format!("agent {name:?} differs from this simulator's scenario"),
-            ));
+            let m = format!("agent {name:?} differs from this simulator's scenario");
+            return Err(t.err(&p, m));
         }
         for (k, dims) in [
             ("obs_dims", &spec.obs_dims),
@@ -304,7 +335,7 @@ fn replay(t: &Trace<'_>, d: &Value, numpy_math: Exp) -> Result<Report, TraceErro
         ] {
             let key = format!("{k}.{name}");
             let v = t
-                .usize(t.get(&d, k)?, name)
+                .usize(t.get(d, k)?, name)
                 .map_err(|_| t.err(&key, "missing"))?;
             if v != dims[i] {
                 return Err(t.err(&key, format!("{v}, the scenario has {}", dims[i])));
@@ -312,134 +343,122 @@ fn replay(t: &Trace<'_>, d: &Value, numpy_math: Exp) -> Result<Report, TraceErro
         }
     }
     let n_lm = env.world.landmarks().len();
-    let lms = t
-        .get(&d, "static.landmarks")?
-        .as_array()
-        .map_or(0, Vec::len);
+    let lms = t.get(d, "static.landmarks")?.as_array().map_or(0, Vec::len);
     if lms != n_lm {
-        return Err(t.err(
-            "static.landmarks",
-            format!("{lms} landmarks, the scenario has {n_lm}"),
-        ));
+        let m = format!("{lms} landmarks, the scenario has {n_lm}");
+        return Err(t.err("static.landmarks", m));
     }
-    let load_state = |env: &mut Env, st: &Value, at: &str| -> Result<(), TraceError> {
-        let n = env.world.n_agents();
-        for i in 0..n {
-            let p = format!("{at}.agents.{i}");
-            let pos = t
-                .vec(st, &format!("agents.{i}.p_pos"))
-                .map_err(|_| t.err(&p, "bad p_pos"))?;
-            let vel = t
-                .vec(st, &format!("agents.{i}.p_vel"))
-                .map_err(|_| t.err(&p, "bad p_vel"))?;
-            let c = t
-                .vec(st, &format!("agents.{i}.c"))
-                .map_err(|_| t.err(&p, "bad c"))?;
-            env.world.entities[i].pos = [pos[0], pos[1]];
-            env.world.entities[i].vel = [vel[0], vel[1]];
-            if c.len() != env.world.dim_c {
-                return Err(t.err(&p, "comm state has the wrong length"));
-            }
-            env.world.agents[i].c = c;
+    Ok(())
+}
+
+/// Put the recorded state `st` (at `at` in the trace) into the world: every agent's position,
+/// velocity and communication, every landmark's position.
+fn load_state(t: &Trace<'_>, env: &mut Env, st: &Value, at: &str) -> Result<(), TraceError> {
+    let n = env.world.n_agents();
+    for i in 0..n {
+        let p = format!("{at}.agents.{i}");
+        let field = |f: &str| {
+            t.vec(st, &format!("agents.{i}.{f}"))
+                .map_err(|_| t.err(&p, format!("bad {f}")))
+        };
+        let (pos, vel, c) = (field("p_pos")?, field("p_vel")?, field("c")?);
+        env.world.entities[i].pos = [pos[0], pos[1]];
+        env.world.entities[i].vel = [vel[0], vel[1]];
+        if c.len() != env.world.dim_c {
+            return Err(t.err(&p, "comm state has the wrong length"));
         }
-        for l in 0..n_lm {
-            let pos = t.vec(st, &format!("landmarks.{l}.p_pos"))?;
-            env.world.entities[n + l].pos = [pos[0], pos[1]];
-        }
-        Ok(())
-    };
-    let mut max_abs = [0.0f64; 8];
-    let mut reward_rel = 0.0f64;
-    let mut flags_ok = true;
-    let initial = t.get(&d, "initial.state")?;
-    load_state(&mut env, initial, "initial.state")?;
-    // what the reset drew that the trace does not record (a goal, a key): the scenario
-    // finds it in the recorded first observations
-    let first: Vec<Vec<f64>> = names
-        .iter()
-        .map(|name| t.vec(&d, &format!("initial.obs_f64.{name}")))
-        .collect::<Result<_, _>>()?;
-    env.restore_hidden(&first)
-        .map_err(|m| t.err("initial.obs_f64", &m))?;
-    env.observe();
-    for (i, name) in names.iter().enumerate() {
-        dev(
-            &mut max_abs[5],
-            env.obs(i),
-            &t.vec(&d, &format!("initial.obs_f64.{name}"))?,
-        );
+        env.world.agents[i].c = c;
     }
-    let steps = t
-        .get(&d, "steps")?
-        .as_array()
-        .ok_or_else(|| t.err("steps", "not an array"))?;
-    for k in 0..steps.len() {
+    for l in 0..env.world.landmarks().len() {
+        let pos = t.vec(st, &format!("landmarks.{l}.p_pos"))?;
+        env.world.entities[n + l].pos = [pos[0], pos[1]];
+    }
+    Ok(())
+}
+
+/// The largest deviations of a replay so far ([`Report`]'s fields).
+struct Replayed {
+    /// applied u, applied c, position, velocity, communication, float64 and the env's
+    /// observations, benchmark data.
+    max_abs: [f64; 8],
+    /// The largest relative reward error.
+    reward_rel: f64,
+    /// Every truncation flag as recorded.
+    flags_ok: bool,
+}
+
+impl Default for Replayed {
+    fn default() -> Self {
+        Self {
+            max_abs: [0.0; 8],
+            reward_rel: 0.0,
+            flags_ok: true,
+        }
+    }
+}
+
+impl Replayed {
+    /// Step `k` of the trace: its recorded actions applied, then every recorded number of
+    /// every agent compared with the world's.
+    fn step(
+        &mut self,
+        t: &Trace<'_>,
+        d: &Value,
+        k: usize,
+        env: &mut Env,
+        names: &[String],
+        original: bool,
+    ) -> Result<(), TraceError> {
+        let spec = env.spec().clone();
         let sp = |q: &str, name: &str| format!("steps.{k}.{q}.{name}");
         let mut actions = Vec::with_capacity(spec.total_act());
         for (i, name) in names.iter().enumerate() {
-            let a = t.vec(&d, &sp("actions", name))?;
+            let a = t.vec(d, &sp("actions", name))?;
             if a.len() != spec.act_dims[i] {
-                return Err(t.err(
-                    &sp("actions", name),
-                    format!("length {}, expected {}", a.len(), spec.act_dims[i]),
-                ));
+                let m = format!("length {}, expected {}", a.len(), spec.act_dims[i]);
+                return Err(t.err(&sp("actions", name), m));
             }
             actions.extend(a);
         }
         let truncated = env.step(&actions).truncated;
         let want_trunc = t
-            .get(&d, &format!("steps.{k}.truncations"))?
+            .get(d, &format!("steps.{k}.truncations"))?
             .as_object()
             .is_some_and(|m| !m.is_empty() && m.values().all(|v| v.as_bool() == Some(true)));
         if truncated != want_trunc {
-            flags_ok = false;
+            self.flags_ok = false;
         }
+        let max = &mut self.max_abs;
         for (i, name) in names.iter().enumerate() {
             let w = &env.world;
             dev(
-                &mut max_abs[0],
+                &mut max[0],
                 &w.agents[i].u,
-                &t.vec(&d, &sp("applied_u", name))?,
+                &t.vec(d, &sp("applied_u", name))?,
             );
-            let want_c = t.vec(&d, &sp("applied_c", name))?;
+            let want_c = t.vec(d, &sp("applied_c", name))?;
             let got_c = if w.agents[i].silent {
                 vec![0.0; want_c.len()]
             } else {
                 w.agents[i].ac.clone()
             };
-            dev(&mut max_abs[1], &got_c, &want_c);
-            let sa = format!("steps.{k}.state.agents.{i}");
-            dev(
-                &mut max_abs[2],
-                &w.entities[i].pos,
-                &t.vec(&d, &format!("{sa}.p_pos"))?,
-            );
-            dev(
-                &mut max_abs[3],
-                &w.entities[i].vel,
-                &t.vec(&d, &format!("{sa}.p_vel"))?,
-            );
-            dev(
-                &mut max_abs[4],
-                &w.agents[i].c,
-                &t.vec(&d, &format!("{sa}.c"))?,
-            );
+            dev(&mut max[1], &got_c, &want_c);
+            let sa = |f: &str| t.vec(d, &format!("steps.{k}.state.agents.{i}.{f}"));
+            dev(&mut max[2], &w.entities[i].pos, &sa("p_pos")?);
+            dev(&mut max[3], &w.entities[i].vel, &sa("p_vel")?);
+            dev(&mut max[4], &w.agents[i].c, &sa("c")?);
             let o = env.obs(i);
-            dev(&mut max_abs[5], o, &t.vec(&d, &sp("obs_f64", name))?);
+            dev(&mut max[5], o, &t.vec(d, &sp("obs_f64", name))?);
             // MPE2 hands out float32 observations; the original MPE float64 ones.
             let o32: Vec<f64> = if original {
                 o.to_vec()
             } else {
                 o.iter().map(|&x| x as f32 as f64).collect()
             };
-            let want_obs = t.vec(&d, &sp("obs", name))?;
-            dev(&mut max_abs[6], &o32, &want_obs);
-            dev(
-                &mut max_abs[7],
-                &env.benchmark(i),
-                &t.vec(&d, &sp("benchmark_data", name))?,
-            );
-            let want_r = t.f64(&d, &sp("rewards", name))?;
+            dev(&mut max[6], &o32, &t.vec(d, &sp("obs", name))?);
+            let bench = t.vec(d, &sp("benchmark_data", name))?;
+            dev(&mut max[7], &env.benchmark(i), &bench);
+            let want_r = t.f64(d, &sp("rewards", name))?;
             let got_r = env.rewards()[i];
             let rel = (got_r - want_r).abs() / want_r.abs().max(1e-300);
             let rel = if got_r == want_r {
@@ -449,16 +468,8 @@ fn replay(t: &Trace<'_>, d: &Value, numpy_math: Exp) -> Result<Report, TraceErro
             } else {
                 rel
             };
-            reward_rel = reward_rel.max(rel);
+            self.reward_rel = self.reward_rel.max(rel);
         }
+        Ok(())
     }
-    Ok(Report {
-        file: t.file.to_string(),
-        scenario: scenario_name,
-        steps: steps.len(),
-        max_abs,
-        reward_rel,
-        flags_ok,
-        numpy_math,
-    })
 }

@@ -200,37 +200,48 @@ fn draw<DB: DrawingBackend>(
     root.fill(&WHITE)?;
     let (top, body) = root.split_vertically(head);
     let scenario = groups[0].runs[0].scenario.clone();
+    draw_head(&top, groups, &scenario, o)?;
+    let panels = body.split_evenly((metrics.len(), xs.len()));
+    for (p, area) in panels.iter().enumerate() {
+        let (metric, wall) = (&metrics[p / xs.len()], xs[p % xs.len()]);
+        draw_panel(area, groups, &scenario, metric, wall, o)?;
+    }
+    Ok(())
+}
+
+/// The figure's head: its title (the scenario, the seeds, the band) and the legend, in its own
+/// strip, 4 entries a row.
+fn draw_head<DB: DrawingBackend>(
+    top: &DrawingArea<DB, Shift>,
+    groups: &[Group],
+    scenario: &str,
+    o: &PlotOptions,
+) -> DrawResult<DB> {
     let title = o.title.clone().unwrap_or_else(|| {
         let seeds: Vec<usize> = groups.iter().map(|g| g.runs.len()).collect();
         let (lo, hi) = (
             seeds.iter().min().copied().unwrap_or(0),
             seeds.iter().max().copied().unwrap_or(0),
         );
-        format!(
-            "{scenario}{}: mean over {} seeds, band {}",
-            if o.evaluation {
-                " (evaluation episodes)"
-            } else {
-                ""
-            },
-            if lo == hi {
-                lo.to_string()
-            } else {
-                format!("{lo}–{hi}")
-            },
-            match o.band {
-                Band::Iqr => "25–75%",
-                Band::Minmax => "min–max",
-                Band::None => "none",
-            }
-        )
+        let episodes = if o.evaluation {
+            " (evaluation episodes)"
+        } else {
+            ""
+        };
+        let seeds = if lo == hi {
+            lo.to_string()
+        } else {
+            format!("{lo}–{hi}")
+        };
+        let band = match o.band {
+            Band::Iqr => "25–75%",
+            Band::Minmax => "min–max",
+            Band::None => "none",
+        };
+        format!("{scenario}{episodes}: mean over {seeds} seeds, band {band}")
     });
-    top.draw(&Text::new(
-        title,
-        (12, 8),
-        ("sans-serif", 20).into_font().color(&BLACK),
-    ))?;
-    // the legend: its own strip, 4 entries a row
+    let font = |size| ("sans-serif", size).into_font().color(&BLACK);
+    top.draw(&Text::new(title, (12, 8), font(20)))?;
     let w = top.dim_in_pixel().0 as i32;
     for (i, g) in groups.iter().enumerate() {
         let (col, row) = ((i % 4) as i32, (i / 4) as i32);
@@ -238,88 +249,90 @@ fn draw<DB: DrawingBackend>(
         let y = 40 + row * 26 + 8;
         let c = colour(i);
         top.draw(&Rectangle::new([(x, y - 2), (x + 28, y + 4)], c.filled()))?;
-        top.draw(&Text::new(
-            format!("{} ({} seeds)", g.label, g.runs.len()),
-            (x + 36, y - 7),
-            ("sans-serif", 15).into_font().color(&BLACK),
-        ))?;
+        let label = format!("{} ({} seeds)", g.label, g.runs.len());
+        top.draw(&Text::new(label, (x + 36, y - 7), font(15)))?;
     }
-    let panels = body.split_evenly((metrics.len(), xs.len()));
-    for (p, area) in panels.iter().enumerate() {
-        let metric = &metrics[p / xs.len()];
-        let wall = xs[p % xs.len()];
-        let curves: Vec<(usize, Curve)> = groups
-            .iter()
-            .enumerate()
-            .filter_map(|(i, g)| curve(g, metric, wall, o.band).map(|c| (i, c)))
-            .collect();
-        let all_y = curves
-            .iter()
-            .flat_map(|(_, c)| c.lo.iter().chain(&c.hi).chain(&c.mean))
-            .copied()
-            .filter(|y| y.is_finite());
-        let (ymin, ymax) = all_y.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), y| {
-            (a.min(y), b.max(y))
-        });
-        let xmax = curves
-            .iter()
-            .flat_map(|(_, c)| c.x.iter())
-            .copied()
-            .fold(0.0f64, f64::max)
-            .max(1.0);
-        let pad = ((ymax - ymin) * 0.05).max(1e-9);
-        let (ymin, ymax) = if ymin.is_finite() {
-            (ymin - pad, ymax + pad)
+    Ok(())
+}
+
+/// One panel: `metric` of every group against episodes (or wall seconds), each group's mean
+/// curve and its band.
+fn draw_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    groups: &[Group],
+    scenario: &str,
+    metric: &str,
+    wall: bool,
+    o: &PlotOptions,
+) -> DrawResult<DB> {
+    let curves: Vec<(usize, Curve)> = groups
+        .iter()
+        .enumerate()
+        .filter_map(|(i, g)| curve(g, metric, wall, o.band).map(|c| (i, c)))
+        .collect();
+    let all_y = curves
+        .iter()
+        .flat_map(|(_, c)| c.lo.iter().chain(&c.hi).chain(&c.mean))
+        .copied()
+        .filter(|y| y.is_finite());
+    let (ymin, ymax) = all_y.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), y| {
+        (a.min(y), b.max(y))
+    });
+    let xmax = curves
+        .iter()
+        .flat_map(|(_, c)| c.x.iter())
+        .copied()
+        .fold(0.0f64, f64::max)
+        .max(1.0);
+    let pad = ((ymax - ymin) * 0.05).max(1e-9);
+    let (ymin, ymax) = if ymin.is_finite() {
+        (ymin - pad, ymax + pad)
+    } else {
+        (0.0, 1.0)
+    };
+    let mut chart = ChartBuilder::on(area)
+        .margin(12)
+        .margin_right(24)
+        .x_label_area_size(44)
+        .y_label_area_size(72)
+        .build_cartesian_2d(0.0..xmax, ymin..ymax)?;
+    chart
+        .configure_mesh()
+        .light_line_style(WHITE.mix(0.0))
+        .bold_line_style(BLACK.mix(0.08))
+        .x_desc(if wall {
+            "wall-clock time (s, mean over seeds)"
         } else {
-            (0.0, 1.0)
-        };
-        let mut chart = ChartBuilder::on(area)
-            .margin(12)
-            .margin_right(24)
-            .x_label_area_size(44)
-            .y_label_area_size(72)
-            .build_cartesian_2d(0.0..xmax, ymin..ymax)?;
-        chart
-            .configure_mesh()
-            .light_line_style(WHITE.mix(0.0))
-            .bold_line_style(BLACK.mix(0.08))
-            .x_desc(if wall {
-                "wall-clock time (s, mean over seeds)"
+            "episodes"
+        })
+        .y_desc(display_name(scenario, metric))
+        .x_labels(6)
+        .y_labels(6)
+        .x_label_formatter(&|x| {
+            if *x == 0.0 {
+                "0".to_string()
+            } else if xmax >= 10_000.0 {
+                format!("{:.0}k", x / 1000.0)
             } else {
-                "episodes"
-            })
-            .y_desc(display_name(&scenario, metric))
-            .x_labels(6)
-            .y_labels(6)
-            .x_label_formatter(&|x| {
-                if *x == 0.0 {
-                    "0".to_string()
-                } else if xmax >= 10_000.0 {
-                    format!("{:.0}k", x / 1000.0)
-                } else {
-                    format!("{x:.0}")
-                }
-            })
-            .y_label_formatter(&|y| format_tick(*y, ymax - ymin))
-            .label_style(("sans-serif", 14))
-            .axis_desc_style(("sans-serif", 15))
-            .draw()?;
-        for (i, c) in &curves {
-            let col = colour(*i);
-            if o.band != Band::None && c.x.len() > 1 {
-                let poly: Vec<(f64, f64)> =
-                    c.x.iter()
-                        .zip(&c.hi)
-                        .map(|(&x, &y)| (x, y))
-                        .chain(c.x.iter().zip(&c.lo).rev().map(|(&x, &y)| (x, y)))
-                        .collect();
-                chart.draw_series(std::iter::once(Polygon::new(poly, col.mix(0.18).filled())))?;
+                format!("{x:.0}")
             }
-            chart.draw_series(LineSeries::new(
-                c.x.iter().copied().zip(c.mean.iter().copied()),
-                col.stroke_width(2),
-            ))?;
+        })
+        .y_label_formatter(&|y| format_tick(*y, ymax - ymin))
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 15))
+        .draw()?;
+    for (i, c) in &curves {
+        let col = colour(*i);
+        if o.band != Band::None && c.x.len() > 1 {
+            let upper = c.x.iter().zip(&c.hi).map(|(&x, &y)| (x, y));
+            let lower = c.x.iter().zip(&c.lo).rev().map(|(&x, &y)| (x, y));
+            let poly: Vec<(f64, f64)> = upper.chain(lower).collect();
+            chart.draw_series(std::iter::once(Polygon::new(poly, col.mix(0.18).filled())))?;
         }
+        chart.draw_series(LineSeries::new(
+            c.x.iter().copied().zip(c.mean.iter().copied()),
+            col.stroke_width(2),
+        ))?;
     }
     Ok(())
 }

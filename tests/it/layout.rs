@@ -177,7 +177,7 @@ fn no_module_outside_algo_names_a_learner_kind() {
     }
     // the one name allowed: `report`'s default baseline is the group of runs *named* maddpg
     // (the paper's rows), a label of run folders, not a learner
-    let label = ("tools::report", "\"maddpg\"");
+    let label = ("tools::report::table", "\"maddpg\"");
     assert!(eamarl::algo::settings::AlgoKind::ALL.len() >= 6);
     for (m, code) in &code {
         for &k in eamarl::algo::settings::AlgoKind::ALL {

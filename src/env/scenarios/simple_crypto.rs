@@ -5,8 +5,10 @@
 //! are rewarded when Bob's word reconstructs the goal colour and Eve's does not; Eve when hers
 //! does. Colours are one-hot over the 4 channels (two landmarks: the first two channels).
 
-use crate::env::scenario::{Agg, Scenario, landmarks, place_uniform, predator_prey_colour};
-use crate::env::world::{ActionSign, Entity, Integrator, World};
+use crate::env::scenario::{
+    Agg, Scenario, landmarks, place_uniform, predator_prey_colour, speakers,
+};
+use crate::env::world::{ActionSign, Integrator, World};
 use crate::rng::Pcg64;
 
 /// MPE's default entity radius.
@@ -70,16 +72,7 @@ impl Scenario for SimpleCrypto {
     }
 
     fn make_world(&self) -> World {
-        let agents = self
-            .agent_names()
-            .iter()
-            .map(|n| {
-                let mut e = Entity::agent(n, SIZE);
-                e.collide = false;
-                e.movable = false;
-                (e, false)
-            })
-            .collect();
+        let agents = speakers(&self.agent_names(), SIZE, false);
         let landmarks = landmarks(N_LANDMARKS, SIZE);
         World::new(agents, landmarks, DIM_C, self.integrator, self.action_sign)
     }

@@ -11,8 +11,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::env::scenario::{
-    Agg, Common, FORMATION_METRICS, FORMATION_SUCCESS, MpeArgs, Scenario, ScenarioParams,
-    check_counts, formation_metrics, formation_reward, matched_distances, place_uniform, put_rel,
+    Agg, Common, Matching, MpeArgs, Scenario, ScenarioParams, check_counts, place_uniform, put_rel,
     put2,
 };
 use crate::env::world::{ActionSign, Entity, Integrator, World};
@@ -54,7 +53,7 @@ impl ScenarioParams for FormationParams {
             p: self.clone(),
             integrator: c.integrator,
             action_sign: c.action_sign,
-            dists: vec![],
+            matched: Matching::default(),
         })
     }
 
@@ -74,7 +73,7 @@ pub struct SimpleFormation {
     pub integrator: Integrator,
     pub action_sign: ActionSign,
     /// Each agent's distance to its matched ring point after the latest step.
-    dists: Vec<f64>,
+    matched: Matching,
 }
 
 impl SimpleFormation {
@@ -132,7 +131,7 @@ impl Scenario for SimpleFormation {
         place_uniform(world, 0..n, -1.0, 1.0, rng);
         place_uniform(world, n..n + 1, -0.5, 0.5, rng);
         world.zero_motion();
-        self.dists.clear();
+        self.matched.clear();
     }
 
     fn obs_dim(&self, _world: &World, _agent: usize) -> usize {
@@ -149,11 +148,11 @@ impl Scenario for SimpleFormation {
 
     /// The matching of the new state, once per step (mpe2's `global_reward`).
     fn on_step(&mut self, world: &mut World) {
-        self.dists = matched_distances(world, &self.targets(world));
+        self.matched.update(world, &self.targets(world));
     }
 
     fn rewards(&self, _world: &World, out: &mut [f64]) {
-        out.fill(formation_reward(&self.dists));
+        out.fill(self.matched.reward());
     }
 
     /// mpe2's simple_formation has no benchmark data.
@@ -163,14 +162,14 @@ impl Scenario for SimpleFormation {
 
     /// With `terminate_on_success`: every agent within 0.05 of its matched point.
     fn terminal(&self, _world: &World) -> bool {
-        self.p.terminate_on_success && self.dists.iter().all(|&d| d < FORMATION_SUCCESS)
+        self.p.terminate_on_success && self.matched.success()
     }
 
     fn metric_defs(&self) -> &'static [(&'static str, Agg)] {
-        FORMATION_METRICS
+        Matching::METRICS
     }
 
     fn step_metrics(&self, _world: &World, rewards: &[f64], out: &mut [f64]) {
-        formation_metrics(&self.dists, rewards, out);
+        self.matched.metrics(rewards, out);
     }
 }

@@ -10,8 +10,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::env::scenario::{
-    Agg, Common, FORMATION_METRICS, FORMATION_SUCCESS, MpeArgs, Scenario, ScenarioParams,
-    check_counts, formation_metrics, formation_reward, matched_distances, place_uniform, put_rel,
+    Agg, Common, Matching, MpeArgs, Scenario, ScenarioParams, check_counts, place_uniform, put_rel,
     put2,
 };
 use crate::env::world::{ActionSign, Entity, Integrator, World};
@@ -54,7 +53,7 @@ impl ScenarioParams for LineParams {
             integrator: c.integrator,
             action_sign: c.action_sign,
             targets: vec![],
-            dists: vec![],
+            matched: Matching::default(),
         })
     }
 
@@ -76,7 +75,7 @@ pub struct SimpleLine {
     /// This episode's evenly spaced target points (drawn by the reset).
     targets: Vec<[f64; 2]>,
     /// Each agent's distance to its matched target after the latest step.
-    dists: Vec<f64>,
+    matched: Matching,
 }
 
 impl SimpleLine {
@@ -146,7 +145,7 @@ impl Scenario for SimpleLine {
         world.entities[n + 1].pos = loc;
         world.zero_motion();
         self.place_targets(p0, dir);
-        self.dists.clear();
+        self.matched.clear();
     }
 
     fn obs_dim(&self, _world: &World, _agent: usize) -> usize {
@@ -165,11 +164,11 @@ impl Scenario for SimpleLine {
 
     /// The matching of the new state, once per step (mpe2's `global_reward`).
     fn on_step(&mut self, world: &mut World) {
-        self.dists = matched_distances(world, &self.targets);
+        self.matched.update(world, &self.targets);
     }
 
     fn rewards(&self, _world: &World, out: &mut [f64]) {
-        out.fill(formation_reward(&self.dists));
+        out.fill(self.matched.reward());
     }
 
     /// mpe2's simple_line has no benchmark data.
@@ -179,14 +178,14 @@ impl Scenario for SimpleLine {
 
     /// With `terminate_on_success`: every agent within 0.05 of its matched target.
     fn terminal(&self, _world: &World) -> bool {
-        self.p.terminate_on_success && self.dists.iter().all(|&d| d < FORMATION_SUCCESS)
+        self.p.terminate_on_success && self.matched.success()
     }
 
     fn metric_defs(&self) -> &'static [(&'static str, Agg)] {
-        FORMATION_METRICS
+        Matching::METRICS
     }
 
     fn step_metrics(&self, _world: &World, rewards: &[f64], out: &mut [f64]) {
-        formation_metrics(&self.dists, rewards, out);
+        self.matched.metrics(rewards, out);
     }
 }

@@ -9,9 +9,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::scenario::{
     Agg, Common, MpeArgs, Scenario, ScenarioParams, check_ratio, landmarks, place_uniform, put_rel,
-    put2, rgb,
+    put2, rgb, speakers,
 };
-use crate::env::world::{ActionSign, Entity, Integrator, World};
+use crate::env::world::{ActionSign, Integrator, World};
 use crate::rng::Pcg64;
 
 /// MPE's default entity radius.
@@ -85,15 +85,7 @@ impl Scenario for SimpleReference {
     }
 
     fn make_world(&self) -> World {
-        let agents = self
-            .agent_names()
-            .iter()
-            .map(|n| {
-                let mut e = Entity::agent(n, SIZE);
-                e.collide = false;
-                (e, false)
-            })
-            .collect();
+        let agents = speakers(&self.agent_names(), SIZE, true);
         let landmarks = landmarks(N_LANDMARKS, SIZE);
         World::new(agents, landmarks, DIM_C, self.integrator, self.action_sign)
     }

@@ -6,9 +6,9 @@
 //! the integrator and the action sign.
 
 use crate::env::scenario::{
-    AgentSlots, Agg, Common, MpeArgs, Scenario, ScenarioParams, body, bound, check_counts,
-    check_neighbours, colliding_pairs, hits_benchmark, place_uniform, predator_prey_colour,
-    predator_prey_label, predator_prey_metrics, put_neighbours, put2,
+    AgentSlots, Agg, Common, MpeArgs, PredatorPrey, Scenario, ScenarioParams, body, bound,
+    check_counts, check_neighbours, place_uniform, predator_prey_colour, predator_prey_label,
+    put_neighbours, put2,
 };
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
@@ -128,21 +128,12 @@ impl SimpleTag {
         }
     }
 
-    fn n_agents(&self) -> usize {
-        self.p.num_good + self.p.num_adversaries
-    }
-    fn is_adversary(&self, i: usize) -> bool {
-        i < self.p.num_adversaries
-    }
-    fn adversaries(&self) -> std::ops::Range<usize> {
-        0..self.p.num_adversaries
-    }
-    fn goods(&self) -> std::ops::Range<usize> {
-        self.p.num_adversaries..self.n_agents()
-    }
-    /// Colliding (good, adversary) pairs in the world.
-    fn caught(&self, world: &World) -> usize {
-        colliding_pairs(world, self.goods(), self.adversaries())
+    /// Its adversaries and good agents.
+    fn pp(&self) -> PredatorPrey {
+        PredatorPrey {
+            adversaries: self.p.num_adversaries,
+            good: self.p.num_good,
+        }
     }
 }
 
@@ -153,9 +144,9 @@ impl Scenario for SimpleTag {
 
     fn make_world(&self) -> World {
         let names = self.agent_names();
-        let agents = (0..self.n_agents())
+        let agents = (0..self.pp().n_agents())
             .map(|i| {
-                let e = if self.is_adversary(i) {
+                let e = if self.pp().is_adversary(i) {
                     (ADVERSARY_SIZE, ADVERSARY_ACCEL, ADVERSARY_MAX_SPEED)
                 } else {
                     (GOOD_SIZE, GOOD_ACCEL, GOOD_MAX_SPEED)
@@ -170,9 +161,9 @@ impl Scenario for SimpleTag {
     }
 
     fn agent_names(&self) -> Vec<String> {
-        (0..self.n_agents())
+        (0..self.pp().n_agents())
             .map(|i| {
-                if self.is_adversary(i) {
+                if self.pp().is_adversary(i) {
                     format!("adversary_{i}")
                 } else {
                     format!("agent_{}", i - self.p.num_adversaries)
@@ -182,24 +173,27 @@ impl Scenario for SimpleTag {
     }
 
     fn groups(&self) -> Vec<Vec<usize>> {
-        vec![self.adversaries().collect(), self.goods().collect()]
+        vec![
+            self.pp().adversaries().collect(),
+            self.pp().goods().collect(),
+        ]
     }
 
     fn teams(&self) -> Vec<(&'static str, Vec<usize>)> {
         vec![
-            ("adversaries", self.adversaries().collect()),
-            ("good", self.goods().collect()),
+            ("adversaries", self.pp().adversaries().collect()),
+            ("good", self.pp().goods().collect()),
         ]
     }
 
     fn reset(&mut self, world: &mut World, rng: &mut Pcg64) {
-        let n = self.n_agents();
+        let n = self.pp().n_agents();
         place_uniform(world, 0..n, -1.0, 1.0, rng);
         let r = OBSTACLE_RANGE;
         place_uniform(world, n..world.entities.len(), -r, r, rng);
         world.zero_motion();
         if self.p.curriculum {
-            for g in self.goods() {
+            for g in self.pp().goods() {
                 world.entities[g].max_speed = Some(GOOD_MAX_SPEED * PREY_STAGE0_SPEED);
                 world.entities[g].accel = Some(GOOD_ACCEL * PREY_STAGE0_SPEED);
             }
@@ -214,8 +208,8 @@ impl Scenario for SimpleTag {
         let (others, velocities) = match self.p.num_agent_neighbors {
             Some(n) => (n, n),
             None => (
-                self.n_agents() - 1,
-                self.p.num_good - usize::from(!self.is_adversary(agent)),
+                self.pp().n_agents() - 1,
+                self.p.num_good - usize::from(!self.pp().is_adversary(agent)),
             ),
         };
         4 + 2 * landmarks + 2 * others + 2 * velocities
@@ -231,7 +225,7 @@ impl Scenario for SimpleTag {
         let (l, o) = (self.p.num_landmark_neighbors, self.p.num_agent_neighbors);
         let (mut rest, others) = put_neighbours(rest, world, agent, l, o);
         let velocity = |o: usize, out: &mut [f64]| {
-            let v = if self.is_adversary(o) {
+            let v = if self.pp().is_adversary(o) {
                 [0.0; 2]
             } else {
                 world.entities[o].vel
@@ -245,7 +239,7 @@ impl Scenario for SimpleTag {
             }
             // only the other good agents' velocities
             AgentSlots::All { .. } => {
-                for o in self.goods().filter(|&o| o != agent) {
+                for o in self.pp().goods().filter(|&o| o != agent) {
                     rest = put2(rest, world.entities[o].vel);
                 }
             }
@@ -256,14 +250,15 @@ impl Scenario for SimpleTag {
     fn terminal(&self, world: &World) -> bool {
         self.p.terminate_on_success
             && self
+                .pp()
                 .goods()
-                .all(|g| self.adversaries().any(|a| world.is_collision(g, a)))
+                .all(|g| self.pp().adversaries().any(|a| world.is_collision(g, a)))
     }
 
     fn rewards(&self, world: &World, out: &mut [f64]) {
-        let caught = self.caught(world);
+        let caught = self.pp().caught(world);
         for (i, r) in out.iter_mut().enumerate() {
-            *r = if self.is_adversary(i) {
+            *r = if self.pp().is_adversary(i) {
                 let mut r = 0.0;
                 for _ in 0..caught {
                     r += CATCH_REWARD;
@@ -271,7 +266,7 @@ impl Scenario for SimpleTag {
                 r
             } else {
                 let mut r = 0.0;
-                for a in self.adversaries() {
+                for a in self.pp().adversaries() {
                     if world.is_collision(a, i) {
                         r -= CATCH_REWARD;
                     }
@@ -285,7 +280,7 @@ impl Scenario for SimpleTag {
     }
 
     fn benchmark(&self, world: &World, agent: usize) -> Vec<f64> {
-        hits_benchmark(world, agent, self.is_adversary(agent), self.goods())
+        self.pp().benchmark(world, agent)
     }
 
     fn metric_defs(&self) -> &'static [(&'static str, Agg)] {
@@ -298,6 +293,6 @@ impl Scenario for SimpleTag {
 
     /// caught: colliding (good, adversary) pairs; each team's mean reward per agent and step.
     fn step_metrics(&self, world: &World, rewards: &[f64], out: &mut [f64]) {
-        predator_prey_metrics(self.caught(world), rewards, self.p.num_adversaries, out);
+        self.pp().metrics(world, rewards, out);
     }
 }

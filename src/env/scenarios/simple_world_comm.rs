@@ -5,9 +5,8 @@
 //! agents. Landmarks: obstacles (colliding), food, forests (not colliding).
 
 use crate::env::scenario::{
-    Agg, Common, MpeArgs, Scenario, ScenarioParams, body, bound, colliding_pairs, hits_benchmark,
-    min_dist, place_uniform, predator_prey_colour, predator_prey_label, predator_prey_metrics,
-    put_rel, put2,
+    Agg, Common, MpeArgs, PredatorPrey, Scenario, ScenarioParams, body, bound, min_dist,
+    place_uniform, predator_prey_colour, predator_prey_label, put_rel, put2,
 };
 use crate::env::world::{ActionSign, Entity, Integrator, World};
 use crate::rng::Pcg64;
@@ -144,20 +143,15 @@ impl SimpleWorldComm {
         }
     }
 
-    fn n_agents(&self) -> usize {
-        self.p.num_good + self.p.num_adversaries
-    }
-    fn is_adversary(&self, i: usize) -> bool {
-        i < self.p.num_adversaries
-    }
-    fn adversaries(&self) -> std::ops::Range<usize> {
-        0..self.p.num_adversaries
-    }
-    fn goods(&self) -> std::ops::Range<usize> {
-        self.p.num_adversaries..self.n_agents()
+    /// Its adversaries and good agents.
+    fn pp(&self) -> PredatorPrey {
+        PredatorPrey {
+            adversaries: self.p.num_adversaries,
+            good: self.p.num_good,
+        }
     }
     fn food(&self) -> std::ops::Range<usize> {
-        let s = self.n_agents() + self.p.num_obstacles;
+        let s = self.pp().n_agents() + self.p.num_obstacles;
         s..s + self.p.num_food
     }
     fn forests(&self) -> std::ops::Range<usize> {
@@ -170,10 +164,6 @@ impl SimpleWorldComm {
             .enumerate()
             .filter(|&(_, f)| world.is_collision(e, f))
             .fold(0, |m, (k, _)| m | (1 << k))
-    }
-    /// Colliding (good, adversary) pairs in the world.
-    fn caught(&self, world: &World) -> usize {
-        colliding_pairs(world, self.goods(), self.adversaries())
     }
 }
 
@@ -196,9 +186,9 @@ impl Scenario for SimpleWorldComm {
 
     fn make_world(&self) -> World {
         let names = self.agent_names();
-        let agents = (0..self.n_agents())
+        let agents = (0..self.pp().n_agents())
             .map(|i| {
-                let e = if self.is_adversary(i) {
+                let e = if self.pp().is_adversary(i) {
                     (ADVERSARY_SIZE, ADVERSARY_ACCEL, ADVERSARY_MAX_SPEED)
                 } else {
                     (GOOD_SIZE, GOOD_ACCEL, GOOD_MAX_SPEED)
@@ -224,10 +214,10 @@ impl Scenario for SimpleWorldComm {
     }
 
     fn agent_names(&self) -> Vec<String> {
-        (0..self.n_agents())
+        (0..self.pp().n_agents())
             .map(|i| match i {
                 0 => "leadadversary_0".to_string(),
-                i if self.is_adversary(i) => format!("adversary_{}", i - 1),
+                i if self.pp().is_adversary(i) => format!("adversary_{}", i - 1),
                 i => format!("agent_{}", i - self.p.num_adversaries),
             })
             .collect()
@@ -237,19 +227,19 @@ impl Scenario for SimpleWorldComm {
         vec![
             vec![0],
             (1..self.p.num_adversaries).collect(),
-            self.goods().collect(),
+            self.pp().goods().collect(),
         ]
     }
 
     fn teams(&self) -> Vec<(&'static str, Vec<usize>)> {
         vec![
             ("predators", (0..self.p.num_adversaries).collect()),
-            ("prey", self.goods().collect()),
+            ("prey", self.pp().goods().collect()),
         ]
     }
 
     fn reset(&mut self, world: &mut World, rng: &mut Pcg64) {
-        let n = self.n_agents();
+        let n = self.pp().n_agents();
         place_uniform(world, 0..n, -1.0, 1.0, rng);
         let (r, all) = (LANDMARK_RANGE, n..world.entities.len());
         place_uniform(world, all, -r, r, rng);
@@ -260,8 +250,8 @@ impl Scenario for SimpleWorldComm {
 
     fn obs_dim(&self, world: &World, agent: usize) -> usize {
         let n_lm = world.landmarks().len();
-        let base = 4 + 2 * n_lm + 2 * (self.n_agents() - 1) + self.p.num_forests;
-        if self.is_adversary(agent) {
+        let base = 4 + 2 * n_lm + 2 * (self.pp().n_agents() - 1) + self.p.num_forests;
+        if self.pp().is_adversary(agent) {
             base + 2 * self.p.num_good + DIM_C
         } else {
             base + 2 * (self.p.num_good - 1)
@@ -280,7 +270,7 @@ impl Scenario for SimpleWorldComm {
             let theirs = self.forest_mask(world, o);
             mine & theirs != 0 || (mine == 0 && theirs == 0) || agent == 0
         };
-        for o in (0..self.n_agents()).filter(|&o| o != agent) {
+        for o in (0..self.pp().n_agents()).filter(|&o| o != agent) {
             let rel = if visible(o) {
                 [
                     world.entities[o].pos[0] - me.pos[0],
@@ -293,7 +283,7 @@ impl Scenario for SimpleWorldComm {
         }
         let good_vels = |rest: &'_ mut [f64]| -> usize {
             let mut k = 0;
-            for o in self.goods().filter(|&o| o != agent) {
+            for o in self.pp().goods().filter(|&o| o != agent) {
                 let v = if visible(o) {
                     world.entities[o].vel
                 } else {
@@ -311,7 +301,7 @@ impl Scenario for SimpleWorldComm {
             }
             self.p.num_forests
         };
-        if self.is_adversary(agent) {
+        if self.pp().is_adversary(agent) {
             let k = good_vels(rest);
             rest = &mut rest[k..];
             let k = put_flags(rest);
@@ -323,17 +313,17 @@ impl Scenario for SimpleWorldComm {
     }
 
     fn rewards(&self, world: &World, out: &mut [f64]) {
-        let caught = self.caught(world);
+        let caught = self.pp().caught(world);
         for (i, r) in out.iter_mut().enumerate() {
-            *r = if self.is_adversary(i) {
-                let mut r = 0.0 - 0.1 * min_dist(world, i, self.goods());
+            *r = if self.pp().is_adversary(i) {
+                let mut r = 0.0 - 0.1 * min_dist(world, i, self.pp().goods());
                 for _ in 0..caught {
                     r += self.p.catch_reward;
                 }
                 r
             } else {
                 let mut r = 0.0;
-                for a in self.adversaries() {
+                for a in self.pp().adversaries() {
                     if world.is_collision(a, i) {
                         r -= self.p.catch_reward;
                     }
@@ -356,7 +346,7 @@ impl Scenario for SimpleWorldComm {
     }
 
     fn benchmark(&self, world: &World, agent: usize) -> Vec<f64> {
-        hits_benchmark(world, agent, self.is_adversary(agent), self.goods())
+        self.pp().benchmark(world, agent)
     }
 
     fn metric_defs(&self) -> &'static [(&'static str, Agg)] {
@@ -368,6 +358,6 @@ impl Scenario for SimpleWorldComm {
     }
 
     fn step_metrics(&self, world: &World, rewards: &[f64], out: &mut [f64]) {
-        predator_prey_metrics(self.caught(world), rewards, self.p.num_adversaries, out);
+        self.pp().metrics(world, rewards, out);
     }
 }
