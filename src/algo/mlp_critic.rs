@@ -182,7 +182,8 @@ impl Critic for Critics {
         }
     }
 
-    /// Per member's own network: [`Critics::own_products`] on b rows. The shared one on the
+    /// Per member's own network: its critic's products on b rows (target forward, forward and
+    /// gradients, the frozen critic's forward and input gradients). The shared one on the
     /// group's m·b rows: a replay row's first-layer product once per sample; the index's
     /// product (`[m·b, m] × [m, h]`) only in the online network, whose W_e takes a gradient.
     fn products(&self, b: usize) -> Vec<Product> {

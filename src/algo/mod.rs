@@ -6,7 +6,7 @@
 //! [`Learners`] holds every learner and does what all of them share: acting, the update's one
 //! upload (minibatch and random noise), the other agents' offered next actions, soft target
 //! updates, checkpoints. Which learner an agent gets is its team's `kind`, looked up in
-//! [`AlgoKind::learner`] (the registry: one line per algorithm). The loop, the schedule, EA
+//! [`AlgoKind::learner`](settings::AlgoKind::learner) (the registry: one line per algorithm). The loop, the schedule, EA
 //! and PER never know which learner they feed: the shuffle lives in sampling, the extra
 //! updates in the schedule.
 //!

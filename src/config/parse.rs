@@ -76,7 +76,7 @@ impl RunConfig {
         Ok(Self::parse(text, file)?.resolve(file)?.cfg)
     }
 
-    /// Read a config file (parsed, not yet validated: see [`resolve`]).
+    /// Read a config file (parsed, not yet validated: see [`crate::config::resolve`]).
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
             file: path.display().to_string(),

@@ -428,3 +428,57 @@ fn every_committed_results_table_is_what_report_prints_from_the_committed_runs()
         "runs/reference/README.md does not show table1-80k/table1.md"
     );
 }
+
+/// Every file of a source tree below `dir` (relative to the root), sorted.
+fn source_files(dir: &str) -> Vec<String> {
+    fn walk(root: &Path, p: &Path, out: &mut Vec<String>) {
+        for e in std::fs::read_dir(p).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                walk(root, &p, out);
+            } else if p.extension().is_some_and(|x| x == "rs") {
+                let rel = p.strip_prefix(root).unwrap().to_string_lossy().to_string();
+                out.push(rel.replace('\\', "/"));
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk(&root(), &root().join(dir), &mut out);
+    out.sort();
+    out
+}
+
+#[test]
+fn the_design_map_names_every_source_file_and_only_those() {
+    // docs/design.md is the map a newcomer reads first: a file added, moved or removed must
+    // be named there (or struck from it) in the same change
+    let map = std::fs::read_to_string(root().join("docs/design.md")).unwrap();
+    let files: Vec<String> = ["src", "python/src"]
+        .iter()
+        .flat_map(|d| source_files(d))
+        .collect();
+    assert!(files.len() > 80, "{}", files.len());
+    let named = |f: &str| {
+        map.lines().any(|l| {
+            l.split_whitespace()
+                .any(|w| w.trim_matches(|c| c == '`' || c == ',' || c == ':') == f)
+        })
+    };
+    let missing: Vec<&String> = files.iter().filter(|f| !named(f)).collect();
+    assert!(missing.is_empty(), "not in docs/design.md: {missing:?}");
+    // and every source path the map names is there
+    let mut gone = Vec::new();
+    for w in map.split_whitespace() {
+        let w = w.trim_matches(|c: char| c == '`' || c == ',' || c == ':' || c == '(' || c == ')');
+        if (w.starts_with("src/") || w.starts_with("python/src/")) && w.ends_with(".rs") {
+            let f = w.replace("<name>", "");
+            if !f.contains("/.rs") && !root().join(&f).exists() {
+                gone.push(f);
+            }
+        }
+    }
+    assert!(
+        gone.is_empty(),
+        "docs/design.md names files that are not there: {gone:?}"
+    );
+}
