@@ -21,11 +21,30 @@ pub struct Mlp {
 }
 
 /// One `y = x·W + b` layer with `W ~ U(±sqrt(6/(fan_in + fan_out)))` and `b = 0`.
-fn glorot_linear(fan_in: usize, fan_out: usize, rng: &mut Pcg64, device: &Device) -> Linear {
+pub(crate) fn glorot_linear(
+    fan_in: usize,
+    fan_out: usize,
+    rng: &mut Pcg64,
+    device: &Device,
+) -> Linear {
+    glorot_linear_scaled(fan_in, fan_out, None, rng, device)
+}
+
+/// [`glorot_linear`] with its weights drawn then multiplied by `scale` (PIC's head: 0.1).
+pub(crate) fn glorot_linear_scaled(
+    fan_in: usize,
+    fan_out: usize,
+    scale: Option<f64>,
+    rng: &mut Pcg64,
+    device: &Device,
+) -> Linear {
     let (weight_id, bias_id) = layer_ids(rng);
     let limit = (6.0 / (fan_in + fan_out) as f64).sqrt();
     let w: Vec<f32> = (0..fan_in * fan_out)
-        .map(|_| rng.uniform(-limit, limit) as f32)
+        .map(|_| {
+            let w = rng.uniform(-limit, limit);
+            scale.map_or(w, |s| w * s) as f32
+        })
         .collect();
     let w = Tensor::from_data(TensorData::new(w, [fan_in, fan_out]), device);
     let b = Tensor::zeros([fan_out], device);
@@ -46,7 +65,7 @@ pub(crate) fn with_id<const D: usize>(mut p: Param<Tensor<D>>, id: ParamId) -> P
 /// ids are written into every checkpoint (and key Adam's state): the same seed then gave
 /// checkpoints that differed in those bytes. Unique as burn's are: the next layer's ids come from
 /// a state `fan_in · fan_out` draws on.
-fn layer_ids(rng: &Pcg64) -> (ParamId, ParamId) {
+pub(crate) fn layer_ids(rng: &Pcg64) -> (ParamId, ParamId) {
     let peek = rng.clone().next_u64();
     (
         ParamId::from(peek),
@@ -186,27 +205,10 @@ impl Mlp {
     /// Soft update towards `online` (which may live on the autodiff device):
     /// `θ' ← (1 − tau)·θ' + tau·θ`. Parameter ids are kept.
     pub fn polyak_from(self, online: &Mlp, tau: f64) -> Mlp {
-        let mix = |t: Tensor<2>, o: Tensor<2>| t.mul_scalar(1.0 - tau).add(o.mul_scalar(tau));
-        let layers =
-            self.layers
-                .into_iter()
-                .zip(&online.layers)
-                .map(|(t, o)| {
-                    let ow = o.weight.val().inner();
-                    let weight = t.weight.map(|w| mix(w, ow));
-                    let bias = match (t.bias, &o.bias) {
-                        (Some(tb), Some(ob)) => {
-                            let obv = ob.val().inner();
-                            Some(tb.map(|b| {
-                                mix(b.unsqueeze_dim(0), obv.unsqueeze_dim(0)).squeeze_dim(0)
-                            }))
-                        }
-                        (tb, _) => tb,
-                    };
-                    Linear { weight, bias }
-                })
-                .collect();
-        Mlp { layers }
+        let layers = self.layers.into_iter().zip(&online.layers);
+        Mlp {
+            layers: layers.map(|(t, o)| polyak_linear(t, o, tau)).collect(),
+        }
     }
 
     /// Its layer widths: input, hidden layers, output.
@@ -221,10 +223,7 @@ impl Mlp {
     pub fn param_sum(&self) -> Tensor<1> {
         let mut parts = Vec::with_capacity(2 * self.layers.len());
         for l in &self.layers {
-            parts.push(l.weight.val().inner().sum());
-            if let Some(b) = &l.bias {
-                parts.push(b.val().inner().sum());
-            }
+            linear_sums(l, &mut parts);
         }
         Tensor::cat(parts, 0).sum()
     }
@@ -234,12 +233,7 @@ impl Mlp {
     pub fn grad_sq_norm(&self, grads: &GradientsParams) -> Tensor<1> {
         let mut parts = Vec::with_capacity(2 * self.layers.len());
         for l in &self.layers {
-            if let Some(g) = grads.get::<2>(l.weight.id) {
-                parts.push(g.square().sum());
-            }
-            if let Some(g) = l.bias.as_ref().and_then(|b| grads.get::<1>(b.id)) {
-                parts.push(g.square().sum());
-            }
+            linear_grad_sq(l, grads, &mut parts);
         }
         Tensor::cat(parts, 0).sum()
     }
@@ -260,6 +254,39 @@ impl Mlp {
             }
         }
         out
+    }
+}
+
+/// A layer's soft update towards `online`: `θ' ← (1 − tau)·θ' + tau·θ`, ids kept.
+pub(crate) fn polyak_linear(t: Linear, o: &Linear, tau: f64) -> Linear {
+    let mix = |t: Tensor<2>, o: Tensor<2>| t.mul_scalar(1.0 - tau).add(o.mul_scalar(tau));
+    let ow = o.weight.val().inner();
+    let weight = t.weight.map(|w| mix(w, ow));
+    let bias = match (t.bias, &o.bias) {
+        (Some(tb), Some(ob)) => {
+            let obv = ob.val().inner();
+            Some(tb.map(|b| mix(b.unsqueeze_dim(0), obv.unsqueeze_dim(0)).squeeze_dim(0)))
+        }
+        (tb, _) => tb,
+    };
+    Linear { weight, bias }
+}
+
+/// A layer's weight sum and bias sum, on the plain device, pushed onto `parts`.
+pub(crate) fn linear_sums(l: &Linear, parts: &mut Vec<Tensor<1>>) {
+    parts.push(l.weight.val().inner().sum());
+    if let Some(b) = &l.bias {
+        parts.push(b.val().inner().sum());
+    }
+}
+
+/// A layer's squared gradient norms in `grads` (weight, then bias), pushed onto `parts`.
+pub(crate) fn linear_grad_sq(l: &Linear, grads: &GradientsParams, parts: &mut Vec<Tensor<1>>) {
+    if let Some(g) = grads.get::<2>(l.weight.id) {
+        parts.push(g.square().sum());
+    }
+    if let Some(g) = l.bias.as_ref().and_then(|b| grads.get::<1>(b.id)) {
+        parts.push(g.square().sum());
     }
 }
 

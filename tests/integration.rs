@@ -28,6 +28,9 @@ mod qmix;
 #[path = "it/shared_params.rs"]
 mod shared_params;
 
+#[path = "it/pic.rs"]
+mod pic;
+
 #[path = "it/cli.rs"]
 mod cli;
 

@@ -302,10 +302,14 @@ def test_teams_get_their_own_learners(tmp_path):
     {"algo.kind": "matd3", "algo.ea.times": 2},
     {"algo.update_order": "simultaneous", "threads": 2},
     {"algo.kind": "masac", "algo.share_params": "all"},
+    {"algo.critic": "pic"},
+    {"algo.kind": "matd3", "algo.critic": "pic", "algo.share_params": "all", "algo.team_critic": True},
+    {"algo.kind": "masac", "algo.critic": "pic", "algo.share_params": "all"},
 ])
 def test_every_learner_trains_on_a_python_env(tmp_path, settings):
-    """DDPG, PER, EA-MATD3, the simultaneous update on two threads and shared MASAC all run
-    on a Box-action Python env (the soft-action paths are the ones the MPE tests cover)."""
+    """DDPG, PER, EA-MATD3, the simultaneous update on two threads, shared MASAC and PIC's
+    critic (MADDPG, a shared MATD3 team critic, shared MASAC) all run on a Box-action Python env
+    (the soft-action paths are the ones the MPE tests cover)."""
     s = eamarl.train(Reach, {"algo.warmup": 100, "algo.batch_size": 32, "algo.train_every": 5,
                              "train.log_every": 20, **settings},
                      run_dir=tmp_path / "r", groups=[["a0", "a1"]], max_steps=10, episodes=60,

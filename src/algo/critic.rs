@@ -28,8 +28,23 @@ pub struct CriticSpec<'a> {
     pub centralised: bool,
     /// The members share one critic (`share_params = "all"`, m > 1), else one each.
     pub shared: bool,
+    /// One value per sample for the whole group (`team_critic`, with `shared`).
+    pub joint: bool,
     /// Hidden width.
     pub hidden: usize,
+    /// The agents of the learner's team (the others are its opponents).
+    pub team: &'a [usize],
+    /// The scenario's homogeneous groups (every agent in one).
+    pub groups: &'a [Vec<usize>],
+    /// PIC's settings.
+    pub pic: &'a crate::algo::settings::PicConfig,
+}
+
+impl CriticSpec<'_> {
+    /// One critic value per sample serves the whole group.
+    pub fn joint(&self) -> bool {
+        self.joint && self.shared && self.group.indexed()
+    }
 }
 
 /// The critics of a group of m members: Q_k of each member k, one network shared by the
@@ -61,6 +76,16 @@ pub trait Critic: Module + Saved + Clone + std::fmt::Debug + Send + Sync + 'stat
     /// `Q_k(o, a_{..â_k..})`: member k's row is `x` with its own action replaced by
     /// `fresh[k]` (`[b, act]`).
     fn fresh(&self, x: &Tensor<2>, fresh: Vec<Tensor<2>>) -> Tensor<2>;
+
+    /// Whether it is one value per sample for the whole group (`team_critic`): its Q_k are
+    /// one Q, and its actor step values the group's joint fresh action ([`Critic::fresh_all`]).
+    fn joint(&self) -> bool {
+        false
+    }
+
+    /// `Q(o, â_0..â_{m−1})` stacked m times: every member's action replaced by its fresh one
+    /// in one row (a joint critic's actor step).
+    fn fresh_all(&self, x: &Tensor<2>, fresh: Vec<Tensor<2>>) -> Tensor<2>;
 
     /// Its networks (one per member: its loss is the sum of theirs).
     fn networks(&self) -> usize;
@@ -118,6 +143,14 @@ impl CriticInput {
             replay: pieces(&|_| false),
             actor: pieces(&|j| j == i),
         }
+    }
+
+    /// A centralised critic's row with the actions of the agents `fresh(j)` left to the
+    /// caller, every other column the replay's (the actor step of a joint critic: every
+    /// member's action fresh).
+    pub(crate) fn fresh_pieces(layout: &Layout, fresh: &dyn Fn(usize) -> bool) -> Vec<Piece> {
+        let actions: Vec<usize> = (0..layout.n_agents()).collect();
+        pieces(&(0..layout.total_obs), &actions, layout, fresh)
     }
 
     /// The agents whose target actions the target critic reads.

@@ -27,6 +27,9 @@ pub struct NewAgent<'a> {
     pub share: crate::algo::settings::ShareParams,
     /// Its team's homogeneous groups of two or more agents.
     pub shared: &'a [Vec<usize>],
+    /// Its team's agents, and the scenario's homogeneous groups (a graph critic's nodes).
+    pub team: &'a [usize],
+    pub groups: &'a [Vec<usize>],
     /// Plain device (targets, acting).
     pub device: &'a Device,
     /// Autodiff device (online networks).
@@ -175,6 +178,9 @@ pub struct Update<'a> {
     pub targets: Vec<Option<&'a dyn Offer>>,
     /// Time per phase, when measuring (`eamarl bench --profile`).
     pub prof: Option<&'a Profile>,
+    /// What the learner's learning rates are multiplied by now (`lr_decay_episodes`: falls
+    /// linearly from 1 to 0 over the run; 1 when constant).
+    pub lr_scale: f64,
 }
 
 impl Update<'_> {

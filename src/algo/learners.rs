@@ -129,6 +129,8 @@ impl Learners {
                     lr: learners[i].lr,
                     share: learners[i].share,
                     shared: &learners[i].shared,
+                    team: &learners[i].team_agents,
+                    groups: &learners[i].homogeneous,
                     device: &device,
                     train_device: &train_device,
                 };
@@ -267,7 +269,7 @@ impl Learners {
     ) -> Result<UpdateStats, NonFinite> {
         let mut slot = Slot::default();
         self.stage(&mut slot, i, mb, want_td, rng);
-        self.update_slot(&mut slot)
+        self.update_slot(&mut slot, 1.0)
             .map(|mut s| s.remove(0))
             .map_err(|(_, e)| e)
     }
@@ -330,10 +332,14 @@ impl Learners {
     }
 
     /// The online steps of every staged update of `slot`, their target networks left as they
-    /// are: each learner's in staging order, or as parallel tasks ([`Learners::parallel`]).
-    /// The slot is emptied. `Err` carries how many of the staged updates had succeeded and the
-    /// first non-finite value met.
-    pub fn update_slot(&mut self, slot: &mut Slot) -> Result<Vec<UpdateStats>, (usize, NonFinite)> {
+    /// are: each learner's in staging order, or as parallel tasks ([`Learners::parallel`]),
+    /// their learning rates times `lr_scale`. The slot is emptied. `Err` carries how many of
+    /// the staged updates had succeeded and the first non-finite value met.
+    pub fn update_slot(
+        &mut self,
+        slot: &mut Slot,
+        lr_scale: f64,
+    ) -> Result<Vec<UpdateStats>, (usize, NonFinite)> {
         let staged = std::mem::take(&mut slot.staged);
         // every agent's offered next action as the slot starts (cheap copies of its networks)
         let targets: Vec<Box<dyn Offer>> = (0..self.layout.n_agents())
@@ -344,6 +350,7 @@ impl Learners {
             layout: &self.layout,
             device: &self.device,
             targets: &targets,
+            lr_scale,
         };
         let results: Vec<Result<UpdateStats, NonFinite>> =
             if self.parallel && staged.len() > 1 && self.profile.is_none() {
@@ -431,6 +438,7 @@ struct Shared<'a> {
     device: &'a Device,
     /// Every agent's offered next action as the slot started.
     targets: &'a [Box<dyn Offer>],
+    lr_scale: f64,
 }
 
 /// One staged update of one agent: the upload, the agent's learner, its update count.
@@ -471,6 +479,7 @@ fn run_one(
         inputs,
         targets,
         prof,
+        lr_scale: sh.lr_scale,
     };
     let out = agent.update(u);
     *step += 1;

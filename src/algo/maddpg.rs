@@ -116,7 +116,11 @@ impl<C: Critic> Maddpg<C> {
             group: &group,
             centralised,
             shared: a.share == ShareParams::All,
+            joint: a.cfg.team_critic,
             hidden: h,
+            team: a.team,
+            groups: a.groups,
+            pic: &a.cfg.pic,
         };
         let actor = Actor::new(&actor_dims, rng, td);
         let critic = C::new(&spec, rng, td);
@@ -217,7 +221,8 @@ impl<C: Critic> AgentLearner for Maddpg<C> {
             }
             Some(t) => {
                 // MATD3: member k's row has its own target action smoothed with ε_k (the extra
-                // noise's k-th action columns), the other members' as they are
+                // noise's k-th action columns), the other members' as they are; a critic with
+                // one value for the group reads one row, every member's smoothed
                 let s = &t.settings;
                 let eps = u
                     .inputs
@@ -229,14 +234,15 @@ impl<C: Critic> AgentLearner for Maddpg<C> {
                     .mul_scalar(s.target_noise)
                     .clamp(-s.noise_clip, s.noise_clip);
                 let smoothed = smoothed_action(logits, noise, Some(smooth), head, cfg.temperature);
+                let joint = self.critic.joint();
                 let own = |k: usize, j: usize| match g.member(j) {
-                    Some(kj) if kj == k => g.block(&smoothed, k),
+                    Some(kj) if joint || kj == k => g.block(&smoothed, kj),
                     _ => action(j),
                 };
                 u.mark("target actions");
-                let q2 = t.target_critic.target(&u.inputs.next, &own, false);
+                let q2 = t.target_critic.target(&u.inputs.next, &own, joint);
                 self.target_critic
-                    .target(&u.inputs.next, &own, false)
+                    .target(&u.inputs.next, &own, joint)
                     .min_pair(q2)
             }
         };
@@ -245,17 +251,18 @@ impl<C: Critic> AgentLearner for Maddpg<C> {
         u.mark("target Q");
 
         // --- 2. the critic (MATD3: both critics) regress to y on all m·b rows
+        let lr = self.lr * u.lr_scale;
         let (c1, td_abs) = critic_step(
             &mut self.critic,
             &mut self.critic_optim,
-            self.lr,
+            lr,
             &u,
             y.clone(),
             &CRITIC,
         );
         let mut roles = vec![(&CRITIC, c1)];
         if let Some(t) = &mut self.td3 {
-            let (c2, _) = critic_step(&mut t.critic, &mut t.optim, self.lr, &u, y, &CRITIC2);
+            let (c2, _) = critic_step(&mut t.critic, &mut t.optim, lr, &u, y, &CRITIC2);
             roles.push((&CRITIC2, c2));
             // MATD3's delay: the actor (and the targets) every policy_delay-th update
             t.due = t.settings.due(u.step);
@@ -264,20 +271,25 @@ impl<C: Critic> AgentLearner for Maddpg<C> {
             }
         }
 
-        // --- 3. actor step: every member's fresh action in its own slot, through the updated
-        // critic (its parameters take no gradient)
+        // --- 3. actor step: every member's fresh action in its own slot (a joint critic: all of
+        // them in one row), through the updated critic (its parameters take no gradient)
         let x = &u.inputs.x;
         let gumbel = g.split(&Tensor::from_inner(u.inputs.g.clone()), ad);
         let logits = g.forward(&self.actor.net, g.rows(x, obs));
         let a_hat = head_action(logits.clone(), gumbel, cfg.temperature, head);
         let fresh = (0..m).map(|k| g.block(&a_hat, k)).collect();
-        let q = self.critic.clone().no_grad().fresh(x, fresh);
+        let frozen = self.critic.clone().no_grad();
+        let q = if frozen.joint() {
+            frozen.fresh_all(x, fresh)
+        } else {
+            frozen.fresh(x, fresh)
+        };
         let p_reg = logits.square().mean().mul_scalar(cfg.p_reg);
         let loss = q.mean().neg().add(p_reg);
         let actor = adam_step(
             &mut self.actor.net,
             &mut self.actor_optim,
-            self.lr,
+            lr,
             loss,
             &u,
             &ACTOR,

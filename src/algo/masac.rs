@@ -123,7 +123,11 @@ impl<C: Critic> Masac<C> {
             group: &group,
             centralised: true,
             shared: a.share == ShareParams::All,
+            joint: a.cfg.team_critic,
             hidden: h,
+            team: a.team,
+            groups: a.groups,
+            pic: &a.cfg.pic,
         };
         let critic = C::new(&spec, rng, td);
         let critic2 = C::new(&spec, rng, td);
@@ -359,7 +363,7 @@ impl<C: Critic> AgentLearner for Masac<C> {
         u.mark("target Q");
 
         // --- 2. both critics regress to the same y on all m·b rows
-        let lr = self.lr;
+        let lr = self.lr * u.lr_scale;
         let (c1, td_abs) = critic_step(
             &mut self.critic,
             &mut self.critic_optim,
@@ -389,7 +393,12 @@ impl<C: Critic> AgentLearner for Masac<C> {
             let gauss = g.split(&Tensor::from_inner(u.inputs.g.clone()), ad);
             let (a_hat, logp) = tanh_gaussian(out, gauss);
             let fresh: Vec<Tensor<2>> = (0..m).map(|k| g.block(&a_hat, k)).collect();
-            let q = f1.fresh(x, fresh.clone()).min_pair(f2.fresh(x, fresh));
+            let q = if f1.joint() {
+                f1.fresh_all(x, fresh.clone())
+                    .min_pair(f2.fresh_all(x, fresh))
+            } else {
+                f1.fresh(x, fresh.clone()).min_pair(f2.fresh(x, fresh))
+            };
             let loss = logp.clone().mul(alpha_ad).sub(q).mean();
             (loss, logp.inner())
         } else {
@@ -426,7 +435,7 @@ impl<C: Critic> AgentLearner for Masac<C> {
         let alpha_role = alpha_step(
             &mut self.log_alpha,
             &mut self.alpha_optim,
-            self.alpha_lr,
+            self.alpha_lr * u.lr_scale,
             entropy_term,
             self.target_entropy,
             &u,

@@ -17,7 +17,7 @@ use burn::optim::GradientsParams;
 use burn::store::RecordError;
 use burn::tensor::{Device, Tensor};
 
-use crate::algo::critic::{Critic, CriticInput, CriticSpec, assemble};
+use crate::algo::critic::{Critic, CriticInput, CriticSpec, Piece, assemble};
 use crate::algo::learner::{Product, backward_products, forward_products};
 use crate::algo::saved::Saved;
 use crate::nets::Mlp;
@@ -37,12 +37,25 @@ pub struct Critics {
 struct View {
     /// One network for every member, reading the member's index (else one each).
     shared: bool,
+    /// One network and one value per sample for the whole group, no index (`team_critic`).
+    joint: bool,
+    /// The row with every member's action fresh (a joint critic's actor step).
+    all_fresh: Vec<Piece>,
     /// Per member: its columns of the joint row.
     inputs: Vec<CriticInput>,
     /// Per member: where its own action starts in the joint row (its fresh action's columns).
     own_action: Vec<usize>,
     /// A member's action width.
     act: usize,
+    /// The members, in agent order.
+    members: Vec<usize>,
+}
+
+impl View {
+    /// Agent j's position among the members, if it is one.
+    fn member(&self, j: usize) -> Option<usize> {
+        self.members.iter().position(|&g| g == j)
+    }
 }
 
 impl Critics {
@@ -54,6 +67,16 @@ impl Critics {
     fn each(&self, rows: Vec<Tensor<2>>, same: bool) -> Tensor<2> {
         let m = self.m();
         match self.nets.as_slice() {
+            // one value per row for the whole group: once for all members, or each one's row
+            [team] if self.view.joint => {
+                let qs: Vec<Tensor<2>> = rows.into_iter().map(|r| team.forward(r)).collect();
+                if same {
+                    let q = qs.into_iter().next().expect("a row");
+                    Tensor::cat(vec![q; m], 0)
+                } else {
+                    Tensor::cat(qs, 0)
+                }
+            }
             [shared] if self.view.shared && same => {
                 shared.forward_indexed_same(rows.into_iter().next().expect("a row"), m)
             }
@@ -94,21 +117,28 @@ impl Critic for Critics {
             .iter()
             .map(|&j| CriticInput::of(spec.centralised, l, j))
             .collect();
-        let shared = spec.shared && g.indexed();
+        let joint = spec.joint();
+        let shared = spec.shared && g.indexed() && !joint;
         let (n, width) = if shared {
             (1, inputs[0].width + g.m())
+        } else if joint {
+            (1, inputs[0].width)
         } else {
             (g.m(), inputs[0].width)
         };
+        let all_fresh = CriticInput::fresh_pieces(l, &|j| g.member(j).is_some());
         let nets = (0..n).map(|_| Mlp::new(&[width, h, h, 1], rng, device));
         let own_action = g.members.iter().map(|&j| l.total_obs + l.act_offsets[j]);
         Self {
             nets: nets.collect(),
             view: Arc::new(View {
                 shared,
+                joint,
+                all_fresh,
                 inputs,
                 own_action: own_action.collect(),
                 act: l.act_dims[g.members[0]],
+                members: g.members.clone(),
             }),
         }
     }
@@ -154,6 +184,18 @@ impl Critic for Critics {
                 self.each(rows.collect(), false)
             }
         }
+    }
+
+    fn joint(&self) -> bool {
+        self.view.joint
+    }
+
+    fn fresh_all(&self, x: &Tensor<2>, fresh: Vec<Tensor<2>>) -> Tensor<2> {
+        let row = assemble(&self.view.all_fresh, x, |j| {
+            let k = self.view.member(j).expect("a member's action");
+            fresh[k].clone()
+        });
+        self.each(vec![row], true)
     }
 
     fn networks(&self) -> usize {

@@ -18,6 +18,7 @@
 //! algo/group.rs       a group of m ≥ 1 agents: its stacked rows, its indices, its Actor
 //! algo/critic.rs      the Critic a centralised learner is given; which columns it reads
 //! algo/mlp_critic.rs  the MLP critic (one per member, or one shared reading the index)
+//! algo/pic.rs         PIC: the permutation-invariant graph critic over the agents' nodes
 //! algo/maddpg.rs      MADDPG, DDPG and MATD3: one update for a group
 //! algo/masac.rs       MASAC: one soft actor-critic update for a group, learned α
 //! algo/qmix.rs        QMIX and VDN: a team's Q-networks and mixer, one joint update
@@ -33,6 +34,7 @@ pub mod learners;
 pub mod maddpg;
 pub mod masac;
 pub mod mlp_critic;
+pub mod pic;
 pub mod qmix;
 pub mod registry;
 pub mod saved;

@@ -387,7 +387,9 @@ impl AgentLearner for QmixTeam {
         let nets = online.nets.nets();
         let grad_sq = Tensor::cat(nets.iter().map(|n| n.grad_sq_norm(&grads)).collect(), 0).sum();
         u.mark(Q.phases[1]);
-        online.nets = self.optim.step(self.lr, online.nets.clone(), grads);
+        online.nets = self
+            .optim
+            .step(self.lr * u.lr_scale, online.nets.clone(), grads);
         let sums = online.nets.nets().iter().map(|n| n.param_sum()).collect();
         let sum = Tensor::cat(sums, 0).sum();
         online.refresh();

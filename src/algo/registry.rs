@@ -6,10 +6,28 @@ use crate::algo::learner::{AgentLearner, NewAgent};
 use crate::algo::maddpg::Maddpg;
 use crate::algo::masac::Masac;
 use crate::algo::mlp_critic::Critics;
+use crate::algo::pic::PicCritics;
 use crate::algo::qmix::QmixTeam;
-use crate::algo::settings::{AlgoKind, Learner};
+use crate::algo::settings::{AlgoConfig, AlgoKind, CriticKind, Learner, ShareParams};
 use crate::env::{ActionHead, EnvSpec};
 use crate::rng::Pcg64;
+
+/// `$e` with `$c` the critic type of `[algo] critic` (the critic kinds' registry: a new kind
+/// is its module and one line here).
+macro_rules! critic {
+    ($a:expr, $c:ident => $e:expr) => {
+        match $a.cfg.critic {
+            CriticKind::Mlp => {
+                type $c = Critics;
+                $e
+            }
+            CriticKind::Pic => {
+                type $c = PicCritics;
+                $e
+            }
+        }
+    };
+}
 
 impl AlgoKind {
     /// The registry: a fresh learner of this kind for the agents `a.members` (one agent, a
@@ -17,10 +35,10 @@ impl AlgoKind {
     /// algorithm is its file plus one line here (and its name in [`AlgoKind`]).
     pub fn learner(self, a: &NewAgent<'_>, rng: &mut Pcg64) -> Box<dyn AgentLearner> {
         match self {
-            AlgoKind::Maddpg => Box::new(Maddpg::<Critics>::new(a, true, false, rng)),
+            AlgoKind::Maddpg => critic!(a, C => Box::new(Maddpg::<C>::new(a, true, false, rng))),
             AlgoKind::Ddpg => Box::new(Maddpg::<Critics>::new(a, false, false, rng)),
-            AlgoKind::Matd3 => Box::new(Maddpg::<Critics>::new(a, true, true, rng)),
-            AlgoKind::Masac => Box::new(Masac::<Critics>::new(a, rng)),
+            AlgoKind::Matd3 => critic!(a, C => Box::new(Maddpg::<C>::new(a, true, true, rng))),
+            AlgoKind::Masac => critic!(a, C => Box::new(Masac::<C>::new(a, rng))),
             AlgoKind::Qmix => Box::new(QmixTeam::new(a, true, rng)),
             AlgoKind::Vdn => Box::new(QmixTeam::new(a, false, rng)),
         }
@@ -37,6 +55,7 @@ impl AlgoKind {
             segments: true,
             team: false,
             shares: false,
+            critics: true,
         };
         match self {
             AlgoKind::Maddpg => Capabilities {
@@ -45,6 +64,7 @@ impl AlgoKind {
             },
             AlgoKind::Ddpg => Capabilities {
                 centralised: false,
+                critics: false,
                 ..all
             },
             AlgoKind::Matd3 => Capabilities {
@@ -58,6 +78,7 @@ impl AlgoKind {
             },
             AlgoKind::Qmix | AlgoKind::Vdn => Capabilities {
                 centralised: false,
+                critics: false,
                 tanh_heads: false,
                 segments: false,
                 team: true,
@@ -106,18 +127,25 @@ pub struct Capabilities {
     pub team: bool,
     /// It shares networks within a homogeneous group (`share_params`).
     pub shares: bool,
+    /// It is given a centralised critic of any kind (`critic`, `team_critic`).
+    pub critics: bool,
 }
 
 /// The first setting some agent's learner asks for that its kind does not support, as (dotted
 /// key, message): each learner's capabilities against the env's action heads and teams, PER
-/// and parameter sharing.
-pub fn check_capabilities(spec: &EnvSpec, learners: &[Learner]) -> Result<(), (String, String)> {
-    check_capabilities_with(|k| k.capabilities(), spec, learners)
+/// parameter sharing and the critic.
+pub fn check_capabilities(
+    a: &AlgoConfig,
+    spec: &EnvSpec,
+    learners: &[Learner],
+) -> Result<(), (String, String)> {
+    check_capabilities_with(|k| k.capabilities(), a, spec, learners)
 }
 
 /// [`check_capabilities`] with the capabilities `caps` gives each kind (tests declare others).
 pub fn check_capabilities_with(
     caps: impl Fn(AlgoKind) -> Capabilities,
+    a: &AlgoConfig,
     spec: &EnvSpec,
     learners: &[Learner],
 ) -> Result<(), (String, String)> {
@@ -169,6 +197,23 @@ pub fn check_capabilities_with(
                 l.share.as_str()
             );
             return Err((key(l, "share_params"), m));
+        }
+        if (a.critic != CriticKind::Mlp || a.team_critic) && !c.critics {
+            let (k, what) = if a.team_critic {
+                ("algo.team_critic", "a team critic")
+            } else {
+                ("algo.critic", "a critic kind")
+            };
+            let m = format!("{kind} is given no centralised critic, so not {what}: leave it out");
+            return Err((k.into(), m));
+        }
+        if a.team_critic && c.critics && l.share != ShareParams::All {
+            let m = format!(
+                "one critic value for a group is a critic its agents share: set share_params = \"all\" (team {} has {})",
+                l.team,
+                l.share.as_str()
+            );
+            return Err(("algo.team_critic".into(), m));
         }
     }
     Ok(())

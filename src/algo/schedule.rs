@@ -81,8 +81,9 @@ impl Schedule {
         self.updates_per_interval + self.agents[i].0.times
     }
 
-    /// One interval for every agent. `betas[i]` is agent i's PER exponent now. A non-finite
-    /// update stops the interval at once: `Err` carries how many updates of it had succeeded.
+    /// One interval for every agent. `betas[i]` is agent i's PER exponent now, `lr_scale` what
+    /// the learning rates are multiplied by now. A non-finite update stops the interval at
+    /// once: `Err` carries how many updates of it had succeeded.
     ///
     /// `reference`: agent 0 does all its updates (each with its soft target update), then
     /// agent 1, …. `simultaneous`: update k of every agent, then every agent's soft target
@@ -93,6 +94,7 @@ impl Schedule {
         buffer: &ReplayBuffer,
         mut per: Option<&mut Prioritized>,
         betas: &[f64],
+        lr_scale: f64,
         rng: &mut Pcg64,
     ) -> Result<Vec<UpdateStats>, (usize, NonFinite)> {
         let n = buffer.layout().n_agents();
@@ -122,7 +124,7 @@ impl Schedule {
                 wanted.push(want_td);
             }
             let done = algo
-                .update_slot(&mut self.slot)
+                .update_slot(&mut self.slot, lr_scale)
                 .map_err(|(s, e)| (stats.len() + s, e))?;
             for ((&i, u), want_td) in agents.iter().zip(done).zip(wanted) {
                 if let (true, Some(p)) = (want_td, per.as_deref_mut()) {

@@ -129,6 +129,69 @@ crate::settings! {
         /// Parameter sharing within each homogeneous group of a team: `false`, `"actor"` or
         /// `"all"` (see [`ShareParams`]).
         pub share_params: ShareParams = ShareParams::No,
+        /// The critic kind of the centralised learners (MADDPG, MATD3, MASAC): `mlp` (an MLP
+        /// on the joint row) or `pic` (a permutation-invariant graph critic over the agents'
+        /// nodes, `[algo.pic]`).
+        pub critic: CriticKind = CriticKind::Mlp,
+        /// One critic value per sample for a group sharing its networks (`share_params =
+        /// "all"`): its members learn from one team reward, so one evaluation serves them all
+        /// (no index read, no node marked as self) and the actor step replaces every member's
+        /// action at once; false: each member's own Q (its index, or its node marked).
+        pub team_critic: bool = false,
+        /// PIC's settings (`critic = "pic"`).
+        pub pic: PicConfig = PicConfig::default(),
+        /// Decay every learning rate linearly to 0 over this many episodes (PIC's schedule;
+        /// fixed in the run's config so that extending a run keeps it); unset: constant.
+        #[serde(skip_serializing_if = "Option::is_none")]
+        pub lr_decay_episodes: Option<usize> = None,
+    }
+}
+
+/// The critic kind of the centralised learners.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CriticKind {
+    /// An MLP on the columns of the joint row its agent reads.
+    #[default]
+    Mlp,
+    /// PIC's graph critic (Liu et al. 2019): one node per agent, fully connected graph
+    /// layers, pooled over the agents.
+    Pic,
+}
+
+/// How PIC pools its nodes' features into one.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Pool {
+    /// The elementwise maximum over the nodes (PIC's `gcn_max`).
+    #[default]
+    Max,
+    /// The mean over the nodes (`gcn_mean`).
+    Mean,
+}
+
+crate::settings! {
+    /// PIC's settings (`[algo.pic]`), its code's defaults.
+    pub struct PicConfig {
+        /// Pooling over the agents' nodes: `max` or `mean`.
+        pub pool: Pool = Pool::Max,
+        /// Graph layers.
+        pub layers: usize = 2,
+        /// Width of every graph layer.
+        pub width: usize = 128,
+    }
+}
+
+impl PicConfig {
+    /// The first impossible value, as (key under `algo.pic`, message).
+    pub fn check(&self) -> Result<(), (&'static str, String)> {
+        if !(1..=8).contains(&self.layers) {
+            return Err(("layers", format!("{} is outside 1..=8", self.layers)));
+        }
+        if !(1..=4096).contains(&self.width) {
+            return Err(("width", format!("{} is outside 1..=4096", self.width)));
+        }
+        Ok(())
     }
 }
 
@@ -301,6 +364,12 @@ impl AlgoConfig {
         if let Err((key, m)) = a.qmix.check() {
             return err(&format!("algo.qmix.{key}"), m);
         }
+        if let Err((key, m)) = a.pic.check() {
+            return err(&format!("algo.pic.{key}"), m);
+        }
+        if a.lr_decay_episodes == Some(0) {
+            return err("algo.lr_decay_episodes", "must be at least 1".into());
+        }
         Ok(())
     }
 }
@@ -438,4 +507,8 @@ pub struct Learner {
     /// The homogeneous groups of its team with two or more agents (the scenario's groups
     /// within the team): where `share` applies.
     pub shared: Vec<Vec<usize>>,
+    /// Its team's agents (every other agent is an opponent).
+    pub team_agents: Vec<usize>,
+    /// The scenario's homogeneous groups, every agent in one (a graph critic's node kinds).
+    pub homogeneous: Vec<Vec<usize>>,
 }

@@ -111,6 +111,8 @@ impl RunConfig {
             groups,
             share,
             shared,
+            team_agents: members.to_vec(),
+            homogeneous: spec.groups.clone(),
         })
     }
 

@@ -181,7 +181,7 @@ impl RunConfig {
         check_buffer_memory(&spec, self.algo.buffer_capacity).map_err(at)?;
         // every agent's learner ([algo], or its team's section): EA, PER, lr
         let learners = self.learners_of(&spec, file)?;
-        crate::algo::check_capabilities(&spec, &learners).map_err(at)?;
+        crate::algo::check_capabilities(&self.algo, &spec, &learners).map_err(at)?;
         Ok(Resolved {
             spec,
             learners,

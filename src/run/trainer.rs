@@ -190,6 +190,11 @@ impl Trainer {
                 .collect(),
             None => vec![1.0; self.buffer.layout().n_agents()],
         };
+        // a linear learning-rate decay (PIC's schedule) at the episode being played
+        let lr_scale = match self.cfg.algo.lr_decay_episodes {
+            Some(n) => (1.0 - self.episode as f64 / n as f64).max(0.0),
+            None => 1.0,
+        };
         let stats = self
             .schedule
             .interval(
@@ -197,6 +202,7 @@ impl Trainer {
                 &self.buffer,
                 self.per.as_mut(),
                 &betas,
+                lr_scale,
                 &mut self.learn_rng,
             )
             .map_err(|(done, what)| Diverged {

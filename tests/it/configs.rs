@@ -77,6 +77,8 @@ fn every_experiment_file_expands() {
         ("collect_treasure", 2 * 3), // MADDPG and EA3, 3 seeds x 5,000
         // shared MADDPG/EA3 at N = 3, all four at N = 6, 3 seeds x 10,000
         ("sharing", 6 * 3),
+        // PIC's spread at N = 3, 6, 15, 30: MADDPG, EA3, PIC, PIC + EA3, 3 seeds
+        ("many", 16 * 3),
     ];
     for (name, n) in cells {
         let f = root().join(format!("configs/experiments/{name}.toml"));
@@ -86,6 +88,18 @@ fn every_experiment_file_expands() {
             assert!(g.cells.iter().all(|c| c.episodes == 5_000 && c.seed <= 3));
         } else if name == "sharing" {
             assert!(g.cells.iter().all(|c| c.episodes == 10_000 && c.seed <= 3));
+        } else if name == "many" {
+            // each config's own budget: 20,000 episodes at N = 3 and 6, 10,000 at 15, 5,000 at 30
+            let budget = |c: &eamarl::tools::sweep::Cell| match c.name.split('-').next() {
+                Some("many3" | "many6") => 20_000,
+                Some("many15") => 10_000,
+                _ => 5_000,
+            };
+            assert!(
+                g.cells
+                    .iter()
+                    .all(|c| c.episodes == budget(c) && c.seed <= 3)
+            );
         } else if name != "smoke" {
             assert!(g.cells.iter().all(|c| c.episodes == 80_000), "{name}");
             assert_eq!(g.cells.iter().map(|c| c.seed).max(), Some(10), "{name}");

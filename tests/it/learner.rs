@@ -851,14 +851,14 @@ fn capabilities_are_checked_by_capability_not_by_name() {
     assert!(!AlgoKind::Ddpg.capabilities().centralised && AlgoKind::Maddpg.centralised());
     // a kind declaring less is refused by what it lacks, whatever its name
     let run = resolved(&tiny("[algo.per]\nenabled = true\n"));
-    let (heads, learners) = (&run.spec, &run.learners);
+    let (a, heads, learners) = (&run.cfg.algo, &run.spec, &run.learners);
     let all = |_| AlgoKind::Maddpg.capabilities();
-    assert_eq!(check_capabilities_with(all, heads, learners), Ok(()));
+    assert_eq!(check_capabilities_with(all, a, heads, learners), Ok(()));
     let no_td = |_| Capabilities {
         gives_td: false,
         ..AlgoKind::Maddpg.capabilities()
     };
-    let (key, m) = check_capabilities_with(no_td, heads, learners).unwrap_err();
+    let (key, m) = check_capabilities_with(no_td, a, heads, learners).unwrap_err();
     assert!(
         key == "algo.per.enabled" && m.contains("maddpg gives no |δ|"),
         "{key}: {m}"
@@ -867,7 +867,7 @@ fn capabilities_are_checked_by_capability_not_by_name() {
         soft_heads: false,
         ..AlgoKind::Maddpg.capabilities()
     };
-    let (key, m) = check_capabilities_with(no_soft, heads, learners).unwrap_err();
+    let (key, m) = check_capabilities_with(no_soft, a, heads, learners).unwrap_err();
     assert!(
         key == "algo.kind" && m.contains("agent 0's soft (categorical) action"),
         "{key}: {m}"
@@ -905,12 +905,12 @@ fn capabilities_are_checked_by_capability_not_by_name() {
         let run = resolved(&RunConfig::from_toml(&text, "s.toml").unwrap());
         let caps = |k: AlgoKind| k.capabilities();
         assert_eq!(
-            check_capabilities_with(caps, &run.spec, &run.learners),
+            check_capabilities_with(caps, &run.cfg.algo, &run.spec, &run.learners),
             Ok(())
         );
         let mut spec = run.spec.clone();
         spec.cooperative = vec![false];
-        let r = check_capabilities_with(caps, &spec, &run.learners);
+        let r = check_capabilities_with(caps, &run.cfg.algo, &spec, &run.learners);
         if refused {
             let (key, m) = r.unwrap_err();
             assert!(

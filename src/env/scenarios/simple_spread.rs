@@ -34,6 +34,9 @@ pub enum SpreadReward {
     Mpe2,
     /// The paper: `r_i = −D + R2·C_i`, R2 = −2, self counted, not summed.
     Paper,
+    /// PIC's team reward (its `simple_spread_n*`): `−D − (colliding ordered pairs, self not
+    /// counted)`, the same for every agent.
+    Team,
 }
 
 /// The scenario's parameters, exactly as `[env.simple_spread]` in a config.
@@ -63,6 +66,14 @@ pub struct SpreadParams {
     /// (mpe2's `num_landmark_neighbors`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub num_landmark_neighbors: Option<usize>,
+    /// Agents and landmarks start uniformly in `[−R, R]²` (MPE: 1; PIC's worlds: 1.5 to 3).
+    pub spawn_range: f64,
+    /// Landmarks start at least this far apart (0: anywhere): each is drawn again until it is
+    /// (at most 1000 times), as PIC spaces its landmarks by a Poisson-disc sample (0.675).
+    pub landmark_spacing: f64,
+    /// Observe the other agents' comm states (always zero: the agents are silent), as MPE does;
+    /// false leaves them out, as PIC's worlds do.
+    pub observe_comm: bool,
 }
 
 impl Default for SpreadParams {
@@ -76,6 +87,9 @@ impl Default for SpreadParams {
             curriculum: false,
             num_agent_neighbors: None,
             num_landmark_neighbors: None,
+            spawn_range: 1.0,
+            landmark_spacing: 0.0,
+            observe_comm: true,
         }
     }
 }
@@ -89,7 +103,17 @@ impl ScenarioParams for SpreadParams {
             ("num_agent_neighbors", self.num_agent_neighbors),
             ("num_landmark_neighbors", self.num_landmark_neighbors),
         ])?;
-        check_ratio("local_ratio", self.local_ratio)
+        check_ratio("local_ratio", self.local_ratio)?;
+        if !(self.spawn_range > 0.0 && self.spawn_range <= 100.0) {
+            let m = format!("{} is outside (0, 100]", self.spawn_range);
+            return Err(("spawn_range".into(), m));
+        }
+        let most = 2.0 * self.spawn_range;
+        if !(0.0..=most).contains(&self.landmark_spacing) {
+            let m = format!("{} is outside [0, 2·spawn_range]", self.landmark_spacing);
+            return Err(("landmark_spacing".into(), m));
+        }
+        Ok(())
     }
 
     fn build(&self, c: &Common) -> Box<dyn Scenario> {
@@ -117,6 +141,7 @@ impl ScenarioParams for SpreadParams {
                 curriculum: a.bool("curriculum", false)?,
                 num_agent_neighbors: a.opt_usize("num_agent_neighbors")?,
                 num_landmark_neighbors: a.opt_usize("num_landmark_neighbors")?,
+                ..Self::default()
             })
         })())
     }
@@ -137,6 +162,11 @@ impl SimpleSpread {
             integrator,
             action_sign,
         }
+    }
+
+    /// The comm values observed per other agent.
+    fn comm_width(&self) -> usize {
+        if self.p.observe_comm { DIM_C } else { 0 }
     }
 
     /// Collisions are penalised unless the curriculum's stage 0 suspends the penalty.
@@ -199,10 +229,20 @@ impl Scenario for SimpleSpread {
         vec![(0..self.p.n_agents).collect()]
     }
 
+    /// Agents, then landmarks, uniformly in `[−R, R]²`; with `landmark_spacing` each landmark
+    /// drawn again while it is nearer than that to an earlier one.
     fn reset(&mut self, world: &mut World, rng: &mut Pcg64) {
-        let n = self.p.n_agents;
-        place_uniform(world, 0..n, -1.0, 1.0, rng);
-        place_uniform(world, n..2 * n, -1.0, 1.0, rng);
+        let (n, r) = (self.p.n_agents, self.p.spawn_range);
+        place_uniform(world, 0..n, -r, r, rng);
+        let spacing = self.p.landmark_spacing;
+        for l in n..2 * n {
+            for _ in 0..1000 {
+                place_uniform(world, l..l + 1, -r, r, rng);
+                if spacing == 0.0 || (n..l).all(|e| world.dist(e, l) >= spacing) {
+                    break;
+                }
+            }
+        }
         world.zero_motion();
     }
 
@@ -210,7 +250,7 @@ impl Scenario for SimpleSpread {
         let n = self.p.n_agents;
         let landmarks = self.p.num_landmark_neighbors.unwrap_or(n);
         let others = self.p.num_agent_neighbors.unwrap_or(n - 1);
-        4 + 2 * landmarks + (2 + DIM_C) * others
+        4 + 2 * landmarks + (2 + self.comm_width()) * others
     }
 
     /// Its velocity and position, the landmarks and the other agents relative to itself, the
@@ -222,8 +262,8 @@ impl Scenario for SimpleSpread {
         rest = put2(rest, me.pos);
         let (l, o) = (self.p.num_landmark_neighbors, self.p.num_agent_neighbors);
         let (rest, others) = put_neighbours(rest, world, agent, l, o);
-        others.put(rest, DIM_C, |o, out| {
-            out.copy_from_slice(&world.agents[o].c)
+        others.put(rest, self.comm_width(), |o, out| {
+            out.copy_from_slice(&world.agents[o].c[..out.len()])
         });
     }
 
@@ -260,6 +300,12 @@ impl Scenario for SimpleSpread {
                 for (i, r) in out.iter_mut().enumerate() {
                     *r = global + PAPER_R2 * self.penalised_collisions(world, i, true) as f64;
                 }
+            }
+            SpreadReward::Team => {
+                let pairs: usize = (0..self.p.n_agents)
+                    .map(|i| self.penalised_collisions(world, i, false))
+                    .sum();
+                out.fill(global - pairs as f64);
             }
         }
     }

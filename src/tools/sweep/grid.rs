@@ -31,8 +31,9 @@ pub struct Experiment {
     pub configs: Vec<PathBuf>,
     /// Seeds of every cell: `[1, 2, 3]` or a count (`10` = seeds 1..=10).
     pub seeds: Seeds,
-    /// Training episodes of every run.
-    pub episodes: usize,
+    /// Training episodes of every run (unset: each config's `train.episodes`).
+    #[serde(default)]
+    pub episodes: Option<usize>,
     /// Device of every run (default: each config's).
     #[serde(default)]
     pub device: Option<DeviceKind>,
@@ -150,8 +151,8 @@ impl Grid {
             }
             seeds.truncate(n);
         }
-        let episodes = scale.episodes.unwrap_or(exp.episodes);
-        if episodes == 0 {
+        let episodes = scale.episodes.or(exp.episodes);
+        if episodes == Some(0) {
             return Err(bad(file, "episodes", "must be at least 1"));
         }
         if exp.configs.is_empty() {
@@ -197,7 +198,7 @@ impl Grid {
                     let overrides: Vec<_> = fixed.iter().chain(combo).cloned().collect();
                     let flags = Flags {
                         seed: Some(seed),
-                        episodes: Some(episodes),
+                        episodes,
                         device,
                         threads: exp.threads,
                         ..Default::default()
@@ -237,7 +238,7 @@ impl Grid {
                         config: config.clone(),
                         seed,
                         overrides,
-                        episodes,
+                        episodes: cfg.train.episodes,
                         device,
                         threads: exp.threads,
                     });
