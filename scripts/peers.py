@@ -12,6 +12,7 @@ N = 3, 25-step episodes), hidden 128, batch 1024, one update of every agent per 
   continuous-action only (mpe2's continuous_actions=True): the same shapes (5 action inputs).
 
 Writes one JSON object. Usage: python peers.py --out FILE [--threads N] [--iters N]
+       [--vmas-shared N ...]   (only BenchMARL's shared MADDPG on VMAS's spread with N agents)
 """
 
 import argparse
@@ -52,9 +53,11 @@ def pettingzoo_mpe_alias():
     sys.modules["pettingzoo.utils.all_modules"] = mod
 
 
-def benchmarl_maddpg(iters: int, warmup: int, on: str = "mpe2") -> dict:
+def benchmarl_maddpg(iters: int, warmup: int, on: str = "mpe2", n: int = 3,
+                     shared: bool = False) -> dict:
     """BenchMARL's MADDPG on `on`: "mpe2" (simple_spread_v3 through its PettingZoo wrapper, one
-    env) or "vmas" (VMAS's simple_spread, 4 vectorised envs)."""
+    env) or "vmas" (VMAS's simple_spread, 4 vectorised envs), with `n` agents; `shared`: its
+    default parameter sharing (one policy, one centralised critic for the team)."""
     pettingzoo_mpe_alias()
     import torch
     from benchmarl.algorithms import MaddpgConfig
@@ -75,7 +78,7 @@ def benchmarl_maddpg(iters: int, warmup: int, on: str = "mpe2") -> dict:
 
     cfg = ExperimentConfig.get_from_yaml()
     cfg.sampling_device = cfg.train_device = cfg.buffer_device = "cpu"
-    cfg.share_policy_params = False
+    cfg.share_policy_params = shared
     cfg.prefer_continuous_actions = True
     cfg.gamma = 0.95
     cfg.lr = 0.01
@@ -103,9 +106,9 @@ def benchmarl_maddpg(iters: int, warmup: int, on: str = "mpe2") -> dict:
         task.config.update({"max_cycles": 25, "N": 3, "local_ratio": 0.5})
     else:
         task = VmasTask.SIMPLE_SPREAD.get_from_yaml()
-        task.config.update({"max_steps": 25, "n_agents": 3})
+        task.config.update({"max_steps": 25, "n_agents": n})
     algo = MaddpgConfig.get_from_yaml()
-    algo.share_param_critic = False
+    algo.share_param_critic = shared
     model = MlpConfig.get_from_yaml()
     model.num_cells = [128, 128]
     critic = MlpConfig.get_from_yaml()
@@ -125,6 +128,8 @@ def benchmarl_maddpg(iters: int, warmup: int, on: str = "mpe2") -> dict:
     it = statistics.median(d["timers/iteration_time"] for d in steady)
     return {
         "on": on,
+        "n_agents": n,
+        "shared": shared,
         "envs": cfg.off_policy_n_envs_per_worker,
         "torch": torch.__version__,
         "torch_threads": torch.get_num_threads(),
@@ -147,10 +152,19 @@ def main():
     p.add_argument("--warmup", type=int, default=20)
     p.add_argument("--env-steps", type=int, default=50_000)
     p.add_argument("--out", required=True, help="where to write the JSON")
+    p.add_argument("--vmas-shared", type=int, nargs="*", default=[],
+                   help="only BenchMARL's shared MADDPG on VMAS with these agent counts")
     a = p.parse_args()
     import torch
 
     torch.set_num_threads(a.threads)
+    if a.vmas_shared:
+        out = {"threads": a.threads, "benchmarl_maddpg_vmas_shared": [
+            benchmarl_maddpg(a.iters, a.warmup, on="vmas", n=n, shared=True)
+            for n in a.vmas_shared]}
+        with open(a.out, "w") as f:
+            json.dump(out, f)
+        return
     out = {
         "threads": a.threads,
         "mpe2_env_steps_per_s": mpe2_env_steps_per_s(a.env_steps),

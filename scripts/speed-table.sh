@@ -10,15 +10,42 @@
 #   scripts/speed-table.sh [REPEATS]      (eamarl bench --repeats, default 3)
 #   SHARING=0 scripts/speed-table.sh      (without the parameter-sharing table)
 #   SHARING_ONLY=1 scripts/speed-table.sh (only the parameter-sharing table: no peers, no venv)
+#   MANY_ONLY=1 scripts/speed-table.sh    (only the many-agent table: PIC's spread at N = 3 … 30,
+#                                          MLP and PIC team critics, and BenchMARL shared on VMAS)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 repeats=${1:-3}
 venv=${PEERS_VENV:-target/peers-venv}
 out=target/speed-table
 [ "${SHARING_ONLY:-0}" = 1 ] && out=target/speed-sharing   # its own folder: no stale main table
+[ "${MANY_ONLY:-0}" = 1 ] && out=target/speed-many
 mkdir -p "$out"
 
 cargo build --release -q
+if [ "${MANY_ONLY:-0}" = 1 ]; then
+    # the many-agent table alone: configs/many/nN_maddpg.toml (a shared actor and a team
+    # critic) at the default schedule (one update per 100 steps), MLP and PIC critics, flex, one
+    # thread; beside them BenchMARL's MADDPG with its default sharing on VMAS's spread
+    for n in 3 6 15 30; do
+        for critic in mlp pic; do
+            echo "eamarl bench, PIC's spread N = $n, critic = $critic" >&2
+            target/release/eamarl bench --config "configs/many/n${n}_maddpg.toml" --device flex \
+                --threads 1 --repeats "${MANY_REPEATS:-1}" --set algo.critic="\"$critic\"" \
+                --set algo.updates_per_interval=1 --set algo.buffer_capacity=200000 --json \
+                >"$out/many-n$n-$critic.json"
+        done
+    done
+    if [ ! -x "$venv/bin/python" ]; then
+        python3 -m venv "$venv"
+    fi
+    "$venv/bin/pip" install -q torch==2.15.0 torchrl==0.11.1 tensordict==0.11.0 benchmarl==1.5.2 \
+        vmas==1.5.2 mpe2==1.1.1 pettingzoo==1.27.0 numpy
+    echo "peers: BenchMARL shared MADDPG on VMAS, N = 3, 15, 30" >&2
+    "$venv/bin/python" scripts/peers.py --threads 1 --vmas-shared 3 15 30 \
+        --out "$out/peers-many.json" >"$out/peers-many.log" 2>&1
+    python3 scripts/speed_table.py "$out"
+    exit 0
+fi
 if [ "${SHARING_ONLY:-0}" != 1 ] && [ ! -x "$venv/bin/python" ]; then
     python3 -m venv "$venv"
 fi

@@ -64,3 +64,32 @@ if ns:
             return sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / sum((x - mx) ** 2 for x in xs)
         print()
         print(f"Update round grows as N^{slope(0):.2f} unshared and N^{slope(1):.2f} shared (least squares on N = {', '.join(map(str, ns))}).")
+
+# the many-agent table (MANY_ONLY=1 scripts/speed-table.sh): PIC's spread, team critics
+many = [n for n in (3, 6, 15, 30) if all(os.path.exists(f"{out}/many-n{n}-{c}.json") for c in ("mlp", "pic"))]
+if many:
+    peers = {}
+    if os.path.exists(f"{out}/peers-many.json"):
+        with open(f"{out}/peers-many.json") as fh:
+            for r in json.load(fh)["benchmarl_maddpg_vmas_shared"]:
+                peers[r["n_agents"]] = r
+    print()
+    print("| agents N | update round, MLP team critic | PIC team critic | PIC ÷ MLP | s / 1000 episodes, MLP → PIC | EA(E=3), MLP → PIC | BenchMARL shared on VMAS: round, s / 1000 episodes |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
+    rounds = {}
+    for n in many:
+        m_, p_ = load(f"many-n{n}-mlp"), load(f"many-n{n}-pic")
+        rm, rp = med(m_, "update_round_ms"), med(p_, "update_round_ms")
+        rounds[n] = (rm, rp)
+        b = peers.get(n)
+        peer = f"{b['update_round_ms']:,.0f} ms, {b['s_per_1000_episodes']:,.1f} s" if b else "—"
+        print(f"| {n} | {rm:,.1f} ms | {rp:,.1f} ms | {rp / rm:.2f} | {f(med(m_, 's_per_1000_episodes'), 1)} → {f(med(p_, 's_per_1000_episodes'), 1)} "
+              f"| {f(med(m_, 'ea3_s_per_1000_episodes'), 1)} → {f(med(p_, 'ea3_s_per_1000_episodes'), 1)} | {peer} |")
+    if len(many) >= 2:
+        def grow(k):
+            xs = [math.log(n) for n in many]
+            ys = [math.log(rounds[n][k]) for n in many]
+            mx, my = sum(xs) / len(xs), sum(ys) / len(ys)
+            return sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / sum((x - mx) ** 2 for x in xs)
+        print()
+        print(f"Update round grows as N^{grow(0):.2f} with the MLP team critic and N^{grow(1):.2f} with PIC's (least squares on N = {', '.join(map(str, many))}).")

@@ -158,6 +158,94 @@ impl<C: Critic> Masac<C> {
         self.head == ActionHead::Tanh
     }
 
+    /// Step 1's soft value of the next state per member, `[m·b, 1]`, the members' next actions
+    /// once from the current policy (α as `alpha_rows(width)`): a bounded head's
+    /// `min Q'(o', a') − α·log π(a'_k)`; a categorical one's expectation over member k's own
+    /// next action, `Σ_c π(c)·(min Q'(o', a'_{−k}, e_c) − α·log π(c))`.
+    fn soft_value(&self, u: &Update<'_>, alpha_rows: &dyn Fn(usize) -> Tensor<2>) -> Tensor<2> {
+        let (dev, b, l, g) = (u.device, u.batch, u.layout, &self.group);
+        let ad = self.act_dim;
+        let obs = |j: usize| (l.obs_offsets[j], l.obs_dims[j]);
+        let reads = self.critic.reads();
+        let out = g.forward(&self.actor.acting, g.rows(&u.inputs.next, obs));
+        let noise = g.rows(&u.inputs.noise, |j| (l.act_offsets[j], l.act_dims[j]));
+        let (tc1, tc2) = (&self.target_critic, &self.target_critic2);
+        if self.tanh() {
+            let (a_next, logp) = tanh_gaussian(out, noise);
+            let next = g.next_actions(u, &a_next, &reads);
+            let action = |_: usize, j: usize| next[j].clone().expect("a target agent's action");
+            let q = tc1
+                .target(&u.inputs.next, &action, true)
+                .min_pair(tc2.target(&u.inputs.next, &action, true));
+            return q.sub(logp.mul(alpha_rows(1)));
+        }
+        let (p, logp) = (softmax(out.clone(), 1), log_softmax(out.clone(), 1));
+        let next = g.next_actions(u, &one_hot_of_max(out.add(noise)), &reads);
+        // column c: min Q' with member k's own next action e_c in its row
+        let q = Tensor::cat(
+            (0..ad)
+                .map(|c| {
+                    let e = one_hot(b, ad, c, dev);
+                    let action = |k: usize, j: usize| match g.member(j) {
+                        Some(kj) if kj == k => e.clone(),
+                        _ => next[j].clone().expect("a target agent's action"),
+                    };
+                    let q1 = tc1.target(&u.inputs.next, &action, false);
+                    q1.min_pair(tc2.target(&u.inputs.next, &action, false))
+                })
+                .collect(),
+            1,
+        );
+        p.mul(q.sub(logp.mul(alpha_rows(ad)))).sum_dim(1)
+    }
+
+    /// Step 3's loss through the critics frozen, and the entropy term step 4 reads (held
+    /// fixed), α as `alpha` (`[m·b, 1]`, autodiff): a bounded head's reparameterised
+    /// `mean(α·log π(â_k) − min Q(o, a_{..â_k..}))` (a joint critic: every member's â at
+    /// once); a categorical one's `mean Σ_c π(c)·(α·log π(c) − min Q(o, a_{..e_c..}))`.
+    fn policy_loss(&self, u: &Update<'_>, alpha: Tensor<2>) -> (Tensor<1>, Tensor<2>) {
+        let (dev, b, l, g) = (u.device, u.batch, u.layout, &self.group);
+        let (m, ad) = (g.m(), self.act_dim);
+        let obs = |j: usize| (l.obs_offsets[j], l.obs_dims[j]);
+        let x = &u.inputs.x;
+        let out = g.forward(&self.actor.net, g.rows(x, obs));
+        let (f1, f2) = (
+            self.critic.clone().no_grad(),
+            self.critic2.clone().no_grad(),
+        );
+        if self.tanh() {
+            let gauss = g.split(&Tensor::from_inner(u.inputs.g.clone()), ad);
+            let (a_hat, logp) = tanh_gaussian(out, gauss);
+            let fresh: Vec<Tensor<2>> = (0..m).map(|k| g.block(&a_hat, k)).collect();
+            let q = if f1.joint() {
+                f1.fresh_all(x, fresh.clone())
+                    .min_pair(f2.fresh_all(x, fresh))
+            } else {
+                f1.fresh(x, fresh.clone()).min_pair(f2.fresh(x, fresh))
+            };
+            let loss = logp.clone().mul(alpha).sub(q).mean();
+            return (loss, logp.inner());
+        }
+        let (p, logp) = (softmax(out.clone(), 1), log_softmax(out, 1));
+        // column c: min Q with every member's own action e_c in its row
+        let q = Tensor::cat(
+            (0..ad)
+                .map(|c| {
+                    let e = Tensor::from_inner(one_hot(b, ad, c, dev));
+                    let q1 = f1.fresh(x, vec![e.clone(); m]);
+                    q1.min_pair(f2.fresh(x, vec![e; m])).inner()
+                })
+                .collect(),
+            1,
+        );
+        let inner = logp
+            .clone()
+            .mul(alpha.expand([m * b, ad]))
+            .sub(Tensor::from_inner(q));
+        let loss = p.clone().mul(inner).sum_dim(1).mean();
+        (loss, p.inner().mul(logp.inner()).sum_dim(1))
+    }
+
     /// The acting copy as agent `agent`'s sampling policy.
     fn policy(&self, agent: usize) -> Policy {
         Policy {
@@ -317,46 +405,12 @@ impl<C: Critic> AgentLearner for Masac<C> {
     }
 
     fn update(&mut self, u: Update<'_>) -> Result<UpdateStats, NonFinite> {
-        let (dev, b, l, cfg, g) = (u.device, u.batch, u.layout, u.cfg, &self.group);
-        let (m, ad) = (g.m(), self.act_dim);
-        let obs = |j: usize| (l.obs_offsets[j], l.obs_dims[j]);
+        let (b, cfg, g) = (u.batch, u.cfg, &self.group);
         let alpha = self.log_alpha.get().inner().exp(); // [1], plain device
-        let alpha_rows = |w: usize| alpha.clone().unsqueeze_dim::<2>(0).expand([m * b, w]);
-        let reads = self.critic.reads();
+        let alpha_rows = |w: usize| alpha.clone().unsqueeze_dim::<2>(0).expand([g.m() * b, w]);
 
-        // --- 1. target y_k = r_k + γ(1 − d_k)·V'_k, the members' next actions once from the
-        // current policy
-        let out = g.forward(&self.actor.acting, g.rows(&u.inputs.next, obs));
-        let noise = g.rows(&u.inputs.noise, |j| (l.act_offsets[j], l.act_dims[j]));
-        let (tc1, tc2) = (&self.target_critic, &self.target_critic2);
-        let v_next = if self.tanh() {
-            let (a_next, logp) = tanh_gaussian(out, noise);
-            let next = g.next_actions(&u, &a_next, &reads);
-            let action = |_: usize, j: usize| next[j].clone().expect("a target agent's action");
-            let q = tc1
-                .target(&u.inputs.next, &action, true)
-                .min_pair(tc2.target(&u.inputs.next, &action, true));
-            q.sub(logp.mul(alpha_rows(1)))
-        } else {
-            let (p, logp) = (softmax(out.clone(), 1), log_softmax(out.clone(), 1));
-            let next = g.next_actions(&u, &one_hot_of_max(out.add(noise)), &reads);
-            // column c: min Q' with member k's own next action e_c in its row
-            let q = Tensor::cat(
-                (0..ad)
-                    .map(|c| {
-                        let e = one_hot(b, ad, c, dev);
-                        let action = |k: usize, j: usize| match g.member(j) {
-                            Some(kj) if kj == k => e.clone(),
-                            _ => next[j].clone().expect("a target agent's action"),
-                        };
-                        let q1 = tc1.target(&u.inputs.next, &action, false);
-                        q1.min_pair(tc2.target(&u.inputs.next, &action, false))
-                    })
-                    .collect(),
-                1,
-            );
-            p.mul(q.sub(logp.mul(alpha_rows(ad)))).sum_dim(1)
-        };
+        // --- 1. target y_k = r_k + γ(1 − d_k)·V'_k
+        let v_next = self.soft_value(&u, &alpha_rows);
         u.mark("target actions");
         let (rew, not_done) = (g.split(&u.inputs.rew, 1), g.split(&u.inputs.not_done, 1));
         let y = rew.add(not_done.mul(v_next).mul_scalar(cfg.gamma));
@@ -382,45 +436,7 @@ impl<C: Critic> AgentLearner for Masac<C> {
         );
 
         // --- 3. policy step through the updated critics (their parameters take no gradient)
-        let x = &u.inputs.x;
-        let out = g.forward(&self.actor.net, g.rows(x, obs));
-        let (f1, f2) = (
-            self.critic.clone().no_grad(),
-            self.critic2.clone().no_grad(),
-        );
-        let alpha_ad = Tensor::from_inner(alpha_rows(1));
-        let (loss, entropy_term) = if self.tanh() {
-            let gauss = g.split(&Tensor::from_inner(u.inputs.g.clone()), ad);
-            let (a_hat, logp) = tanh_gaussian(out, gauss);
-            let fresh: Vec<Tensor<2>> = (0..m).map(|k| g.block(&a_hat, k)).collect();
-            let q = if f1.joint() {
-                f1.fresh_all(x, fresh.clone())
-                    .min_pair(f2.fresh_all(x, fresh))
-            } else {
-                f1.fresh(x, fresh.clone()).min_pair(f2.fresh(x, fresh))
-            };
-            let loss = logp.clone().mul(alpha_ad).sub(q).mean();
-            (loss, logp.inner())
-        } else {
-            let (p, logp) = (softmax(out.clone(), 1), log_softmax(out, 1));
-            // column c: min Q with every member's own action e_c in its row
-            let q = Tensor::cat(
-                (0..ad)
-                    .map(|c| {
-                        let e = Tensor::from_inner(one_hot(b, ad, c, dev));
-                        let q1 = f1.fresh(x, vec![e.clone(); m]);
-                        q1.min_pair(f2.fresh(x, vec![e; m])).inner()
-                    })
-                    .collect(),
-                1,
-            );
-            let inner = logp
-                .clone()
-                .mul(alpha_ad.expand([m * b, ad]))
-                .sub(Tensor::from_inner(q));
-            let loss = p.clone().mul(inner).sum_dim(1).mean();
-            (loss, p.inner().mul(logp.inner()).sum_dim(1))
-        };
+        let (loss, entropy_term) = self.policy_loss(&u, Tensor::from_inner(alpha_rows(1)));
         let actor = adam_step(
             &mut self.actor.net,
             &mut self.actor_optim,
