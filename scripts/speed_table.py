@@ -11,6 +11,14 @@ def med(d, k):
 def f(x, digits=0):
     return "—" if x is None else f"{x:,.{digits}f}"
 import math, os
+
+
+def growth(ns, values):
+    """The least-squares slope of log(value) on log(N): the value grows as N^slope."""
+    xs = [math.log(n) for n in ns]
+    ys = [math.log(v) for v in values]
+    mx, my = sum(xs) / len(xs), sum(ys) / len(ys)
+    return sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / sum((x - mx) ** 2 for x in xs)
 # the main table, when this folder has it (SHARING_ONLY=1 scripts/speed-table.sh writes only
 # the sharing table's files)
 if os.path.exists(f"{out}/eamarl-flex-t1.json"):
@@ -56,12 +64,7 @@ if ns:
         print(f"| {n} | {ru:,.1f} ms | {rs:,.1f} ms | {rs / ru:.2f} | {f(med(u, 's_per_1000_episodes'), 1)} → {f(med(s_, 's_per_1000_episodes'), 1)} "
               f"| {f(med(u, 'ea3_s_per_1000_episodes'), 1)} → {f(med(s_, 'ea3_s_per_1000_episodes'), 1)} |")
     if len(ns) >= 2:
-        # least-squares slope of log(round) on log(N): the round grows as N^slope
-        def slope(k):
-            xs = [math.log(n) for n in ns]
-            ys = [math.log(rounds[n][k]) for n in ns]
-            mx, my = sum(xs) / len(xs), sum(ys) / len(ys)
-            return sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / sum((x - mx) ** 2 for x in xs)
+        slope = lambda k: growth(ns, [rounds[n][k] for n in ns])
         print()
         print(f"Update round grows as N^{slope(0):.2f} unshared and N^{slope(1):.2f} shared (least squares on N = {', '.join(map(str, ns))}).")
 
@@ -86,10 +89,6 @@ if many:
         print(f"| {n} | {rm:,.1f} ms | {rp:,.1f} ms | {rp / rm:.2f} | {f(med(m_, 's_per_1000_episodes'), 1)} → {f(med(p_, 's_per_1000_episodes'), 1)} "
               f"| {f(med(m_, 'ea3_s_per_1000_episodes'), 1)} → {f(med(p_, 'ea3_s_per_1000_episodes'), 1)} | {peer} |")
     if len(many) >= 2:
-        def grow(k):
-            xs = [math.log(n) for n in many]
-            ys = [math.log(rounds[n][k]) for n in many]
-            mx, my = sum(xs) / len(xs), sum(ys) / len(ys)
-            return sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / sum((x - mx) ** 2 for x in xs)
+        g = lambda k: growth(many, [rounds[n][k] for n in many])
         print()
-        print(f"Update round grows as N^{grow(0):.2f} with the MLP team critic and N^{grow(1):.2f} with PIC's (least squares on N = {', '.join(map(str, many))}).")
+        print(f"Update round grows as N^{g(0):.2f} with the MLP team critic and N^{g(1):.2f} with PIC's (least squares on N = {', '.join(map(str, many))}).")

@@ -15,7 +15,7 @@ use burn::optim::GradientsParams;
 use burn::tensor::{Device, Tensor};
 
 use crate::algo::group::Group;
-use crate::algo::learner::Product;
+use crate::algo::learner::{NewAgent, Product};
 use crate::algo::saved::Saved;
 use crate::data::buffer::Layout;
 use crate::rng::Pcg64;
@@ -40,7 +40,23 @@ pub struct CriticSpec<'a> {
     pub pic: &'a crate::algo::settings::PicConfig,
 }
 
-impl CriticSpec<'_> {
+impl<'a> CriticSpec<'a> {
+    /// The critic of a learner for `a.members` (as `group`), reading every agent's columns when
+    /// `centralised`: shared with `share_params = "all"`, joint with `team_critic`.
+    pub fn of(a: &NewAgent<'a>, group: &'a Group, centralised: bool) -> Self {
+        Self {
+            layout: a.layout,
+            group,
+            centralised,
+            shared: a.share == crate::algo::settings::ShareParams::All,
+            joint: a.cfg.team_critic,
+            hidden: a.cfg.hidden,
+            team: a.team,
+            groups: a.groups,
+            pic: &a.cfg.pic,
+        }
+    }
+
     /// One critic value per sample serves the whole group.
     pub fn joint(&self) -> bool {
         self.joint && self.shared && self.group.indexed()

@@ -84,6 +84,16 @@ impl Group {
         )
     }
 
+    /// Every member's target `y_k = r_k + γ(1 − d_k)·q_next_k` (`q_next: [m·b, 1]`), each with
+    /// its own reward and flag.
+    pub fn target_y(&self, u: &Update<'_>, q_next: Tensor<2>) -> Tensor<2> {
+        let (rew, not_done) = (
+            self.split(&u.inputs.rew, 1),
+            self.split(&u.inputs.not_done, 1),
+        );
+        rew.add(not_done.mul(q_next).mul_scalar(u.cfg.gamma))
+    }
+
     /// A network of the group on its members' stacked rows `x` (`[m·b, input]`): with the
     /// members' indices added when it is shared, as it is otherwise.
     pub fn forward(&self, net: &Mlp, x: Tensor<2>) -> Tensor<2> {

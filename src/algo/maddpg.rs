@@ -56,7 +56,7 @@ use crate::algo::learner::{
     backward_products, forward_products,
 };
 use crate::algo::saved::adam;
-use crate::algo::settings::{Matd3Config, ShareParams};
+use crate::algo::settings::Matd3Config;
 use crate::algo::steps::{
     ACTOR, CRITIC, CRITIC2, adam_step, critic_step, deterministic_act, read_back, smoothed_action,
 };
@@ -111,17 +111,7 @@ impl<C: Critic> Maddpg<C> {
             h,
             l.act_dims[lead],
         ];
-        let spec = CriticSpec {
-            layout: l,
-            group: &group,
-            centralised,
-            shared: a.share == ShareParams::All,
-            joint: a.cfg.team_critic,
-            hidden: h,
-            team: a.team,
-            groups: a.groups,
-            pic: &a.cfg.pic,
-        };
+        let spec = CriticSpec::of(a, &group, centralised);
         let actor = Actor::new(&actor_dims, rng, td);
         let critic = C::new(&spec, rng, td);
         let critic2 = td3.then(|| C::new(&spec, rng, td));
@@ -246,8 +236,7 @@ impl<C: Critic> AgentLearner for Maddpg<C> {
                     .min_pair(q2)
             }
         };
-        let (rew, not_done) = (g.split(&u.inputs.rew, 1), g.split(&u.inputs.not_done, 1));
-        let y = rew.add(not_done.mul(q_next).mul_scalar(cfg.gamma));
+        let y = g.target_y(&u, q_next);
         u.mark("target Q");
 
         // --- 2. the critic (MATD3: both critics) regress to y on all m·b rows

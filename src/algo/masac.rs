@@ -58,7 +58,7 @@ use crate::algo::learner::{
     Acting, AgentLearner, NewAgent, Noises, NonFinite, Offer, Update, UpdateStats,
 };
 use crate::algo::saved::{Scalar, adam};
-use crate::algo::settings::{AlgoConfig, ShareParams};
+use crate::algo::settings::AlgoConfig;
 use crate::algo::steps::{ACTOR, CRITIC, CRITIC2, Role, adam_step, critic_step, read_back};
 use crate::env::ActionHead;
 use crate::nets::{Mlp, Noise, gumbel_noise, normal_noise, one_hot_of_max, upload, with_index};
@@ -118,17 +118,7 @@ impl<C: Critic> Masac<C> {
             rng,
             td,
         );
-        let spec = CriticSpec {
-            layout: l,
-            group: &group,
-            centralised: true,
-            shared: a.share == ShareParams::All,
-            joint: a.cfg.team_critic,
-            hidden: h,
-            team: a.team,
-            groups: a.groups,
-            pic: &a.cfg.pic,
-        };
+        let spec = CriticSpec::of(a, &group, true);
         let critic = C::new(&spec, rng, td);
         let critic2 = C::new(&spec, rng, td);
         // a target starts equal to its critic (τ = 1), keeping parameter ids of its own
@@ -405,15 +395,14 @@ impl<C: Critic> AgentLearner for Masac<C> {
     }
 
     fn update(&mut self, u: Update<'_>) -> Result<UpdateStats, NonFinite> {
-        let (b, cfg, g) = (u.batch, u.cfg, &self.group);
+        let (b, g) = (u.batch, &self.group);
         let alpha = self.log_alpha.get().inner().exp(); // [1], plain device
         let alpha_rows = |w: usize| alpha.clone().unsqueeze_dim::<2>(0).expand([g.m() * b, w]);
 
         // --- 1. target y_k = r_k + γ(1 − d_k)·V'_k
         let v_next = self.soft_value(&u, &alpha_rows);
         u.mark("target actions");
-        let (rew, not_done) = (g.split(&u.inputs.rew, 1), g.split(&u.inputs.not_done, 1));
-        let y = rew.add(not_done.mul(v_next).mul_scalar(cfg.gamma));
+        let y = g.target_y(&u, v_next);
         u.mark("target Q");
 
         // --- 2. both critics regress to the same y on all m·b rows

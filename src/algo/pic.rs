@@ -24,20 +24,17 @@
 //! sample for the whole group; otherwise member k's Q_k is one graph per sample with node k
 //! marked, the m members' graphs batched into one pass.
 
-use std::path::Path;
 use std::sync::Arc;
 
 use burn::module::{Module, Param, ParamId};
 use burn::nn::Linear;
 use burn::optim::GradientsParams;
-use burn::store::RecordError;
 use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor, TensorData};
 use rand::RngCore;
 
 use crate::algo::critic::{Critic, CriticSpec};
 use crate::algo::learner::Product;
-use crate::algo::saved::Saved;
 use crate::algo::settings::Pool;
 use crate::data::buffer::Layout;
 use crate::nets::{
@@ -519,22 +516,5 @@ impl Critic for PicCritics {
     }
 }
 
-/// PIC's critics save as their module (`nets.k…`).
-impl Saved for PicCritics {
-    fn save_to(&self, path: &Path) -> Result<(), RecordError> {
-        Module::save_file(self.clone(), path)
-    }
-    fn load_from(&mut self, path: &Path) -> Result<(), RecordError> {
-        *self = Module::try_load_file(self.clone(), path)?;
-        Ok(())
-    }
-    fn flat_params(&self) -> Vec<f32> {
-        crate::algo::saved::flat_module(self)
-    }
-    fn as_any(&self) -> &dyn std::any::Any {
-        self
-    }
-    fn as_any_mut(&mut self) -> &mut dyn std::any::Any {
-        self
-    }
-}
+// PIC's critics save as their module (`nets.k…`).
+crate::saved_module!(PicCritics);
