@@ -450,13 +450,17 @@ pub fn straight_through<const D: usize>(soft: Tensor<D>, segments: &[usize]) -> 
 }
 
 /// The one-hot of each row's largest entry over the last dimension (a greedy or Gumbel-max
-/// choice as an action).
+/// choice as an action); on exact ties the first of them, as every host-side argmax of eamarl
+/// breaks them (QMIX's ε-greedy `act`), so that a target values the action acting would take.
 ///
 /// # Shapes
 /// `x: [.., k]` → `[.., k]`.
 pub fn one_hot_of_max<const D: usize>(x: Tensor<D>) -> Tensor<D> {
     let top = x.clone().max_dim(D - 1).expand(x.shape());
-    x.greater_equal(top).float()
+    let at_top = x.greater_equal(top).float();
+    // the first entry at the top: the one where the running count of them reaches 1
+    let first = at_top.clone().cumsum(D - 1).equal_elem(1.0).float();
+    at_top.mul(first)
 }
 
 /// A host buffer uploaded as one tensor and cut back into its blocks in the order they were

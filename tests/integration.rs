@@ -31,6 +31,9 @@ mod shared_params;
 #[path = "it/pic.rs"]
 mod pic;
 
+#[path = "it/reference_settings.rs"]
+mod reference_settings;
+
 #[path = "it/cli.rs"]
 mod cli;
 

@@ -109,7 +109,9 @@ def train(env_fn=None, config=None, *, run_dir, groups=None, teams=None, competi
     - `competitive`: the teams whose agents compete with each other (two players of a game in
       the one default team): PettingZoo does not say, so you do. QMIX and VDN, which train a
       team on its summed reward, refuse them; per-agent learners take them.
-    - Observations must be flat `Box`es; actions `Discrete` / `MultiDiscrete` (Gumbel-softmax,
+    - Observations are `Box`es of any shape (an image, a grid: flattened row-major, numpy's C
+      order, the shapes recorded in the run's `[env.python] obs_shapes`; `Policy.act` takes the
+      env's own shapes); actions `Discrete` / `MultiDiscrete` (Gumbel-softmax,
       the env gets the argmax) or bounded `Box` (tanh scaled to the bounds, clipped Gaussian
       exploration of σ = `algo.action_noise`).
     - `run_dir`: the run folder (`runs/my-run`); `resume=True` continues it (from its config)

@@ -137,9 +137,25 @@ pub fn train(
             .map(|o| eamarl::config::parse_override(o))
             .collect::<Result<Vec<_>, String>>()
             .map_err(PyValueError::new_err)?;
-        let cfg =
+        let mut cfg =
             RunConfig::for_python_env(config.map(Path::new), "eamarl.train", &name, &env, &parsed)
                 .map_err(|e| PyValueError::new_err(e.to_string()))?;
+        // the env made once to record the shapes of observations it flattens
+        let given = env_fn.as_ref().map(|f| f.clone_ref(py));
+        let (pc, factory) =
+            factory_of(py, &cfg.env, EnvFn::given(given), Path::new("eamarl.train"))?;
+        let probe = PyEnv::new(
+            py,
+            factory.bind(py),
+            &pc,
+            cfg.env.max_steps,
+            0,
+            Arc::default(),
+        )?;
+        if let Some(p) = cfg.env.python.as_mut() {
+            p.obs_shapes = probe.obs_shapes().clone();
+        }
+        drop(probe);
         let maker = python_maker(
             py,
             &cfg.env,

@@ -66,6 +66,8 @@ pub struct PyEnv {
     /// Each agent's team index (the per-team reward metrics).
     team_of: Vec<usize>,
     n_teams: usize,
+    /// The agents with multi-dimensional observations and their shapes (flattened row-major).
+    obs_shapes: std::collections::BTreeMap<String, Vec<usize>>,
     rng: Pcg64,
     obs: Vec<f64>,
     rewards: Vec<f64>,
@@ -215,13 +217,26 @@ impl PyEnv {
         let mut obs_spaces = Vec::with_capacity(names.len());
         let mut act_spaces = Vec::with_capacity(names.len());
         let (mut obs_dims, mut spaces) = (Vec::new(), Vec::new());
+        let mut shapes = std::collections::BTreeMap::new();
         for n in &names {
             let os = env.call_method1("observation_space", (n,))?;
             let as_ = env.call_method1("action_space", (n,))?;
-            obs_dims.push(obs_dim(&spaces_mod, n, &os)?);
+            let (dim, shape) = obs_dim(&spaces_mod, n, &os)?;
+            if shape.len() != 1 {
+                shapes.insert(n.clone(), shape);
+            }
+            obs_dims.push(dim);
             spaces.push(act_space(&spaces_mod, n, &as_)?);
             obs_spaces.push(os);
             act_spaces.push(as_);
+        }
+        // the shapes flattened must be the ones the run recorded (where it recorded any)
+        if !cfg.obs_shapes.is_empty() && cfg.obs_shapes != shapes {
+            return Err(PyValueError::new_err(format!(
+                "{}: the env's multi-dimensional observations are {shapes:?}, the run recorded \
+                 {:?} (env.python.obs_shapes): not the env it was trained on",
+                cfg.factory, cfg.obs_shapes
+            )));
         }
         let groups = groups_of(cfg, &names, &obs_spaces, &act_spaces)?;
         let (teams, cooperative) = teams_of(cfg, &names)?;
@@ -232,6 +247,7 @@ impl PyEnv {
             }
         }
         let metrics = metrics_of(&teams);
+        let obs_shapes = shapes;
         let act_dims: Vec<usize> = spaces.iter().map(ActSpace::dim).collect();
         let spec = EnvSpec {
             scenario: "python".into(),
@@ -258,6 +274,7 @@ impl PyEnv {
             spec,
             spaces,
             team_of,
+            obs_shapes,
             rng: Pcg64::from_seed_u64(seed),
             t: 0,
             episode: 0,
@@ -269,6 +286,12 @@ impl PyEnv {
 
     pub fn spaces(&self) -> &[ActSpace] {
         &self.spaces
+    }
+
+    /// The agents whose observations are multi-dimensional, with their shapes (what a new run
+    /// records as `env.python.obs_shapes`).
+    pub fn obs_shapes(&self) -> &std::collections::BTreeMap<String, Vec<usize>> {
+        &self.obs_shapes
     }
 
     /// Where the env is, for error messages.

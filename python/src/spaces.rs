@@ -106,27 +106,28 @@ pub(crate) fn spaces_module<'py>(py: Python<'py>) -> PyResult<Bound<'py, PyModul
     py.import("gymnasium.spaces")
 }
 
-/// `name`'s observation size: its space must be a flat `Box`.
+/// `name`'s observation space as eamarl reads it: a `Box` of any shape, flattened row-major
+/// (numpy's C order, as `ravel` reads it); its size and its shape.
 pub(crate) fn obs_dim(
     spaces: &Bound<'_, PyModule>,
     name: &str,
     space: &Bound<'_, PyAny>,
-) -> PyResult<usize> {
+) -> PyResult<(usize, Vec<usize>)> {
     if !space.is_instance(&spaces.getattr("Box")?)? {
         return Err(PyValueError::new_err(format!(
-            "agent {name}: observation space {space} is not a Box: eamarl trains on flat Box \
-             observations (flatten it first, e.g. with gymnasium.spaces.flatten_space and \
-             gymnasium.spaces.flatten)"
+            "agent {name}: observation space {space} is not a Box: eamarl trains on Box \
+             observations of any shape (flatten it first, e.g. with \
+             gymnasium.spaces.flatten_space and gymnasium.spaces.flatten)"
         )));
     }
     let shape: Vec<usize> = space.getattr("shape")?.extract()?;
-    if shape.len() != 1 || shape[0] == 0 {
+    let size: usize = shape.iter().product();
+    if size == 0 {
         return Err(PyValueError::new_err(format!(
-            "agent {name}: observation space {space} has shape {shape:?}: eamarl trains on flat \
-             (one-dimensional) Box observations; flatten images and matrices first"
+            "agent {name}: observation space {space} has shape {shape:?}: it holds no value"
         )));
     }
-    Ok(shape[0])
+    Ok((size, shape))
 }
 
 /// `name`'s action space as eamarl acts in it.

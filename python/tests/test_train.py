@@ -6,6 +6,7 @@ import json
 import os
 import subprocess
 import sys
+import tomllib
 
 import gymnasium
 import numpy as np
@@ -153,8 +154,8 @@ class Broken(Reach):
     def observation_space(self, agent):
         if self.how == "dict":
             return gymnasium.spaces.Dict({"x": super().observation_space(agent)})
-        if self.how == "image":
-            return gymnasium.spaces.Box(0, 255, (8, 8, 3), np.uint8)
+        if self.how == "empty":
+            return gymnasium.spaces.Box(0, 1, (0, 3), np.float32)
         return super().observation_space(agent)
 
     def action_space(self, agent):
@@ -175,7 +176,7 @@ class Broken(Reach):
 
 @pytest.mark.parametrize("how, error, match", [
     ("dict", ValueError, "agent a0: observation space Dict.* is not a Box"),
-    ("image", ValueError, r"shape \[8, 8, 3\]: eamarl trains on flat"),
+    ("empty", ValueError, r"shape \[0, 3\]: it holds no value"),
     ("unbounded", ValueError, "needs finite bounds"),
     ("nan", ValueError, "episode 1, step 3: step gave agent a1 an observation holding NaN"),
     ("drop", ValueError, r'episode 1, step 2: step returned observations for the agents \["a1"\]'),
@@ -602,3 +603,95 @@ def test_training_reuses_freed_tensor_memory(tmp_path):
     got = json.loads(out.stdout.strip().splitlines()[-1])
     assert got["update_rounds"] >= 50, got
     assert got["page_faults"] < 50_000, got
+
+
+class Grid(Reach):
+    """Reach whose agents see their target inside a (2, 3, 2) Box, as an image-like
+    observation: a grid of zeros with the target at [1, 2, 0] (`shape` can be changed)."""
+
+    def __init__(self, n=2, shape=(2, 3, 2)):
+        super().__init__(n)
+        self.shape = shape
+
+    def observation_space(self, agent):
+        return gymnasium.spaces.Box(-1.5, 1.5, self.shape, np.float32)
+
+    def _obs(self):
+        t = super()._obs()
+        out = {}
+        for a, v in t.items():
+            g = np.zeros(self.shape, np.float32)
+            g[(1, 2, 0) if self.shape == (2, 3, 2) else (0,) * len(self.shape)] = v[0]
+            out[a] = g
+        return out
+
+
+def test_multi_dimensional_box_observations_train_without_a_wrapper(tmp_path):
+    """A (2, 3, 2) Box observation is flattened row-major inside train, evaluate and Policy;
+    the run records the shapes, and an env whose shapes differ is refused by evaluate."""
+    run = tmp_path / "grid"
+    cfg = {"algo.hidden": 32, "algo.batch_size": 64, "algo.warmup": 100, "algo.train_every": 10,
+           "algo.ea.times": 1, "train.log_every": 10, "train.save_every": 20}
+    s = eamarl.train(Grid, cfg, run_dir=run, groups=[["a0", "a1"]], max_steps=10, episodes=40,
+                     seed=2, progress=False)
+    assert s["status"] == "finished"
+    recorded = tomllib.loads((run / "config.toml").read_text())["env"]["python"]["obs_shapes"]
+    assert recorded == {"a0": [2, 3, 2], "a1": [2, 3, 2]}, recorded
+    report = eamarl.evaluate(run, env_fn=Grid, episodes=4, seed=1)
+    assert np.isfinite(reward(report))
+    # the policy takes the env's own shapes, and reads them as the run flattened them
+    policy = eamarl.Policy.load(run, env_fn=Grid)
+    env = Grid()
+    obs, _ = env.reset(seed=3)
+    act = policy.act(obs, greedy=True)
+    flat = policy.act({a: o.ravel() for a, o in obs.items()}, greedy=True)
+    assert all(np.array_equal(act[a], flat[a]) for a in env.agents)
+    assert all(env.action_space(a).contains(act[a]) for a in env.agents)
+    # the same 12 values in another shape are another env
+    with pytest.raises(ValueError, match=r"the run recorded .*obs_shapes"):
+        eamarl.evaluate(run, env_fn=functools.partial(Grid, shape=(3, 2, 2)), episodes=2)
+
+
+class Logged(Reach):
+    """Reach that keeps agent a0's (target, action) at every step (class-wide, in order)."""
+
+    seen: list = []
+
+    def step(self, actions):
+        Logged.seen.append((float(self.targets["a0"][0]), float(actions["a0"][0])))
+        return super().step(actions)
+
+
+def residual_std(pairs):
+    """How far the actions are from a smooth function of the targets (a cubic fit)."""
+    t, a = np.array(pairs).T
+    return float((a - np.polyval(np.polyfit(t, a, 3), t)).std())
+
+
+def test_td3_style_preset_trains_a_box_env_with_uniform_warmup(tmp_path):
+    """configs/python/td3_style.toml as a user starts from it: one update per step, twin
+    critics, uniform actions in the env's Box(-2, 2) until the buffer is warm."""
+    preset = os.path.join(os.path.dirname(__file__), "..", "..", "configs", "python",
+                          "td3_style.toml")
+    Logged.seen = []
+    run = tmp_path / "td3"
+    s = eamarl.train(Logged, preset, run_dir=run, max_steps=10, episodes=60, seed=4,
+                     set={"algo.warmup": 150, "algo.hidden": 32, "algo.batch_size": 64,
+                          "train.log_every": 10, "train.save_every": 30}, progress=False)
+    assert s["status"] == "finished"
+    text = (run / "config.toml").read_text()
+    for line in ('kind = "matd3"', "train_every = 1", 'warmup_actions = "uniform"',
+                 "gamma = 0.99", "tau = 0.005"):
+        assert line in text, line
+    warm, later = Logged.seen[:150], Logged.seen[150:]
+    actions = np.array([a for _, a in warm])
+    # uniform over [-2, 2], whatever the target: spread out (std 4/sqrt(12) = 1.15), both ends
+    assert residual_std(warm) > 0.9 and actions.min() < -1.7 and actions.max() > 1.7, warm
+    # one update per step after the warm-up: the learner column is filled
+    assert len(later) == 60 * 5 - 150 and rows(run)[-1]["critic_loss"] != ""
+    # the default keeps the paper's behaviour: the untrained policy acts during the warm-up, a
+    # function of the target plus its exploration noise (sigma 0.1 of the half-range: 0.2)
+    Logged.seen = []
+    eamarl.train(Logged, {"algo.warmup": 150, "algo.hidden": 32, "algo.batch_size": 64},
+                 run_dir=tmp_path / "policy", max_steps=10, episodes=30, seed=4, progress=False)
+    assert residual_std(Logged.seen[:150]) < 0.4

@@ -10,7 +10,7 @@ use burn::tensor::{Device, Tensor};
 use crate::algo::learner::{
     Acting, AgentLearner, NewAgent, NonFinite, Offer, Profile, Update, UpdateInputs, UpdateStats,
 };
-use crate::algo::settings::{AlgoConfig, Learner};
+use crate::algo::settings::{AlgoConfig, Learner, RewardNorm, TargetUpdate};
 use crate::data::buffer::{Layout, Minibatch};
 use crate::nets::{Blocks, Noise, fill_noise, normal_noise, upload};
 use crate::rng::Pcg64;
@@ -64,11 +64,16 @@ pub struct Learners {
     pub lrs: Vec<f64>,
     /// Per learner: updates done (checkpointed: MATD3's policy delay counts them).
     pub steps: Vec<u64>,
+    /// Per learner: the running moments of its minibatches' rewards (checkpointed; read under
+    /// `reward_norm = "running"`).
+    pub reward_moments: Vec<RewardMoments>,
     /// Time per phase of the updates, when measuring (`eamarl bench --profile`).
     pub profile: Option<Profile>,
     /// Run the agents' updates of a slot as parallel tasks on the current rayon pool
     /// (`threads > 1` under the simultaneous order): the same results as one after another.
     pub parallel: bool,
+    /// Per learner: the one-thread pool its parallel task runs in (made on first use).
+    task_pools: Vec<rayon::ThreadPool>,
 }
 
 impl Learners {
@@ -151,8 +156,10 @@ impl Learners {
             prefixes,
             lrs,
             steps: vec![0; n_learners],
+            reward_moments: vec![RewardMoments::default(); n_learners],
             profile: None,
             parallel: false,
+            task_pools: Vec::new(),
         }
     }
 
@@ -241,10 +248,18 @@ impl Learners {
         Ok(stats)
     }
 
-    /// Agent i's soft target update (its learner decides whether it is due).
+    /// Agent i's target update after its learner's update: the soft one by `tau` (its learner
+    /// decides whether it is due), or under `target_update = { every = N }` a copy (τ = 1)
+    /// when the learner's updates are a multiple of N.
     pub fn polyak(&mut self, i: usize) {
+        let o = self.owner[i];
+        let tau = match self.cfg.target_update {
+            TargetUpdate::Polyak => self.cfg.tau,
+            TargetUpdate::Every(n) if self.steps[o] % n == 0 => 1.0,
+            TargetUpdate::Every(_) => return,
+        };
         self.profile_mark(None);
-        self.agents[self.owner[i]].soft_update(self.cfg.tau);
+        self.agents[o].soft_update(tau);
         self.profile_mark(Some("polyak"));
     }
 
@@ -301,7 +316,17 @@ impl Learners {
         host.clear();
         host.extend_from_slice(&mb.next_obs);
         host.extend_from_slice(&mb.critic_in);
-        host.extend_from_slice(&mb.rew);
+        let scale = self.cfg.reward_scale as f32;
+        match self.cfg.reward_norm {
+            RewardNorm::None => host.extend(mb.rew.iter().map(|r| r * scale)),
+            RewardNorm::Running => {
+                let at = host.len();
+                host.extend(mb.rew.iter().map(|r| r * scale));
+                let m = &mut self.reward_moments[self.owner[i]];
+                m.update(&host[at..]);
+                host[at..].iter_mut().for_each(|r| *r = m.standardise(*r));
+            }
+        }
         host.extend(mb.done.iter().map(|d| 1.0 - d));
         let noise_at = host.len();
         host.resize(noise_at + b * (ta + gc), 0.0);
@@ -354,20 +379,31 @@ impl Learners {
         };
         let results: Vec<Result<UpdateStats, NonFinite>> =
             if self.parallel && staged.len() > 1 && self.profile.is_none() {
-                // each agent's whole update a task of its own (its own tensors and graph)
+                // each agent's whole update a task of its own (its own tensors and graph), run
+                // in a one-thread pool of its own: burn's CPU kernels split their work by the
+                // current pool's threads (gemm's blocking among them at widths like 2048), so a
+                // task must see one thread, as the one-thread run does, to give its numbers
                 use rayon::prelude::*;
                 let mut jobs: Vec<Option<(usize, &Staged, &[f32])>> = vec![None; self.agents.len()];
                 for (n, s) in staged.iter().enumerate() {
                     jobs[self.owner[s.agent]] = Some((n, s, &slot.hosts[n][..]));
+                }
+                if self.task_pools.len() != self.agents.len() {
+                    self.task_pools = (0..self.agents.len())
+                        .map(|_| rayon::ThreadPoolBuilder::new().num_threads(1).build())
+                        .collect::<Result<_, _>>()
+                        .unwrap_or_else(|e| panic!("cannot start a one-thread pool: {e}"));
                 }
                 let mut done: Vec<(usize, Result<UpdateStats, NonFinite>)> = self
                     .agents
                     .par_iter_mut()
                     .zip(self.steps.par_iter_mut())
                     .zip(jobs.into_par_iter())
-                    .filter_map(|((agent, step), job)| {
+                    .zip(self.task_pools.par_iter())
+                    .filter_map(|(((agent, step), job), pool)| {
                         let (n, s, host) = job?;
-                        Some((n, run_one(agent.as_mut(), step, &shared, s, host, None)))
+                        let run = || run_one(agent.as_mut(), step, &shared, s, host, None);
+                        Some((n, pool.install(run)))
                     })
                     .collect();
                 done.sort_by_key(|d| d.0);
@@ -428,6 +464,50 @@ impl Learners {
             }
         }
         Ok(())
+    }
+}
+
+/// The running moments of the rewards of a learner's minibatches, EPyMARL's `RunningMeanStd`
+/// in f64 (mean 0, variance 1 and a count of 10⁻⁴ at the start): each minibatch's mean and
+/// unbiased variance merged by Chan et al.'s parallel rule.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct RewardMoments {
+    pub mean: f64,
+    pub var: f64,
+    pub count: f64,
+}
+
+impl Default for RewardMoments {
+    fn default() -> Self {
+        Self {
+            mean: 0.0,
+            var: 1.0,
+            count: 1e-4,
+        }
+    }
+}
+
+impl RewardMoments {
+    /// Merge the rewards `r` of one minibatch.
+    pub fn update(&mut self, r: &[f32]) {
+        let n = r.len() as f64;
+        if r.is_empty() {
+            return;
+        }
+        let mean = r.iter().map(|&x| x as f64).sum::<f64>() / n;
+        let ss: f64 = r.iter().map(|&x| (x as f64 - mean).powi(2)).sum();
+        let var = if r.len() > 1 { ss / (n - 1.0) } else { 0.0 };
+        let delta = mean - self.mean;
+        let total = self.count + n;
+        let m2 = self.var * self.count + var * n + delta * delta * self.count * n / total;
+        self.mean += delta * n / total;
+        self.var = m2 / total;
+        self.count = total;
+    }
+
+    /// `(r − μ)/σ` (σ at least 10⁻⁸, so that rewards that never varied stay finite).
+    pub fn standardise(&self, r: f32) -> f32 {
+        ((r as f64 - self.mean) / self.var.sqrt().max(1e-8)) as f32
     }
 }
 

@@ -59,7 +59,9 @@ use crate::algo::learner::{
 };
 use crate::algo::saved::{Scalar, adam};
 use crate::algo::settings::AlgoConfig;
-use crate::algo::steps::{ACTOR, CRITIC, CRITIC2, Role, adam_step, critic_step, read_back};
+use crate::algo::steps::{
+    ACTOR, CRITIC, CRITIC2, Role, adam_step, clip_global, critic_step, read_back,
+};
 use crate::env::ActionHead;
 use crate::nets::{Mlp, Noise, gumbel_noise, normal_noise, one_hot_of_max, upload, with_index};
 use crate::rng::Pcg64;
@@ -342,11 +344,12 @@ fn alpha_step(
     let gap = Tensor::from_inner(entropy_term.add_scalar(target_entropy));
     let a_now = log_alpha.get().exp().unsqueeze_dim::<2>(0).expand([n, 1]);
     let loss = a_now.mul(gap).mean().neg();
-    let grads = GradientsParams::from_grads(loss.backward(), &*log_alpha);
+    let mut grads = GradientsParams::from_grads(loss.backward(), &*log_alpha);
     let grad_sq = grads
         .get::<1>(log_alpha.value.id)
         .map(|g| g.square().sum())
         .unwrap_or_else(|| Tensor::zeros([1], u.device));
+    clip_global(u.cfg, &*log_alpha, &mut grads, &grad_sq);
     *log_alpha = optim.step(lr, log_alpha.clone(), grads);
     let la = log_alpha.get().inner();
     u.mark(ALPHA.phases[0]);

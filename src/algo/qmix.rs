@@ -25,7 +25,8 @@
 //! over `epsilon_anneal_steps` environment steps of training; greedy: argmax. The action is
 //! the choice's one-hot (MPE's discrete action, as mpe2's discrete mode; a Discrete env's
 //! choice), and the buffer stores it. Targets are polyak-averaged with the run's τ after every
-//! update, as every other eamarl learner's, rather than copied every N updates.
+//! update, as every other eamarl learner's, or copied every N updates (`target_update = { every
+//! = N }`, EPyMARL's). configs/spread/qmix_epymarl.toml runs it at EPyMARL's settings.
 //!
 //! Parameter sharing (`share_params = "actor"` or `"all"`: there is no critic, so both share
 //! the agent Q-network): the agents of each homogeneous group of the team use one Q-network
@@ -51,8 +52,8 @@ use crate::algo::learner::{
     Acting, AgentLearner, NewAgent, Noises, NonFinite, Offer, Update, UpdateStats,
 };
 use crate::algo::saved::{Saved, adam};
-use crate::algo::settings::QmixConfig;
-use crate::algo::steps::{Role, read_back, target_y};
+use crate::algo::settings::{EpsilonFrom, QmixConfig};
+use crate::algo::steps::{Role, clip_global, read_back, target_y};
 use crate::nets::{Mlp, one_hot_of_max, with_index};
 use crate::rng::Pcg64;
 
@@ -177,6 +178,8 @@ pub struct QmixTeam {
     /// Action columns of its first agent (the actor noise an update draws, unread).
     act_dim: usize,
     pub settings: QmixConfig,
+    /// The warm-up's transitions (where ε's anneal starts under `epsilon_from = "warmup"`).
+    warmup: u64,
 }
 
 /// The online networks and plain-device copies of their Q-networks, for acting and the
@@ -271,14 +274,20 @@ impl QmixTeam {
             lr: a.lr,
             act_dim: l.act_dims[a.members[0]],
             settings: c.clone(),
+            warmup: a.cfg.warmup as u64,
         }
     }
 
     /// ε after `steps` environment steps of training:
-    /// ε(t) = max(finish, start − (start − finish)·t / anneal).
+    /// ε(t) = max(finish, start − (start − finish)·t / anneal), t = `steps`, or (`epsilon_from =
+    /// "warmup"`) the steps after the warm-up's `algo.warmup`.
     pub fn epsilon(&self, steps: u64) -> f64 {
         let s = &self.settings;
-        let frac = (steps as f64 / s.epsilon_anneal_steps.max(1) as f64).min(1.0);
+        let t = match s.epsilon_from {
+            EpsilonFrom::Start => steps,
+            EpsilonFrom::Warmup => steps.saturating_sub(self.warmup),
+        };
+        let frac = (t as f64 / s.epsilon_anneal_steps.max(1) as f64).min(1.0);
         s.epsilon_start + (s.epsilon_finish - s.epsilon_start) * frac
     }
 
@@ -383,9 +392,10 @@ impl AgentLearner for QmixTeam {
         let value = loss.clone().inner();
         u.mark(Q.phases[0]);
         let online = &mut self.online;
-        let grads = GradientsParams::from_grads(loss.backward(), &online.nets);
+        let mut grads = GradientsParams::from_grads(loss.backward(), &online.nets);
         let nets = online.nets.nets();
         let grad_sq = Tensor::cat(nets.iter().map(|n| n.grad_sq_norm(&grads)).collect(), 0).sum();
+        clip_global(u.cfg, &online.nets, &mut grads, &grad_sq);
         u.mark(Q.phases[1]);
         online.nets = self
             .optim

@@ -10,7 +10,7 @@ use burn::optim::{AdamConfig, ModuleOptimizer};
 use burn::store::RecordError;
 use burn::tensor::{Device, Tensor, TensorData};
 
-use crate::algo::settings::AlgoConfig;
+use crate::algo::settings::{AlgoConfig, ClipMode};
 use crate::nets::Mlp;
 
 /// Something a learner saves in a checkpoint and loads back in place (a module, a scalar, an
@@ -155,10 +155,14 @@ impl Scalar {
     }
 }
 
-/// Adam with TensorFlow's epsilon and per-tensor gradient-norm clipping, as openai/maddpg.
+/// Adam with TensorFlow's epsilon and per-tensor gradient-norm clipping, as openai/maddpg;
+/// under `grad_clip_mode = "global"` without its own clipping (the learner clips every step's
+/// gradients together first: [`crate::algo::steps::clip_global`]).
 pub fn adam(cfg: &AlgoConfig) -> ModuleOptimizer {
+    let clip = (cfg.grad_clip_mode == ClipMode::PerTensor)
+        .then(|| GradientClippingConfig::Norm(cfg.grad_clip as f32));
     AdamConfig::new()
         .with_epsilon(cfg.adam_eps as f32)
-        .with_grad_clipping(Some(GradientClippingConfig::Norm(cfg.grad_clip as f32)))
+        .with_grad_clipping(clip)
         .init()
 }

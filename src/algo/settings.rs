@@ -84,8 +84,29 @@ crate::settings! {
         pub batch_size: usize = 1024,
         /// Polyak factor: `target ← (1 − tau)·target + tau·online`.
         pub tau: f64 = 0.01,
-        /// Per-tensor gradient-norm clip.
+        /// Gradient-norm clip (of each gradient tensor, or of all of a network's together:
+        /// `grad_clip_mode`).
         pub grad_clip: f64 = 0.5,
+        /// `per_tensor` (openai/maddpg's `clip_by_norm` of each gradient tensor) or `global`
+        /// (one norm over all the gradients of one optimiser step, as torch's
+        /// `clip_grad_norm_`: EPyMARL's `grad_norm_clip`, BenchMARL's `clip_grad_norm`).
+        pub grad_clip_mode: ClipMode = ClipMode::PerTensor,
+        /// How the target networks follow the online ones: `"polyak"` (after every update, by
+        /// `tau`) or `{ every = N }` (a hard copy after every N-th update of the learner,
+        /// EPyMARL's `target_update_interval_or_tau` > 1).
+        pub target_update: TargetUpdate = TargetUpdate::Polyak,
+        /// Every reward a minibatch brings into the targets is multiplied by this first.
+        pub reward_scale: f64 = 1.0,
+        /// `none`, or `running`: each learner standardises the (scaled) rewards of every
+        /// minibatch it trains on, `(r − μ)/σ`, with running moments of the rewards of every
+        /// minibatch it has sampled, this one included (EPyMARL's `standardise_rewards` with its
+        /// `RunningMeanStd`); the targets read `y = r̃ + γ(1 − d)·Q'`.
+        pub reward_norm: RewardNorm = RewardNorm::None,
+        /// How agents act before the buffer is warm: `policy` (the untrained policy with its
+        /// exploration, as openai/maddpg and the paper) or `uniform` (a uniform action: a
+        /// one-hot of a uniform choice per discrete head, uniform in the bounds of a `Box`, as
+        /// TD3's and SAC's `learning_starts`).
+        pub warmup_actions: WarmupActions = WarmupActions::Policy,
         /// Coefficient of the mean squared actor logits.
         pub p_reg: f64 = 1e-3,
         /// Gumbel-softmax temperature.
@@ -255,6 +276,49 @@ impl<'de> Deserialize<'de> for ShareParams {
     }
 }
 
+/// Which norm [`AlgoConfig::grad_clip`] bounds.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ClipMode {
+    /// Each gradient tensor's own norm.
+    #[default]
+    PerTensor,
+    /// The norm of all of one optimiser step's gradients together.
+    Global,
+}
+
+/// How the target networks follow the online ones.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TargetUpdate {
+    /// `target ← (1 − tau)·target + tau·online` after every update.
+    #[default]
+    Polyak,
+    /// `target ← online` after every N-th update of the learner.
+    Every(u64),
+}
+
+/// Whether rewards are standardised before they enter the targets.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RewardNorm {
+    #[default]
+    None,
+    /// By running moments of the minibatches' rewards.
+    Running,
+}
+
+/// How agents act before the buffer is warm.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum WarmupActions {
+    /// The policy, exploring as it does after the warm-up.
+    #[default]
+    Policy,
+    /// Uniform over each agent's action space.
+    Uniform,
+}
+
 /// The order of the agents' updates within an interval (see [`crate::algo::schedule`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -292,6 +356,18 @@ impl AlgoConfig {
             return err(
                 "algo.grad_clip",
                 format!("{} must be a positive number", a.grad_clip),
+            );
+        }
+        if a.target_update == TargetUpdate::Every(0) {
+            return err(
+                "algo.target_update",
+                "every = 0: it must be at least 1".into(),
+            );
+        }
+        if !(a.reward_scale > 0.0 && a.reward_scale.is_finite()) {
+            return err(
+                "algo.reward_scale",
+                format!("{} must be a positive number", a.reward_scale),
             );
         }
         if !(a.p_reg >= 0.0 && a.p_reg.is_finite()) {
@@ -369,6 +445,23 @@ impl AlgoConfig {
         }
         if a.lr_decay_episodes == Some(0) {
             return err("algo.lr_decay_episodes", "must be at least 1".into());
+        }
+        Ok(())
+    }
+}
+
+impl AlgoKind {
+    /// What `[algo]` asks of this kind's learners that it cannot do, as (dotted key, message).
+    pub fn check_with(self, a: &AlgoConfig) -> Result<(), (String, String)> {
+        if let (AlgoKind::Matd3, TargetUpdate::Every(n)) = (self, a.target_update)
+            && n % a.matd3.policy_delay as u64 != 0
+        {
+            let m = format!(
+                "every = {n} is not a multiple of algo.matd3.policy_delay ({}): MATD3 moves its \
+                 targets only after an update that stepped its actor",
+                a.matd3.policy_delay
+            );
+            return Err(("algo.target_update".into(), m));
         }
         Ok(())
     }
@@ -460,11 +553,25 @@ crate::settings! {
         pub epsilon_finish: f64 = 0.05,
         /// Environment steps over which ε falls linearly from start to finish.
         pub epsilon_anneal_steps: usize = 50_000,
+        /// Where those steps count from: `start` (the run's first step, warm-up included, as
+        /// EPyMARL's schedule reads `t_env`) or `warmup` (the first step after the warm-up).
+        pub epsilon_from: EpsilonFrom = EpsilonFrom::Start,
         /// Width of the mixer's hidden layer (QMIX's `mixing_embed_dim`).
         pub mixing_embed: usize = 32,
         /// Width of the hypernetworks' hidden layer (`hypernet_embed`).
         pub hypernet_embed: usize = 64,
     }
+}
+
+/// Where ε's anneal counts its steps from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EpsilonFrom {
+    /// The run's first environment step.
+    #[default]
+    Start,
+    /// The first step after the warm-up (`algo.warmup` transitions).
+    Warmup,
 }
 
 impl QmixConfig {

@@ -2,11 +2,13 @@
 //! still reads top to bottom in its own file and calls these by name): a deterministic actor's
 //! act, a critic's regression step, an Adam step with its checks, the update's read-back.
 
+use burn::module::{Module, ModuleVisitor, Param};
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::Tensor;
 
 use crate::algo::critic::Critic;
 use crate::algo::learner::{Acting, NonFinite, Update, UpdateStats, finite};
+use crate::algo::settings::{AlgoConfig, ClipMode};
 use crate::env::ActionHead;
 use crate::nets::{Mlp, gumbel_noise, head_action, normal_noise, upload};
 
@@ -136,8 +138,9 @@ pub(crate) fn critic_step<C: Critic>(
         n => mean.mul_scalar(n as f64),
     };
     u.mark(role.phases[0]);
-    let grads = GradientsParams::from_grads(loss.backward(), &*critic);
+    let mut grads = GradientsParams::from_grads(loss.backward(), &*critic);
     let grad_sq = critic.grad_sq_norm(&grads);
+    clip_global(u.cfg, &*critic, &mut grads, &grad_sq);
     u.mark(role.phases[1]);
     *critic = optim.step(lr, critic.clone(), grads);
     let sum = critic.param_sum();
@@ -158,13 +161,43 @@ pub(crate) fn adam_step(
 ) -> [Tensor<1>; 3] {
     let value = loss.clone().inner();
     u.mark(role.phases[0]);
-    let grads = GradientsParams::from_grads(loss.backward(), &*net);
+    let mut grads = GradientsParams::from_grads(loss.backward(), &*net);
     let grad_sq = net.grad_sq_norm(&grads);
+    clip_global(u.cfg, &*net, &mut grads, &grad_sq);
     u.mark(role.phases[1]);
     *net = optim.step(lr, net.clone(), grads);
     let sum = net.param_sum();
     u.mark(role.phases[2]);
     [value, grad_sq, sum]
+}
+
+/// The global-norm clip (`grad_clip_mode = "global"`): every gradient of `net` in `grads`
+/// times min(1, c / (‖g‖ + 10⁻⁶)), ‖g‖ = √`grad_sq` the norm of them all, c = `grad_clip`
+/// (torch's `clip_grad_norm_`). Under `per_tensor` it does nothing: Adam clips each tensor.
+pub fn clip_global<M: Module>(
+    cfg: &AlgoConfig,
+    net: &M,
+    grads: &mut GradientsParams,
+    grad_sq: &Tensor<1>,
+) {
+    if cfg.grad_clip_mode != ClipMode::Global {
+        return;
+    }
+    let norm = grad_sq.clone().sqrt().add_scalar(1e-6);
+    let factor = norm.recip().mul_scalar(cfg.grad_clip).clamp_max(1.0);
+    struct Scale<'a> {
+        grads: &'a mut GradientsParams,
+        factor: Tensor<1>,
+    }
+    impl ModuleVisitor for Scale<'_> {
+        fn visit_float<const D: usize>(&mut self, p: &Param<Tensor<D>>) {
+            if let Some(g) = self.grads.remove::<D>(p.id) {
+                let f = self.factor.clone().reshape([1; D]);
+                self.grads.register(p.id, g.mul(f));
+            }
+        }
+    }
+    net.visit(&mut Scale { grads, factor });
 }
 
 /// Step 1's target `y = r + γ(1 − d)·q_next`, on the plain device, with a team's or one

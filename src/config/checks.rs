@@ -102,9 +102,11 @@ impl RunConfig {
             );
             return Err((key(t.share_params.is_some(), "share_params"), m));
         }
+        let kind = t.kind.unwrap_or(a.kind);
+        kind.check_with(a)?;
         Ok(Learner {
             team: team.to_string(),
-            kind: t.kind.unwrap_or(a.kind),
+            kind,
             lr,
             ea,
             per,

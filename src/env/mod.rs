@@ -56,6 +56,29 @@ pub enum ActionHead {
     Tanh,
 }
 
+impl ActionHead {
+    /// A uniform action over this head's space into `out` (its columns): per segment of a
+    /// categorical head the one-hot of a uniform choice (one draw each), for a bounded head
+    /// every column uniform in [−1, 1) (one draw each: the env's bounds, scaled).
+    pub fn uniform(&self, rng: &mut crate::rng::Pcg64, out: &mut [f32]) {
+        match self {
+            ActionHead::Soft(segments) | ActionHead::Hard(segments) => {
+                out.fill(0.0);
+                let mut at = 0;
+                for &k in segments {
+                    out[at + rng.below(k as u64) as usize] = 1.0;
+                    at += k;
+                }
+            }
+            ActionHead::Tanh => {
+                for x in out {
+                    *x = (2.0 * rng.next_double() - 1.0) as f32;
+                }
+            }
+        }
+    }
+}
+
 impl EnvSpec {
     /// The first rule of a spec this one breaks, as one line (what [`Environment`] requires of
     /// its spec): per-agent lists of one length, offsets laid end to end, groups and teams each

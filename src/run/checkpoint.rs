@@ -86,6 +86,9 @@ pub struct TrainState {
     /// checkpoints of an older eamarl, where they follow from `rounds`.
     #[serde(default)]
     pub learner_steps: Vec<u64>,
+    /// Per learner: the running moments of its rewards (runs with `reward_norm = "running"`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub reward_moments: Vec<crate::algo::learners::RewardMoments>,
     /// `None` when the run does not persist its buffer (resume refills it by warm-up).
     pub buffer: Option<BufferState>,
     /// Whether `per.bin` holds PER priorities.
@@ -433,7 +436,8 @@ pub fn point_latest(root: &Path, name: &str) -> Result<(), CheckpointError> {
     fs::rename(&latest_tmp, root.join("latest")).map_err(|e| io(root, e))
 }
 
-/// Resolve `latest` or an episode number to a checkpoint folder under `root`.
+/// Resolve `latest`, an episode number or a checkpoint folder's name (`ep0000500`) to a
+/// checkpoint folder under `root`.
 pub fn resolve(root: &Path, which: &str) -> Result<PathBuf, CheckpointError> {
     let name = if which == "latest" {
         let p = root.join("latest");
@@ -450,12 +454,20 @@ pub fn resolve(root: &Path, which: &str) -> Result<PathBuf, CheckpointError> {
         }
         name
     } else {
-        let ep: usize = which.parse().map_err(|_| {
-            io(
-                root,
-                format!("--checkpoint {which:?} is neither `latest` nor an episode number"),
-            )
-        })?;
+        // an episode number, or the folder's own name (`ep0000500`, as `checkpoints/` lists it)
+        let ep = which
+            .parse::<usize>()
+            .ok()
+            .or_else(|| episode_of(which))
+            .ok_or_else(|| {
+                io(
+                    root,
+                    format!(
+                        "--checkpoint {which:?} is neither `latest`, an episode number nor a \
+                         checkpoint folder's name (epNNNNNNN)"
+                    ),
+                )
+            })?;
         name_of(ep)
     };
     let dir = root.join(&name);

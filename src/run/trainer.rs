@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 
 use crate::Error;
 use crate::algo::schedule::Schedule;
+use crate::algo::settings::{RewardNorm, WarmupActions};
 use crate::algo::{Learners, NonFinite, UpdateStats};
 use crate::config::{Resolved, RunConfig};
 use crate::data::buffer::{Layout, ReplayBuffer};
@@ -223,13 +224,22 @@ impl Trainer {
         let every = self.cfg.algo.train_every;
         loop {
             let trained = self.step as u64;
-            self.algo.act(
-                &self.obs,
-                false,
-                trained,
-                &mut self.act_rng,
-                &mut self.actions,
-            );
+            if self.cfg.algo.warmup_actions == WarmupActions::Uniform && !self.warm() {
+                // uniform over every agent's action space until the buffer is warm
+                let l = self.buffer.layout();
+                for (i, head) in l.act_heads.iter().enumerate() {
+                    let (o, d) = (l.act_offsets[i], l.act_dims[i]);
+                    head.uniform(&mut self.act_rng, &mut self.actions[o..o + d]);
+                }
+            } else {
+                self.algo.act(
+                    &self.obs,
+                    false,
+                    trained,
+                    &mut self.act_rng,
+                    &mut self.actions,
+                );
+            }
             let out = self.env.step(&self.actions)?;
             let ended = out.ended();
             let slot = self.buffer.push(
@@ -285,6 +295,10 @@ impl Trainer {
             eval_bytes: self.eval_bytes,
             window,
             learner_steps: self.algo.steps.clone(),
+            reward_moments: match self.cfg.algo.reward_norm {
+                RewardNorm::Running => self.algo.reward_moments.clone(),
+                RewardNorm::None => Vec::new(),
+            },
             buffer: self
                 .cfg
                 .train
@@ -375,6 +389,20 @@ impl Trainer {
                 ),
             });
         };
+        if self.cfg.algo.reward_norm == RewardNorm::Running {
+            if state.reward_moments.len() != self.algo.reward_moments.len() {
+                return Err(CheckpointError::Corrupt {
+                    path: ckpt.dir.join(checkpoint::STATE).display().to_string(),
+                    message: format!(
+                        "reward_moments has {} entries, this run (reward_norm = \"running\") has \
+                         {} learners",
+                        state.reward_moments.len(),
+                        self.algo.reward_moments.len()
+                    ),
+                });
+            }
+            self.algo.reward_moments = state.reward_moments.clone();
+        }
         let Some(b) = state.buffer.as_ref().filter(|_| self.cfg.train.save_buffer) else {
             return Ok(());
         };

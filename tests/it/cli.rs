@@ -98,6 +98,23 @@ fn smoke_config_trains_evaluates_and_resumes() {
     );
     let greedy = eval20(&["--greedy"]);
     assert_ne!(greedy.stdout, j1.stdout);
+    // the checkpoint folder's own name, as checkpoints/ lists it, is the same checkpoint
+    let by_name = eamarl(&[
+        "eval",
+        "--run",
+        d,
+        "--episodes",
+        "4",
+        "--checkpoint",
+        "ep0000020",
+        "--json",
+    ]);
+    assert!(by_name.status.success(), "{}", stderr(&by_name));
+    assert_eq!(by_name.stdout, j1.stdout);
+    for bad in ["ep20", "ep00000020", "episode20", "ep000002x"] {
+        let o = eamarl(&["eval", "--run", d, "--checkpoint", bad]);
+        assert_clean_error(&o, &[bad, "epNNNNNNN"]);
+    }
     // a checkpoint that does not exist
     let o = eamarl(&["eval", "--run", dir.to_str().unwrap(), "--checkpoint", "7"]);
     assert_clean_error(&o, &["ep0000007", "no such checkpoint"]);

@@ -1006,36 +1006,83 @@ fn optimisers_are_restored_as_their_learner_built_them() {
     assert_eq!(all_params(&other.algo), all_params(&t.algo));
 }
 
+/// T = 2 gives the one-thread run bit for bit for `kind` at `hidden` and `batch` on flex (EA on,
+/// the simultaneous order), over `episodes` (at least two update rounds).
+fn parallel_identity_at(kind: &str, hidden: usize, batch: usize, episodes: usize) {
+    let text = format!(
+        "name = \"big\"\nseed = 5\ndevice = \"flex\"\n[env]\nscenario = \"simple_spread\"\n\
+         [algo]\nkind = \"{kind}\"\nhidden = {hidden}\nbatch_size = {batch}\nbuffer_capacity = 2000\n\
+         warmup = {batch}\ntrain_every = 100\nupdate_order = \"simultaneous\"\n[algo.ea]\ntimes = 1\n"
+    );
+    let run = |threads: usize| {
+        let mut cfg = RunConfig::from_toml(&text, "big.toml").unwrap();
+        cfg.threads = threads;
+        eamarl::on_worker(threads, || {
+            let mut t = Trainer::new(&resolved(&cfg)).unwrap();
+            assert_eq!(t.algo.parallel, threads > 1);
+            let mut losses = Vec::new();
+            for _ in 0..episodes {
+                losses.extend(t.run_episode().unwrap().updates);
+            }
+            assert!(t.rounds >= 2, "{kind}: {} rounds", t.rounds);
+            (losses, all_params(&t.algo))
+        })
+        .unwrap()
+    };
+    let (one, two) = (run(1), run(2));
+    assert!(
+        one == two,
+        "{kind}: T = 2 differs from T = 1 at hidden {hidden}, batch {batch}"
+    );
+}
+
 #[test]
 fn parallel_agents_are_bit_identical_at_real_sizes() {
     // the paper's sizes (hidden 128, batch 1024) on flex, where the matrix products are large
     // enough to be split: T = 2 must still give the one-thread run, for MADDPG, MATD3 and
     // MASAC
     for kind in ["maddpg", "matd3", "masac"] {
-        let text = format!(
-            "name = \"big\"\nseed = 5\ndevice = \"flex\"\n[env]\nscenario = \"simple_spread\"\n\
-             [algo]\nkind = \"{kind}\"\nhidden = 128\nbatch_size = 1024\nbuffer_capacity = 2000\n\
-             warmup = 1024\ntrain_every = 100\nupdate_order = \"simultaneous\"\n[algo.ea]\ntimes = 1\n"
-        );
-        let run = |threads: usize| {
-            let mut cfg = RunConfig::from_toml(&text, "big.toml").unwrap();
-            cfg.threads = threads;
-            eamarl::on_worker(threads, || {
-                let mut t = Trainer::new(&resolved(&cfg)).unwrap();
-                assert_eq!(t.algo.parallel, threads > 1);
-                let mut losses = Vec::new();
-                for _ in 0..48 {
-                    losses.extend(t.run_episode().unwrap().updates);
-                }
-                assert!(t.rounds >= 2, "{kind}: {} rounds", t.rounds);
-                (losses, all_params(&t.algo))
-            })
-            .unwrap()
-        };
-        let (one, two) = (run(1), run(2));
-        assert!(
-            one == two,
-            "{kind}: T = 2 differs from T = 1 at hidden 128, batch 1024"
-        );
+        parallel_identity_at(kind, 128, 1024, 48);
     }
+}
+
+#[test]
+fn parallel_agents_are_bit_identical_at_width_2048() {
+    // at this width burn's gemm blocks a product by the threads of the pool it runs in, so
+    // each agent's task runs in a one-thread pool of its own (before: the last digit of the
+    // actor loss differed at episode 55 of `eamarl train --config configs/spread/maddpg.toml
+    // --threads 2 --set algo.hidden=2048`)
+    parallel_identity_at("maddpg", 2048, 256, 20);
+}
+
+#[test]
+fn one_hot_of_max_breaks_exact_ties_to_the_first_entry_as_acting_does() {
+    use burn::tensor::Device;
+    use eamarl::nets::one_hot_of_max;
+    let dev = Device::flex();
+    let rows = vec![
+        1.0, 3.0, 3.0, 0.0, 3.0, // a three-way tie at the top: the first
+        2.0, 2.0, 2.0, 2.0, 2.0, // all equal: the first
+        0.0, -1.0, 5.0, 4.0, 5.0, // the first of two
+        -3.0, -2.0, -1.0, -4.0, -5.0, // no tie
+    ];
+    let x = upload(rows.clone(), 4, 5, &dev);
+    let got: Vec<f32> = one_hot_of_max(x).into_data().try_to_vec().unwrap();
+    #[rustfmt::skip]
+    let want = vec![
+        0.0, 1.0, 0.0, 0.0, 0.0,
+        1.0, 0.0, 0.0, 0.0, 0.0,
+        0.0, 0.0, 1.0, 0.0, 0.0,
+        0.0, 0.0, 1.0, 0.0, 0.0,
+    ];
+    assert_eq!(got, want);
+    // the host's argmax (QMIX's greedy act) picks the same entries
+    for (row, w) in rows.chunks(5).zip(want.chunks(5)) {
+        let first = (0..5).fold(0, |b, c| if row[c] > row[b] { c } else { b });
+        assert_eq!(w[first], 1.0);
+    }
+    // on the autodiff device too (QMIX's double-Q target picks there)
+    let x = upload(rows, 4, 5, &dev.clone().autodiff());
+    let got: Vec<f32> = one_hot_of_max(x).into_data().try_to_vec().unwrap();
+    assert_eq!(got, want);
 }

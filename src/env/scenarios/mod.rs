@@ -278,6 +278,11 @@ pub struct PythonEnvConfig {
     /// (QMIX, VDN), which trains a team on its summed reward, refuses them.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub competitive: Vec<String>,
+    /// The agents whose observation space is a multi-dimensional `Box` (an image, a grid), with
+    /// its shape: eamarl flattens each such observation row-major (numpy's C order) into one row.
+    /// The run that trained records them; an env made again for the run must give the same.
+    #[serde(default, skip_serializing_if = "std::collections::BTreeMap::is_empty")]
+    pub obs_shapes: std::collections::BTreeMap<String, Vec<usize>>,
 }
 
 impl PythonEnvConfig {
