@@ -353,6 +353,11 @@ fn every_committed_results_table_is_what_report_prints_from_the_committed_runs()
         spread/matd3 | --sweep configs/experiments/matd3.toml $SPREAD
         spread/learners | --sweep configs/experiments/learners.toml $SPREAD
         spread/learners-eval | --eval --sweep configs/experiments/learners.toml $SPREAD
+        spread/qmix_epymarl | $QMIX
+        spread/qmix_epymarl-eval | --eval $QMIX
+        spread/qmix_ablation | $R/spread/spread-ea3_qmix_reward_norm-s* \
+            $R/spread/spread-ea3_qmix_hard_targets-s* $R/spread/spread-ea3_qmix_lr-s* \
+            --baseline spread-ea3_qmix_reward_norm
         mpe2/mpe2_scenarios | --sweep configs/experiments/mpe2_scenarios.toml $MPE2
         mpe2/mpe2_scenarios-eval | --eval --sweep configs/experiments/mpe2_scenarios.toml $MPE2
         sharing/n3 | $R/spread/spread-maddpg-s* $R/spread/spread-ea3-s* $R/sharing/spread-* \
@@ -378,6 +383,13 @@ fn every_committed_results_table_is_what_report_prints_from_the_committed_runs()
             $R/update_order/spread-maddpg-update_ordersimultaneous-* $R/spread/spread-ea3-s* \
             $R/update_order/spread-ea3-update_ordersimultaneous-*
     "
+    .replace(
+        "$QMIX",
+        "$R/spread/spread-qmix-s* $R/spread/spread-qmix_epymarl-s* $R/spread/spread-ea3_qmix-s* \
+         $R/spread/spread-ea3_qmix_epymarl-s* $R/spread/spread-vdn-s* \
+         $R/spread/spread-vdn_epymarl-s* $R/spread/spread-ea3_vdn-s* \
+         $R/spread/spread-ea3_vdn_epymarl-s* --baseline spread-qmix",
+    )
     .replace("$SPREAD", "--runs-dir $R/spread --episodes 10000 --seeds 3")
     .replace("$MPE2", "--runs-dir $R/mpe2 --baseline reference-maddpg")
     .replace("$MIN", "--metric distance --minimize")
