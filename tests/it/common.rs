@@ -157,3 +157,24 @@ pub fn reseal(ckpt: &Path, edit: impl FnOnce(&mut serde_json::Value)) {
         .collect();
     std::fs::write(&sums, lines).unwrap();
 }
+
+/// [`train_smoke_for`] of run `name`, with `--set` for each of `sets` and `extra` flags after.
+pub fn train_smoke_named(runs: &str, name: &str, episodes: &str, sets: &[&str], extra: &[&str]) {
+    let mut flags = vec!["--name", name];
+    for s in sets {
+        flags.extend(["--set", s]);
+    }
+    flags.extend_from_slice(extra);
+    train_smoke_for(runs, episodes, &flags);
+}
+
+/// A run's metrics.csv rows without the `wall_s` column (the one a rerun may change).
+pub fn metrics_without_wall(dir: &Path) -> Vec<String> {
+    csv_rows(&dir.join("metrics.csv"))
+        .iter()
+        .map(|row| {
+            let c: Vec<&str> = row.split(',').collect();
+            [&c[..2], &c[3..]].concat().join(",")
+        })
+        .collect()
+}

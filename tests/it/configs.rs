@@ -79,6 +79,10 @@ fn every_experiment_file_expands() {
         ("sharing", 6 * 3),
         // PIC's spread at N = 3, 6, 15, 30: MADDPG, EA3, PIC, PIC + EA3, 3 seeds
         ("many", 16 * 3),
+        // QMIX and VDN at EPyMARL's settings, with and without EA3, 3 seeds x 10,000
+        ("qmix_epymarl", 4 * 3),
+        // the shipped EA3-QMIX with one EPyMARL setting each, 3 seeds x 6,000
+        ("qmix_ablation", 3 * 3),
     ];
     for (name, n) in cells {
         let f = root().join(format!("configs/experiments/{name}.toml"));
@@ -86,6 +90,10 @@ fn every_experiment_file_expands() {
         assert_eq!(g.cells.len(), n, "{name}");
         if ["mpe2_scenarios", "formation_line", "collect_treasure"].contains(&name) {
             assert!(g.cells.iter().all(|c| c.episodes == 5_000 && c.seed <= 3));
+        } else if name == "qmix_epymarl" {
+            assert!(g.cells.iter().all(|c| c.episodes == 10_000 && c.seed <= 3));
+        } else if name == "qmix_ablation" {
+            assert!(g.cells.iter().all(|c| c.episodes == 6_000 && c.seed <= 3));
         } else if name == "sharing" {
             assert!(g.cells.iter().all(|c| c.episodes == 10_000 && c.seed <= 3));
         } else if name == "many" {

@@ -12,7 +12,7 @@ use eamarl::data::buffer::Minibatch;
 use eamarl::nets::{gumbel_noise, upload};
 use eamarl::rng::Pcg64;
 
-use crate::common::{TempDir, csv_rows, eamarl_ok, resolve_err, resume, tiny};
+use crate::common::{TempDir, metrics_without_wall, resolve_err, resume, tiny, train_smoke_named};
 use crate::learner::{host_mlp, host_softmax, net, record, warm_trainer};
 use crate::shared_params::indexed;
 
@@ -347,41 +347,17 @@ fn pic_on_teams_and_groups_is_invariant_within_each_group() {
 fn pic_runs_resume_and_run_on_two_threads_as_they_run_straight() {
     let runs = TempDir::new("pic");
     let r = runs.path().to_str().unwrap();
+    let sets = [
+        "algo.critic=\"pic\"",
+        "algo.share_params=\"all\"",
+        "algo.ea.times=1",
+        "algo.lr_decay_episodes=40",
+        "train.save_every=20",
+    ];
     let pic = |name: &str, episodes: &str, extra: &[&str]| {
-        let mut args = vec![
-            "train",
-            "--config",
-            "configs/smoke.toml",
-            "--runs",
-            r,
-            "--episodes",
-            episodes,
-            "--quiet",
-            "--name",
-            name,
-            "--set",
-            "algo.critic=\"pic\"",
-            "--set",
-            "algo.share_params=\"all\"",
-            "--set",
-            "algo.ea.times=1",
-            "--set",
-            "algo.lr_decay_episodes=40",
-            "--set",
-            "train.save_every=20",
-        ];
-        args.extend_from_slice(extra);
-        eamarl_ok(&args);
+        train_smoke_named(r, name, episodes, &sets, extra);
     };
-    let metrics = |name: &str| -> Vec<String> {
-        csv_rows(&runs.path().join(name).join("metrics.csv"))
-            .iter()
-            .map(|row| {
-                let c: Vec<&str> = row.split(',').collect();
-                [&c[..2], &c[3..]].concat().join(",")
-            })
-            .collect()
-    };
+    let metrics = |name: &str| metrics_without_wall(&runs.path().join(name));
     pic("straight", "40", &[]);
     pic("halves", "20", &[]);
     let o = resume(&runs.path().join("halves"), Some("40"));
@@ -390,24 +366,8 @@ fn pic_runs_resume_and_run_on_two_threads_as_they_run_straight() {
     assert_eq!(metrics("straight").len(), 5, "a header and four rows");
     // per-agent PIC critics (unshared) under the simultaneous order: T = 1 and T = 2
     let per_agent = |name: &str, threads: &str| {
-        eamarl_ok(&[
-            "train",
-            "--config",
-            "configs/smoke.toml",
-            "--runs",
-            r,
-            "--episodes",
-            "30",
-            "--quiet",
-            "--name",
-            name,
-            "--threads",
-            threads,
-            "--set",
-            "algo.critic=\"pic\"",
-            "--set",
-            "algo.update_order=\"simultaneous\"",
-        ]);
+        let sets = ["algo.critic=\"pic\"", "algo.update_order=\"simultaneous\""];
+        train_smoke_named(r, name, "30", &sets, &["--threads", threads]);
     };
     per_agent("t1", "1");
     per_agent("t2", "2");

@@ -240,6 +240,28 @@ fn the_mixer_is_monotonic_in_every_agents_q() {
     }
 }
 
+/// The share of agents' choices, over 400 exploring acts at `steps` on a fixed observation,
+/// that are the greedy one, and the last action taken.
+pub fn greedy_share(algo: &Learners, steps: u64) -> (f64, Vec<f32>) {
+    let l = &algo.layout;
+    let obs = vec![0.5f64; l.total_obs];
+    let mut g = vec![0.0f32; l.total_act];
+    algo.act(&obs, true, 0, &mut Pcg64::from_seed_u64(0), &mut g);
+    let mut out = g.clone();
+    let mut rng = Pcg64::from_seed_u64(steps);
+    let mut same = 0;
+    for _ in 0..400 {
+        algo.act(&obs, false, steps, &mut rng, &mut out);
+        same += (0..l.n_agents())
+            .filter(|&j| {
+                let (a, d) = (l.act_offsets[j], l.act_dims[j]);
+                out[a..a + d] == g[a..a + d]
+            })
+            .count();
+    }
+    (same as f64 / (400 * l.n_agents()) as f64, out)
+}
+
 #[test]
 fn qmix_acts_epsilon_greedily_with_an_annealed_epsilon() {
     let cfg = tiny(
@@ -253,34 +275,14 @@ fn qmix_acts_epsilon_greedily_with_an_annealed_epsilon() {
         &mut Pcg64::from_seed_u64(5),
     );
     let l = algo.layout.clone();
-    let obs = vec![0.5f64; l.total_obs];
-    let mut out = vec![0.0f32; l.total_act];
-    let greedy = |algo: &Learners, out: &mut Vec<f32>| {
-        algo.act(&obs, true, 0, &mut Pcg64::from_seed_u64(0), out);
-        out.clone()
-    };
-    let g = greedy(&algo, &mut out);
-    // the share of greedy choices as ε falls from 1 to 0 over 1000 steps
-    let mut share = |algo: &Learners, steps: u64| {
-        let mut rng = Pcg64::from_seed_u64(steps);
-        let mut same = 0;
-        for _ in 0..400 {
-            algo.act(&obs, false, steps, &mut rng, &mut out);
-            same += (0..l.n_agents())
-                .filter(|&j| {
-                    let (a, d) = (l.act_offsets[j], l.act_dims[j]);
-                    out[a..a + d] == g[a..a + d]
-                })
-                .count();
-        }
-        same as f64 / (400 * l.n_agents()) as f64
-    };
+    let share = |algo: &Learners, steps: u64| greedy_share(algo, steps).0;
     let (start, half, end) = (share(&algo, 0), share(&algo, 500), share(&algo, 5000));
     // ε = 1: uniform over 5 moves (1/5 greedy by chance); ε = 0.5: 0.5 + 0.5/5; ε = 0: all
     assert!((start - 0.2).abs() < 0.05, "{start}");
     assert!((half - 0.6).abs() < 0.05, "{half}");
     assert_eq!(end, 1.0);
     // every action is a one-hot
+    let out = greedy_share(&algo, 5000).1;
     assert!(out.iter().all(|&v| v == 0.0 || v == 1.0));
     assert_eq!(out.iter().sum::<f32>(), l.n_agents() as f32);
 }

@@ -13,7 +13,7 @@ use eamarl::env::ActionHead;
 use eamarl::nets::{Mlp, upload};
 use eamarl::rng::Pcg64;
 
-use crate::common::{TempDir, csv_rows, eamarl_ok, resolve_err, resume, tiny};
+use crate::common::{TempDir, metrics_without_wall, resolve_err, resume, tiny, train_smoke_named};
 use crate::learner::{net, warm_trainer};
 
 /// A warm trainer for `extra` that has not updated yet, and one of its minibatches (a team's
@@ -215,23 +215,7 @@ fn epsilon_can_count_from_the_end_of_the_warmup() {
         let algo = eamarl::run::trainer::Trainer::new(&crate::common::resolved(&cfg))
             .unwrap()
             .algo;
-        let l = algo.layout.clone();
-        let obs = vec![0.5f64; l.total_obs];
-        let mut g = vec![0.0f32; l.total_act];
-        algo.act(&obs, true, 0, &mut Pcg64::from_seed_u64(0), &mut g);
-        let mut out = g.clone();
-        let mut rng = Pcg64::from_seed_u64(steps);
-        let mut same = 0;
-        for _ in 0..400 {
-            algo.act(&obs, false, steps, &mut rng, &mut out);
-            same += (0..l.n_agents())
-                .filter(|&j| {
-                    let (a, d) = (l.act_offsets[j], l.act_dims[j]);
-                    out[a..a + d] == g[a..a + d]
-                })
-                .count();
-        }
-        same as f64 / (400 * l.n_agents()) as f64
+        crate::qmix::greedy_share(&algo, steps).0
     };
     // from the start: ε = 0.5 at step 500, 0 at 1000; from the warm-up (500): 1 and 0.5
     assert!((share("start", 500) - 0.6).abs() < 0.05);
@@ -312,37 +296,14 @@ fn uniform_warmup_acts_uniformly_until_the_buffer_is_warm_and_policy_is_the_defa
 fn reward_norm_runs_resume_as_they_run_straight() {
     let runs = TempDir::new("rnorm");
     let r = runs.path().to_str().unwrap();
-    let train = |name: &str, episodes: &str| {
-        eamarl_ok(&[
-            "train",
-            "--config",
-            "configs/smoke.toml",
-            "--runs",
-            r,
-            "--episodes",
-            episodes,
-            "--quiet",
-            "--name",
-            name,
-            "--set",
-            "algo.reward_norm=\"running\"",
-            "--set",
-            "algo.target_update={ every = 4 }",
-            "--set",
-            "algo.grad_clip_mode=\"global\"",
-            "--set",
-            "train.save_every=20",
-        ]);
-    };
-    let metrics = |name: &str| -> Vec<String> {
-        csv_rows(&runs.path().join(name).join("metrics.csv"))
-            .iter()
-            .map(|row| {
-                let c: Vec<&str> = row.split(',').collect();
-                [&c[..2], &c[3..]].concat().join(",")
-            })
-            .collect()
-    };
+    let sets = [
+        "algo.reward_norm=\"running\"",
+        "algo.target_update={ every = 4 }",
+        "algo.grad_clip_mode=\"global\"",
+        "train.save_every=20",
+    ];
+    let train = |name: &str, episodes: &str| train_smoke_named(r, name, episodes, &sets, &[]);
+    let metrics = |name: &str| metrics_without_wall(&runs.path().join(name));
     train("straight", "40");
     train("halves", "20");
     let state =
