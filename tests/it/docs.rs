@@ -363,6 +363,8 @@ fn every_committed_results_table_is_what_report_prints_from_the_committed_runs()
         sharing/n3 | $R/spread/spread-maddpg-s* $R/spread/spread-ea3-s* $R/sharing/spread-* \
             --baseline spread-maddpg
         sharing/n6 | $R/sharing/spread6-* --baseline spread6-maddpg
+        many/n3-eval | --eval $R/many/many3-* --baseline many3-maddpg
+        many/n6-eval | --eval $R/many/many6-* --baseline many6-maddpg
         formation_line/formation | $R/formation_line/formation-* --baseline formation-maddpg $MIN
         formation_line/formation-eval | $R/formation_line/formation-* --eval \
             --baseline formation-maddpg $MIN
