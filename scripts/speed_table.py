@@ -19,6 +19,23 @@ def growth(ns, values):
     ys = [math.log(v) for v in values]
     mx, my = sum(xs) / len(xs), sum(ys) / len(ys)
     return sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / sum((x - mx) ** 2 for x in xs)
+
+
+def side_by_side(ns, first, second, extra=lambda n: None):
+    """One row per N of two benches (the JSON files first(n) and second(n)): both update rounds,
+    their ratio, s / 1000 episodes and EA(E=3)'s, first -> second, then `extra(n)`'s cell when it
+    gives one. Returns each N's (first, second) rounds."""
+    rounds = {}
+    for n in ns:
+        a, b = load(first(n)), load(second(n))
+        ra, rb = med(a, "update_round_ms"), med(b, "update_round_ms")
+        rounds[n] = (ra, rb)
+        cells = [str(n), f"{ra:,.1f} ms", f"{rb:,.1f} ms", f"{rb / ra:.2f}",
+                 f"{f(med(a, 's_per_1000_episodes'), 1)} → {f(med(b, 's_per_1000_episodes'), 1)}",
+                 f"{f(med(a, 'ea3_s_per_1000_episodes'), 1)} → {f(med(b, 'ea3_s_per_1000_episodes'), 1)}"]
+        cells += [c for c in [extra(n)] if c is not None]
+        print("| " + " | ".join(cells) + " |")
+    return rounds
 # the main table, when this folder has it (SHARING_ONLY=1 scripts/speed-table.sh writes only
 # the sharing table's files)
 if os.path.exists(f"{out}/eamarl-flex-t1.json"):
@@ -56,13 +73,7 @@ if ns:
     print()
     print("| agents N | update round, unshared | update round, shared (\"all\") | shared ÷ unshared | s / 1000 episodes MADDPG, unshared → shared | EA(E=3), unshared → shared |")
     print("| --- | --- | --- | --- | --- | --- |")
-    rounds = {}
-    for n in ns:
-        u, s_ = load(f"sharing-n{n}-false"), load(f"sharing-n{n}-all")
-        ru, rs = med(u, "update_round_ms"), med(s_, "update_round_ms")
-        rounds[n] = (ru, rs)
-        print(f"| {n} | {ru:,.1f} ms | {rs:,.1f} ms | {rs / ru:.2f} | {f(med(u, 's_per_1000_episodes'), 1)} → {f(med(s_, 's_per_1000_episodes'), 1)} "
-              f"| {f(med(u, 'ea3_s_per_1000_episodes'), 1)} → {f(med(s_, 'ea3_s_per_1000_episodes'), 1)} |")
+    rounds = side_by_side(ns, lambda n: f"sharing-n{n}-false", lambda n: f"sharing-n{n}-all")
     if len(ns) >= 2:
         slope = lambda k: growth(ns, [rounds[n][k] for n in ns])
         print()
@@ -79,15 +90,10 @@ if many:
     print()
     print("| agents N | update round, MLP team critic | PIC team critic | PIC ÷ MLP | s / 1000 episodes, MLP → PIC | EA(E=3), MLP → PIC | BenchMARL shared on VMAS: round, s / 1000 episodes |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
-    rounds = {}
-    for n in many:
-        m_, p_ = load(f"many-n{n}-mlp"), load(f"many-n{n}-pic")
-        rm, rp = med(m_, "update_round_ms"), med(p_, "update_round_ms")
-        rounds[n] = (rm, rp)
+    def peer(n):
         b = peers.get(n)
-        peer = f"{b['update_round_ms']:,.0f} ms, {b['s_per_1000_episodes']:,.1f} s" if b else "—"
-        print(f"| {n} | {rm:,.1f} ms | {rp:,.1f} ms | {rp / rm:.2f} | {f(med(m_, 's_per_1000_episodes'), 1)} → {f(med(p_, 's_per_1000_episodes'), 1)} "
-              f"| {f(med(m_, 'ea3_s_per_1000_episodes'), 1)} → {f(med(p_, 'ea3_s_per_1000_episodes'), 1)} | {peer} |")
+        return f"{b['update_round_ms']:,.0f} ms, {b['s_per_1000_episodes']:,.1f} s" if b else "—"
+    rounds = side_by_side(many, lambda n: f"many-n{n}-mlp", lambda n: f"many-n{n}-pic", peer)
     if len(many) >= 2:
         g = lambda k: growth(many, [rounds[n][k] for n in many])
         print()
