@@ -247,7 +247,6 @@ impl PyEnv {
             }
         }
         let metrics = metrics_of(&teams);
-        let obs_shapes = shapes;
         let act_dims: Vec<usize> = spaces.iter().map(ActSpace::dim).collect();
         let spec = EnvSpec {
             scenario: "python".into(),
@@ -274,7 +273,7 @@ impl PyEnv {
             spec,
             spaces,
             team_of,
-            obs_shapes,
+            obs_shapes: shapes,
             rng: Pcg64::from_seed_u64(seed),
             t: 0,
             episode: 0,

@@ -316,16 +316,12 @@ impl Learners {
         host.clear();
         host.extend_from_slice(&mb.next_obs);
         host.extend_from_slice(&mb.critic_in);
-        let scale = self.cfg.reward_scale as f32;
-        match self.cfg.reward_norm {
-            RewardNorm::None => host.extend(mb.rew.iter().map(|r| r * scale)),
-            RewardNorm::Running => {
-                let at = host.len();
-                host.extend(mb.rew.iter().map(|r| r * scale));
-                let m = &mut self.reward_moments[self.owner[i]];
-                m.update(&host[at..]);
-                host[at..].iter_mut().for_each(|r| *r = m.standardise(*r));
-            }
+        let (at, scale) = (host.len(), self.cfg.reward_scale as f32);
+        host.extend(mb.rew.iter().map(|r| r * scale));
+        if self.cfg.reward_norm == RewardNorm::Running {
+            let m = &mut self.reward_moments[self.owner[i]];
+            m.update(&host[at..]);
+            host[at..].iter_mut().for_each(|r| *r = m.standardise(*r));
         }
         host.extend(mb.done.iter().map(|d| 1.0 - d));
         let noise_at = host.len();
@@ -490,10 +486,10 @@ impl Default for RewardMoments {
 impl RewardMoments {
     /// Merge the rewards `r` of one minibatch.
     pub fn update(&mut self, r: &[f32]) {
-        let n = r.len() as f64;
         if r.is_empty() {
             return;
         }
+        let n = r.len() as f64;
         let mean = r.iter().map(|&x| x as f64).sum::<f64>() / n;
         let ss: f64 = r.iter().map(|&x| (x as f64 - mean).powi(2)).sum();
         let var = if r.len() > 1 { ss / (n - 1.0) } else { 0.0 };
