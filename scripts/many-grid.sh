@@ -6,6 +6,7 @@
 #   scripts/many-grid.sh start     # (re)start: one sweep, two one-thread cells at a time, niced
 #   scripts/many-grid.sh status    # every cell: new / running / interrupted / finished
 #   scripts/many-grid.sh collect   # copy finished runs (no checkpoints) into runs/reference/many/
+#   scripts/many-grid.sh report    # regenerate runs/reference/many/nN-eval.{md,csv,png} per N
 #
 # GRID (default /work/grid-many) holds a copy of the binary and the configs, the runs
 # (GRID/runs) and the sweep's log. `start` first seeds GRID/runs with the finished runs already
@@ -54,8 +55,21 @@ collect)
         fi
     done
     ;;
+report)
+    # the tables and figures tests/it/docs.rs checks, from the collected runs, one per N
+    for n in 3 6 15 30; do
+        compgen -G "$REF/many$n-*" >/dev/null || continue
+        base=$REF/n$n-eval
+        rm -f "$base.csv.new"
+        target/release/eamarl report --eval "$REF"/many$n-* --baseline "many$n-maddpg" \
+            --csv "$base.csv.new" > "$base.md.new"
+        mv "$base.csv.new" "$base.csv" && mv "$base.md.new" "$base.md"
+        target/release/eamarl plot --eval "$REF"/many$n-* --metric reward --out "$base.png" --force
+        echo "wrote $base.{md,csv,png}"
+    done
+    ;;
 *)
-    sed -n 2,13p "$0"
+    sed -n 2,14p "$0"
     exit 2
     ;;
 esac
