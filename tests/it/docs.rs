@@ -366,6 +366,7 @@ fn every_committed_results_table_is_what_report_prints_from_the_committed_runs()
         many/n3-eval | --eval $R/many/many3-* --baseline many3-maddpg
         many/n6-eval | --eval $R/many/many6-* --baseline many6-maddpg
         many/n15-eval | --eval $R/many/many15-* --baseline many15-maddpg
+        many/n30-eval | --eval $R/many/many30-* --baseline many30-maddpg
         formation_line/formation | $R/formation_line/formation-* --baseline formation-maddpg $MIN
         formation_line/formation-eval | $R/formation_line/formation-* --eval \
             --baseline formation-maddpg $MIN
