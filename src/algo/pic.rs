@@ -113,7 +113,11 @@ impl PicNet {
         let h = h.reshape([bsz, n, width]);
         let pool = |t: Tensor<3>| -> Tensor<2> {
             match v.pool {
-                Pool::Max => t.max_dim(1).reshape([bsz, width]),
+                // over the last axis: flex's contiguous path (at 1024 x 30 x 128, one thread:
+                // 10.3 ms against 15.7 for the middle axis, 19.1 against 28.9 with the
+                // gradient); the same values and the same first index on ties, so the same
+                // gradients bit for bit
+                Pool::Max => t.swap_dims(1, 2).max_dim(2).reshape([bsz, width]),
                 Pool::Mean => t.mean_dim(1).reshape([bsz, width]),
             }
         };
