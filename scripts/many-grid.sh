@@ -4,6 +4,7 @@
 # work tree so that it survives checkouts and sessions, and resumed wherever it stopped.
 #
 #   scripts/many-grid.sh start     # (re)start: one sweep, two one-thread cells at a time, niced
+#   scripts/many-grid.sh start --only many3- --only many6-   # some cells first (sweep's --only)
 #   scripts/many-grid.sh status    # every cell: new / running / interrupted / finished
 #   scripts/many-grid.sh collect   # copy finished runs (no checkpoints) into runs/reference/many/
 #   scripts/many-grid.sh report    # regenerate runs/reference/many/nN-eval.{md,csv,png} per N
@@ -19,6 +20,7 @@ REF=runs/reference/many
 EXP=configs/experiments/many.toml
 case "${1:-}" in
 start)
+    shift
     [ -x target/release/eamarl ] || { echo "build first: cargo build --release" >&2; exit 1; }
     mkdir -p "$GRID/runs"
     if pgrep -f "sweep $EXP --runs $GRID/runs" >/dev/null; then
@@ -31,7 +33,7 @@ start)
         [ -d "$d" ] && [ ! -e "$GRID/runs/$(basename "$d")" ] && cp -r "$d" "$GRID/runs/"
     done
     cd "$GRID"
-    nohup nice -n 10 ./eamarl sweep "$EXP" --runs "$GRID/runs" --jobs 2 --quiet \
+    nohup nice -n 10 ./eamarl sweep "$EXP" --runs "$GRID/runs" --jobs 2 --quiet "$@" \
         >> sweep.log 2>&1 &
     echo "started; log: $GRID/sweep.log"
     ;;

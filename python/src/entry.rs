@@ -3,8 +3,8 @@
 //! stops at the next episode), the env's exception raised where the run stopped on it.
 
 use std::path::Path;
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, PoisonError};
 use std::time::Duration;
 
 use pyo3::exceptions::{
@@ -53,7 +53,7 @@ pub fn resolve_run(
     let path = dir.join("config.toml");
     let cfg = RunConfig::load(&path).map_err(|e| PyValueError::new_err(e.to_string()))?;
     let maker = match cfg.env.scenario {
-        ScenarioKind::Python => Some(python_maker(py, &cfg.env, env_fn, &path, failure.clone())?),
+        ScenarioKind::Python => Some(python_maker(py, &cfg.env, env_fn, &path, failure.clone())?.0),
         _ => None,
     };
     resolve_with(Source::Run(dir), flags, maker).map_err(|e| config_err(e, failure))
@@ -140,37 +140,30 @@ pub fn train(
         let mut cfg =
             RunConfig::for_python_env(config.map(Path::new), "eamarl.train", &name, &env, &parsed)
                 .map_err(|e| PyValueError::new_err(e.to_string()))?;
-        // the env made once to record the shapes of observations it flattens
-        let given = env_fn.as_ref().map(|f| f.clone_ref(py));
-        let (pc, factory) =
-            factory_of(py, &cfg.env, EnvFn::given(given), Path::new("eamarl.train"))?;
-        let probe = PyEnv::new(
-            py,
-            factory.bind(py),
-            &pc,
-            cfg.env.max_steps,
-            0,
-            Arc::default(),
-        )?;
-        if let Some(p) = cfg.env.python.as_mut() {
-            p.obs_shapes = probe.obs_shapes().clone();
-        }
-        drop(probe);
-        let maker = python_maker(
+        let (maker, shapes) = python_maker(
             py,
             &cfg.env,
             EnvFn::given(env_fn),
             Path::new("eamarl.train"),
             failure.clone(),
         )?;
-        let mut cfg = cfg;
         cfg.seed = seed.unwrap_or(cfg.seed);
         cfg.train.episodes = episodes.unwrap_or(cfg.train.episodes);
         cfg.device = device.unwrap_or(cfg.device);
         cfg.threads = threads.unwrap_or(cfg.threads);
         cfg.fix_anneal();
-        cfg.resolve_with("eamarl.train", Some(maker))
-            .map_err(|e| config_err(e, &failure))?
+        let mut run = cfg
+            .resolve_with("eamarl.train", Some(maker))
+            .map_err(|e| config_err(e, &failure))?;
+        // resolving made the env once (for its spec): the run records the shapes it flattens
+        let made = shapes
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .clone();
+        if let (Some(p), Some(s)) = (run.cfg.env.python.as_mut(), made) {
+            p.obs_shapes = s;
+        }
+        run
     };
     let stop = Arc::new(AtomicBool::new(false));
     let opts = eamarl::run::train::TrainOptions {

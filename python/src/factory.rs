@@ -2,8 +2,9 @@
 //! import path its config records (a run folder is data: its factory is imported only when
 //! asked), and the maker the trainer calls with a seed.
 
+use std::collections::BTreeMap;
 use std::path::Path;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, PoisonError};
 
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -80,24 +81,50 @@ pub(crate) fn factory_of(
     Ok((cfg, factory))
 }
 
-/// The maker of a Python env run (see [`factory_of`]); the failures it meets go to `failure`.
+/// The shapes of the multi-dimensional observations of the envs a maker made: the first env's
+/// (what a new run records as `env.python.obs_shapes`), which every later env must match.
+pub(crate) type Shapes = Arc<Mutex<Option<BTreeMap<String, Vec<usize>>>>>;
+
+/// The maker of a Python env run (see [`factory_of`]) and the shapes its envs observe in; the
+/// failures it meets go to `failure`.
 pub(crate) fn python_maker(
     py: Python<'_>,
     env: &EnvConfig,
     env_fn: EnvFn,
     config: &Path,
     failure: Failure,
-) -> PyResult<EnvMaker> {
+) -> PyResult<(EnvMaker, Shapes)> {
     let (cfg, factory) = factory_of(py, env, env_fn, config)?;
     let max_steps = env.max_steps;
-    Ok(EnvMaker(Arc::new(move |seed| {
+    let shapes = Shapes::default();
+    let first = shapes.clone();
+    let maker = EnvMaker(Arc::new(move |seed| {
         Python::attach(|py| {
-            PyEnv::new(py, factory.bind(py), &cfg, max_steps, seed, failure.clone())
-                .map(|e| Box::new(e) as Box<dyn Environment>)
+            // checked against what the run recorded (if it did) as the env is made, then against
+            // the first env made; the lock is not held while Python runs (it may switch threads)
+            let env = PyEnv::new(py, factory.bind(py), &cfg, max_steps, seed, failure.clone())
+                .and_then(|e| {
+                    let mut first = first.lock().unwrap_or_else(PoisonError::into_inner);
+                    match first.as_ref() {
+                        None => *first = Some(e.obs_shapes().clone()),
+                        Some(s) if s != e.obs_shapes() => {
+                            return Err(PyValueError::new_err(format!(
+                                "{}: the env's multi-dimensional observations are {:?}, its \
+                                 first env's were {s:?}: the constructor makes different envs",
+                                cfg.factory,
+                                e.obs_shapes()
+                            )));
+                        }
+                        Some(_) => {}
+                    }
+                    Ok(e)
+                });
+            env.map(|e| Box::new(e) as Box<dyn Environment>)
                 .map_err(|e| {
                     let msg = e.value(py).to_string();
                     keep(&failure, e, msg)
                 })
         })
-    })))
+    }));
+    Ok((maker, shapes))
 }

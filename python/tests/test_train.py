@@ -652,6 +652,33 @@ def test_multi_dimensional_box_observations_train_without_a_wrapper(tmp_path):
         eamarl.evaluate(run, env_fn=functools.partial(Grid, shape=(3, 2, 2)), episodes=2)
 
 
+
+def test_train_makes_its_env_once_for_the_spec_and_once_to_train_on(tmp_path):
+    """eamarl.train records the shapes it flattens from the env it makes for the run's spec:
+    it makes no extra env to probe them (a constructor may be slow, or hold a resource)."""
+    made = []
+
+    def make():
+        made.append(1)
+        return Grid()
+
+    cfg = {"algo.hidden": 16, "algo.batch_size": 32, "algo.warmup": 50, "train.log_every": 10}
+    s = eamarl.train(make, cfg, run_dir=tmp_path / "once", max_steps=5, episodes=20, seed=1,
+                     progress=False)
+    assert s["status"] == "finished"
+    assert len(made) == 2, made
+    recorded = tomllib.loads((tmp_path / "once" / "config.toml").read_text())
+    assert recorded["env"]["python"]["obs_shapes"] == {"a0": [2, 3, 2], "a1": [2, 3, 2]}
+
+
+def test_a_constructor_whose_envs_differ_in_shape_is_refused(tmp_path):
+    """The envs a run makes after its first must flatten the same shapes as the first."""
+    shapes = iter([(2, 3, 2)] + [(3, 2, 2)] * 10)
+    with pytest.raises(ValueError, match=r"first env's were .*the constructor makes different"):
+        eamarl.train(lambda: Grid(shape=next(shapes)), {"algo.warmup": 50},
+                     run_dir=tmp_path / "differ", max_steps=5, episodes=5, seed=1,
+                     progress=False)
+
 class Logged(Reach):
     """Reach that keeps agent a0's (target, action) at every step (class-wide, in order)."""
 
