@@ -9,6 +9,8 @@
 #   scripts/many-grid.sh collect   # copy finished runs (no checkpoints) into runs/reference/many/
 #   scripts/many-grid.sh report    # regenerate runs/reference/many/nN-eval.{md,csv,png} per N
 #
+# EXP=configs/experiments/many_control.toml (the default: many.toml) trains the control (PIC with
+# 4 updates per interval, no shuffle) into the same GRID, one sweep at a time.
 # GRID (default /work/grid-many) holds a copy of the binary and the configs, the runs
 # (GRID/runs) and the sweep's log. `start` first seeds GRID/runs with the finished runs already
 # committed under runs/reference/many (a fresh machine skips them); every other cell resumes
@@ -17,13 +19,13 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 GRID=${GRID:-/work/grid-many}
 REF=runs/reference/many
-EXP=configs/experiments/many.toml
+EXP=${EXP:-configs/experiments/many.toml}
 case "${1:-}" in
 start)
     shift
     [ -x target/release/eamarl ] || { echo "build first: cargo build --release" >&2; exit 1; }
     mkdir -p "$GRID/runs"
-    if pgrep -f "sweep $EXP --runs $GRID/runs" >/dev/null; then
+    if pgrep -f "sweep .* --runs $GRID/runs" >/dev/null; then
         echo "a sweep of $GRID is running already; see: $0 status" >&2
         exit 1
     fi

@@ -79,6 +79,8 @@ fn every_experiment_file_expands() {
         ("sharing", 6 * 3),
         // PIC's spread at N = 3, 6, 15, 30: MADDPG, EA3, PIC, PIC + EA3, 3 seeds
         ("many", 16 * 3),
+        // its control: PIC with 4 ordinary updates per interval (PIC + EA3's count) at N = 6, 15
+        ("many_control", 2 * 3),
         // QMIX and VDN at EPyMARL's settings, with and without EA3, 3 seeds x 10,000
         ("qmix_epymarl", 4 * 3),
         // the shipped EA3-QMIX with one EPyMARL setting each, 3 seeds x 6,000
@@ -96,7 +98,7 @@ fn every_experiment_file_expands() {
             assert!(g.cells.iter().all(|c| c.episodes == 6_000 && c.seed <= 3));
         } else if name == "sharing" {
             assert!(g.cells.iter().all(|c| c.episodes == 10_000 && c.seed <= 3));
-        } else if name == "many" {
+        } else if name == "many" || name == "many_control" {
             // each config's own budget: 20,000 episodes at N = 3 and 6, 10,000 at 15, 5,000 at 30
             let budget = |c: &eamarl::tools::sweep::Cell| match c.name.split('-').next() {
                 Some("many3" | "many6") => 20_000,
@@ -107,6 +109,12 @@ fn every_experiment_file_expands() {
                 g.cells
                     .iter()
                     .all(|c| c.episodes == budget(c) && c.seed <= 3)
+            );
+            let control = |c: &eamarl::tools::sweep::Cell| c.name.contains("updates_per_interval4");
+            assert!(
+                g.cells
+                    .iter()
+                    .all(|c| control(c) == (name == "many_control"))
             );
         } else if name != "smoke" {
             assert!(g.cells.iter().all(|c| c.episodes == 80_000), "{name}");
