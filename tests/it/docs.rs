@@ -445,6 +445,60 @@ fn every_committed_results_table_is_what_report_prints_from_the_committed_runs()
     );
 }
 
+/// The many-agent section's table (runs/reference/README.md) gives each cell's seeds, greedy
+/// reward and 95% interval as its N's report (runs/reference/many/nN-eval.csv) has them.
+#[test]
+fn the_many_agent_table_is_what_each_ns_report_gives() {
+    let text = std::fs::read_to_string(root().join("runs/reference/README.md")).unwrap();
+    let labels = [
+        ("maddpg", "MADDPG (MLP team critic)"),
+        ("ea3", "EA-MADDPG(E=3)"),
+        ("pic", "PIC-MADDPG"),
+        ("pic_ea3", "PIC + EA3"),
+    ];
+    let f = |x: &str| format!("{:.3}", x.parse::<f64>().unwrap()).replace('-', "\u{2212}");
+    let mut wrong = Vec::new();
+    for n in [3, 6, 15, 30] {
+        let path = format!("runs/reference/many/n{n}-eval.csv");
+        let csv = std::fs::read_to_string(root().join(&path)).unwrap();
+        let mut lines = csv.lines();
+        let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let col = |name: &str| head.iter().position(|h| *h == name).unwrap();
+        for l in lines {
+            let v: Vec<&str> = l.split(',').collect();
+            if v[col("metric")] != "reward" {
+                continue;
+            }
+            let group = v[col("group")];
+            let Some((_, label)) = labels
+                .iter()
+                .find(|(k, _)| group.ends_with(&format!("-{k}")))
+            else {
+                wrong.push(format!("{path}: {group} has no row in the section's table"));
+                continue;
+            };
+            let seeds: usize = v[col("seeds")].parse().unwrap();
+            let prefix = format!("| {n} | {label} | {seeds} | ");
+            let mut want = f(v[col("mean")]);
+            if seeds > 1 {
+                let ci = format!(" [{}, {}]", f(v[col("ci95_low")]), f(v[col("ci95_high")]));
+                want.push_str(&ci);
+            }
+            let shown = text.lines().find_map(|t| t.strip_prefix(&prefix));
+            let ok = shown.is_some_and(|r| r.replace("**", "").starts_with(&want));
+            if !ok {
+                wrong.push(format!(
+                    "N = {n}, {label}: the report gives {seeds} seeds, {want}"
+                ));
+            }
+        }
+    }
+    assert!(
+        wrong.is_empty(),
+        "runs/reference/README.md's many-agent table: {wrong:?}"
+    );
+}
+
 /// Every file of a source tree below `dir` (relative to the root), sorted.
 fn source_files(dir: &str) -> Vec<String> {
     fn walk(root: &Path, p: &Path, out: &mut Vec<String>) {
