@@ -34,10 +34,9 @@ def rewards(n):
     return {r["group"].split("-", 1)[1]: r for r in rows}
 
 
-def cells_table():
+def cells_table(reports):
     out = []
-    for n in BENCH:
-        by = rewards(n)
+    for n, by in reports.items():
         best = max(by, key=lambda k: float(by[k]["mean"]))
         for k in LABEL:
             if k not in by:
@@ -54,13 +53,13 @@ def cells_table():
     return "\n".join(out) + "\n"
 
 
-def gains_table():
+def gains_table(reports):
     def gain(a, b):
         d = a - b
         return f"{d:+.3f} ({100 * d / abs(b):.1f}%)".replace("-", "\u2212")
     out = []
-    for n in BENCH:
-        m = {k: float(r["mean"]) for k, r in rewards(n).items()}
+    for n, by in reports.items():
+        m = {k: float(r["mean"]) for k, r in by.items()}
         if not all(k in m for k in LABEL):
             continue
         pairs = [("ea3", "maddpg"), ("pic", "maddpg"), ("pic_ea3", "pic"), ("pic_ea3", "ea3")]
@@ -74,13 +73,14 @@ def replace_after(text, header, body):
     return text[:a] + body + text[b:]
 
 
+reports = {n: rewards(n) for n in BENCH}
 path = os.path.join(ROOT, "runs/reference/README.md")
 text = open(path).read()
 text = replace_after(text, "| N | row | seeds | greedy reward [95% CI] | episodes to MADDPG's final "
                      "reward | training seconds to it at the bench's speed |\n| --- | --- | --- "
-                     "| --- | --- | --- |\n", cells_table())
+                     "| --- | --- | --- |\n", cells_table(reports))
 text = replace_after(text, "| N | EA3 over MADDPG (MLP critic) | PIC over MADDPG | PIC + EA3 over "
-                     "PIC | PIC + EA3 over EA3 |\n| --- | --- | --- | --- | --- |\n", gains_table())
+                     "PIC | PIC + EA3 over EA3 |\n| --- | --- | --- | --- | --- |\n", gains_table(reports))
 done = sum(json.load(open(s))["status"] == "finished"
            for s in glob.glob(os.path.join(MANY, "many*/summary.json")))
 text = re.sub(r"\d+ of its 48 runs", f"{done} of its 48 runs", text)

@@ -5,7 +5,7 @@
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 
-use crate::common::{TempDir, eamarl_ok, root};
+use crate::common::{TempDir, csv_rows, eamarl_ok, root};
 
 /// The lines of a Markdown text outside its fenced code blocks.
 fn prose(text: &str) -> Vec<&str> {
@@ -460,11 +460,10 @@ fn the_many_agent_table_is_what_each_ns_report_gives() {
     let mut wrong = Vec::new();
     for n in [3, 6, 15, 30] {
         let path = format!("runs/reference/many/n{n}-eval.csv");
-        let csv = std::fs::read_to_string(root().join(&path)).unwrap();
-        let mut lines = csv.lines();
-        let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let rows = csv_rows(&root().join(&path));
+        let head: Vec<&str> = rows[0].split(',').collect();
         let col = |name: &str| head.iter().position(|h| *h == name).unwrap();
-        for l in lines {
+        for l in &rows[1..] {
             let v: Vec<&str> = l.split(',').collect();
             if v[col("metric")] != "reward" {
                 continue;
