@@ -22,6 +22,10 @@ BENCH = {3: dict(maddpg=6.3, ea3=20.6, pic=20.0, pic_ea3=78.6),
          30: dict(maddpg=65.2, ea3=246.0, pic=215.8, pic_ea3=808.6)}
 LABEL = dict(maddpg="MADDPG (MLP team critic)", ea3="EA-MADDPG(E=3)", pic="PIC-MADDPG",
              pic_ea3="PIC + EA3")
+# the control (configs/experiments/many_control.toml: PIC with 4 updates per interval, no
+# shuffle), run at these N only; its rows follow the grid's where its runs have landed
+CONTROL = {"pic-updates_per_interval4": "PIC, 4 updates per interval (control)"}
+CONTROL_N = (6, 15)
 
 
 def num(x):
@@ -37,19 +41,25 @@ def rewards(n):
 def cells_table(reports):
     out = []
     for n, by in reports.items():
-        best = max(by, key=lambda k: float(by[k]["mean"]))
-        for k in LABEL:
+        best = max((k for k in by if k in LABEL), key=lambda k: float(by[k]["mean"]))
+        rows = dict(LABEL, **(CONTROL if n in CONTROL_N else {}))
+        for k, label in rows.items():
             if k not in by:
-                out.append(f"| {n} | {LABEL[k]} | 0 | (training) | | |")
+                if k in LABEL:
+                    out.append(f"| {n} | {label} | 0 | (training) | | |")
                 continue
             r, seeds = by[k], int(by[k]["seeds"])
             ci = f" [{num(float(r['ci95_low']))}, {num(float(r['ci95_high']))}]" if seeds > 1 else ""
             val = num(float(r["mean"]))
             val = f"**{val}**" if k == best else val
             e = r["episodes_to_target"]
-            t = (f"{int(e):,} | {int(e) * BENCH[n][k] / 1000:.0f} s" if e not in ("", "None")
-                 else "not reached | —")
-            out.append(f"| {n} | {LABEL[k]} | {seeds} | {val}{ci} | {t} |")
+            if e in ("", "None"):
+                t = "not reached | —"
+            elif k in BENCH[n]:
+                t = f"{int(e):,} | {int(e) * BENCH[n][k] / 1000:.0f} s"
+            else:
+                t = f"{int(e):,} | not benched"
+            out.append(f"| {n} | {label} | {seeds} | {val}{ci} | {t} |")
     return "\n".join(out) + "\n"
 
 
@@ -82,7 +92,8 @@ text = replace_after(text, "| N | row | seeds | greedy reward [95% CI] | episode
 text = replace_after(text, "| N | EA3 over MADDPG (MLP critic) | PIC over MADDPG | PIC + EA3 over "
                      "PIC | PIC + EA3 over EA3 |\n| --- | --- | --- | --- | --- |\n", gains_table(reports))
 done = sum(json.load(open(s))["status"] == "finished"
-           for s in glob.glob(os.path.join(MANY, "many*/summary.json")))
+           for s in glob.glob(os.path.join(MANY, "many*/summary.json"))
+           if not any(k in s for k in CONTROL))
 text = re.sub(r"\d+ of its 48 runs", f"{done} of its 48 runs", text)
 open(path, "w").write(text)
 for p in ("README.md", "docs/results.md"):
