@@ -23,9 +23,8 @@ BENCH = {3: dict(maddpg=6.3, ea3=20.6, pic=20.0, pic_ea3=78.6),
 LABEL = dict(maddpg="MADDPG (MLP team critic)", ea3="EA-MADDPG(E=3)", pic="PIC-MADDPG",
              pic_ea3="PIC + EA3")
 # the control (configs/experiments/many_control.toml: PIC with 4 updates per interval, no
-# shuffle), run at these N only; its rows follow the grid's where its runs have landed
+# shuffle): its rows follow the grid's at the N where its runs have landed
 CONTROL = {"pic-updates_per_interval4": "PIC, 4 updates per interval (control)"}
-CONTROL_N = (6, 15)
 
 
 def num(x):
@@ -42,8 +41,7 @@ def cells_table(reports):
     out = []
     for n, by in reports.items():
         best = max((k for k in by if k in LABEL), key=lambda k: float(by[k]["mean"]))
-        rows = dict(LABEL, **(CONTROL if n in CONTROL_N else {}))
-        for k, label in rows.items():
+        for k, label in dict(LABEL, **CONTROL).items():
             if k not in by:
                 if k in LABEL:
                     out.append(f"| {n} | {label} | 0 | (training) | | |")
