@@ -456,7 +456,10 @@ fn the_many_agent_table_is_what_each_ns_report_gives() {
         ("pic", "PIC-MADDPG"),
         ("pic_ea3", "PIC + EA3"),
         // the control, configs/experiments/many_control.toml (at N = 6 and 15)
-        ("pic-updates_per_interval4", "PIC, 4 updates per interval (control)"),
+        (
+            "pic-updates_per_interval4",
+            "PIC, 4 updates per interval (control)",
+        ),
     ];
     let f = |x: &str| format!("{:.3}", x.parse::<f64>().unwrap()).replace('-', "\u{2212}");
     let mut wrong = Vec::new();
